@@ -15,6 +15,7 @@ A module defines one or more :class:`Backend` subclasses and lists them in
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -156,7 +157,7 @@ class Backend:
             result = self.solve(inst, dt)
         except Exception as exc:  # a solver failure is data, not a crash
             return failed(f"{type(exc).__name__}: {exc}")
-        if result.ok and (result.qdot.shape != (7,) or not np.all(np.isfinite(result.qdot))):
+        if result.ok and (result.qdot.shape != (7,) or not math.isfinite(result.qdot.sum())):  # NaN or inf in it
             return failed(f"{self.name}: non-finite or misshapen qdot {result.qdot!r}", result.solve_time_us)
         return result
 

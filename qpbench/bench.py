@@ -156,7 +156,7 @@ def _bound_active(problem: Problem, loop: list[State], count: int, rng: np.rando
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
 
-        def solve(distance: float) -> tuple[State, Instance, np.ndarray | None]:
+        def solve(distance: float, base: State = base, direction: np.ndarray = direction) -> tuple[State, Instance, np.ndarray | None]:
             state = replace(base, tag="bound_active", target_shift=distance * direction)
             inst = state.apply(condensed).instance(state.q, state.t)
             return state, inst, reference_solution(inst)

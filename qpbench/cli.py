@@ -7,23 +7,33 @@ the results and the run goes on.
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
+import math
 import multiprocessing
 import os
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import click
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 import qpbench
-from qpbench import results
+from qpbench import harness, results
 from qpbench.scenario import FORMULATIONS, ScenarioError
 
 console = Console(stderr=True)
@@ -197,7 +207,7 @@ def compare(problem: str, solvers: str, plant: str, formulation: str | None, dur
     _compare(problem, solvers, plant, formulation, duration, seed, out, rerun, mu_gain, jobs, series_every)
 
 
-def _config(problem: "qpbench.Problem", plant: str, duration: float | None, seed: int, mu_gain: bool) -> dict:
+def _config(problem: qpbench.Problem, plant: str, duration: float | None, seed: int, mu_gain: bool) -> dict:
     return {
         "problem": problem.name, "source": str(problem.source), "formulation": problem.formulation,
         "plant": plant, "duration_s": duration or problem.duration, "seed": seed, "mu_gain": mu_gain,
@@ -217,26 +227,45 @@ def _compare(problem_name: str, solvers: str, plant: str, formulation: str | Non
     results.write_json(previous, config)
     todo = []
     for order, name in enumerate(names):
-        run_file = out / "runs" / f"{results.file_stem(name)}.json"
-        if run_file.exists() and not rerun and "error" not in json.loads(run_file.read_text()):
+        if not rerun and _finished(out, name):
             console.print(f"{name}: finished earlier, kept (use --rerun to redo)")
         else:
             todo.append((order, name))
     job = RunJob(str(problem.source), problem.formulation, plant, duration, seed, mu_gain, str(out), series_every)
-    with progress_bar() as bar:
-        if jobs == 1 or len(todo) <= 1:
-            for order, name in todo:
-                task = bar.add_task(name, total=1.0)
-                job.finish(order, _one_run(problem, name, job, lambda f: bar.update(task, completed=f)))
-        else:
-            task = bar.add_task(f"{len(todo)} runs, {jobs} processes", total=len(todo))
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
-                futures = {pool.submit(job.run, name): order for order, name in todo}
-                for future in as_completed(futures):
-                    summary = future.result()
-                    job.finish(futures[future], summary)
-                    bar.update(task, advance=1, description=f"{summary['backend']} done")
+    parts = (False, True) if mu_gain else (False,)
+    _run_tasks(problem, [RunTask(order, name, baseline) for order, name in todo for baseline in parts], job, jobs)
     render(out)
+
+
+def _run_tasks(problem: qpbench.Problem, tasks: list[RunTask], job: RunJob, jobs: int) -> None:
+    """Run ``tasks`` (in ``jobs`` processes, longest first, when there are several) and record every run."""
+    runs = _Runs(job, tasks)
+    with progress_bar() as bar:
+        if jobs == 1 or len(tasks) <= 1:
+            for task in tasks:
+                runs.add(task, _execute(problem, task, job, _bar_progress(bar, bar.add_task(task.label, total=1.0))))
+        else:
+            row = bar.add_task(f"{len(tasks)} runs, {jobs} processes", total=len(tasks))
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+                futures = {pool.submit(job.execute, task): task for task in longest_first(tasks, Path(job.out))}
+                for future in as_completed(futures):
+                    task = futures[future]
+                    runs.add(task, future.result())
+                    bar.update(row, advance=1, description=f"{task.label} done")
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One closed-loop run of a comparison: a backend's, or (``baseline``) its h0 = 0 run for ``mu_gain_pct``."""
+
+    order: int
+    name: str
+    baseline: bool = False
+
+    @property
+    def label(self) -> str:
+        """Its name on the progress bar."""
+        return f"{self.name}, h0 = 0" if self.baseline else self.name
 
 
 @dataclass(frozen=True)
@@ -252,27 +281,111 @@ class RunJob:
     out: str
     series_every: int = 1
 
-    def run(self, name: str) -> dict[str, Any]:
-        """One run in a worker process (which loads the problem itself)."""
+    def execute(self, task: RunTask) -> dict[str, Any]:
+        """One task in a worker process (which loads the problem itself)."""
         problem = qpbench.load_problem(self.source, formulation=self.formulation, seed=self.seed)
-        return _one_run(problem, name, self, None)
+        return _execute(problem, task, self, None)
 
     def finish(self, order: int, summary: dict[str, Any]) -> None:
-        """Record a finished run (resume reads these files)."""
-        run_file = Path(self.out) / "runs" / f"{results.file_stem(summary['backend'])}.json"
-        results.write_json(run_file, {**summary, "order": order})
+        """Record a finished run (resume reads these files).
+
+        A backend already recorded in the folder keeps its row (its previous
+        ``order``), so that redoing one run does not reorder the tables.
+        """
+        path = _run_file(Path(self.out), summary["backend"])
+        order = _previous_order(path, order)
+        results.write_json(path, {**summary, "order": order})
 
 
-def _one_run(problem: "qpbench.Problem", name: str, job: RunJob,
-             progress: Callable[[float], None] | None) -> dict[str, Any]:
-    """One closed-loop run; an unexpected crash is recorded, not raised."""
+def _previous_order(path: Path, default: int) -> int:
+    """The ``order`` recorded in the run file ``path``, or ``default`` if there is none."""
     try:
-        result = qpbench.run(problem, name, plant=job.plant, duration=job.duration, seed=job.seed,
-                             progress=progress, mu_baseline=job.mu_gain)
-    except Exception as exc:  # recorded so the comparison goes on
-        return {"backend": name, "error": f"{type(exc).__name__}: {exc}", "failures": None}
-    results.write_series(Path(job.out), name, results.decimate(result.series, job.series_every))
-    return {**result.summary, "backend": name}
+        return int(json.loads(path.read_text())["order"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return default
+
+
+class _Runs:
+    """Collects the outcomes of the tasks; a run's file is written once all its tasks are in."""
+
+    def __init__(self, job: RunJob, tasks: list[RunTask]) -> None:
+        self.job = job
+        self.missing = collections.Counter(task.order for task in tasks)
+        self.parts: dict[int, dict[bool, dict[str, Any]]] = collections.defaultdict(dict)
+
+    def add(self, task: RunTask, outcome: dict[str, Any]) -> None:
+        """Keep ``outcome`` (of :func:`_execute`); record the run if it was its last task."""
+        self.parts[task.order][task.baseline] = outcome
+        self.missing[task.order] -= 1
+        if self.missing[task.order] == 0:
+            self.job.finish(task.order, _combined(self.parts.pop(task.order)))
+
+
+def _execute(problem: qpbench.Problem, task: RunTask, job: RunJob,
+             progress: Callable[[float], None] | None) -> dict[str, Any]:
+    """One task: the run's summary (its series written), or ``{"backend", "mu_baseline"}`` for a baseline.
+
+    An unexpected crash is recorded (``error``), not raised.
+    """
+    try:
+        if task.baseline:
+            mu = harness.baseline_mu_mean(problem, task.name, plant=job.plant, duration=job.duration,
+                                          progress=progress)
+            return {"backend": task.name, "mu_baseline": mu}
+        result = qpbench.run(problem, task.name, plant=job.plant, duration=job.duration, seed=job.seed,
+                             progress=progress)
+    except Exception as exc:  # noqa: BLE001 - recorded so the comparison goes on
+        return {"backend": task.name, "error": f"{type(exc).__name__}: {exc}", "failures": None}
+    results.write_series(Path(job.out), task.name, results.decimate(result.series, job.series_every))
+    return {**result.summary, "backend": task.name}
+
+
+def _combined(parts: dict[bool, dict[str, Any]]) -> dict[str, Any]:
+    """A run's record from its tasks: the summary with ``mu_gain_pct`` from the baseline, or the crash."""
+    run, baseline = parts[False], parts.get(True)
+    if baseline is None or "error" in run:
+        return run
+    if "error" in baseline:
+        return {**run, "error": f"mu baseline: {baseline['error']}"}
+    return harness.with_mu_gain(run, baseline["mu_baseline"])
+
+
+def longest_first(tasks: list[RunTask], out: Path) -> list[RunTask]:
+    """``tasks`` by decreasing expected duration (longest processing time first).
+
+    A run's expected duration (and its baseline's) is ``ticks x tick_us_median``
+    of the backend's previous run recorded in ``out`` (the one ``--rerun``
+    replaces): measured on this machine for these backends, it needs no
+    per-backend figure that goes stale.  Backends without one (never run,
+    crashed) go first, in the given order: a long task started last is what
+    stretches a parallel comparison.  The sort is stable, so a run and its
+    baseline stay together.
+    """
+    seconds = {task.name: _previous_seconds(out, task.name) for task in tasks}
+    return sorted(tasks, key=lambda task: -seconds[task.name])
+
+
+def _previous_seconds(out: Path, name: str) -> float:
+    """``ticks x tick_us_median`` (s) of the run of ``name`` recorded in ``out``; inf if there is none."""
+    try:
+        summary = json.loads(_run_file(out, name).read_text())
+        return summary["ticks"] * summary["tick_us_median"] * 1e-6
+    except (OSError, ValueError, KeyError, TypeError):  # no file, not JSON, a crash record
+        return math.inf
+
+
+def _run_file(out: Path, backend: str) -> Path:
+    return out / "runs" / f"{results.file_stem(backend)}.json"
+
+
+def _finished(out: Path, name: str) -> bool:
+    """Whether ``out`` holds a run of ``name`` that did not crash."""
+    path = _run_file(out, name)
+    return path.exists() and "error" not in json.loads(path.read_text())
+
+
+def _bar_progress(bar: Progress, row: TaskID) -> Callable[[float], None]:
+    return lambda fraction: bar.update(row, completed=fraction)
 
 
 def render(out: Path) -> None:
@@ -374,25 +487,29 @@ def perf(problem: str, solvers: str, ticks: int, formulation: str | None) -> Non
 
 @user_errors
 def _perf(problem_name: str, solvers: str, ticks: int, formulation: str | None) -> None:
-    from qpbench.perf import run_perf
+    from qpbench.perf import PIECES, run_perf
 
     names = parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     if problem.formulation == "condensed":
-        raise ValueError("perf compares against the naive path of (22) with psi: use --formulation paper or projected")
+        raise ValueError("perf compares against the naive path of (22) with psi, which formulation 'condensed' "
+                         "eliminates: use --formulation paper or projected")
     with progress_bar() as bar:
         task = bar.add_task("timing", total=len(names) + 4)
         rows, plant = run_perf(problem, names, ticks, progress=lambda label: bar.update(task, advance=1, description=label))
-    table = Table(title=f"{problem.name} ({problem.formulation}): microseconds per control tick, {ticks} ticks")
-    headers = ["backend", "instance med", "p99", "solve med", "p99", "step med", "p99", "tick med", "p99", "x naive",
-               "failed %"]
-    for header in headers:
-        table.add_column(header, justify="right")
-    for row in sorted(rows, key=lambda r: r["tick_median_us"]):
-        cells = [row[f"{k}_{s}_us"] for k in ("instance", "solve", "step", "tick") for s in ("median", "p99")]
-        table.add_row(row["backend"], *[f"{c:.1f}" for c in cells], f"{row['naive_ratio']:.2f}", f"{row['failed_pct']:.0f}",
-                      style="red" if row["failed_pct"] else None)
-    out_console.print(table)
+    rows = sorted(rows, key=lambda r: r["tick_median_us"])
+    for stat, label in (("median", "medians"), ("p99", "99th percentiles")):
+        title = f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control tick, {label}"
+        table = Table(title=title)
+        extra = ["x naive", "failed %"] if stat == "median" else []
+        for header in ["backend", *PIECES, *extra]:
+            table.add_column(header, justify="right")
+        for row in rows:
+            cells = ["-" if math.isnan(row[f"{k}_{stat}_us"]) else f"{row[f'{k}_{stat}_us']:.1f}" for k in PIECES]
+            if extra:
+                cells += [f"{row['naive_ratio']:.2f}", f"{row['failed_pct']:.0f}"]
+            table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
+        out_console.print(table)
     out_console.print(
         f"harness (MuJoCo step + bookkeeping, dynamic plant): median {plant['plant_median_us']:.1f} us, "
         f"p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick median / fastest naive tick median"

@@ -36,10 +36,14 @@ class FlatEvaluator:
     """Shared layout: the inputs are 1-D float arrays; all outputs land in one flat buffer.
 
     ``offsets[i]`` and ``shapes[i]`` locate output ``i`` (column-major) in the buffer.
+    ``structure[name]`` is the boolean mask of the entries of output ``name``
+    that are not structurally zero (zero for every input) in the function as
+    given to :func:`compile_function`, before it was densified.
     """
 
-    def __init__(self, function: ca.Function) -> None:
+    def __init__(self, function: ca.Function, structure: dict[str, np.ndarray] | None = None) -> None:
         self.function = function
+        self.structure = structure if structure is not None else nonzero_structure(function)
         self.names = [function.name_out(i) for i in range(function.n_out())]
         self.shapes = [(function.size1_out(i), function.size2_out(i)) for i in range(function.n_out())]
         sizes = [r * c for r, c in self.shapes]
@@ -62,8 +66,8 @@ def span_view(flat: np.ndarray, span: tuple[int, int, tuple[int, int] | None]) -
 class CompiledFunction(FlatEvaluator):
     """A CasADi function compiled to a shared library, called through ctypes."""
 
-    def __init__(self, function: ca.Function, library: Path) -> None:
-        super().__init__(function)
+    def __init__(self, function: ca.Function, library: Path, structure: dict[str, np.ndarray] | None = None) -> None:
+        super().__init__(function, structure)
         self.library = ctypes.CDLL(str(library))
         self.entry = getattr(self.library, function.name())
         self.entry.restype = ctypes.c_int
@@ -96,6 +100,14 @@ class SXFunction(FlatEvaluator):
         return self.out
 
 
+def nonzero_structure(function: ca.Function) -> dict[str, np.ndarray]:
+    """Per output name, the mask of its structurally nonzero entries (CasADi's sparsity pattern)."""
+    return {
+        function.name_out(i): np.array(ca.DM(function.sparsity_out(i), 1).full()) != 0
+        for i in range(function.n_out())
+    }
+
+
 def densified(function: ca.Function) -> ca.Function:
     """The same function with dense outputs, so that the C code writes every entry."""
     inputs = function.sx_in()
@@ -105,9 +117,10 @@ def densified(function: ca.Function) -> ca.Function:
 
 def compile_function(function: ca.Function, compile: bool = True) -> FlatEvaluator:
     """Generated, compiled and cached C for ``function``; SX evaluation as fallback."""
+    structure = nonzero_structure(function)
     function = densified(function)
     if not compile:
-        return SXFunction(function)
+        return SXFunction(function, structure)
     source = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
     source.add(function)
     code = source.dump()
@@ -116,14 +129,15 @@ def compile_function(function: ca.Function, compile: bool = True) -> FlatEvaluat
     if not library.exists():
         compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         if compiler is None:
-            warnings.warn("no C compiler found: evaluating problem (22) with CasADi's SX virtual machine (slower)")
-            return SXFunction(function)
+            warnings.warn(f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual machine "
+                          "(slower)", stacklevel=2)
+            return SXFunction(function, structure)
         try:
             _build(code, library, compiler)
         except (OSError, subprocess.CalledProcessError) as exc:
-            warnings.warn(f"compiling {function.name()} failed ({exc}); falling back to SX evaluation")
-            return SXFunction(function)
-    return CompiledFunction(function, library)
+            warnings.warn(f"compiling {function.name()} failed ({exc}); falling back to SX evaluation", stacklevel=2)
+            return SXFunction(function, structure)
+    return CompiledFunction(function, library, structure)
 
 
 def _build(code: str, library: Path, compiler: str) -> None:

@@ -2,10 +2,15 @@
 
 At every control tick ``k`` (``t = k dt``) the harness
 
-1. reads q and qdot from the plant (MuJoCo's state),
+1. reads q and qdot from the plant (MuJoCo's state) into the record,
 2. builds ``inst = problem.instance(q, t)`` and steps the backend,
    ``s = backend.step(inst, dt)`` (``tick_us`` times both),
 3. applies ``s.qdot`` to the plant for one period.
+
+The tool-tip and wrist positions of each tick are computed after the loop
+from the recorded q by MuJoCo's forward kinematics (the values the plant
+held at that tick, bit for bit), and X_d from the scenario's trajectory, so
+that a tick records only what it must (``plant_us`` times the rest of it).
 
 A failed step, an exception from ``problem.instance`` (e.g.
 :class:`~qpbench.problem.SingularConfiguration`), or a command that is not
@@ -17,10 +22,12 @@ recorded series (``docs/harness.md`` defines every key).
 
 from __future__ import annotations
 
+import operator
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +56,8 @@ ID_KEYS = ("problem", "backend", "formulation", "plant", "duration_s", "seed", "
 COMMAND_LIMIT = 10.0
 #: Progress callbacks are called this many times per simulated run.
 _PROGRESS_CALLS = 100
+#: Keys of ``RunResult.series`` recorded by :func:`simulate`, in file order.
+SERIES_KEYS = ("t", "q", "qdot", "qdot_cmd", "tip", "wrist", "X_d", "mu", "solve_us", "tick_us", "plant_us", "status")
 
 
 @dataclass
@@ -72,26 +81,30 @@ class RunResult:
 
 
 class _Series:
-    """Preallocated per-tick records of a run of ``n`` ticks.
+    """Preallocated per-tick records of a run of ``n`` ticks of ``dt`` seconds.
 
-    ``t`` (s); ``q``, ``qdot`` measured (rad, rad/s) and ``qdot_cmd`` applied
-    (rad/s); ``tip``, ``wrist`` measured and ``X_d`` desired (m); ``mu``;
-    ``solve_us`` (the backend's own clock), ``tick_us`` (instance build +
-    solve), ``plant_us`` (plant step and bookkeeping); ``status`` (codes of
-    :data:`STATUS_NAMES`).  ``mu`` and ``solve_us`` are NaN where the
-    instance could not be built.
+    ``t`` (s, ``k dt``); ``q``, ``qdot`` measured (rad, rad/s; views of one
+    ``state`` row ``[q; qdot]`` per tick, filled by one plant call) and
+    ``qdot_cmd`` applied (rad/s); ``tip``, ``wrist`` measured and ``X_d``
+    desired (m, filled after the loop); ``mu``; ``solve_us`` (the backend's
+    own clock), ``tick_us`` (instance build + solve), ``plant_us`` (the rest
+    of the tick: state read, checks, plant step, recording); ``status``
+    (codes of :data:`STATUS_NAMES`).  ``mu`` and ``solve_us`` are NaN where
+    the instance could not be built.
     """
 
-    def __init__(self, n: int, nq: int) -> None:
-        self.t = np.zeros(n)
-        self.q, self.qdot, self.qdot_cmd = np.zeros((n, nq)), np.zeros((n, nq)), np.zeros((n, nq))
+    def __init__(self, n: int, nq: int, dt: float) -> None:
+        self.t = np.arange(n) * dt  # bit for bit k * dt
+        self.state = np.zeros((n, 2 * nq))
+        self.q, self.qdot, self.qdot_cmd = self.state[:, :nq], self.state[:, nq:], np.zeros((n, nq))
         self.tip, self.wrist, self.X_d = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         self.mu, self.solve_us = np.full(n, np.nan), np.full(n, np.nan)
         self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
         self.status = np.zeros(n, dtype=np.int8)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return dict(vars(self))
+        """The series of :data:`SERIES_KEYS`, each a contiguous array."""
+        return {key: np.ascontiguousarray(getattr(self, key)) for key in SERIES_KEYS}
 
 
 def run(
@@ -125,7 +138,8 @@ def run(
     progress
         Called with the fraction done (0 to 1) about a hundred times.
     mu_baseline
-        Also run the same backend with h0 = 0 to fill ``mu_gain_pct``.
+        Also run the same backend with h0 = 0 (:func:`baseline_mu_mean`) to
+        fill ``mu_gain_pct``.
     tip_threshold_mm, rcm_threshold_mm
         Error thresholds of ``convergence_time_s``.
     """
@@ -136,10 +150,7 @@ def run(
     series, failures = simulate(problem, backend, make_plant(plant, problem), n, _scaled(progress, 0.0, split))
     baseline = None
     if mu_baseline:
-        base, _ = simulate(
-            without_manipulability(problem), backend, make_plant(plant, problem), n, _scaled(progress, 0.5, 0.5)
-        )
-        baseline = float(np.nanmean(base.mu))
+        baseline = baseline_mu_mean(problem, backend, plant, n * problem.dt, progress=_scaled(progress, 0.5, 0.5))
     summary = {
         "problem": problem.name,
         "backend": getattr(backend, "name", "") or type(backend).__name__,
@@ -153,6 +164,42 @@ def run(
     return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
 
 
+def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str = "dynamic", duration: float | None = None,
+                     progress: Callable[[float], None] | None = None) -> float | None:
+    """Mean manipulability of ``backend`` on ``problem`` with h0 = 0: the reference of ``mu_gain_pct``.
+
+    The closed loop of :func:`run` on :func:`without_manipulability` of the
+    problem.  Combine it with the summary of the h0 > 0 run with
+    :func:`with_mu_gain` (what ``run(..., mu_baseline=True)`` does in one go).
+
+    Parameters
+    ----------
+    problem
+        A loaded :class:`Problem` (the h0 > 0 one).
+    backend, plant, duration, progress
+        As for :func:`run`.
+
+    Returns
+    -------
+    float or None
+        The mean of the run's finite ``mu``; None if no tick built an instance.
+    """
+    backend = make_backend(backend) if isinstance(backend, str) else backend
+    base, _ = simulate(without_manipulability(problem), backend, make_plant(plant, problem), _ticks(problem, duration),
+                       progress)  # fmt: skip
+    return _finite_mean(base.mu)
+
+
+def mu_gain_pct(mu_mean: float | None, baseline: float | None) -> float | None:
+    """``100 (mu_mean / baseline - 1)``: the manipulability gained by h0; None without both means."""
+    return 100.0 * (mu_mean / baseline - 1.0) if baseline and mu_mean is not None else None
+
+
+def with_mu_gain(summary: dict[str, Any], baseline: float | None) -> dict[str, Any]:
+    """``summary`` (of :func:`run`) with ``mu_gain_pct`` against :func:`baseline_mu_mean`'s ``baseline``."""
+    return {**summary, "mu_gain_pct": json_ready(mu_gain_pct(summary["mu_mean"], baseline))}
+
+
 def simulate(
     problem: Problem,
     backend: Backend,
@@ -160,38 +207,44 @@ def simulate(
     n: int,
     progress: Callable[[float], None] | None = None,
 ) -> tuple[_Series, list[tuple[float, str]]]:
-    """The closed loop itself: ``n`` ticks from rest at ``problem.q0``."""
-    rec = _Series(n, problem.q0.size)
+    """The closed loop itself: ``n`` ticks from rest at ``problem.q0``.
+
+    A tick records q, qdot (one plant call), the command, mu and the times;
+    ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
+    ``X_d`` (``problem.target``) are filled after the loop.
+    """
+    rec = _Series(n, problem.q0.size, problem.dt)
     failures: list[tuple[float, str]] = []
     plant.reset(problem.q0)
     backend.reset(problem, problem.q0.copy())
     dt, bound = problem.dt, COMMAND_LIMIT * problem.qd_max
+    limits = bound.tolist()
     every = max(1, n // _PROGRESS_CALLS)
-    clock = time.perf_counter_ns
-    for k in range(n):
-        t0 = clock()
+    clock, read_state, apply = time.perf_counter_ns, plant.read_state, plant.apply
+    t0 = clock()  # then the end of the previous tick: plant_us covers the loop's own work too
+    for k, (state, q, command) in enumerate(zip(rec.state, rec.q, rec.qdot_cmd)):
         t = k * dt
-        q = rec.q[k]  # a row of the record: the instance may keep it, it never changes again
-        q[:] = plant.q
-        rec.t[k], rec.qdot[k], rec.tip[k], rec.wrist[k] = t, plant.qdot, plant.tip, plant.wrist
+        read_state(state)  # q is a view of it: the instance may keep it, it never changes again
         t1 = clock()
         step, inst = _solve(problem, backend, q, t, dt)
         t2 = clock()
-        step = _checked(step, bound)
+        step = _checked(step, bound, limits)
         if step.ok:
-            rec.qdot_cmd[k] = step.qdot
+            command[:] = step.qdot
         else:
             failures.append((t, step.reason))
-        plant.apply(rec.qdot_cmd[k])  # zeros (hold) unless the step succeeded
+        apply(command)  # zeros (hold) unless the step succeeded
         rec.status[k] = _STATUS_CODE[step.status]
         rec.tick_us[k] = (t2 - t1) * 1e-3
         if inst is not None:
-            rec.X_d[k], rec.mu[k], rec.solve_us[k] = inst.X_d, inst.mu, step.solve_time_us
-        else:
-            rec.X_d[k] = problem.target(t)[0]
+            rec.mu[k], rec.solve_us[k] = inst.mu, step.solve_time_us
         if progress is not None and k % every == 0:
             progress(k / n)
-        rec.plant_us[k] = (clock() - t2 + t1 - t0) * 1e-3
+        t3 = clock()
+        rec.plant_us[k] = (t3 - t2 + t1 - t0) * 1e-3
+        t0 = t3
+    rec.tip[:], rec.wrist[:] = plant.body_positions(rec.q)
+    rec.X_d[:] = [problem.target(t)[0] for t in rec.t]
     if progress is not None:
         progress(1.0)
     return rec, failures
@@ -211,15 +264,26 @@ def _solve(
         return failed(f"step raised {type(exc).__name__}: {exc}", nq=q.size), inst
 
 
-def _checked(step: StepResult, bound: np.ndarray) -> StepResult:
+def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepResult:
     """The step, or a failed one if its qdot must not reach the plant.
 
     Refused: a wrong shape, a non-finite entry, or an entry beyond ``bound``
-    (:data:`COMMAND_LIMIT` times the velocity limit), which no robot would
-    execute and which would wreck the simulation.
+    (:data:`COMMAND_LIMIT` times the velocity limit; ``limits`` is
+    ``bound.tolist()``), which no robot would execute and which would wreck
+    the simulation.  A good command is passed in Python floats (a third of
+    the numpy calls' cost on 7 entries); anything else gets :func:`_refusal`.
     """
-    if not step.ok:
+    qdot = step.qdot
+    if not step.ok or (
+        type(qdot) is np.ndarray and qdot.shape == bound.shape
+        and all(map(operator.le, map(abs, qdot.tolist()), limits))  # False for NaN too
+    ):  # fmt: skip
         return step
+    return _refusal(step, bound)
+
+
+def _refusal(step: StepResult, bound: np.ndarray) -> StepResult:
+    """:func:`_checked` in numpy, for any qdot: a failed step saying why, or ``step`` if it is fine."""
     nq = bound.size
     if np.shape(step.qdot) != (nq,):
         return failed(f"qdot has shape {np.shape(step.qdot)}, expected ({nq},)", step.solve_time_us, nq)
@@ -248,7 +312,7 @@ def metrics(
     mu = rec.mu[np.isfinite(rec.mu)]
     solve = rec.solve_us[np.isfinite(rec.solve_us)]
     excess = limit_excess(rec, problem)
-    mu_mean = float(mu.mean()) if mu.size else None
+    mu_mean = _finite_mean(rec.mu)
     out = {
         "tip_rms_mm": _rms(tip_err),
         "tip_max_mm": float(tip_err.max()),
@@ -261,7 +325,7 @@ def metrics(
         "rcm_max_steady_mm": float(rcm_err[steady].max()) if converged else None,
         "mu_mean": mu_mean,
         "mu_min": float(mu.min()) if mu.size else None,
-        "mu_gain_pct": 100.0 * (mu_mean / mu_baseline - 1.0) if mu_baseline and mu_mean is not None else None,
+        "mu_gain_pct": mu_gain_pct(mu_mean, mu_baseline),
         "convergence_time_s": float(rec.t[start]) if converged else None,
         **_percentiles("solve_us", solve, (50, 95, 99, 100), ("median", "p95", "p99", "max")),
         **_percentiles("tick_us", rec.tick_us, (50, 99), ("median", "p99")),
@@ -313,7 +377,7 @@ def _resolve_problem(problem: str | Path | Problem, formulation: str | None, see
 
 def _ticks(problem: Problem, duration: float | None) -> int:
     duration = problem.duration if duration is None else duration
-    n = int(round(duration / problem.dt))
+    n = int(round(duration / problem.dt))  # noqa: RUF046 - duration may be a numpy float
     if not np.isfinite(duration) or n < 1:
         raise ValueError(f"duration must be at least one control period ({problem.dt:g} s), got {duration!r}")
     return n
@@ -329,6 +393,12 @@ def _series_dict(rec: _Series, problem: Problem) -> dict[str, np.ndarray]:
     out = rec.arrays()
     out["tip_error_mm"], out["rcm_error_mm"] = tip_error_mm(rec), rcm_error_mm(rec, problem)
     return out
+
+
+def _finite_mean(x: np.ndarray) -> float | None:
+    """Mean of the finite entries of ``x`` (``mu_mean``); None if there are none."""
+    finite = x[np.isfinite(x)]
+    return float(finite.mean()) if finite.size else None
 
 
 def _rms(x: np.ndarray) -> float:

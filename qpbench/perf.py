@@ -1,24 +1,34 @@
 """Per-tick time breakdown of every backend, against the naive path, in one run.
 
 ``qpbench perf PROBLEM`` (``docs/performance.md``).  For each backend a
-kinematic closed loop of ``ticks`` control periods is timed piece by piece:
+closed loop of ``ticks`` control periods on the dynamic (MuJoCo) plant is
+timed piece by piece, every piece as median and p99:
 
-- ``instance``: model evaluation and QP assembly, i.e. ``problem.instance``
-  (one call of the compiled CasADi graph of (20)-(22), plus wrapping);
+- ``model``: the kinematics alone (tip, J_T, J_rcm, J◇h, mu, ...) as their
+  own compiled function, on the same state: the model-evaluation share;
+- ``instance``: model evaluation and QP assembly, i.e. ``problem.instance``,
+  one call of the compiled CasADi graph of (20)-(22) (the assembly is the
+  difference to ``model``);
 - ``solve``: the backend's own solve time (``StepResult.solve_time_us``);
+- ``internal``: the solver's own timing of its update and solve, where it
+  reports one (``StepResult.info["internal_us"]``: OSQP, ProxQP, DAQP's
+  solve only); ``solve - internal`` is the cost of its Python interface;
 - ``step``: all of ``backend.step`` (checks, solve, residuals, status);
+- ``plant``: ``plant.apply``, the MuJoCo simulation of one period;
 - ``tick``: ``instance + step``, what a 1 kHz controller must fit;
-- ``plant``: the MuJoCo step and bookkeeping of the dynamic harness;
 - ``failed``: the share of failed ticks (a failed step is fast and worthless:
   compare only backends that do not fail).
 
 The naive path is measured in the same run on the same states: the CasADi
-kinematics called from Python as an SX function, (21)-(22) assembled in
-numpy (:func:`naive_qp`), and a fresh ``qpsolvers.solve_qp`` call.
+kinematics called from Python as an SX function (``model``), (21)-(22)
+assembled in numpy (:func:`naive_qp`; ``instance`` covers both), and a fresh
+``qpsolvers.solve_qp`` call (``solve``).  The harness's own overhead per tick
+(:func:`measure_plant`) is reported once.
 """
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from typing import Any, Callable
@@ -27,20 +37,27 @@ import numpy as np
 import qpsolvers
 
 import qpbench
+from qpbench.codegen import FlatEvaluator, compile_function
+from qpbench.plant import make_plant
 from qpbench.problem import Problem
 
 #: qpsolvers solvers timed on the naive path.
 NAIVE_SOLVERS = ("daqp", "proxqp", "osqp", "clarabel")
+#: The timed pieces, in table order.
+PIECES = ("model", "instance", "internal", "solve", "step", "plant", "tick")
 
 
-def naive_qp(problem: Problem, q: np.ndarray, t: float) -> tuple[np.ndarray, ...]:
+def naive_qp(problem: Problem, q: np.ndarray, t: float,
+             kin: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
     """(20)-(22) built the straightforward way: SX kinematics call, numpy assembly.
 
     Returns ``P, q, A, b, lb, ub`` of the problem's formulation (``paper``
-    or ``projected``; x = [qdot; psi]).  An independent implementation of
+    or ``projected``; x = [qdot; psi]).  ``kin`` is ``problem.kinematics(q,
+    problem.rcm)`` if already evaluated.  An independent implementation of
     :func:`qpbench.qp.build_qp_function`, tested against it.
     """
-    w, kin = problem.weights, problem.kinematics(q, problem.rcm)
+    w = problem.weights
+    kin = problem.kinematics(q, problem.rcm) if kin is None else kin
     X_d, Xd_dot = problem.target(t)
     J, J_rcm, N, JdH = kin["J_T"], kin["J_rcm"], kin["N"], kin["JdH"]
     v_d = -w["k1"] * (kin["tip"] - X_d) + Xd_dot
@@ -60,55 +77,79 @@ def naive_qp(problem: Problem, q: np.ndarray, t: float) -> tuple[np.ndarray, ...
     return P, lin, A, b, np.concatenate([lo, -inf]), np.concatenate([hi, inf])
 
 
+def model_evaluator(problem: Problem) -> FlatEvaluator:
+    """The kinematics of ``problem`` alone, compiled like the QP (the ``model`` column)."""
+    return compile_function(problem.kinematics.function)
+
+
 def _stats(values: list[float] | np.ndarray) -> tuple[float, float]:
+    """Median and 99th percentile of the finite ``values`` (NaN, NaN if none is)."""
     values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return math.nan, math.nan
     return float(np.median(values)), float(np.percentile(values, 99))
 
 
-def measure_backend(problem: Problem, name: str, ticks: int) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
-    """Time ``ticks`` closed-loop ticks of backend ``name`` (kinematic plant); also return the states."""
-    backend = qpbench.backend(name)
+def _row(name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarray]) -> dict[str, Any]:
+    """A table row: median and p99 of each timed piece (NaN where a piece was not measured)."""
+    row: dict[str, Any] = {"backend": name, "failed_pct": failed_pct}
+    for key in PIECES:
+        row[f"{key}_median_us"], row[f"{key}_p99_us"] = _stats(pieces.get(key, []))
+    return row
+
+
+def measure_backend(problem: Problem, name: str, ticks: int,
+                    model: FlatEvaluator | None = None) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
+    """Time ``ticks`` closed-loop ticks of backend ``name`` on the dynamic plant; also return the states.
+
+    A failed step holds the robot (qdot = 0), as in the harness.
+    """
+    model = model or model_evaluator(problem)
+    backend, plant = qpbench.backend(name), make_plant("dynamic", problem)
+    plant.reset(problem.q0)
     backend.reset(problem, problem.q0.copy())
-    q, clock = problem.q0.copy(), time.perf_counter_ns
-    instance_us, step_us, solve_us, states, failed = [], [], [], [], 0
+    clock, hold = time.perf_counter_ns, np.zeros(problem.q0.size)
+    us: dict[str, list[float]] = {key: [] for key in PIECES}
+    states, failed = [], 0
     for k in range(ticks):
-        t = k * problem.dt
-        states.append((q.copy(), t))
+        t, q = k * problem.dt, plant.q.copy()
+        states.append((q, t))
         t0 = clock()
-        inst = problem.instance(q, t)
+        model(q, problem.rcm)
         t1 = clock()
-        step = backend.step(inst, problem.dt)
+        inst = problem.instance(q, t)
         t2 = clock()
-        instance_us.append((t1 - t0) * 1e-3)
-        step_us.append((t2 - t1) * 1e-3)
-        solve_us.append(step.solve_time_us)
+        step = backend.step(inst, problem.dt)
+        t3 = clock()
+        plant.apply(step.qdot if step.ok else hold)
+        t4 = clock()
+        spans = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t3 - t1)
+        for key, span in zip(("model", "instance", "step", "plant", "tick"), spans):
+            us[key].append(span * 1e-3)
+        us["solve"].append(step.solve_time_us)
+        us["internal"].append(step.info.get("internal_us", math.nan))
         failed += not step.ok
-        q = q + problem.dt * step.qdot
-    tick = np.add(instance_us, step_us)
-    row: dict[str, Any] = {"backend": name, "failed_pct": 100.0 * failed / ticks}
-    for key, values in (("instance", instance_us), ("solve", solve_us), ("step", step_us), ("tick", tick)):
-        row[f"{key}_median_us"], row[f"{key}_p99_us"] = _stats(values)
-    return row, states
+    return _row(name, 100.0 * failed / ticks, us), states
 
 
 def measure_naive(problem: Problem, solver: str, states: list[tuple[np.ndarray, float]]) -> dict[str, Any]:
     """The naive path on ``states``: SX kinematics + numpy assembly + fresh ``solve_qp``."""
-    build_us, solve_us, clock = [], [], time.perf_counter_ns
+    us: dict[str, list[float]] = {key: [] for key in ("model", "instance", "solve", "tick")}
+    clock = time.perf_counter_ns
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for q, t in states:
             t0 = clock()
-            P, lin, A, b, lb, ub = naive_qp(problem, q, t)
+            kin = problem.kinematics(q, problem.rcm)
             t1 = clock()
-            qpsolvers.solve_qp(P, lin, A=A, b=b, lb=lb, ub=ub, solver=solver)
+            P, lin, A, b, lb, ub = naive_qp(problem, q, t, kin)
             t2 = clock()
-            build_us.append((t1 - t0) * 1e-3)
-            solve_us.append((t2 - t1) * 1e-3)
-    row: dict[str, Any] = {"backend": f"naive {solver}", "failed_pct": 0.0}
-    tick = np.add(build_us, solve_us)
-    for key, values in (("instance", build_us), ("solve", solve_us), ("step", solve_us), ("tick", tick)):
-        row[f"{key}_median_us"], row[f"{key}_p99_us"] = _stats(values)
-    return row
+            qpsolvers.solve_qp(P, lin, A=A, b=b, lb=lb, ub=ub, solver=solver)
+            t3 = clock()
+            for key, span in zip(us, (t1 - t0, t2 - t0, t3 - t2, t3 - t0)):
+                us[key].append(span * 1e-3)
+    return _row(f"naive {solver}", 0.0, {**us, "step": us["solve"]})
 
 
 def measure_plant(problem: Problem, ticks: int) -> dict[str, float]:
@@ -123,13 +164,13 @@ def measure_plant(problem: Problem, ticks: int) -> dict[str, float]:
 def run_perf(problem: Problem, names: list[str], ticks: int,
              progress: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """Breakdown rows for ``names`` and the naive solvers, plus the plant's figures."""
-    rows, states = [], None
+    rows, states, model = [], None, model_evaluator(problem)
     for name in names:
-        row, states = measure_backend(problem, name, ticks)
+        row, states = measure_backend(problem, name, ticks, model)
         rows.append(row)
         if progress:
             progress(name)
-    reference_states = states or measure_backend(problem, "proxsuite-native", ticks)[1]
+    reference_states = states or measure_backend(problem, "proxsuite-native", ticks, model)[1]
     naive = []
     for solver in NAIVE_SOLVERS:
         if solver in qpsolvers.available_solvers:

@@ -4,7 +4,9 @@ Two plants share one interface (:class:`Plant`): ``reset(q0)``, then once per
 control period ``apply(qdot_cmd)``; between calls the measured state is read
 from the attributes ``q``, ``qdot`` (joint angles and velocities) and
 ``tip``, ``wrist`` (the ``tool_tip`` and ``wrist`` body positions).  These
-are views into MuJoCo's ``MjData``, updated in place: copy what you keep.
+are views into MuJoCo's ``MjData``, updated in place: copy what you keep
+(``read_state`` copies q and qdot in one call; ``body_positions`` gives the
+tip and wrist positions at recorded joint angles, after a run).
 
 ``kinematic`` (:class:`KinematicPlant`)
     ``q += qdot_cmd * dt`` (exact for a command held over the period) and
@@ -36,6 +38,8 @@ if TYPE_CHECKING:
 TIP_BODY, WRIST_BODY = "tool_tip", "wrist"
 #: Relative tolerance of ``dt == n * physics_dt``.
 _RATIO_TOL = 1e-9
+#: What :meth:`Plant.read_state` copies: ``[qpos; qvel]`` (``mj_getState`` signature).
+_STATE = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 
 
 def build_model(robot_file: Path, physics_dt: float) -> mujoco.MjModel:
@@ -92,14 +96,14 @@ class Plant:
 
     name = ""
 
-    def __init__(self, problem: "Problem", physics_dt: float) -> None:
+    def __init__(self, problem: Problem, physics_dt: float) -> None:
         self.dt = problem.dt
         self.model = build_model(problem.robot_file, physics_dt)
         self.data = mujoco.MjData(self.model)
         _check_joints(self.model, problem)
         self.q, self.qdot = self.data.qpos, self.data.qvel
-        self.tip = self.data.xpos[_body_id(self.model, TIP_BODY)]
-        self.wrist = self.data.xpos[_body_id(self.model, WRIST_BODY)]
+        self._bodies = (_body_id(self.model, TIP_BODY), _body_id(self.model, WRIST_BODY))
+        self.tip, self.wrist = (self.data.xpos[body] for body in self._bodies)
 
     def reset(self, q0: np.ndarray) -> None:
         """Start at rest at joint angles ``q0``."""
@@ -111,13 +115,35 @@ class Plant:
         """Hold the finite command ``qdot_cmd`` (rad/s) for one control period."""
         raise NotImplementedError
 
+    def read_state(self, out: np.ndarray) -> None:
+        """Copy the measured ``[q; qdot]`` into ``out`` (2 nq floats, contiguous) in one MuJoCo call."""
+        mujoco.mj_getState(self.model, self.data, out, _STATE)
+
+    def body_positions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``tool_tip`` and ``wrist`` positions (m, base frame) at every row of ``q`` (n, nq).
+
+        MuJoCo's forward kinematics (``mj_kinematics``, which ``mj_step1``
+        and ``mj_forward`` run too) on a scratch ``MjData``: at the joint
+        angles the plant had, the values its ``tip`` and ``wrist`` read then,
+        bit for bit.  The plant's own state is untouched.
+        """
+        data = mujoco.MjData(self.model)
+        qpos, xpos = data.qpos, data.xpos
+        tip, wrist = np.empty((len(q), 3)), np.empty((len(q), 3))
+        tip_body, wrist_body = self._bodies
+        for k, q_k in enumerate(q):
+            qpos[:] = q_k
+            mujoco.mj_kinematics(self.model, data)
+            tip[k], wrist[k] = xpos[tip_body], xpos[wrist_body]
+        return tip, wrist
+
 
 class KinematicPlant(Plant):
     """Ideal velocity-controlled robot: ``q(t + dt) = q(t) + qdot_cmd dt``, exactly."""
 
     name = "kinematic"
 
-    def __init__(self, problem: "Problem") -> None:
+    def __init__(self, problem: Problem) -> None:
         super().__init__(problem, physics_dt=min(problem.dt, 1e-3))
         self._step = np.zeros(problem.q0.shape)
 
@@ -152,14 +178,17 @@ class MujocoPlant(Plant):
     discretisation until torques saturate (a large or held command).
 
     ``mj_step1`` is run after every period, so that ``tip``, ``wrist``, M and
-    the bias always belong to the current state.
+    the bias always belong to the current state.  The impedance term is one
+    matrix product, ``[K_N2 K_D2] [q_ref - q; qd_ref - qd]`` (the state read
+    with ``mj_getState``), and every vector is preallocated: a period costs the
+    physics and a dozen small numpy calls.
     """
 
     name = "dynamic"
 
     def __init__(
         self,
-        problem: "Problem",
+        problem: Problem,
         kp: np.ndarray | None = None,
         kd: np.ndarray | None = None,
         physics_dt: float | None = None,
@@ -172,9 +201,14 @@ class MujocoPlant(Plant):
         nq = self.model.nv
         self.kp = _gains(ctrl["kp"] if kp is None else kp, nq, "kp")
         self.kd = _gains(ctrl["kd"] if kd is None else kd, nq, "kd")
-        self.q_ref, self.qd_ref, self.qdd_ref = np.zeros(nq), np.zeros(nq), np.zeros(nq)
-        self._a, self._e, self._tau = np.zeros(nq), np.zeros(nq), np.zeros(nq)
+        self._ref = np.zeros(2 * nq)  # [q_ref; qd_ref], against the state [q; qd]
+        self.q_ref, self.qd_ref, self.qdd_ref = self._ref[:nq], self._ref[nq:], np.zeros(nq)
+        self._state, self._error = np.zeros(2 * nq), np.zeros(2 * nq)
+        self._gains = np.hstack([np.diag(self.kp), np.diag(self.kd)])  # [K_N2 K_D2]
+        self._a, self._tau = np.zeros(nq), np.zeros(nq)
+        self._inv_dt, self._half_dt = np.full(nq, 1.0 / self.dt), np.full(nq, 0.5 * self.dt)
         self._tau_min, self._tau_max = effort_limits(self.model)
+        self._bias, self._ctrl = self.data.qfrc_bias, self.data.ctrl
 
     def reset(self, q0: np.ndarray) -> None:
         super().reset(q0)  # mj_forward: M and the bias of the initial state are ready
@@ -182,39 +216,36 @@ class MujocoPlant(Plant):
         self.qd_ref[:] = 0.0
 
     def apply(self, qdot_cmd: np.ndarray) -> None:
-        m, d = self.model, self.data
-        np.subtract(qdot_cmd, self.qd_ref, out=self.qdd_ref)
-        self.qdd_ref *= 1.0 / self.dt
-        mujoco.mj_mulM(m, d, self._tau, self.qdd_ref)
-        self._tau += d.qfrc_bias
-        self._impedance()
-        self._tau += self._a
-        np.clip(self._tau, self._tau_min, self._tau_max, out=d.ctrl)
+        m, d, tau, qdd_ref = self.model, self.data, self._tau, self.qdd_ref
+        np.subtract(qdot_cmd, self.qd_ref, out=qdd_ref)
+        np.multiply(qdd_ref, self._inv_dt, out=qdd_ref)
+        mujoco.mj_mulM(m, d, tau, qdd_ref)
+        tau += self._bias
+        tau += self._impedance()
+        np.maximum(tau, self._tau_min, out=tau)  # the effort limits (np.clip costs twice as much)
+        np.minimum(tau, self._tau_max, out=self._ctrl)
         mujoco.mj_step2(m, d)
         if self.substeps > 1:
             mujoco.mj_step(m, d, self.substeps - 1)
         mujoco.mj_step1(m, d)
         # q_ref integrates the velocity ramp exactly: the trapezoid of its ends.
-        np.add(self.qd_ref, qdot_cmd, out=self._e)
-        self._e *= 0.5 * self.dt
-        self.q_ref += self._e
+        increment = np.add(self.qd_ref, qdot_cmd, out=self._a)
+        np.multiply(increment, self._half_dt, out=increment)
+        self.q_ref += increment
         self.qd_ref[:] = qdot_cmd
 
-    def _impedance(self) -> None:
-        """``K_N2 (q_ref - q) + K_D2 (qd_ref - qd)`` into ``self._a``."""
-        a, e = self._a, self._e
-        np.subtract(self.q_ref, self.q, out=a)
-        a *= self.kp
-        np.subtract(self.qd_ref, self.qdot, out=e)
-        e *= self.kd
-        a += e
+    def _impedance(self) -> np.ndarray:
+        """``K_N2 (q_ref - q) + K_D2 (qd_ref - qd)``, in ``self._a``."""
+        mujoco.mj_getState(self.model, self.data, self._state, _STATE)
+        np.subtract(self._ref, self._state, out=self._error)
+        return np.dot(self._gains, self._error, out=self._a)
 
 
 #: Plant names accepted by :func:`make_plant` and ``qpbench.run(plant=...)``.
 PLANTS: dict[str, type[Plant]] = {"dynamic": MujocoPlant, "kinematic": KinematicPlant}
 
 
-def make_plant(name: str, problem: "Problem") -> Plant:
+def make_plant(name: str, problem: Problem) -> Plant:
     """The plant ``name`` (``"dynamic"`` or ``"kinematic"``) for ``problem``."""
     if name not in PLANTS:
         raise ValueError(f"unknown plant {name!r}; choose one of {', '.join(PLANTS)}")
@@ -228,7 +259,7 @@ def _body_id(model: mujoco.MjModel, name: str) -> int:
     return body
 
 
-def _check_joints(model: mujoco.MjModel, problem: "Problem") -> None:
+def _check_joints(model: mujoco.MjModel, problem: Problem) -> None:
     """MuJoCo's joints must be the problem's, in the same order (compared by their limits)."""
     if model.nq != problem.q0.size or model.nv != model.nq:
         raise ValueError(f"{problem.robot_file.name}: MuJoCo sees {model.nq} joint coordinates, expected 7 hinges")

@@ -22,11 +22,12 @@ Formulations (``docs/problem.md``):
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -40,8 +41,41 @@ from qpbench.scenario import FORMULATIONS, ScenarioError, Trajectory, make_traje
 #: Array fields of :class:`Instance` that are outputs of the compiled QP function, by output name.
 ARRAY_OUTPUTS = {
     "P": "P", "q": "q", "A": "A", "b": "b", "lb": "lb", "ub": "ub", "J": "J_T", "J_rcm": "J_rcm", "JdH": "JdH",
-    "N": "N", "tip": "tip", "wrist": "wrist", "rcm_error": "E_rcm", "v_d": "v_d", "v_rcm": "v_rcm",
+    "N": "N", "tip": "tip", "wrist": "wrist", "rcm_error": "E_rcm", "v_d": "v_d", "v_rcm": "v_rcm", "X_d": "X_d",
 }
+#: The QP's arrays, in the order of :meth:`Instance.qp_data`.
+QP_FIELDS = ("P", "q", "A", "b", "lb", "ub")
+#: An instance is certified convex when the smallest LDL^T pivot of P exceeds this fraction of its scale.
+CONVEXITY_MARGIN = 1e-9
+
+
+class Layout(NamedTuple):
+    """What the structure of a persistent solver depends on (:meth:`Instance.layout`).
+
+    Sizes, which bounds are finite, and which entries of P and A may be
+    nonzero (boolean masks stored as bytes, so that layouts compare cheaply).
+    """
+
+    n: int
+    m: int
+    lb_finite: bytes
+    ub_finite: bytes
+    P_structure: bytes
+    A_structure: bytes
+
+    @classmethod
+    def of(cls, lb: np.ndarray, ub: np.ndarray, P_mask: np.ndarray, A_mask: np.ndarray) -> "Layout":
+        """The layout of a QP with bounds ``lb, ub`` and nonzero masks of P and A."""
+        as_bytes = (np.isfinite(lb), np.isfinite(ub), np.asarray(P_mask, bool), np.asarray(A_mask, bool))
+        return cls(len(lb), len(A_mask), *(np.ascontiguousarray(a).tobytes() for a in as_bytes))
+
+    def P_mask(self) -> np.ndarray:
+        """Entries of P that may be nonzero (n x n)."""
+        return np.frombuffer(self.P_structure, dtype=bool).reshape(self.n, self.n)
+
+    def A_mask(self) -> np.ndarray:
+        """Entries of A that may be nonzero (m x n)."""
+        return np.frombuffer(self.A_structure, dtype=bool).reshape(self.m, self.n)
 
 
 class SingularConfiguration(ValueError):
@@ -88,13 +122,22 @@ class Instance:
     v_rcm: np.ndarray
 
     @classmethod
-    def from_buffer(cls, flat: np.ndarray, spans: dict[str, tuple], data_stop: int, **scalars: Any) -> Instance:
-        """An instance whose array fields are views into ``flat`` at ``spans``, made on first access.
+    def from_buffer(cls, flat: np.ndarray, spans: dict[str, tuple], data_stop: int, certified: bool = False,
+                    layout: tuple | None = None, **scalars: Any) -> Instance:
+        """An instance whose array fields are views into ``flat`` at ``spans``.
 
-        ``scalars`` are the other fields; ``flat[:data_stop]`` is :meth:`qp_data`.
+        The QP's own arrays (:data:`QP_FIELDS`, read by every backend) are made
+        at once, the others on first access.  ``scalars`` are the other
+        fields; ``flat[:data_stop]`` is :meth:`qp_data`.
+        ``certified`` and ``layout`` are what :meth:`certified` and
+        :meth:`layout` return; they are not dataclass fields, so that
+        ``dataclasses.replace`` gives an uncertified instance.
         """
         inst = cls.__new__(cls)
-        inst.__dict__.update(scalars, _flat=flat, _spans=spans, _data=flat[:data_stop])
+        inst.__dict__.update(scalars, _flat=flat, _spans=spans, _data=flat[:data_stop], _certified=certified)
+        inst.__dict__.update({name: span_view(flat, spans[name]) for name in QP_FIELDS})
+        if layout is not None:
+            inst.__dict__["_layout"] = layout
         return inst
 
     def __getattr__(self, name: str) -> Any:
@@ -104,6 +147,31 @@ class Instance:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         value = self.__dict__[name] = span_view(self.__dict__["_flat"], spans[name])
         return value
+
+    def certified(self) -> bool:
+        """Whether the compiled graph that built this instance vouched for it.
+
+        True when its ``checksum`` was finite (every entry of P, q, A, b and of
+        the box) and its ``convexity`` margin above :data:`CONVEXITY_MARGIN`
+        (P positive definite), with the shapes and the ordered box that
+        :meth:`Problem.instance` guarantees: backends may then skip their own
+        checks (:func:`qpbench.solvers._common.check_instance`).  False for an
+        instance built any other way, ``dataclasses.replace`` included.
+        """
+        return self.__dict__.get("_certified", False)
+
+    def layout(self) -> Layout:
+        """Sizes, finite bounds and nonzero patterns of P and A (:class:`Layout`).
+
+        For an instance of :meth:`Problem.instance`, the problem's: P and A
+        with CasADi's structural zeros left out, the same object every tick.
+        Otherwise P and A are taken as dense.
+        """
+        layout = self.__dict__.get("_layout")
+        if layout is None:
+            dense = np.ones(self.P.shape, bool), np.ones(self.A.shape, bool)
+            layout = self.__dict__["_layout"] = Layout.of(self.lb, self.ub, *dense)
+        return layout
 
     def qp_data(self) -> np.ndarray:
         """``[vec(P); q; vec(A); b; lb; ub]`` (matrices column-major) as one vector; do not modify it."""
@@ -185,19 +253,27 @@ class Problem:
     params: np.ndarray = field(init=False, repr=False)
     _spans: dict[str, tuple] = field(init=False, repr=False)
     _mu_index: int = field(init=False, repr=False)
+    _check_index: tuple[int, int] = field(init=False, repr=False)
     _data_stop: int = field(init=False, repr=False)
+    _layout: Layout = field(init=False, repr=False)
 
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired tip position and velocity ``(X_d(t), dX_d/dt(t))``."""
         return self.trajectory(t)
 
     def __post_init__(self) -> None:
-        params = pack_params(self.rcm, self.weights, self.q_min, self.q_max, self.qd_max)
+        params = pack_params(self.rcm, self.weights, self.q_min, self.q_max, self.qd_max,
+                             self.trajectory.coefficients())
         object.__setattr__(self, "params", params)
         spans = self.qp.spans
         object.__setattr__(self, "_spans", {name: spans[output] for name, output in ARRAY_OUTPUTS.items()})
         object.__setattr__(self, "_mu_index", spans["mu"][0])
+        object.__setattr__(self, "_check_index", (spans["checksum"][0], spans["convexity"][0]))
         object.__setattr__(self, "_data_stop", spans["ub"][1])  # P, q, A, b, lb, ub come first
+        # Which bounds are finite depends on the limits only, not on the state: one layout per problem.
+        flat = self.qp(self.q0, 0.0, params)
+        lb, ub = (flat[spans[k][0] : spans[k][1]] for k in ("lb", "ub"))
+        object.__setattr__(self, "_layout", Layout.of(lb, ub, self.qp.structure["P"], self.qp.structure["A"]))
 
     def with_formulation(self, formulation: str) -> "Problem":
         """The same scenario in another formulation."""
@@ -214,17 +290,26 @@ class Problem:
         return np.minimum(np.maximum(-self.qd_max, alpha * (self.q_min - q)), hi), hi
 
     def instance(self, q: np.ndarray, t: float) -> Instance:
-        """Problem (22) at joint angles ``q`` (rad) and time ``t`` (s): one compiled call."""
+        """Problem (22) at joint angles ``q`` (rad) and time ``t`` (s): one compiled call.
+
+        The same call checks the instance (:meth:`Instance.certified`).
+        """
         q = np.asarray(q, dtype=float)
-        if q.shape != (7,) or not np.isfinite(q).all():
+        if q.shape != (7,):
             raise ValueError(f"q must be 7 finite joint angles, got {q!r}")
-        X_d, Xd_dot = self.target(t)
-        flat = self.qp(q, X_d, Xd_dot, self.params).copy()
+        flat = self.qp(q, t, self.params).copy()
+        checksum, convexity = flat[self._check_index[0]], flat[self._check_index[1]]
+        finite = math.isfinite(checksum)
+        if not finite:  # a non-finite q or t makes every output so
+            if not np.isfinite(q).all():
+                raise ValueError(f"q must be 7 finite joint angles, got {q!r}")
+            if not math.isfinite(t):
+                raise ValueError(f"t must be a finite time in seconds, got {t!r}")
         mu = float(flat[self._mu_index])
         if self.formulation == "condensed" and mu < 1e-6:
             raise SingularConfiguration(f"J_T J_T^T is singular (mu = {mu:.1e}): the condensed form is undefined here")
-        return Instance.from_buffer(flat, self._spans, self._data_stop, formulation=self.formulation, t=float(t),
-                                    q_state=q, mu=mu, X_d=X_d)
+        return Instance.from_buffer(flat, self._spans, self._data_stop, finite and convexity > CONVEXITY_MARGIN,
+                                    self._layout, formulation=self.formulation, t=float(t), q_state=q, mu=mu)
 
 
 def qp_evaluator(kinematics: Kinematics, formulation: str) -> FlatEvaluator:

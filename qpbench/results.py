@@ -4,7 +4,7 @@ Layout of a result folder::
 
     DIR/config.json              what was run (problem, formulation, plant, duration, seed)
     DIR/runs/<backend>.json      one summary per finished run (resume reads these)
-    DIR/series/<backend>.csv.gz  the run's time series (gzip CSV), one row per stored tick
+    DIR/series/<backend>.csv.gz  the run's time series (gzip CSV, fast level 1), one row per stored tick
     DIR/summary.{csv,json,md}    one row per backend
     DIR/*.png                    figures (see :mod:`qpbench.plots`)
 """
@@ -18,8 +18,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -39,19 +40,23 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("limit_violations", "violations", "{}"),
     ("failures", "failures", "{}"),
 )
+#: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
+SERIES_GZIP_LEVEL = 1
 
 
 def write_atomic(path: Path, data: str | bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and ``os.replace``.
 
     A reader never sees a half-written file, and an interrupted write leaves
-    the previous version in place.
+    the previous version in place.  The file is readable by all (mode 644),
+    like one written directly, not private as ``mkstemp`` makes it.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mode = "wb" if isinstance(data, bytes) else "w"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o644)
         with os.fdopen(fd, mode) as handle:
             handle.write(data)
         os.replace(tmp, path)
@@ -95,18 +100,33 @@ def series_path(out: Path, backend: str) -> Path:
 
 def write_series(out: Path, backend: str, series: dict[str, np.ndarray]) -> None:
     """The series as gzip-compressed CSV, atomically (``mtime=0``: same bytes for the same data)."""
-    write_atomic(series_path(out, backend), gzip.compress(series_to_csv(series).encode(), mtime=0))
+    data = gzip.compress(series_to_csv(series).encode(), compresslevel=SERIES_GZIP_LEVEL, mtime=0)
+    write_atomic(series_path(out, backend), data)
 
 
 def read_series(path: Path) -> dict[str, np.ndarray]:
-    """A series written by :func:`write_series` (or a plain ``.csv``)."""
+    """A series written by :func:`write_series` (or a plain ``.csv``).
+
+    All-numeric files are parsed by ``np.loadtxt`` (C speed); a file with a
+    text column goes through the ``csv`` module, column by column.
+    """
     opener = gzip.open if str(path).endswith(".gz") else open
     with opener(path, "rt", newline="") as handle:
-        return _parse_series(list(csv.reader(handle)))
+        text = handle.read()
+    header = next(csv.reader([text.partition("\n")[0]]))
+    try:
+        table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2, comments=None)
+    except ValueError:
+        return _parse_series(list(csv.reader(io.StringIO(text, newline=""))))
+    return {key: table[:, index] for key, index in _column_groups(header).items()}
 
 
 def series_to_csv(series: dict[str, np.ndarray]) -> str:
-    """One row per tick; a 2-D series ``q`` becomes columns ``q_1 .. q_7``; 10 significant digits."""
+    """One row per tick; a 2-D series ``q`` becomes columns ``q_1 .. q_7``; 10 significant digits.
+
+    Numbers are written as ``f"{float(v):.10g}"`` would (``%.10g``, one
+    format operation per row when every column is numeric), text as it is.
+    """
     columns: dict[str, np.ndarray] = {}
     for name, values in series.items():
         values = np.asarray(values)
@@ -118,27 +138,38 @@ def series_to_csv(series: dict[str, np.ndarray]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(columns)
+    if all(values.dtype.kind in "biuf" for values in columns.values()):
+        line = ",".join(["%.10g"] * len(columns)) + writer.dialect.lineterminator
+        table = np.column_stack(list(columns.values())).astype(float) if columns else np.zeros((0, 0))
+        buffer.write("".join([line % row for row in map(tuple, table.tolist())]))
+        return buffer.getvalue()
     for row in zip(*columns.values()):
         writer.writerow([v if isinstance(v, str) else f"{float(v):.10g}" for v in row])
     return buffer.getvalue()
 
 
-def _parse_series(rows: list[list[str]]) -> dict[str, np.ndarray]:
-    """Inverse of :func:`series_to_csv` (``q_1 .. q_7`` back into one 2-D array)."""
-    header, body = rows[0], rows[1:]
+def _column_groups(header: list[str]) -> dict[str, int | list[int]]:
+    """Series name -> its column (a 1-D series) or columns (``q_1 .. q_7``, a 2-D series)."""
     grouped: dict[str, list[int]] = {}
     for index, name in enumerate(header):
         base, _, suffix = name.rpartition("_")
         key = base if suffix.isdigit() and base else name
         grouped.setdefault(key, []).append(index)
+    return {key: indices[0] if len(indices) == 1 and key in header else indices for key, indices in grouped.items()}
+
+
+def _parse_series(rows: list[list[str]]) -> dict[str, np.ndarray]:
+    """Inverse of :func:`series_to_csv` for any columns: float where a series parses, else text."""
+    header, body = rows[0], rows[1:]
     series: dict[str, np.ndarray] = {}
-    for key, indices in grouped.items():
+    for key, index in _column_groups(header).items():
+        indices = [index] if isinstance(index, int) else index
         raw = [[row[i] for i in indices] for row in body]
         try:
             values = np.array(raw, dtype=float)
         except ValueError:
             values = np.array(raw, dtype=object)
-        series[key] = values[:, 0] if len(indices) == 1 and key in header else values
+        series[key] = values[:, 0] if isinstance(index, int) else values
     return series
 
 

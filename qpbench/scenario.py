@@ -173,6 +173,21 @@ class Trajectory:
         X = self.center + self.radius * ((c - 1.0) * e1 + s * e2)
         return X, self.radius * w * (-s * e1 + c * e2)
 
+    def coefficients(self) -> np.ndarray:
+        """``[c; u; v; w]`` with ``X_d(t) = c + u sin(w t) + v cos(w t)``, this trajectory in closed form.
+
+        The compiled problem (:func:`qpbench.qp.desired_trajectory`) evaluates
+        X_d(t) from these: ``a sin(w t + phase) = a cos(phase) sin(w t) + a sin(phase) cos(w t)``
+        for the sinusoid, ``c - r e1 + r e2 sin(w t) + r e1 cos(w t)`` for the circle.
+        """
+        w = 2 * math.pi * self.frequency
+        if self.kind == "sinusoid":
+            c, u, v = self.center, self.amplitude * np.cos(self.phase), self.amplitude * np.sin(self.phase)
+        else:
+            e1, e2 = _plane_basis(self.normal)
+            c, u, v = self.center - self.radius * e1, self.radius * e2, self.radius * e1
+        return np.concatenate([c, u, v, [w]]).astype(float)
+
 
 def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = normal / np.linalg.norm(normal)

@@ -122,8 +122,11 @@ def check_instance(inst: "Instance", convex: bool = True) -> str:
     on), a non-finite entry of P, q, A or b, a NaN bound or one with
     ``lb > ub`` (a crossed box), or (with ``convex``) a P that is not
     positive semidefinite up to 1e-9 of its diagonal scale, all name the
-    bad input.
+    bad input.  An instance that :meth:`~qpbench.problem.Instance.certified`
+    (checked by the compiled graph that built it) passes at once.
     """
+    if inst.certified():
+        return ""
     P, q, A, b, lb, ub = inst.P, inst.q, inst.A, inst.b, inst.lb, inst.ub
     n, m = P.shape[0], A.shape[0]
     if (P.shape, q.shape, A.shape, b.shape, lb.shape, ub.shape) != ((n, n), (n,), (m, n), (m,), (n,), (n,)):
@@ -162,7 +165,11 @@ def qp_problem(inst: "Instance") -> qpsolvers.Problem:
 
 
 class SolverOutput(NamedTuple):
-    """A solver's raw answer in qpsolvers' conventions."""
+    """A solver's raw answer in qpsolvers' conventions.
+
+    ``internal_us`` is the solver's own timing of its work this tick (update
+    and solve, where it reports both), in µs; NaN where it reports none.
+    """
 
     x: np.ndarray | None
     y: np.ndarray | None
@@ -170,6 +177,7 @@ class SolverOutput(NamedTuple):
     found: bool
     status: str
     iterations: int
+    internal_us: float = math.nan
 
 
 class Residuals:
@@ -229,8 +237,9 @@ def step_result(
 
     Status rule (the same for every QP backend):
 
-    - **failed** when there is no finite x, or the solver status names an
-      infeasible / non-convex / unsolved problem or an error (qdot = 0);
+    - **failed** when there is no finite x, or the solver does not report
+      success and its status names an infeasible / non-convex / unsolved
+      problem or an error (qdot = 0);
     - **solved** when the solver reports success and the primal residual,
       dual residual and duality gap (qpsolvers' definitions, :class:`Residuals`)
       are all at most ``accuracy``;
@@ -242,8 +251,7 @@ def step_result(
         x = np.array(x, dtype=float)  # the solver's array may be its own buffer, overwritten by its next solve
     if x is None or not math.isfinite(x.sum()):  # one NaN or inf makes the sum so
         return failed(f"{name}: no solution ({status or 'the solver gave no status'})", solve_time_us)
-    lowered = status.lower()
-    if any(word in lowered for word in FAILURE_WORDS):
+    if not out.found and any(word in status.lower() for word in FAILURE_WORDS):
         return failed(f"{name}: {status}", solve_time_us)
     rp, rd, gap = (residuals or Residuals())(inst, x, out.y, out.z_box)
     if not out.found:
@@ -254,7 +262,7 @@ def step_result(
     else:
         verdict, reason = Status.SOLVED, ""
     return StepResult(
-        qdot=x[:7].copy(), status=verdict, solve_time_us=solve_time_us, iterations=out.iterations,
+        qdot=x[:7], status=verdict, solve_time_us=solve_time_us, iterations=out.iterations,
         primal_residual=rp, dual_residual=rd, duality_gap=gap, reason=reason, x=x, info=info or {},
     )
 
@@ -274,9 +282,9 @@ class CscPattern:
         self.shape = mask.shape
 
     @classmethod
-    def upper(cls, n: int) -> "CscPattern":
-        """Upper triangle of an n x n matrix (OSQP and Clarabel take P this way)."""
-        return cls(np.triu(np.ones((n, n), dtype=bool)))
+    def upper(cls, mask: np.ndarray) -> "CscPattern":
+        """The upper triangle of a symmetric matrix's ``mask`` (OSQP and Clarabel take P this way)."""
+        return cls(np.triu(mask))
 
     def values(self, M: np.ndarray) -> np.ndarray:
         """The stored values of dense ``M``, in CSC order."""
@@ -288,18 +296,19 @@ class CscPattern:
 
 
 class RowStack:
-    """The constraint matrix ``[A; D]``: A dense (m x n), D a constant signed selection.
+    """The constraint matrix ``[A; D]``: A (m x n, nonzero where ``A_mask``), D a constant signed selection.
 
     Solvers without a native box take the bounds as rows: D has one row
     ``sign * e_i`` per entry of ``index``.  The pattern is fixed at creation.
     """
 
-    def __init__(self, m: int, n: int, index: np.ndarray, sign: np.ndarray) -> None:
+    def __init__(self, A_mask: np.ndarray, index: np.ndarray, sign: np.ndarray) -> None:
+        m, n = A_mask.shape
         self.m = m
         self.buffer = np.zeros((m + len(index), n))
         self.buffer[m + np.arange(len(index)), index] = sign
         mask = self.buffer != 0
-        mask[:m] = True
+        mask[:m] = A_mask
         self.pattern = CscPattern(mask)
 
     def values(self, A: np.ndarray) -> np.ndarray:
@@ -321,7 +330,8 @@ class PersistentBackend(Backend):
     after a failed step), then updated in place each tick.  Subclasses set
     ``solver`` (the :data:`TOLERANCES` key) and implement :meth:`_setup`,
     :meth:`_update` and :meth:`_solve`; the solve time covers those three.
-    ``StepResult.info["setup"]`` says whether the tick (re)built the object.
+    ``StepResult.info["setup"]`` says whether the tick (re)built the object,
+    ``info["internal_us"]`` is the solver's own timing (:class:`SolverOutput`).
     """
 
     solver: ClassVar[str] = ""
@@ -343,7 +353,7 @@ class PersistentBackend(Backend):
         reason = check_instance(inst)
         if reason:
             return failed(f"{self.name}: {reason}")
-        layout = (inst.P.shape[0], inst.A.shape[0], np.isfinite(inst.lb).tobytes(), np.isfinite(inst.ub).tobytes())
+        layout = inst.layout()
         fresh, self._layout = layout != self._layout, None  # stays None if this tick raises or fails
         with Timer() as timer:
             if fresh:
@@ -351,7 +361,8 @@ class PersistentBackend(Backend):
             else:
                 fresh = self._update(inst)
             out = self._solve()
-        result = step_result(inst, out, self.accuracy, timer.us, self.name, {"setup": fresh}, self._residuals)
+        info = {"setup": fresh, "internal_us": out.internal_us}
+        result = step_result(inst, out, self.accuracy, timer.us, self.name, info, self._residuals)
         if result.ok:
             self._layout = layout
         return result

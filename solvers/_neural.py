@@ -94,6 +94,17 @@ class Gain:
             return self.beta * (t**self.power + self.power)
         return self.beta
 
+    def sampled(self, t0: float, h: float, n: int) -> np.ndarray:
+        """gamma at the ``n`` forward-Euler times t0, t0 + h, ... of :func:`integrate`.
+
+        The times are summed one step at a time as :func:`integrate` sums them,
+        so the gains are the very floats its right-hand side sees.
+        """
+        if self.kind == "constant":
+            return np.full(n, self.beta)
+        times = np.cumsum(np.concatenate([[t0], np.full(n - 1, h)]))  # sequential sums, as t += h
+        return np.array([self(t) for t in times])
+
     def integral(self, t0: float, t1: float) -> float:
         """The integral of gamma over [t0, t1], in closed form (used by the exact flow)."""
         b = self.beta

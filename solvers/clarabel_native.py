@@ -6,7 +6,8 @@ setup (equilibration, symbolic factorization, allocations).  The solver
 is created at the first step after reset with the cones
 ``ZeroCone(m)`` for ``A x = b`` and ``NonnegativeCone`` for the finite
 bounds as rows ``x_i <= ub_i`` and ``-x_i <= -lb_i``; P (upper triangle)
-and the constraint matrix keep their full dense pattern, so each tick is
+and the constraint matrix keep a fixed pattern, every entry that is not a
+structural zero of the problem (:meth:`~qpbench.problem.Instance.layout`), so each tick is
 ``DefaultSolver.update(P=..., q=..., A=..., b=...)`` then ``solve()``.
 In-place updates need ``presolve_enable = False`` (set here) and
 ``is_data_update_allowed()``; where Clarabel refuses them the solver is
@@ -54,12 +55,12 @@ class ClarabelNative(_common.PersistentBackend):
     defaults: ClassVar[dict[str, Any]] = {**_common.PersistentBackend.defaults, "update_in_place": True}
 
     def _setup(self, inst: "Instance") -> None:
-        n, m = inst.P.shape[0], inst.A.shape[0]
+        layout, m = inst.layout(), inst.A.shape[0]
         self._lower, self._upper = _common.finite_bounds(inst)
         index = np.concatenate([self._upper, self._lower])
         sign = np.concatenate([np.ones(len(self._upper)), -np.ones(len(self._lower))])
-        self._P = _common.CscPattern.upper(n)
-        self._rows = _common.RowStack(m, n, index, sign)
+        self._P = _common.CscPattern.upper(layout.P_mask())
+        self._rows = _common.RowStack(layout.A_mask(), index, sign)
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = not self.settings["update_in_place"]
@@ -93,6 +94,7 @@ class ClarabelNative(_common.PersistentBackend):
         z_box[self._upper] += z[m : m + k]
         z_box[self._lower] -= z[m + k :]
         found = res.status == clarabel.SolverStatus.Solved
+        # Clarabel's own res.solve_time is not used: it exceeds the wall time of update + solve here.
         return _common.SolverOutput(np.array(res.x), z[:m], z_box, found, str(res.status), int(res.iterations))
 
 

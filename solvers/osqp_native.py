@@ -2,10 +2,12 @@
 
 OSQP takes ``l <= C x <= u``: here ``C = [A; S]`` with S the rows of the
 identity for the variables with a finite bound, ``l = [b; lb_S]`` and
-``u = [b; ub_S]``.  P (upper triangle) and C are stored with their full
-dense pattern (:class:`_common.CscPattern`), so each tick is one
-``update(Px=..., q=..., Ax=..., l=..., u=...)`` without a new symbolic
-factorization, then ``solve()``.  OSQP's ``warm_starting`` (on by default)
+``u = [b; ub_S]``.  P (upper triangle) and C are stored with a fixed
+pattern (:class:`_common.CscPattern`): every entry that CasADi does not
+know to be structurally zero (:meth:`~qpbench.problem.Instance.layout`;
+91 of P's 136 upper entries and 56 of A's 224 on ``projected``), so each
+tick is one ``update(Px=..., q=..., Ax=..., l=..., u=...)`` without a new
+symbolic factorization, then ``solve()``.  OSQP's ``warm_starting`` (on by default)
 starts each solve from the previous primal and dual solution.
 
 Settings: ``options`` (None), a dict of OSQP settings (``max_iter``,
@@ -34,10 +36,10 @@ class OsqpNative(_common.PersistentBackend):
     default_accuracy = _common.default_accuracy("osqp")
 
     def _setup(self, inst: "Instance") -> None:
-        n, m = inst.P.shape[0], inst.A.shape[0]
+        layout = inst.layout()
         self._box = np.flatnonzero(np.isfinite(inst.lb) | np.isfinite(inst.ub))
-        self._P = _common.CscPattern.upper(n)
-        self._C = _common.RowStack(m, n, self._box, np.ones(len(self._box)))
+        self._P = _common.CscPattern.upper(layout.P_mask())
+        self._C = _common.RowStack(layout.A_mask(), self._box, np.ones(len(self._box)))
         self._osqp = osqp.OSQP()
         l, u = self._bounds(inst)
         self._osqp.setup(P=self._P.matrix(inst.P), q=inst.q, A=self._C.matrix(inst.A), l=l, u=u, verbose=False,
@@ -57,7 +59,8 @@ class OsqpNative(_common.PersistentBackend):
         z_box = np.zeros(self._P.shape[0])
         z_box[self._box] = res.y[m:]
         found = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        return _common.SolverOutput(res.x, res.y[:m], z_box, found, res.info.status, int(res.info.iter))
+        internal_us = 1e6 * (res.info.update_time + res.info.solve_time)
+        return _common.SolverOutput(res.x, res.y[:m], z_box, found, res.info.status, int(res.info.iter), internal_us)
 
 
 BACKENDS = {OsqpNative.name: OsqpNative}

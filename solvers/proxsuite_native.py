@@ -56,6 +56,7 @@ class ProxsuiteNative(_common.PersistentBackend):
         n, m = inst.P.shape[0], inst.A.shape[0]
         self._qp = proxqp.dense.QP(n, m, 0, box_constraints=True)
         self._qp.settings.verbose = False
+        self._qp.settings.compute_timings = True  # ProxQP's own clock, for the internal time of `qpbench perf`
         for key, value in {**TUNED, **self.options}.items():
             setattr(self._qp.settings, key, value)
         self._qp.init(H=inst.P, g=inst.q, A=inst.A, b=inst.b, C=None, l=None, u=None, l_box=inst.lb, u_box=inst.ub)
@@ -72,7 +73,7 @@ class ProxsuiteNative(_common.PersistentBackend):
         r = self._qp.results
         found = r.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
         # views of ProxQP's results, valid until the next solve: step_result copies what it keeps
-        return _common.SolverOutput(r.x, r.y, r.z, found, str(r.info.status), int(r.info.iter))
+        return _common.SolverOutput(r.x, r.y, r.z, found, str(r.info.status), int(r.info.iter), r.info.run_time)
 
 
 BACKENDS = {ProxsuiteNative.name: ProxsuiteNative}

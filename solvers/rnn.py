@@ -21,15 +21,23 @@ it equals |W y - l| where no bound is active.
 problem every backend solves.  ``weights="table1"`` re-assembles it with the
 RNN column of Table I (h0 = 0.01, h1 = 0.01, h2 = 1, h4 = 1; k1 = 5, h3, k2,
 alpha from the scenario), as the paper ran its RNN baseline.
+
+Forward Euler (the default integrator), y <- y + h gamma (-y + P(y - (W y - l))),
+runs in generated C (:class:`CompiledEuler`, :func:`euler_function`): about 100
+substeps per 1 ms period would cost ~10 numpy calls each.  The other integrators
+use the numpy right-hand side of :meth:`RNN._dynamics`.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import casadi as ca
 import numpy as np
 
+from qpbench.codegen import compile_function
 from qpbench.solvers import _neural
 
 if TYPE_CHECKING:
@@ -38,6 +46,69 @@ if TYPE_CHECKING:
 #: Table I, RNN column (the weights that differ from the scenario's VPRNN column).
 RNN_WEIGHTS = {"h0": 0.01, "h1": 0.01, "h2": 1.0, "h4": 1.0}
 WEIGHTS = ("instance", "table1")
+#: Forward-Euler substeps per call of the compiled network (a period takes ceil(substeps / CHUNK) calls).
+CHUNK = 64
+
+
+def euler_step(n: int, m: int) -> ca.Function:
+    """One forward-Euler step of the network, y + h gamma (-y + P(y - (W y - l))) (module docstring).
+
+    ``(y, W, l, lb, ub, h, gamma) -> y_next`` on the KKT system (25) with ``n``
+    primal and ``m`` dual unknowns: ``W`` row-major (``W.ravel()``), its
+    lower-right m x m block, zero in (25), not read; the box [lb, ub] on the
+    primal part, the multipliers unbounded (lo = [lb; -inf], hi = [ub; +inf]).
+    The operations are those of the numpy right-hand side, in its order
+    (C's fmin/fmax drop a NaN that ``np.clip`` keeps: they differ only on a
+    non-finite state, which fails the divergence check either way).
+    ``gamma = 0`` is no step (y unchanged): it pads a chunk.  Never inlined,
+    so a chunk of steps compiles as calls of one C function.
+    """
+    size = n + m
+    y, l, w = ca.SX.sym("y", size), ca.SX.sym("l", size), ca.SX.sym("W", size * size)
+    lb, ub, h, gamma = ca.SX.sym("lb", n), ca.SX.sym("ub", n), ca.SX.sym("h"), ca.SX.sym("gamma")
+    W, x, lam = ca.reshape(w, size, size).T, y[:n], y[n:]  # W row-major
+    # W y = [[P, -A^T], [A, 0]] [x; lambda] by blocks
+    Wy = ca.vertcat(ca.mtimes(W[:n, :n], x) + ca.mtimes(W[:n, n:], lam), ca.mtimes(W[n:, :n], x))
+    u = y - (Wy - l)
+    projected = ca.vertcat(ca.fmin(ca.fmax(u[:n], lb), ub), u[n:])
+    y_next = ca.if_else(gamma > 0, y + h * (gamma * (projected - y)), y)
+    return ca.Function(f"rnn_euler_step_{n}_{m}", [y, w, l, lb, ub, h, gamma], [y_next],
+                       ["y", "W", "l", "lb", "ub", "h", "gamma"], ["y_next"], {"never_inline": True})
+
+
+def euler_function(n: int, m: int, chunk: int) -> ca.Function:
+    """``chunk`` steps of :func:`euler_step`, ``gamma`` a vector of one gain per step (0: no step)."""
+    step = euler_step(n, m)
+    inputs = [*step.sx_in()[:6], ca.SX.sym("gamma", chunk)]
+    y = inputs[0]
+    for k in range(chunk):
+        y = step(y, *inputs[1:6], inputs[6][k])
+    return ca.Function(f"rnn_euler_{n}_{m}_{chunk}", inputs, [y], [*step.name_in()[:6], "gamma"], ["y_end"])
+
+
+class CompiledEuler:
+    """Forward Euler of the network in generated C (:func:`euler_function`), ``chunk`` substeps per call.
+
+    ``compile=False`` evaluates the same graph in CasADi's SX virtual machine
+    (``QPBENCH_NO_CODEGEN``, as for problem (22)).  The iterates are the numpy
+    ``_neural.integrate(rhs, ..., method="euler")`` ones up to the rounding of
+    the product W y.
+    """
+
+    def __init__(self, n: int, m: int, chunk: int = CHUNK, compile: bool = True) -> None:
+        self.shape, self.chunk = (n, m), chunk
+        self.function = compile_function(euler_function(n, m, chunk), compile=compile)
+
+    def __call__(self, y: np.ndarray, W: np.ndarray, l: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                 h: float, gamma: np.ndarray) -> np.ndarray:
+        """The state after ``len(gamma)`` steps of length ``h`` from ``y``, step k with gain ``gamma[k]``."""
+        K = self.chunk
+        padded = np.zeros(-(-gamma.size // K) * K)  # zero gains: the last call's steps past the period
+        padded[: gamma.size] = gamma
+        w = W.ravel()
+        for start in range(0, padded.size, K):
+            y = self.function(y, w, l, lb, ub, h, padded[start : start + K])
+        return y.copy()
 
 
 class RNN(_neural.NeuralBackend):
@@ -56,6 +127,7 @@ class RNN(_neural.NeuralBackend):
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
         _neural.check_choice("weights", self.settings["weights"], WEIGHTS)
+        self._euler: CompiledEuler | None = None  # made at reset or first use, per shape; kept across resets
 
     def _clear(self) -> None:
         super()._clear()
@@ -63,10 +135,17 @@ class RNN(_neural.NeuralBackend):
         self._system_of: tuple[Any, ...] = (None,)
 
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
-        """Cold start; with ``weights="table1"`` prepare the re-weighted problem."""
+        """Cold start; with ``weights="table1"`` prepare the re-weighted problem.
+
+        With forward Euler also load the compiled loop for the problem's shape
+        here, so that the first tick does not pay for it.
+        """
         super().reset(problem, q)
         if self.settings["weights"] == "table1":
             self._table1 = replace(problem, weights={**problem.weights, **RNN_WEIGHTS})
+        if self.settings["integrator"] == "euler":
+            m, n = problem.qp.spans["A"][2]
+            self._compiled_euler(n, m)
 
     def _system(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """W, l of (25) and the bounds lo = [lb; -inf], hi = [ub; +inf] of the state, per instance."""
@@ -91,7 +170,21 @@ class RNN(_neural.NeuralBackend):
         return float(np.linalg.norm(self._system(inst)[0]))
 
     def _advance(self, inst: "Instance", dt: float, y: np.ndarray) -> _neural.Integration:
-        return self._integrate(inst, dt, y, *self._dynamics(*self._system(inst)))
+        """One period: compiled forward Euler (:class:`CompiledEuler`), else the numpy right-hand side."""
+        if self.settings["integrator"] != "euler":
+            return self._integrate(inst, dt, y, *self._dynamics(*self._system(inst)))
+        W, l = self._system(inst)[:2]
+        substeps = self._substeps(inst, dt)
+        h = dt / substeps
+        euler = self._compiled_euler(inst.n, inst.A.shape[0])
+        y = euler(y, W, l, inst.lb, inst.ub, h, self.gain.sampled(self.t, h, substeps))
+        return _neural.Integration(y, substeps, substeps)
+
+    def _compiled_euler(self, n: int, m: int) -> CompiledEuler:
+        """The compiled Euler loop for n primal, m dual unknowns (SX evaluation if ``QPBENCH_NO_CODEGEN`` is set)."""
+        if self._euler is None or self._euler.shape != (n, m):
+            self._euler = CompiledEuler(n, m, compile=not os.environ.get("QPBENCH_NO_CODEGEN"))
+        return self._euler
 
     def _dynamics(
         self, W: np.ndarray, l: np.ndarray, lo: np.ndarray, hi: np.ndarray

@@ -17,8 +17,9 @@ from scipy.integrate import quad, solve_ivp
 
 import qpbench
 from qpbench.backend import Status
+from qpbench.codegen import CompiledFunction, SXFunction
 from qpbench.solvers import _neural as neural
-from qpbench.solvers.rnn import RNN_WEIGHTS
+from qpbench.solvers.rnn import CHUNK, RNN, RNN_WEIGHTS, CompiledEuler
 
 DT = 1e-3
 
@@ -338,6 +339,91 @@ def test_rnn_default_euler_is_the_same_network_as_lsoda(problems_by_formulation)
     assert a.iterations == math.ceil(DT * 1e3 * np.linalg.norm(inst.W))
     assert np.abs(euler.y - lsoda.y).max() < 1e-3 * np.abs(lsoda.y).max()
     assert a.status is Status.INACCURATE and a.info["kkt_residual"] > 1e-3  # 20 ms is far from converged
+
+
+def random_network(n, m, seed):
+    """A random KKT pair W = [[P, -A^T], [A, 0]], l of (25), a box with infinite entries, and a state y0.
+
+    The box is tight, so that the projection clips entries from the first step on.
+    """
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((m, n))
+    W = np.block([[rng.standard_normal((n, n)), -A.T], [A, np.zeros((m, m))]])
+    l, y0 = 3.0 * rng.standard_normal(n + m), rng.standard_normal(n + m)
+    lb, ub = -rng.uniform(0.05, 0.3, n), rng.uniform(0.05, 0.3, n)
+    lb[-2:], ub[-1] = -np.inf, np.inf
+    u = y0 - (W @ y0 - l)
+    assert ((u[:n] < lb) | (u[:n] > ub)).sum() >= 2 and ((u[:n] > lb) & (u[:n] < ub)).any()
+    return W, l, lb, ub, y0
+
+
+def numpy_euler(backend, W, l, lb, ub, y0, t0, dt, substeps):
+    """The RNN's numpy right-hand side integrated by ``_neural.integrate`` (forward Euler)."""
+    free = np.full(W.shape[0] - lb.size, np.inf)
+    rhs, _ = backend._dynamics(W, l, np.concatenate([lb, -free]), np.concatenate([ub, free]))
+    return neural.integrate(rhs, y0, t0, dt, "euler", substeps, 1e-6, 1e-9).y
+
+
+@pytest.mark.parametrize("compile", [True, False])
+@pytest.mark.parametrize("substeps", [1, CHUNK - 1, CHUNK, CHUNK + 1, 3 * CHUNK + 5])
+def test_compiled_euler_is_the_numpy_euler(substeps, compile):
+    """The generated-C Euler loop (and its SX fallback) lands on the numpy iterates, clipped bounds included."""
+    n, m = 9, 5
+    W, l, lb, ub, y0 = random_network(n, m, seed=substeps)
+    backend = RNN()
+    dt = 1.0 / (backend.gain.beta * np.linalg.norm(W))  # stable even as one step
+    euler = CompiledEuler(n, m, compile=compile)
+    assert isinstance(euler.function, CompiledFunction if compile else SXFunction)
+    h = dt / substeps
+    got = euler(y0, W, l, lb, ub, h, backend.gain.sampled(0.0, h, substeps))
+    expected = numpy_euler(backend, W, l, lb, ub, y0, 0.0, dt, substeps)
+    assert np.abs(got - y0).max() > 0.1  # it moved
+    assert np.abs(got - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+@pytest.mark.parametrize("kind", ["exp", "power"])
+def test_compiled_euler_follows_a_varying_gain(kind):
+    """gamma(t) sampled at the Euler times (Gain.sampled) is the gain the numpy right-hand side sees."""
+    n, m, substeps, t0 = 6, 4, 2 * CHUNK + 3, 0.7
+    W, l, lb, ub, y0 = random_network(n, m, seed=7)
+    backend = RNN(gain=kind, beta=10.0)
+    dt = 0.5 / (backend.gain(t0 + 1.0) * np.linalg.norm(W)) * substeps
+    h = dt / substeps
+    gains = backend.gain.sampled(t0, h, substeps)
+    assert gains[-1] > gains[0]
+    got = CompiledEuler(n, m)(y0, W, l, lb, ub, h, gains)
+    expected = numpy_euler(backend, W, l, lb, ub, y0, t0, dt, substeps)
+    assert np.abs(got - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+@pytest.mark.parametrize("codegen", [True, False])
+def test_rnn_ticks_are_the_numpy_euler_network(problems_by_formulation, monkeypatch, codegen):
+    """The rnn backend's state, tick after tick with active bounds, is the numpy forward-Euler network's.
+
+    ``QPBENCH_NO_CODEGEN`` switches it to the SX evaluation, with the same states.
+    """
+    if codegen:
+        monkeypatch.delenv("QPBENCH_NO_CODEGEN", raising=False)
+    else:
+        monkeypatch.setenv("QPBENCH_NO_CODEGEN", "1")
+    problem = problems_by_formulation["projected"]
+    inst = problem.instance(problem.q0, 0.3)
+    tight = np.full(7, 0.2)  # |qdot| <= 0.2 rad/s: the projection clips from the first substep
+    inst = replace(inst, lb=np.r_[np.maximum(inst.lb[:7], -tight), inst.lb[7:]],
+                   ub=np.r_[np.minimum(inst.ub[:7], tight), inst.ub[7:]])
+    assert (np.abs(inst.l[:7]) > tight).sum() >= 3
+    b = make("rnn", problem)
+    W, l, unbounded = inst.W, inst.l, np.full(inst.n, np.inf)
+    y = free = np.zeros(W.shape[0])
+    substeps = math.ceil(DT * 1e3 * np.linalg.norm(W))
+    for k in range(4):
+        step = b.step(inst, DT)
+        y = numpy_euler(b, W, l, inst.lb, inst.ub, y, k * DT, DT, substeps)
+        free = numpy_euler(b, W, l, -unbounded, unbounded, free, k * DT, DT, substeps)
+        assert step.iterations == substeps
+        assert np.abs(b.y - y).max() < 1e-12 * np.abs(y).max()
+    assert isinstance(b._euler.function, CompiledFunction if codegen else SXFunction)
+    assert np.abs(free - y).max() > 1e-3  # the bounds changed the trajectory
 
 
 @pytest.mark.parametrize("name", ["vprnn", "rnn"])

@@ -33,8 +33,8 @@ from qpbench.solvers import nullspace
 
 REGISTRY = qpbench.backends()
 QP_BACKENDS = sorted(name for name, factory in REGISTRY.available.items() if factory.is_qp)
-EXPECTED = {"osqp", "proxsuite", "clarabel", "osqp-native", "proxsuite-native", "clarabel-native", "nullspace",
-            "qpsolvers:daqp"}
+EXPECTED = {"osqp", "proxsuite", "clarabel", "osqp-native", "proxsuite-native", "clarabel-native", "daqp-native",
+            "nullspace", "qpsolvers:daqp"}
 SEED = 2024
 N_ON, N_OFF, N_LIMIT, N_FAST = 120, 30, 30, 15
 SOLVED_FACTOR = 10  # qdot tolerance of a solved step, per unit of accuracy (docs/backends.md)
@@ -182,7 +182,7 @@ def cases() -> dict[str, list[Case]]:
     return build_cases()
 
 
-NATIVES = ("osqp-native", "proxsuite-native", "clarabel-native")
+NATIVES = ("osqp-native", "proxsuite-native", "clarabel-native", "daqp-native")
 DT = 1e-3
 
 
@@ -200,7 +200,7 @@ def test_expected_backends_are_available():
     others = set(qpsolvers.available_solvers) - {"osqp", "proxqp", "clarabel"}
     assert {f"qpsolvers:{s}" for s in others} <= names
     assert EXPECTED - {"nullspace"} <= set(QP_BACKENDS) and "nullspace" not in QP_BACKENDS
-    mine = {"qpsolvers_backends", "osqp_native", "proxsuite_native", "clarabel_native", "nullspace"}
+    mine = {"qpsolvers_backends", "osqp_native", "proxsuite_native", "clarabel_native", "daqp_native", "nullspace"}
     assert not mine & set(REGISTRY.unavailable), REGISTRY.unavailable
 
 
@@ -441,6 +441,8 @@ def test_warm_start_and_reset(cases, name):
     assert first.info["setup"] and not second.info["setup"]
     if name == "clarabel-native":  # no warm start in Clarabel: the same iterations, data updated in place
         assert second.iterations == first.iterations and backend._in_place
+    elif name == "daqp-native":  # active set: one iteration confirms the previous, optimal, working set
+        assert second.iterations == 1 < first.iterations
     else:
         assert second.iterations < first.iterations / 5
     backend.reset(c.problem, c.inst.q_state)
@@ -552,3 +554,13 @@ def test_residuals_match_qpsolvers_solution(problems_by_formulation):
             solution = qpsolvers.Solution(common.qp_problem(inst), found=True, x=x, y=y, z=np.empty(0), z_box=z_box)
             expected = (solution.primal_residual(), solution.dual_residual(), solution.duality_gap())
             np.testing.assert_allclose(common.residuals(inst, x, y, z_box), expected, rtol=1e-12, err_msg=formulation)
+
+
+def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_formulation):
+    """On ``paper`` (15 equality rows, rank 14) a warm-started DAQP update needs ``eq_reduction`` forced on (TUNED)."""
+    paper = problems_by_formulation["paper"]
+    tuned = qpbench.run(paper, "daqp-native", plant="dynamic", duration=0.05).summary
+    assert tuned["failures"] == 0 and tuned["tip_max_mm"] < 0.1
+    automatic = qpbench.run(paper, qpbench.backend("daqp-native", options={"eq_reduction": 0}), plant="dynamic",
+                            duration=0.05).summary
+    assert automatic["failures"] > 0 and "overdetermined" in automatic["first_failure"]

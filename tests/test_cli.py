@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench.cli import cli
-from qpbench.harness import METRIC_KEYS
+from qpbench import results
+from qpbench.cli import RunTask, cli, longest_first
+from qpbench.harness import METRIC_KEYS, TIMING_KEYS
 from qpbench.plots import FIGURES
 
 SHORT = ["--duration", "0.2", "--no-mu-gain", "--jobs", "1"]
@@ -146,17 +147,22 @@ def test_malformed_scenario_file_is_one_line(tmp_path):
     assert len(result.output.strip().splitlines()) == 1
 
 
+def crashing_for(name, real, message):
+    """``real`` (``qpbench.run`` or ``harness.baseline_mu_mean``), raising ``RuntimeError(message)`` for backend ``name``."""
+
+    def flaky(problem, backend, **kwargs):
+        if backend == name:
+            raise RuntimeError(message)
+        return real(problem, backend, **kwargs)
+
+    return flaky
+
+
 def test_a_crashing_run_is_recorded_and_the_comparison_goes_on(tmp_path, monkeypatch):
     import qpbench
 
     real_run = qpbench.run
-
-    def flaky_run(problem, backend, **kwargs):
-        if backend == "nullspace":
-            raise RuntimeError("simulated crash")
-        return real_run(problem, backend, **kwargs)
-
-    monkeypatch.setattr(qpbench, "run", flaky_run)
+    monkeypatch.setattr(qpbench, "run", crashing_for("nullspace", real_run, "simulated crash"))
     out = tmp_path / "flaky"
     result = invoke("compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT)
     assert result.exit_code == 0
@@ -185,7 +191,6 @@ def test_parallel_compare_gives_the_same_results(compared, tmp_path):
 
 
 def test_series_round_trip_and_decimation(tmp_path):
-    from qpbench import results
 
     series = {"t": np.arange(10) * 1e-3, "q": np.arange(70.0).reshape(10, 7) / 7, "status": np.zeros(10, dtype=np.int8)}
     results.write_series(tmp_path, "qpsolvers:daqp", results.decimate(series, 3))
@@ -194,3 +199,104 @@ def test_series_round_trip_and_decimation(tmp_path):
     np.testing.assert_allclose(back["t"], series["t"][::3])
     np.testing.assert_allclose(back["q"], series["q"][::3], rtol=1e-9)
     assert back["q"].shape == (4, 7)
+
+
+def _results(out):
+    return {s["backend"]: s for s in json.loads((out / "summary.json").read_text())}
+
+
+def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
+    """With --mu-gain each baseline is a task of its own; serial, parallel and harness.run agree."""
+    import qpbench
+
+    names = ["nullspace", "proxsuite-native"]
+    args = ["compare", "sinusoid", "--solvers", ",".join(names), "--duration", "0.2"]
+    for jobs in ("1", "2"):
+        result = invoke(*args, "--jobs", jobs, "--out", str(tmp_path / jobs))
+        assert result.exit_code == 0, result.output
+    serial, parallel = _results(tmp_path / "1"), _results(tmp_path / "2")
+    assert list(serial) == list(parallel) == names
+    for name in names:
+        expected = qpbench.run("sinusoid", name, duration=0.2, mu_baseline=True).summary
+        for summary in (serial[name], parallel[name]):
+            assert [k for k in summary if k != "order"] == list(expected)
+            assert {k: v for k, v in summary.items() if k not in TIMING_KEYS and k != "order"} == {
+                k: v for k, v in expected.items() if k not in TIMING_KEYS
+            }
+        assert serial[name]["mu_gain_pct"] > 0.0
+
+
+def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
+    from qpbench import harness
+
+    real = harness.baseline_mu_mean
+    monkeypatch.setattr(harness, "baseline_mu_mean", crashing_for("nullspace", real, "baseline crash"))
+    out = tmp_path / "flaky"
+    args = ["compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--duration", "0.2", "--out", str(out)]
+    result = invoke(*args, "--jobs", "2")
+    assert result.exit_code == 0, result.output
+    summaries = _results(out)
+    assert summaries["nullspace"]["error"] == "mu baseline: RuntimeError: baseline crash"
+    assert summaries["proxsuite-native"]["mu_gain_pct"] > 0.0 and "error" not in summaries["proxsuite-native"]
+    monkeypatch.setattr(harness, "baseline_mu_mean", real)
+    stamp = (out / "runs" / "proxsuite-native.json").stat().st_mtime_ns
+    result = invoke(*args, "--jobs", "1")
+    assert result.output.count("finished earlier") == 1  # resume keeps the finished run, retries the crashed one
+    assert (out / "runs" / "proxsuite-native.json").stat().st_mtime_ns == stamp
+    assert _results(out)["nullspace"]["mu_gain_pct"] > 0.0
+
+
+def test_longest_tasks_go_first(tmp_path):
+    """Expected duration: ticks x tick_us_median of the previous run in --out; unknown runs first."""
+
+    for name, tick_us in (("fast", 50.0), ("slow", 900.0), ("medium", 120.0)):
+        results.write_json(tmp_path / "runs" / f"{name}.json", {"backend": name, "ticks": 1000, "tick_us_median": tick_us})
+    results.write_json(tmp_path / "runs" / "crashed.json", {"backend": "crashed", "error": "boom", "failures": None})
+    names = ["fast", "new", "slow", "crashed", "medium"]
+    tasks = [RunTask(order, name, baseline) for order, name in enumerate(names) for baseline in (False, True)]
+    ordered = [(task.name, task.baseline) for task in longest_first(tasks, tmp_path)]
+    expected = ["new", "crashed", "slow", "medium", "fast"]
+    assert ordered == [(name, baseline) for name in expected for baseline in (False, True)]
+
+
+def test_series_csv_format_and_text_columns(tmp_path):
+    """Numbers as ``%.10g`` on every path; a text column falls back to the csv module on both ends."""
+
+    numeric = {"t": np.array([0.1, np.nan, -0.0]), "q": np.array([[1 / 3, 2.0], [np.inf, 5.0], [7.0, 1e-12]]),
+               "status": np.array([0, 2, 1], dtype=np.int8)}  # fmt: skip
+    expected = "t,q_1,q_2,status\r\n0.1,0.3333333333,2,0\r\nnan,inf,5,2\r\n-0,7,1e-12,1\r\n"
+    assert results.series_to_csv(numeric) == expected
+    mixed = {**numeric, "note": np.array(["a", "b,c", "d"], dtype=object)}
+    assert results.series_to_csv(mixed).splitlines()[2] == 'nan,inf,5,2,"b,c"'
+    results.write_series(tmp_path, "mixed", mixed)
+    back = results.read_series(results.series_path(tmp_path, "mixed"))
+    assert list(back["note"]) == ["a", "b,c", "d"] and back["q"].shape == (3, 2)
+    np.testing.assert_array_equal(back["t"], numeric["t"])
+
+
+def test_write_atomic_keeps_the_old_file_when_interrupted(tmp_path, monkeypatch):
+    """A result file is replaced whole or not at all, and is an ordinary readable file."""
+    import stat
+
+    path = tmp_path / "summary.json"
+    results.write_atomic(path, "old")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        results.write_atomic(path, "new")
+    assert path.read_text() == "old" and list(tmp_path.iterdir()) == [path]
+
+
+def test_redoing_one_run_keeps_its_row(compared, tmp_path):
+    """``--rerun`` of a single backend into a finished folder keeps the table order."""
+    out, _ = compared
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    before = [s["backend"] for s in json.loads((copy / "summary.json").read_text())]
+    result = invoke("compare", "sinusoid", "--solvers", before[-1], "--out", str(copy), "--rerun", *SHORT)
+    assert result.exit_code == 0, result.output
+    assert [s["backend"] for s in json.loads((copy / "summary.json").read_text())] == before

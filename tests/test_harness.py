@@ -6,13 +6,29 @@ import json
 import math
 from dataclasses import fields
 
+import mujoco
 import numpy as np
 import pytest
 import qpsolvers
 
 import qpbench
 from qpbench.backend import Backend, Status, StepResult, Timer, failed
-from qpbench.harness import ID_KEYS, METRIC_KEYS, TIMING_KEYS, convergence_index, run, without_manipulability
+from qpbench.harness import (
+    COMMAND_LIMIT,
+    ID_KEYS,
+    METRIC_KEYS,
+    SERIES_KEYS,
+    TIMING_KEYS,
+    _checked,
+    _refusal,
+    baseline_mu_mean,
+    convergence_index,
+    mu_gain_pct,
+    run,
+    simulate,
+    with_mu_gain,
+    without_manipulability,
+)
 from qpbench.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
 from qpbench.problem import Problem, SingularConfiguration
 
@@ -163,6 +179,40 @@ def test_dynamic_plant_tracks_a_velocity_ramp(sinusoid):
     np.testing.assert_allclose(plant.q, q_expected, rtol=0, atol=1e-4)
 
 
+def test_dynamic_plant_torque_is_the_documented_law(sinusoid):
+    """tau = M qdd_ref + bias + K_N2 (q_ref - q) + K_D2 (qd_ref - qd), clipped, recomputed in numpy."""
+    plant = MujocoPlant(sinusoid)
+    plant.reset(sinusoid.q0)
+    first, second = np.full(7, 0.3), np.array([0.1, -0.2, 0.3, -40.0, 0.2, -0.1, 0.05])  # joint 4 saturates
+    for _ in range(3):
+        plant.apply(first)
+    q, qd, q_ref, qd_ref = plant.q.copy(), plant.qdot.copy(), plant.q_ref.copy(), plant.qd_ref.copy()
+    M = np.zeros((7, 7))
+    mujoco.mj_fullM(plant.model, plant.data, M)
+    tau = M @ ((second - qd_ref) / sinusoid.dt) + plant.data.qfrc_bias + plant.kp * (q_ref - q) + plant.kd * (qd_ref - qd)
+    lo, hi = plant.model.jnt_actfrcrange.T
+    plant.apply(second)
+    np.testing.assert_allclose(plant.data.ctrl, np.clip(tau, lo, hi), rtol=1e-12, atol=1e-9)
+    assert plant.data.ctrl[3] == lo[3]
+    np.testing.assert_allclose(plant.q_ref, q_ref + 0.5 * sinusoid.dt * (qd_ref + second), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(plant.qd_ref, second)
+
+
+def test_read_state_and_body_positions_are_mujocos(sinusoid):
+    plant = MujocoPlant(sinusoid)
+    plant.reset(sinusoid.q0)
+    state, rows = np.zeros(14), []
+    for k in range(30):
+        plant.apply(np.full(7, 0.2 * np.sin(k)))
+        rows.append((plant.q.copy(), plant.tip.copy(), plant.wrist.copy()))
+    plant.read_state(state)
+    np.testing.assert_array_equal(state, np.concatenate([plant.q, plant.qdot]))
+    tip, wrist = plant.body_positions(np.array([q for q, _, _ in rows]))
+    np.testing.assert_array_equal(tip, [t for _, t, _ in rows])
+    np.testing.assert_array_equal(wrist, [w for _, _, w in rows])
+    np.testing.assert_array_equal(state, np.concatenate([plant.q, plant.qdot]))  # the plant's state is untouched
+
+
 def test_physics_step_must_divide_the_period():
     assert physics_steps(1e-3, 5e-4) == 2
     assert physics_steps(1e-3, 1e-3) == 1
@@ -207,6 +257,45 @@ def test_summary_has_the_documented_keys_in_plain_json(sinusoid):
         assert len(result.series[key]) == n, key
     for key in ("tick_us", "status"):
         assert len(result.series[key]) == n, key
+    assert list(result.series) == [*SERIES_KEYS, "tip_error_mm", "rcm_error_mm"]
+    assert all(values.flags.c_contiguous for values in result.series.values())
+    assert np.all(result.series["plant_us"] > 0.0)
+
+
+@pytest.mark.parametrize("plant_class", [KinematicPlant, MujocoPlant])
+def test_recorded_state_and_positions_are_the_plants_own(sinusoid, plant_class):
+    """q, qdot, tip and wrist of each tick are what the plant held then (tip, wrist computed after the loop)."""
+
+    class Watched(plant_class):
+        def apply(self, qdot_cmd):
+            seen.append(np.concatenate([self.q, self.qdot, self.tip, self.wrist, qdot_cmd]))
+            super().apply(qdot_cmd)
+
+    seen: list[np.ndarray] = []
+    rec, failures = simulate(sinusoid, ExactQP(), Watched(sinusoid), 150)
+    seen_rows = np.array(seen)
+    assert not failures and len(seen_rows) == 150
+    for key, columns in (("q", slice(0, 7)), ("qdot", slice(7, 14)), ("tip", slice(14, 17)),
+                         ("wrist", slice(17, 20)), ("qdot_cmd", slice(20, 27))):  # fmt: skip
+        np.testing.assert_array_equal(getattr(rec, key), seen_rows[:, columns], err_msg=key)
+    np.testing.assert_array_equal(rec.t, [k * sinusoid.dt for k in range(150)])
+    np.testing.assert_array_equal(rec.X_d, [sinusoid.target(t)[0] for t in rec.t])
+    assert np.ptp(rec.tip, axis=0).max() > 1e-5  # the robot moved
+
+
+def test_command_check_fast_path_agrees_with_numpy(sinusoid):
+    bound = COMMAND_LIMIT * sinusoid.qd_max
+    over = bound.copy()
+    over[2] = np.nextafter(bound[2], np.inf)
+    nan, inf = bound.copy(), -bound.copy()
+    nan[0], inf[6] = np.nan, -np.inf
+    for qdot in (bound.copy(), -bound, np.zeros(7), over, nan, inf, np.zeros(6), np.zeros((7, 1)), list(bound)):
+        step = StepResult(qdot=qdot, status=Status.INACCURATE, solve_time_us=3.0)
+        fast, slow = _checked(step, bound, bound.tolist()), _refusal(step, bound)
+        assert (fast.ok, fast.reason, fast.solve_time_us) == (slow.ok, slow.reason, slow.solve_time_us), qdot
+    assert _checked(StepResult(qdot=bound.copy(), status=Status.SOLVED, solve_time_us=1.0), bound, bound.tolist()).ok
+    assert "joint 3" in _checked(StepResult(qdot=over, status=Status.SOLVED, solve_time_us=1.0), bound,
+                                 bound.tolist()).reason  # fmt: skip
 
 
 def test_metrics_are_the_series_statistics(sinusoid):
@@ -277,6 +366,23 @@ def test_mu_gain_against_the_h0_zero_run(sinusoid):
     assert result.summary["mu_gain_pct"] > 0.0  # h0 > 0 raises mu
     assert run(sinusoid, ExactQP(), plant="kinematic", duration=0.01).summary["mu_gain_pct"] is None
     assert calls == sorted(calls) and calls[0] == 0.0 and calls[-1] == 1.0 and 0.5 in calls
+
+
+def test_mu_baseline_run_alone_gives_the_same_summary(sinusoid):
+    """``baseline_mu_mean`` + ``with_mu_gain`` (how ``compare`` runs it in parallel) = ``run(mu_baseline=True)``."""
+    combined = run(sinusoid, ExactQP(), plant="dynamic", duration=0.2, mu_baseline=True).summary
+    alone = run(sinusoid, ExactQP(), plant="dynamic", duration=0.2).summary
+    baseline = baseline_mu_mean(sinusoid, ExactQP(), plant="dynamic", duration=0.2)
+    assert alone["mu_gain_pct"] is None and combined["mu_gain_pct"] > 0.0
+    assert baseline == run(without_manipulability(sinusoid), ExactQP(), plant="dynamic", duration=0.2).summary["mu_mean"]
+    merged = with_mu_gain(alone, baseline)
+    assert list(merged) == list(combined) and non_timing(merged) == non_timing(combined)
+    assert baseline_mu_mean(sinusoid, "nullspace", plant="kinematic", duration=0.01) == pytest.approx(
+        run(without_manipulability(sinusoid), "nullspace", plant="kinematic", duration=0.01).summary["mu_mean"],
+        rel=1e-12,
+    )
+    assert mu_gain_pct(None, 0.3) is None and mu_gain_pct(0.3, None) is None and mu_gain_pct(0.3, 0.0) is None
+    assert mu_gain_pct(0.33, 0.3) == pytest.approx(10.0)
 
 
 def test_velocity_limit_violations_are_counted(sinusoid):

@@ -9,6 +9,7 @@ import pytest
 import qpsolvers
 
 import qpbench
+from qpbench.solvers import _common as common
 
 VEC_I = np.eye(3).ravel(order="F")  # vec(I_n), column-major
 
@@ -196,7 +197,62 @@ def test_instance_rejects_bad_state(sinusoid):
     with pytest.raises(ValueError, match="7 finite joint angles"):
         sinusoid.instance(np.full(7, np.nan), 0.0)
     with pytest.raises(ValueError, match="7 finite joint angles"):
+        sinusoid.instance(np.r_[sinusoid.q0[:6], np.inf], 0.0)
+    with pytest.raises(ValueError, match="7 finite joint angles"):
         sinusoid.instance(np.zeros(6), 0.0)
+    with pytest.raises(ValueError, match="finite time"):
+        sinusoid.instance(sinusoid.q0, np.nan)
+
+
+def test_compiled_target_is_the_scenario_trajectory():
+    """X_d(t), dX_d/dt evaluated in the compiled graph equal :class:`Trajectory` in numpy (both kinds)."""
+    for name in ("sinusoid", "circle", "sinusoid_offset"):
+        problem = qpbench.load_problem(name)
+        for t in (0.0, 0.37, 4.1, 9.99):
+            inst, (X_d, Xd_dot) = problem.instance(problem.q0, t), problem.target(t)
+            np.testing.assert_allclose(inst.X_d, X_d, atol=1e-14, rtol=0)
+            v_d = -problem.weights["k1"] * (inst.tip - X_d) + Xd_dot  # (20) with numpy's target
+            np.testing.assert_allclose(inst.v_d, v_d, atol=1e-13, rtol=0)
+
+
+def test_certified_exactly_when_P_is_positive_definite(problems_by_formulation):
+    """The compiled convexity margin (LDL^T pivots) against numpy's eigenvalues, with h0 up to non-convexity."""
+    rng = np.random.default_rng(41)
+    seen = set()
+    for formulation in ("paper", "projected"):
+        base = problems_by_formulation[formulation]
+        for h0 in (0.0, 0.1, 1e3, 1e5):
+            problem = replace(base, weights={**base.weights, "h0": h0})
+            for q in configurations(problem, 15, seed=int(rng.integers(1 << 31))):
+                inst = problem.instance(q, 0.0)
+                smallest = np.linalg.eigvalsh(inst.P).min() / (1 + np.abs(np.diag(inst.P)).max())
+                if abs(smallest) > 1e-6:  # clear cases: certified iff positive definite
+                    assert inst.certified() == (smallest > 0), (formulation, h0, smallest)
+                    seen.add(inst.certified())
+                reason = common.check_instance(inst)
+                assert (reason == "") == (smallest > -1e-9) or not inst.certified()
+    assert seen == {True, False}  # both outcomes occurred
+
+
+def test_replaced_instance_is_not_certified(sinusoid):
+    """``dataclasses.replace`` drops the certificate: the backends check such an instance themselves."""
+    inst = sinusoid.instance(sinusoid.q0, 0.0)
+    assert inst.certified() and common.check_instance(inst) == ""
+    bad = replace(inst, P=-inst.P)
+    assert not bad.certified() and "non-convex" in common.check_instance(bad)
+    assert bad.layout()[:4] == inst.layout()[:4]  # sizes and finite bounds
+    assert bad.layout().P_mask().all() and bad.layout().A_mask().all()  # not built by the problem: dense
+
+
+def test_layout_patterns_hold_every_nonzero(problems_by_formulation):
+    """The structural patterns of P and A (CasADi's sparsity) cover every nonzero at random states."""
+    for problem in problems_by_formulation.values():
+        layout = problem.instance(problem.q0, 0.0).layout()
+        assert not layout.A_mask().all()  # (22) has structural zeros: the zero blocks of A
+        for q in configurations(problem, 20, seed=43):
+            inst = problem.instance(q, 1.3)
+            assert inst.layout() is layout
+            assert not (inst.P[~layout.P_mask()]).any() and not (inst.A[~layout.A_mask()]).any()
 
 
 def test_psi_rows_are_the_vec_identity(sinusoid):

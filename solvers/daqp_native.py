@@ -1,0 +1,93 @@
+"""``daqp-native``: one persistent DAQP workspace (dual active set), warm-started with the last active set.
+
+``daqp.Model`` keeps a DAQP workspace: ``setup(H, f, A, bupper, blower,
+sense)`` at the first step after reset allocates it, and each later tick is
+``update(H=P, f=q, A=A, bupper=..., blower=...)`` then ``solve()``.  An
+update without ``sense`` keeps the previous solve's active set, so DAQP
+starts from the last tick's working set (its warm start) and typically
+needs one or two iterations.
+
+DAQP's constraints are ``blower <= [x; A x] <= bupper``: the first n
+entries are simple bounds on x (infinite for ``psi``), then the rows of
+``A`` with ``sense = 5`` (equality), so ``bupper = [ub; b]`` and
+``blower = [lb; b]``.  DAQP reads row-major arrays: P, symmetric, is passed
+as its transpose (the same values, C-ordered), A as a C-ordered copy.  The multipliers
+``info["lam"]`` follow qpsolvers' sign convention: ``z_box = lam[:n]``,
+``y = lam[n:]``.  DAQP needs P positive definite, which (22) is with h1 > 0
+(``qpbench show``).
+
+One DAQP default is changed (:data:`TUNED`): ``eq_reduction`` 0 (automatic)
+-> 1 (on).  DAQP reduces linearly dependent equalities automatically only in
+solves that start from scratch; a warm-started update keeps the previous
+working set unreduced, and on ``paper`` (15 equality rows of rank 14) the
+update fails with "overdetermined initial active set" from the first ticks of
+a closed loop on.  Forced on, every tick is reduced, as ``daqp.solve`` (and
+so ``qpsolvers:daqp``) does on its cold solves.
+
+Settings: ``options`` (None), a dict of DAQP settings (``iter_limit``,
+``primal_tol``, ``dual_tol``, ...) that override the preset's and :data:`TUNED`.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Mapping
+
+import daqp
+import numpy as np
+
+from qpbench.solvers import _common
+
+if TYPE_CHECKING:
+    from qpbench.problem import Instance
+
+#: DAQP settings that differ from DAQP's defaults here (see the module docstring).
+TUNED: Mapping[str, Any] = MappingProxyType({"eq_reduction": 1})
+#: DAQP's constraint type of an equality row.
+EQUALITY = 5
+#: DAQP exit flags (https://darnstrom.github.io/daqp/parameters) as words of :data:`_common.FAILURE_WORDS`.
+EXIT_FLAGS = {
+    1: "solved", 2: "soft optimal", -1: "primal infeasible", -2: "cycling detected", -3: "unbounded",
+    -4: "iteration limit", -5: "non convex", -6: "error: overdetermined initial active set",
+}
+
+
+class DaqpNative(_common.PersistentBackend):
+    """Problem (22) by a persistent ``daqp.Model`` (dual active set, warm-started)."""
+
+    name = "daqp-native"
+    solver = "daqp"
+    default_accuracy = _common.default_accuracy("daqp")
+
+    def _setup(self, inst: "Instance") -> None:
+        n, m = inst.P.shape[0], inst.A.shape[0]
+        sense = np.zeros(n + m, dtype=np.intc)
+        sense[n:] = EQUALITY
+        self._model = daqp.Model()
+        self._model.settings = {**TUNED, **self.options}
+        flag = self._model.setup(*self._data(inst), sense)[0]
+        if flag < 0:
+            raise RuntimeError(f"daqp setup failed: {EXIT_FLAGS.get(flag, flag)}")
+
+    @staticmethod
+    def _data(inst: "Instance") -> tuple[np.ndarray, ...]:
+        """``H, f, A, bupper, blower`` in DAQP's form."""
+        upper, lower = np.concatenate((inst.ub, inst.b)), np.concatenate((inst.lb, inst.b))
+        return inst.P.T, inst.q, np.ascontiguousarray(inst.A), upper, lower
+
+    def _update(self, inst: "Instance") -> bool:
+        H, f, A, upper, lower = self._data(inst)
+        flag = self._model.update(H=H, f=f, A=A, bupper=upper, blower=lower)
+        if flag < 0:
+            raise RuntimeError(f"daqp update failed: {EXIT_FLAGS.get(flag, flag)}")
+        return False
+
+    def _solve(self) -> _common.SolverOutput:
+        x, _, flag, info = self._model.solve()
+        lam, n = info["lam"], len(x)
+        status = EXIT_FLAGS.get(flag, f"exit flag {flag}")
+        internal_us = 1e6 * (info["setup_time"] + info["solve_time"])
+        return _common.SolverOutput(x, lam[n:], lam[:n], flag > 0, status, int(info["iterations"]), internal_us)
+
+
+BACKENDS = {DaqpNative.name: DaqpNative}

@@ -78,6 +78,13 @@ class Layout(NamedTuple):
         return np.frombuffer(self.A_structure, dtype=bool).reshape(self.m, self.n)
 
 
+def qp_data_layout(n: int, m: int) -> dict[str, tuple[int, int]]:
+    """``name -> (start, size)`` of each array in :meth:`Instance.qp_data` (n variables, m equalities)."""
+    sizes = {"P": n * n, "q": n, "A": m * n, "b": m, "lb": n, "ub": n}
+    starts = np.cumsum([0, *sizes.values()])[:-1].tolist()
+    return {name: (start, size) for (name, size), start in zip(sizes.items(), starts)}
+
+
 class SingularConfiguration(ValueError):
     """J_T J_T^T is singular at the requested state (mu = 0)."""
 

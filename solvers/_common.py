@@ -39,6 +39,7 @@ import scipy.sparse as sp
 
 from qpbench.backend import PRESETS, Backend, Status, StepResult, Timer, failed
 from qpbench.codegen import FlatEvaluator, compile_function
+from qpbench.problem import qp_data_layout
 from qpbench.qp import build_residual_function
 
 if TYPE_CHECKING:
@@ -280,6 +281,8 @@ class CscPattern:
         self.rows, self.cols = rows, cols
         self.indptr = np.concatenate([[0], np.cumsum(mask.sum(axis=0))])
         self.shape = mask.shape
+        #: Where each stored entry sits in the column-major vector of the matrix.
+        self.positions = cols * mask.shape[0] + rows
 
     @classmethod
     def upper(cls, mask: np.ndarray) -> "CscPattern":
@@ -287,8 +290,12 @@ class CscPattern:
         return cls(np.triu(mask))
 
     def values(self, M: np.ndarray) -> np.ndarray:
-        """The stored values of dense ``M``, in CSC order."""
-        return M[self.rows, self.cols]
+        """The stored values of dense ``M``, in CSC order.
+
+        One ``take`` from M's column-major vector, a view for the
+        column-major arrays of an :class:`~qpbench.problem.Instance`.
+        """
+        return M.ravel(order="F").take(self.positions)
 
     def matrix(self, M: np.ndarray) -> sp.csc_matrix:
         """Dense ``M`` as a CSC matrix with this pattern."""
@@ -305,21 +312,29 @@ class RowStack:
     def __init__(self, A_mask: np.ndarray, index: np.ndarray, sign: np.ndarray) -> None:
         m, n = A_mask.shape
         self.m = m
-        self.buffer = np.zeros((m + len(index), n))
-        self.buffer[m + np.arange(len(index)), index] = sign
-        mask = self.buffer != 0
-        mask[:m] = A_mask
-        self.pattern = CscPattern(mask)
+        self.D = D = np.zeros((len(index), n))
+        D[np.arange(len(index)), index] = sign
+        self.pattern = CscPattern(np.vstack([A_mask, D != 0]))
+        rows, cols = self.pattern.rows, self.pattern.cols
+        from_D = np.flatnonzero(rows >= m)
+        self._from_A = np.flatnonzero(rows < m)
+        self._A_positions = cols[self._from_A] * m + rows[self._from_A]  # where they sit in vec(A)
+        self._values = np.zeros(len(rows))
+        self._values[from_D] = D[rows[from_D] - m, cols[from_D]]
 
     def values(self, A: np.ndarray) -> np.ndarray:
-        """Stored values of ``[A; D]`` in CSC order."""
-        self.buffer[: self.m] = A
-        return self.pattern.values(self.buffer)
+        """Stored values of ``[A; D]`` in CSC order (a buffer that the next call overwrites)."""
+        self._values.put(self._from_A, A.ravel(order="F").take(self._A_positions))
+        return self._values
+
+    def box_duals(self, z_D: np.ndarray) -> np.ndarray:
+        """The duals of the bounds, ``D^T z_D``, from the duals ``z_D`` of the rows of D (qpsolvers' ``z_box``)."""
+        return self.D.T @ z_D
 
     def matrix(self, A: np.ndarray) -> sp.csc_matrix:
         """``[A; D]`` as a CSC matrix."""
-        self.buffer[: self.m] = A
-        return self.pattern.matrix(self.buffer)
+        pattern = self.pattern
+        return sp.csc_matrix((self.values(A).copy(), pattern.rows, pattern.indptr), shape=pattern.shape)
 
 
 class PersistentBackend(Backend):
@@ -376,6 +391,22 @@ class PersistentBackend(Backend):
 
     def _solve(self) -> SolverOutput:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def gather(inst: "Instance", parts: list[tuple[str, np.ndarray | None]]) -> np.ndarray:
+    """Positions in :meth:`~qpbench.problem.Instance.qp_data` of the entries ``parts``, concatenated.
+
+    ``parts`` is a list of ``(name, index)``, ``name`` one of P, q, A, b, lb,
+    ub and ``index`` the entries of that array (None: all of them).  Taking
+    ``inst.qp_data()`` at these positions builds a solver's right-hand side in
+    one call per tick.
+    """
+    layout = qp_data_layout(inst.P.shape[0], inst.A.shape[0])
+    positions = []
+    for name, index in parts:
+        start, size = layout[name]
+        positions.append(start + (np.arange(size) if index is None else np.asarray(index)))
+    return np.concatenate(positions)
 
 
 def finite_bounds(inst: "Instance") -> tuple[np.ndarray, np.ndarray]:

@@ -61,6 +61,8 @@ class ClarabelNative(_common.PersistentBackend):
         sign = np.concatenate([np.ones(len(self._upper)), -np.ones(len(self._lower))])
         self._P = _common.CscPattern.upper(layout.P_mask())
         self._rows = _common.RowStack(layout.A_mask(), index, sign)
+        self._rhs_at = _common.gather(inst, [("b", None), ("ub", self._upper), ("lb", self._lower)])
+        self._rhs_sign = np.concatenate([np.ones(m), sign])
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = not self.settings["update_in_place"]
@@ -76,7 +78,8 @@ class ClarabelNative(_common.PersistentBackend):
         self._in_place = self.settings["update_in_place"] and self._solver.is_data_update_allowed()
 
     def _rhs(self, inst: "Instance") -> np.ndarray:
-        return np.concatenate([inst.b, inst.ub[self._upper], -inst.lb[self._lower]])
+        """``[b; ub_U; -lb_L]``, the right-hand side of the cones."""
+        return inst.qp_data().take(self._rhs_at) * self._rhs_sign
 
     def _update(self, inst: "Instance") -> bool:
         if not self._in_place:
@@ -88,13 +91,11 @@ class ClarabelNative(_common.PersistentBackend):
 
     def _solve(self) -> _common.SolverOutput:
         res = _guarded(self._solver.solve, "solve")
-        m, n, k = self._rows.m, self._P.shape[0], len(self._upper)
+        m = self._rows.m
         z = np.array(res.z)
-        z_box = np.zeros(n)
-        z_box[self._upper] += z[m : m + k]
-        z_box[self._lower] -= z[m + k :]
         found = res.status == clarabel.SolverStatus.Solved
         # Clarabel's own res.solve_time is not used: it exceeds the wall time of update + solve here.
+        z_box = self._rows.box_duals(z[m:])
         return _common.SolverOutput(np.array(res.x), z[:m], z_box, found, str(res.status), int(res.iterations))
 
 

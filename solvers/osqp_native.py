@@ -40,13 +40,17 @@ class OsqpNative(_common.PersistentBackend):
         self._box = np.flatnonzero(np.isfinite(inst.lb) | np.isfinite(inst.ub))
         self._P = _common.CscPattern.upper(layout.P_mask())
         self._C = _common.RowStack(layout.A_mask(), self._box, np.ones(len(self._box)))
+        self._l_at = _common.gather(inst, [("b", None), ("lb", self._box)])
+        self._u_at = _common.gather(inst, [("b", None), ("ub", self._box)])
         self._osqp = osqp.OSQP()
         l, u = self._bounds(inst)
         self._osqp.setup(P=self._P.matrix(inst.P), q=inst.q, A=self._C.matrix(inst.A), l=l, u=u, verbose=False,
                          **self.options)
 
     def _bounds(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray]:
-        return np.concatenate([inst.b, inst.lb[self._box]]), np.concatenate([inst.b, inst.ub[self._box]])
+        """``l = [b; lb_S]`` and ``u = [b; ub_S]``."""
+        data = inst.qp_data()
+        return data.take(self._l_at), data.take(self._u_at)
 
     def _update(self, inst: "Instance") -> bool:
         l, u = self._bounds(inst)
@@ -56,8 +60,7 @@ class OsqpNative(_common.PersistentBackend):
     def _solve(self) -> _common.SolverOutput:
         res = self._osqp.solve(raise_error=False)
         m = self._C.m
-        z_box = np.zeros(self._P.shape[0])
-        z_box[self._box] = res.y[m:]
+        z_box = self._C.box_duals(res.y[m:])
         found = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         internal_us = 1e6 * (res.info.update_time + res.info.solve_time)
         return _common.SolverOutput(res.x, res.y[:m], z_box, found, res.info.status, int(res.info.iter), internal_us)

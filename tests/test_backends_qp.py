@@ -564,3 +564,22 @@ def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_for
     automatic = qpbench.run(paper, qpbench.backend("daqp-native", options={"eq_reduction": 0}), plant="dynamic",
                             duration=0.05).summary
     assert automatic["failures"] > 0 and "overdetermined" in automatic["first_failure"]
+
+
+def test_fixed_patterns_gather_the_right_values(sinusoid):
+    """CscPattern, RowStack and gather (the per-tick data of OSQP and Clarabel) against dense numpy."""
+    inst = sinusoid.instance(sinusoid.q0 + 0.03, 0.2)
+    layout = inst.layout()
+    upper = common.CscPattern.upper(layout.P_mask())
+    np.testing.assert_array_equal(upper.matrix(inst.P).toarray(), np.triu(inst.P))
+    lower, high = common.finite_bounds(inst)
+    index, sign = np.concatenate([high, lower]), np.r_[np.ones(len(high)), -np.ones(len(lower))]
+    rows = common.RowStack(layout.A_mask(), index, sign)
+    D = np.zeros((len(index), inst.n))
+    D[np.arange(len(index)), index] = sign
+    np.testing.assert_array_equal(rows.matrix(inst.A).toarray(), np.vstack([inst.A, D]))
+    np.testing.assert_array_equal(rows.values(np.ascontiguousarray(inst.A)), rows.matrix(inst.A).data)
+    z = np.random.default_rng(5).normal(size=len(index))
+    np.testing.assert_allclose(rows.box_duals(z), D.T @ z, atol=1e-15)
+    at = common.gather(inst, [("b", None), ("ub", high), ("lb", lower)])
+    np.testing.assert_array_equal(inst.qp_data().take(at), np.concatenate([inst.b, inst.ub[high], inst.lb[lower]]))

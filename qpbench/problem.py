@@ -80,7 +80,7 @@ class Layout(NamedTuple):
 
 def qp_data_layout(n: int, m: int) -> dict[str, tuple[int, int]]:
     """``name -> (start, size)`` of each array in :meth:`Instance.qp_data` (n variables, m equalities)."""
-    sizes = {"P": n * n, "q": n, "A": m * n, "b": m, "lb": n, "ub": n}
+    sizes = dict(zip(QP_FIELDS, (n * n, n, m * n, m, n, n)))
     starts = np.cumsum([0, *sizes.values()])[:-1].tolist()
     return {name: (start, size) for (name, size), start in zip(sizes.items(), starts)}
 
@@ -130,7 +130,7 @@ class Instance:
 
     @classmethod
     def from_buffer(cls, flat: np.ndarray, spans: dict[str, tuple], data_stop: int, certified: bool = False,
-                    layout: tuple | None = None, **scalars: Any) -> Instance:
+                    layout: Layout | None = None, **scalars: Any) -> Instance:
         """An instance whose array fields are views into ``flat`` at ``spans``.
 
         The QP's own arrays (:data:`QP_FIELDS`, read by every backend) are made
@@ -184,7 +184,7 @@ class Instance:
         """``[vec(P); q; vec(A); b; lb; ub]`` (matrices column-major) as one vector; do not modify it."""
         data = self.__dict__.get("_data")
         if data is None:
-            parts = (self.P.ravel(order="F"), self.q, self.A.ravel(order="F"), self.b, self.lb, self.ub)
+            parts = [getattr(self, name).ravel(order="F") for name in QP_FIELDS]
             data = self.__dict__["_data"] = np.concatenate(parts)
         return data
 

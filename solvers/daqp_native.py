@@ -61,6 +61,8 @@ class DaqpNative(_common.PersistentBackend):
 
     def _setup(self, inst: "Instance") -> None:
         n, m = inst.P.shape[0], inst.A.shape[0]
+        self._upper_at = _common.gather(inst, [("ub", None), ("b", None)])
+        self._lower_at = _common.gather(inst, [("lb", None), ("b", None)])
         sense = np.zeros(n + m, dtype=np.intc)
         sense[n:] = EQUALITY
         self._model = daqp.Model()
@@ -69,11 +71,10 @@ class DaqpNative(_common.PersistentBackend):
         if flag < 0:
             raise RuntimeError(f"daqp setup failed: {EXIT_FLAGS.get(flag, flag)}")
 
-    @staticmethod
-    def _data(inst: "Instance") -> tuple[np.ndarray, ...]:
-        """``H, f, A, bupper, blower`` in DAQP's form."""
-        upper, lower = np.concatenate((inst.ub, inst.b)), np.concatenate((inst.lb, inst.b))
-        return inst.P.T, inst.q, np.ascontiguousarray(inst.A), upper, lower
+    def _data(self, inst: "Instance") -> tuple[np.ndarray, ...]:
+        """``H, f, A, bupper = [ub; b], blower = [lb; b]`` in DAQP's form."""
+        data = inst.qp_data()
+        return inst.P.T, inst.q, np.ascontiguousarray(inst.A), data.take(self._upper_at), data.take(self._lower_at)
 
     def _update(self, inst: "Instance") -> bool:
         H, f, A, upper, lower = self._data(inst)

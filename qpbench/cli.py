@@ -39,6 +39,7 @@ from qpbench.compare import compare as run_comparison
 from qpbench.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.compare import render as render_folder
 from qpbench.harness import run_ticks
+from qpbench.safety import warnings_of
 from qpbench.scenario import FORMULATIONS, ScenarioError
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
@@ -353,15 +354,18 @@ def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
     for index, (header, _) in enumerate(results.TERMINAL_COLUMNS):
         table.add_column(Text(header), justify="left" if index == 0 else "right", no_wrap=True)  # Text: "[mm]" is no markup
     for row, summary in zip(results.terminal_rows(summaries), summaries):
-        table.add_row(*map(Text, row), style="red" if summary.get("error") or summary.get("failures") else None)
+        bad = summary.get("error") or summary.get("failures") or summary.get("safe") is False
+        table.add_row(*map(Text, row), style="red" if bad else None)
     return table
 
 
 def print_warnings(summaries: list[dict[str, Any]]) -> None:
-    """One line per run that crashed."""
+    """One line per run that crashed, and per breach of an unsafe run (:func:`qpbench.safety.warnings_of`)."""
     for summary in summaries:
         if summary.get("error"):
             console.print(f"[red]{summary['backend']}: run crashed: {summary['error']}[/red]")
+        for line in warnings_of(summary):
+            console.print(Text(f"warning: {summary['backend']} UNSAFE: {line}", style="red"))
 
 
 @cli.command()

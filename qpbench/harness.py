@@ -40,6 +40,7 @@ from qpbench.plant import Plant, make_plant
 from qpbench.problem import Problem, load_problem
 from qpbench.registry import backend as make_backend
 from qpbench.results import json_ready
+from qpbench.safety import SAFETY_KEYS, safety_metrics
 from qpbench.timing import percentiles
 
 #: Codes of the ``status`` series.
@@ -53,10 +54,13 @@ METRIC_KEYS = (
     "rcm_rms_mm", "rcm_max_mm", "rcm_rms_steady_mm", "rcm_max_steady_mm",
     "mu_mean", "mu_min", "mu_gain_pct", "convergence_time_s",
     *TIMING_KEYS,
-    "limit_violations", "limit_violation_max", "failures", "first_failure",
+    "limit_violations", "limit_violation_max", "failures", "first_failure", *SAFETY_KEYS,
 )  # fmt: skip
 #: The keys that identify a run in ``RunResult.summary``.
 ID_KEYS = ("problem", "backend", "formulation", "plant", "duration_s", "seed", "ticks")
+#: A measured joint angle (rad) or velocity (rad/s) counts as beyond its limit only by more than this: a
+#: solver's rounding at an active bound (1e-13 on the kinematic plant) is not a violation.
+LIMIT_TOLERANCE = 1e-6
 #: A command beyond this multiple of a joint's velocity limit is refused (a failed step).
 COMMAND_LIMIT = 10.0
 #: Progress callbacks are called this many times per simulated run.
@@ -110,6 +114,7 @@ class _Series:
         self.mu, self.solve_us = np.full(n, np.nan), np.full(n, np.nan)
         self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
         self.status = np.zeros(n, dtype=np.int8)
+        self.torque_saturated = np.zeros(n, dtype=bool)
 
     @staticmethod
     def bytes_per_tick(nq: int) -> int:
@@ -236,12 +241,13 @@ def simulate(
     limits = bound.tolist()
     every = max(1, n // _PROGRESS_CALLS)
     clock, read_state, apply = time.perf_counter_ns, plant.read_state, plant.apply
+    previous = np.zeros(problem.q0.size)  # then the previous tick's row of qdot_cmd: the command applied last
     t0 = clock()  # then the end of the previous tick: plant_us covers the loop's own work too
     for k, (state, q, command) in enumerate(zip(rec.state, rec.q, rec.qdot_cmd)):
         t = k * dt
         read_state(state)  # q is a view of it: the instance may keep it, it never changes again
         t1 = clock()
-        step, mu = _solve(problem, backend, q, t, dt)
+        step, mu = _solve(problem, backend, q, t, dt, previous)
         t2 = clock()
         step = _checked(step, bound, limits)
         if step.ok:
@@ -249,6 +255,7 @@ def simulate(
         else:
             failures.append((t, step.reason))
         apply(command)  # zeros (hold) unless the step succeeded
+        previous = command
         rec.status[k] = _STATUS_CODE[step.status]
         rec.tick_us[k] = (t2 - t1) * 1e-3
         if mu is not None:
@@ -265,18 +272,21 @@ def simulate(
     return rec, failures
 
 
-def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float) -> tuple[StepResult, float | None]:
+def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float,
+           qdot_prev: np.ndarray) -> tuple[StepResult, float | None]:
     """Build the instance and step the backend (or a fused backend's ``tick``): the step and mu.
 
-    An exception from either is a failed step; mu is None where no instance was built.
+    ``qdot_prev`` is the command applied last period (the acceleration bounds
+    start from it).  An exception from either is a failed step; mu is None
+    where no instance was built.
     """
     if backend.fused:
         try:
-            return backend.tick(problem, q, t, dt)
+            return backend.tick(problem, q, t, dt, qdot_prev)
         except Exception as exc:  # noqa: BLE001 - tick() returns failures; this is a bug, recorded as data
             return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
     try:
-        inst = problem.instance(q, t)
+        inst = problem.instance(q, t, qdot_prev)
     except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
         return failed(f"instance: {type(exc).__name__}: {exc}", nq=q.size), None
     try:
@@ -333,6 +343,9 @@ def metrics(
     mu = rec.mu[np.isfinite(rec.mu)]
     excess = limit_excess(rec, problem)
     mu_mean = _finite_mean(rec.mu)
+    thresholds = problem.settings.get("safety", {})
+    safety = safety_metrics(tip_err, rcm_err, rec.status == _STATUS_CODE[Status.FAILED], excess, rec.torque_saturated,
+                            rec.qdot_cmd, problem.dt, **thresholds)
     out = {
         "tip_rms_mm": _rms(tip_err),
         "tip_max_mm": float(tip_err.max()),
@@ -350,9 +363,10 @@ def metrics(
         **_named("solve_us", ("median", "p95", "p99", "max"), percentiles(rec.solve_us, (50, 95, 99, 100))),
         **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
         "limit_violations": int(np.count_nonzero(excess > 0.0)),
-        "limit_violation_max": float(max(excess.max(), 0.0)),
+        "limit_violation_max": float(max(excess.max() + LIMIT_TOLERANCE, 0.0)),
         "failures": len(failures),
         "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
+        **safety,
     }
     return json_ready(out)
 
@@ -377,10 +391,11 @@ def convergence_index(*within: np.ndarray) -> int | None:
 
 
 def limit_excess(rec: _Series, problem: Problem) -> np.ndarray:
-    """Worst excess per tick of a measured joint angle (rad) or velocity (rad/s) over its limit."""
+    """Worst excess per tick of a measured joint angle (rad) or velocity (rad/s) over its limit, beyond
+    :data:`LIMIT_TOLERANCE` (positive: a violation)."""
     over_q = np.maximum(problem.q_min - rec.q, rec.q - problem.q_max)
     over_qd = np.abs(rec.qdot) - problem.qd_max
-    return np.maximum(over_q, over_qd).max(axis=1)
+    return np.maximum(over_q, over_qd).max(axis=1) - LIMIT_TOLERANCE
 
 
 def without_manipulability(problem: Problem) -> Problem:

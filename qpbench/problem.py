@@ -18,6 +18,14 @@ Formulations (``docs/problem.md``):
 ``condensed``
     ``projected`` with psi = vec((J_T J_T^T)^-1) eliminated: x = qdot, and the
     manipulability term becomes the linear term -h0 (grad log mu)^T qdot.
+``soft``
+    ``condensed`` with a slack on the tip rows (x = [qdot; s], weight
+    ``w_tip``) and, by default, joint acceleration bounds in the box: feasible
+    whenever the RCM rows are, so the robot never holds because the tip is out
+    of reach.
+
+Every formulation can have the acceleration bounds
+``|qdot - qdot_prev| <= qdd_max dt`` (``[limits] acceleration_bounds``).
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ from qpbench.kinematics import Kinematics, build_kinematics
 from qpbench.paths import problems_dir
 from qpbench.qp import N_TASK, build_qp_function, merged_box, param_layout
 from qpbench.robots import Robot, resolve_robot
-from qpbench.scenario import FORMULATIONS, ScenarioError, read_scenario
+from qpbench.scenario import ACCELERATION_BOUNDED, DEFAULT_TIP_WEIGHT, FORMULATIONS, ScenarioError, read_scenario
 from qpbench.trajectories import Context, LimitCheck, Trajectory, make_trajectory
 
 #: Array fields of :class:`Instance` that are outputs of the compiled QP function, by output name.
@@ -107,8 +115,9 @@ class Instance:
     on first access; ``dataclasses.replace`` works as on any dataclass and
     gives an ordinary instance.
 
-    ``x = [qdot; psi]`` for ``paper`` and ``projected`` and ``x = qdot`` for
-    ``condensed``.  ``J`` and ``J_rcm`` are the full 3 x nq Jacobians of (4);
+    ``x = [qdot; psi]`` for ``paper`` and ``projected``, ``x = qdot`` for
+    ``condensed`` and ``x = [qdot; s]`` (the tip slack) for ``soft``;
+    ``qdot_prev`` is the previous command the box's acceleration bounds start from.  ``J`` and ``J_rcm`` are the full 3 x nq Jacobians of (4);
     the RCM rows actually used are ``A[3:3 + n_rcm, :nq]``.
     """
 
@@ -132,6 +141,7 @@ class Instance:
     X_d: np.ndarray
     v_d: np.ndarray
     v_rcm: np.ndarray
+    qdot_prev: np.ndarray | None = None
 
     @classmethod
     def from_buffer(cls, flat: np.ndarray, spans: dict[str, tuple], data_stop: int, certified: bool = False,
@@ -205,8 +215,8 @@ class Instance:
 
     @property
     def n_rcm(self) -> int:
-        """Number of RCM equality rows (3 for ``paper``, 2 otherwise)."""
-        return self.A.shape[0] - N_TASK - (self.n - self.nq)
+        """Number of RCM equality rows (3 for ``paper``, 2 otherwise: projected normal to the shaft)."""
+        return N_TASK if self.formulation == "paper" else N_TASK - 1
 
     @cached_property
     def W(self) -> np.ndarray:
@@ -265,6 +275,8 @@ class Problem:
     weights: dict[str, float]
     dt: float
     duration: float
+    qdd_max: np.ndarray
+    acceleration_bounds: bool | None
     settings: dict[str, dict[str, Any]] = field(repr=False)
     qp: FlatEvaluator = field(repr=False)
     params: np.ndarray = field(init=False, repr=False)
@@ -285,6 +297,13 @@ class Problem:
         """The robot's URDF."""
         return self.robot.urdf
 
+    @property
+    def accelerations_bounded(self) -> bool:
+        """Whether the joint box has the acceleration bounds: ``acceleration_bounds``, else the formulation's default."""
+        if self.acceleration_bounds is None:
+            return self.formulation in ACCELERATION_BOUNDED
+        return self.acceleration_bounds
+
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired tip position and velocity ``(X_d(t), dX_d/dt(t))``."""
         return self.trajectory(t)
@@ -293,8 +312,9 @@ class Problem:
         if self.qp.key != qp_key(self.formulation, self.trajectory):  # e.g. replace() with another trajectory type
             object.__setattr__(self, "qp", qp_evaluator(self.kinematics, self.formulation, self.trajectory))
         trajectory = self.trajectory.parameters()
-        values = {"r_rcm": self.rcm, **self.weights, "q_min": self.q_min, "q_max": self.q_max, "qd_max": self.qd_max,
-                  "trajectory": trajectory}
+        qdd_max = self.qdd_max if self.accelerations_bounded else np.full(self.nq, np.inf)
+        values = {"r_rcm": self.rcm, "w_tip": DEFAULT_TIP_WEIGHT, **self.weights, "q_min": self.q_min,
+                  "q_max": self.q_max, "qd_max": self.qd_max, "qdd_max": qdd_max, "dt": self.dt, "trajectory": trajectory}
         params = param_layout(self.nq, trajectory.size).pack(values)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "_no_command", np.zeros(self.nq))
@@ -330,7 +350,8 @@ class Problem:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.nq,):
             raise ValueError(f"q must be {self.nq} finite joint angles, got {q!r}")
-        flat = self.qp(q, self._no_command if qdot_prev is None else qdot_prev, t, self.params).copy()
+        prev = self._no_command if qdot_prev is None else qdot_prev
+        flat = self.qp(q, prev, t, self.params).copy()
         checksum, convexity = flat[self._check_index[0]], flat[self._check_index[1]]
         finite = math.isfinite(checksum)
         if not finite:  # a non-finite q or t makes every output so
@@ -339,10 +360,12 @@ class Problem:
             if not math.isfinite(t):
                 raise ValueError(f"t must be a finite time in seconds, got {t!r}")
         mu = float(flat[self._mu_index])
-        if self.formulation == "condensed" and mu < SINGULAR_MU:
-            raise SingularConfiguration(f"J_T J_T^T is singular (mu = {mu:.1e}): the condensed form is undefined here")
+        if self.formulation in ("condensed", "soft") and mu < SINGULAR_MU:
+            raise SingularConfiguration(f"J_T J_T^T is singular (mu = {mu:.1e}): the {self.formulation} form is "
+                                        "undefined here")
         return Instance.from_buffer(flat, self._spans, self._data_stop, finite and convexity > CONVEXITY_MARGIN,
-                                    self._layout, formulation=self.formulation, t=float(t), q_state=q, mu=mu)
+                                    self._layout, formulation=self.formulation, t=float(t), q_state=q, mu=mu,
+                                    qdot_prev=prev)
 
 
 def qp_evaluator(kinematics: Kinematics, formulation: str, trajectory: Trajectory) -> FlatEvaluator:
@@ -418,16 +441,18 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
     if weights["alpha"] * top["dt"] > 1.0:
         raise ScenarioError(f"{path}: [weights] alpha: alpha * dt must be <= 1 (got {weights['alpha'] * top['dt']:g})")
     q_nominal = np.array(_per_joint(top["q0"], nq, robot, f"{path}: q0"))
+    qdd_max = _acceleration_limits(s["limits"], robot, nq, path)
     _check_inside(q_nominal, q_min, q_max, f"{path}: q0")
     _controller_gains(s["controller"], robot, nq, path)
     rcm = _trocar(s["trocar"], kin, q_nominal, path)
     start = kin(q_nominal, rcm)["tip"]
-    check = tip_motion_check(kin, q_nominal, rcm, qd_max, robot.acceleration)
+    check = tip_motion_check(kin, q_nominal, rcm, qd_max, qdd_max if np.isfinite(qdd_max).all() else None)
     trajectory = make_trajectory(s["trajectory"], Context(start, path, check))
     return Problem(
         name=top.get("name", path.stem), source=path, robot=robot, formulation=formulation,
         kinematics=kin, q0=q_nominal, q_min=q_min, q_max=q_max, qd_max=qd_max, rcm=rcm, trajectory=trajectory,
-        weights=weights, dt=top["dt"], duration=top["duration"], settings=s,
+        weights=weights, dt=top["dt"], duration=top["duration"], qdd_max=qdd_max,
+        acceleration_bounds=s["limits"].get("acceleration_bounds"), settings=s,
         qp=qp_evaluator(kin, formulation, trajectory),
     )
 
@@ -455,6 +480,25 @@ def _per_joint(values: list[float], nq: int, robot: Robot, where: str) -> list[f
     if len(values) != nq:
         raise ScenarioError(f"{where}: expected a list of {nq} numbers (one per joint of {robot.name}), got {values!r}")
     return values
+
+
+def _acceleration_limits(limits: dict[str, Any], robot: Robot, nq: int, path: Path) -> np.ndarray:
+    """Joint acceleration limits (rad/s^2): ``[limits] acceleration``, else the robot data's, else infinite.
+
+    Bounds switched on (``acceleration_bounds = true``, or formulation ``soft``)
+    with no limit known is an error naming the key.
+    """
+    if "acceleration" in limits:
+        values = np.array(_per_joint(limits["acceleration"], nq, robot, f"{path}: [limits] acceleration"))
+        if (values <= 0).any():
+            raise ScenarioError(f"{path}: [limits] acceleration: every limit must be positive, got {values.tolist()}")
+        return values
+    if robot.acceleration is not None:
+        return np.asarray(robot.acceleration, dtype=float)
+    if limits.get("acceleration_bounds"):
+        raise ScenarioError(f"{path}: [limits] acceleration_bounds: robot {robot.name!r} has no acceleration limits; "
+                            "give [limits] acceleration")
+    return np.full(nq, np.inf)
 
 
 def _controller_gains(controller: dict[str, Any], robot: Robot, nq: int, path: Path) -> None:

@@ -71,9 +71,14 @@ class ParamLayout:
 
 
 def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
-    """The layout of ``params``: trocar, the weights of (20)-(21) and alpha, joint limits, trajectory."""
-    return ParamLayout((("r_rcm", 3), *((name, 1) for name in WEIGHT_NAMES), ("q_min", nq), ("q_max", nq),
-                        ("qd_max", nq), ("trajectory", n_trajectory)))
+    """The layout of ``params``: trocar, the weights of (20)-(21), alpha and ``soft``'s tip weight, joint limits, trajectory.
+
+    ``qdd_max`` is the joint acceleration bound (rad/s^2, infinite where the
+    bound is off) and ``dt`` the control period that turns it into a bound on
+    the change of the command (:func:`acceleration_box`).
+    """
+    return ParamLayout((("r_rcm", 3), *((name, 1) for name in WEIGHT_NAMES), ("w_tip", 1), ("q_min", nq), ("q_max", nq),
+                        ("qd_max", nq), ("qdd_max", nq), ("dt", 1), ("trajectory", n_trajectory)))
 
 
 def convexity_margin(P: ca.SX) -> ca.SX:
@@ -103,6 +108,23 @@ def merged_box(q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: Modu
     return lo, hi
 
 
+def acceleration_box(lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp: ModuleType = ca) -> tuple[Any, Any]:
+    """The joint box ``[lo, hi]`` intersected with ``|qdot - qdot_prev| <= qdd_max dt`` (acceleration bounds).
+
+    ``lo2 = min(max(qdot_prev - qdd_max dt, lo), hi)`` and
+    ``hi2 = max(min(qdot_prev + qdd_max dt, hi), lo)``: the intersection when
+    it is not empty; when it is (a previous command outside the box, e.g.
+    after the joint limits moved it), the point of ``[lo, hi]`` nearest to
+    the acceleration interval, so that the position and velocity limits keep
+    priority and the box never crosses.  With ``qdd_max = inf`` (bounds off)
+    it returns ``lo, hi`` exactly.
+    """
+    step = qdd_max * dt
+    lo2 = xp.fmin(xp.fmax(qdot_prev - step, lo), hi)
+    hi2 = xp.fmax(xp.fmin(qdot_prev + step, hi), lo)
+    return lo2, hi2
+
+
 def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory) -> ca.Function:
     """The QP of (21)-(22) at one state, in qpsolvers' convention, for ``formulation``.
 
@@ -119,6 +141,9 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     - (22): ``[J 0; Jr 0; 0 K] x = [v_d; v_rcm; vec(I)]``, qdot in Omega, psi free;
     - ``condensed``: psi pinned to vec((J J^T)^-1), the bilinear term becomes
       ``-h0 (J◇h psi)^T qdot = -h0 (grad log mu)^T qdot`` (17) and the h4 term vanishes;
+    - ``soft``: ``condensed`` with a slack on the tip rows (:func:`_tip_slack`);
+    - the joint box Omega (:func:`merged_box`) intersected with the acceleration
+      bounds (:func:`acceleration_box`; ``qdd_max = inf`` turns them off);
     - checks: ``checksum``, the sum of P, q, A, b and the joint box (NaN or
       inf if any entry is), and ``convexity`` (:func:`convexity_margin`).
     """
@@ -137,13 +162,17 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     Jr, vr = (J_rcm, v_rcm) if formulation == "paper" else (N.T @ J_rcm, N.T @ v_rcm)
     P11 = h1 * ca.SX.eye(nq) + h2 * J.T @ J + h3 * Jr.T @ Jr
     q1 = -h2 * J.T @ v_d - h3 * Jr.T @ vr
-    lo, hi = merged_box(q, q_min, q_max, qd_max, alpha)
-    vec_I = ca.DM(np.eye(N_TASK).ravel(order="F"))
-    if formulation == "condensed":
+    lo, hi = acceleration_box(*merged_box(q, q_min, q_max, qd_max, alpha), qdot_prev, p["qdd_max"], p["dt"])
+    if formulation in ("condensed", "soft"):
         grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
-        P, lin, A, b, lb, ub = P11, q1 - h0 * grad_log_mu, ca.vertcat(J, Jr), ca.vertcat(v_d, vr), lo, hi
+        P, lin = P11, q1 - h0 * grad_log_mu
+        if formulation == "condensed":
+            A, b, lb, ub = ca.vertcat(J, Jr), ca.vertcat(v_d, vr), lo, hi
+        else:
+            P, lin, A, b, lb, ub = _tip_slack(P, lin, J, Jr, v_d, vr, lo, hi, p["w_tip"])
     else:
         K = ca.kron(ca.DM.eye(N_TASK), J @ J.T)
+        vec_I = ca.DM(np.eye(N_TASK).ravel(order="F"))
         P = ca.blockcat([[P11, -h0 * JdH], [-h0 * JdH.T, h4 * K.T @ K]])
         lin = ca.vertcat(q1, -h4 * K.T @ vec_I)
         A = ca.blockcat([[J, ca.SX(N_TASK, N_PSI)], [Jr, ca.SX(Jr.shape[0], N_PSI)], [ca.SX(N_PSI, nq), K]])
@@ -154,6 +183,21 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     outputs = [P, lin, A, b, lb, ub, tip, wrist, E_rcm, J, J_rcm, JdH, mu, N, v_d, v_rcm, X_d, Xd_dot,
                checksum, convexity_margin(P)]
     return ca.Function(f"qp_{formulation}", [q, qdot_prev, t, params], outputs, list(QP_INPUTS), list(QP_OUTPUTS))
+
+
+def _tip_slack(P: ca.SX, lin: ca.SX, J: ca.SX, Jr: ca.SX, v_d: ca.SX, vr: ca.SX, lo: ca.SX, hi: ca.SX,
+               w_tip: ca.SX) -> tuple[ca.SX, ...]:
+    """``soft``: the condensed QP with a slack s on the tip rows, weighted by ``w_tip``.
+
+    ``x = [qdot; s]``, cost ``1/2 qdot^T P qdot + lin^T qdot + w_tip/2 |s|^2``,
+    ``J qdot - s = v_d`` and the RCM rows ``Jr qdot = vr`` hard, s free: feasible
+    whenever the RCM rows are within the box.
+    """
+    n_tip, nq = J.shape
+    P = ca.blockcat([[P, ca.SX(nq, n_tip)], [ca.SX(n_tip, nq), w_tip * ca.SX.eye(n_tip)]])
+    A = ca.blockcat([[J, -ca.SX.eye(n_tip)], [Jr, ca.SX(Jr.shape[0], n_tip)]])
+    inf = ca.DM.inf(n_tip)
+    return P, ca.vertcat(lin, ca.SX(n_tip, 1)), A, ca.vertcat(v_d, vr), ca.vertcat(lo, -inf), ca.vertcat(hi, inf)
 
 
 def build_residual_function(n: int, m: int) -> ca.Function:

@@ -40,6 +40,9 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("solve_us_p99", "solve p99 [us]", "{:.1f}"),
     ("limit_violations", "violations", "{}"),
     ("failures", "failures", "{}"),
+    ("rcm_breach_s", "RCM breach [s]", "{:.3f}"),
+    ("accel_max", "accel max [rad/s^2]", "{:.3g}"),
+    ("safe", "safe", "{}"),
 )
 #: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired columns,
 #: with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
@@ -51,6 +54,7 @@ TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("μ gain\n[%]", ("mu_gain_pct",)),
     ("solve [µs]\nmed/p99", ("solve_us_median", "solve_us_p99")),
     ("fail\nticks", ("failures",)),
+    ("safe\n", ("safe",)),
 )
 #: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
 SERIES_GZIP_LEVEL = 1
@@ -248,6 +252,8 @@ def terminal_cell(key: str, value: Any) -> str:
         return f"{value:.4f}"
     if key == "mu_gain_pct":
         return f"{value:+.2f}"
+    if key == "safe":
+        return "yes" if value else "NO"
     return str(value)
 
 

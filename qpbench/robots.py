@@ -150,3 +150,29 @@ def _numbers(value: Any, where: str) -> list[float]:
     if not ok or not all(math.isfinite(v) for v in value):
         raise ScenarioError(f"{where}: expected a list of finite numbers, got {value!r}")
     return [float(v) for v in value]
+
+
+def torque_acceleration_limit(urdf: Path, margin: float = 0.5, samples: int = 2000, seed: int = 0) -> float:
+    """A joint acceleration limit (rad/s^2, the same for every joint) that the torque limits can always produce.
+
+    For any acceleration with ``|qdd_j| <= a`` the torque ``M(q) qdd + g(q)``
+    stays within the effort limits when ``a <= (tau_max_i - |g_i(q)|) / sum_j
+    |M_ij(q)|`` for every joint i.  This returns ``margin`` times the smallest
+    such bound over ``samples`` uniformly drawn configurations (Pinocchio's
+    CRBA and gravity; the margin leaves torque for the velocity terms and the
+    impedance feedback).  It is the default of robots whose maker publishes
+    no acceleration limits (``docs/robots.md``).
+    """
+    import pinocchio as pin  # noqa: PLC0415 - only for this derivation
+
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    rng = np.random.default_rng(seed)
+    worst = math.inf
+    for _ in range(samples):
+        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T  # CRBA fills the upper triangle
+        g = pin.computeGeneralizedGravity(model, data, q)
+        worst = min(worst, float(np.min((model.effortLimit - np.abs(g)) / np.abs(M).sum(axis=1))))
+    return margin * worst

@@ -18,7 +18,11 @@ from qpbench.schema import Key, ScenarioError, check_value
 
 __all__ = ["FORMULATIONS", "SCHEMA", "Key", "ScenarioError", "read_scenario", "validate"]
 
-FORMULATIONS = ("paper", "projected", "condensed")
+FORMULATIONS = ("paper", "projected", "condensed", "soft")
+#: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail numerically).
+DEFAULT_TIP_WEIGHT = 1e7
+#: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds`` says otherwise.
+ACCELERATION_BOUNDED = ("soft",)
 
 
 SCHEMA: dict[str, dict[str, Key]] = {
@@ -45,6 +49,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "k1": Key("positive", required=True),
         "k2": Key("positive", required=True),
         "alpha": Key("positive", required=True),
+        "w_tip": Key("positive", default=DEFAULT_TIP_WEIGHT, help="weight of the tip slack of formulation soft"),
+    },
+    "limits": {
+        "acceleration": Key("vec", help="joint acceleration limits (rad/s^2), one per joint; default: the robot data's"),
+        "acceleration_bounds": Key("bool", help="bound |qdot - qdot_prev| by acceleration * dt; default: on for soft only"),
+    },
+    "safety": {
+        "rcm_mm": Key("positive", default=1.0, help="RCM error (mm) above which a run breaches the trocar"),
+        "tip_mm": Key("positive", default=5.0, help="tip error (mm) above which a run breaches the tracking bound"),
     },
     "initial": {
         "tip_offset": Key("vec3", default=[0.0, 0.0, 0.0]),

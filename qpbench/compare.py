@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qpbench import harness, html_report, results
+from qpbench import effects, harness, html_report, results
 from qpbench.backend import Backend
 from qpbench.problem import Problem, load_problem
 from qpbench.registry import backend as make_backend
@@ -228,6 +228,7 @@ def compare(
         problem = problem.with_formulation(formulation)
     names = resolve_backends(backends, preset, settings)
     harness.run_ticks(problem, duration)
+    effects.check_plant(problem.settings, plant, str(problem.source))  # [disturbance] needs MuJoCo
     out = Path(out) if out is not None else Path("out") / f"{problem.name}-{problem.formulation}"
     config = config_of(problem, plant, duration, seed, mu_gain, preset, settings)
     results.writable_folder(out).mkdir(parents=True, exist_ok=True)

@@ -66,7 +66,8 @@ _PROGRESS_CALLS = 100
 #: (about 3.8 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
 #: series need about as much again).
 MAX_SERIES_BYTES = 2**30
-SERIES_KEYS = ("t", "q", "qdot", "qdot_cmd", "tip", "wrist", "X_d", "mu", "solve_us", "tick_us", "plant_us", "status")
+SERIES_KEYS = ("t", "q", "qdot", "qdot_cmd", "tip", "wrist", "X_d", "mu", "solve_us", "tick_us", "plant_us", "status",
+               "torque_saturated")
 
 
 @dataclass
@@ -98,8 +99,10 @@ class _Series:
     desired (m, filled after the loop); ``mu``; ``solve_us`` (the backend's
     own clock), ``tick_us`` (instance build + solve), ``plant_us`` (the rest
     of the tick: state read, checks, plant step, recording); ``status``
-    (codes of :data:`STATUS_NAMES`).  ``mu`` and ``solve_us`` are NaN where
-    the instance could not be built.
+    (codes of :data:`STATUS_NAMES`); ``torque_saturated`` (bool: the plant
+    clipped some joint torque at its effort limit in the tick,
+    ``Plant.saturated``).  ``mu`` and ``solve_us`` are NaN where the
+    instance could not be built.
     """
 
     def __init__(self, n: int, nq: int, dt: float) -> None:
@@ -110,6 +113,7 @@ class _Series:
         self.mu, self.solve_us = np.full(n, np.nan), np.full(n, np.nan)
         self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
         self.status = np.zeros(n, dtype=np.int8)
+        self.torque_saturated = np.zeros(n, dtype=bool)
 
     @staticmethod
     def bytes_per_tick(nq: int) -> int:
@@ -224,7 +228,9 @@ def simulate(
 ) -> tuple[_Series, list[tuple[float, str]]]:
     """The closed loop itself: ``n`` ticks from rest at ``problem.q0``.
 
-    A tick records q, qdot (one plant call), the command, mu and the times;
+    A tick records q, qdot (one plant call: the true state), the command,
+    mu, the times and whether the torques saturated; the backend is given
+    ``plant.measure(q)`` (q itself unless the scenario has a ``[sensor]``);
     ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
     ``X_d`` (``problem.target``) are filled after the loop.
     """
@@ -235,13 +241,14 @@ def simulate(
     dt, bound = problem.dt, COMMAND_LIMIT * problem.qd_max
     limits = bound.tolist()
     every = max(1, n // _PROGRESS_CALLS)
-    clock, read_state, apply = time.perf_counter_ns, plant.read_state, plant.apply
+    clock, read_state, apply, measure = time.perf_counter_ns, plant.read_state, plant.apply, plant.measure
+    saturated = rec.torque_saturated
     t0 = clock()  # then the end of the previous tick: plant_us covers the loop's own work too
     for k, (state, q, command) in enumerate(zip(rec.state, rec.q, rec.qdot_cmd)):
         t = k * dt
         read_state(state)  # q is a view of it: the instance may keep it, it never changes again
         t1 = clock()
-        step, mu = _solve(problem, backend, q, t, dt)
+        step, mu = _solve(problem, backend, measure(q), t, dt)  # the controller reads the sensor's q
         t2 = clock()
         step = _checked(step, bound, limits)
         if step.ok:
@@ -249,6 +256,7 @@ def simulate(
         else:
             failures.append((t, step.reason))
         apply(command)  # zeros (hold) unless the step succeeded
+        saturated[k] = plant.saturated
         rec.status[k] = _STATUS_CODE[step.status]
         rec.tick_us[k] = (t2 - t1) * 1e-3
         if mu is not None:

@@ -19,6 +19,12 @@ tip and wrist positions at recorded joint angles, after a run).
 
 Both plants measure ``tip`` and ``wrist`` with MuJoCo's forward kinematics
 of that URDF, so every metric of the harness comes from MuJoCo's state.
+
+Plant effects (:mod:`qpbench.effects`): the scenario's ``[sensor]`` makes
+:meth:`Plant.measure` return encoder readings instead of the true q (both
+plants); ``[disturbance]`` (an external force) and ``[model_error]`` (tool
+mass, joint friction and damping in the simulated robot, not in the
+feedforward) need the dynamic plant, and the kinematic one refuses them.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from qpbench.effects import Disturbance, ModelError, Sensor, check_plant
 from qpbench.scenario import SCHEMA
 
 if TYPE_CHECKING:
@@ -42,7 +49,7 @@ _RATIO_TOL = 1e-9
 _STATE = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 
 
-def build_model(robot_file: Path, physics_dt: float) -> mujoco.MjModel:
+def build_model(robot_file: Path, physics_dt: float, model_error: ModelError | None = None) -> mujoco.MjModel:
     """MuJoCo model of the URDF with one torque motor per joint.
 
     MuJoCo's URDF import keeps the joint position limits (enforced as
@@ -52,11 +59,25 @@ def build_model(robot_file: Path, physics_dt: float) -> mujoco.MjModel:
     limit) on every joint and sets the physics step; gravity stays on.
     The URDF's ``<mujoco><compiler fusestatic="false"/></mujoco>`` keeps the
     fixed links (wrist, flange, tool, tool_tip) as bodies.
+
+    ``model_error`` (the scenario's ``[model_error]``) makes the *true*
+    robot: ``tool_mass`` added to the ``tool_tip`` body's mass (a point mass
+    at its centre of mass), ``friction`` and ``damping`` set as the joints'
+    ``frictionloss`` and ``damping``.
     """
     spec = mujoco.MjSpec.from_file(str(robot_file))
     spec.option.timestep = physics_dt
     for joint in spec.joints:
         spec.add_actuator(name=f"{joint.name}_motor", target=joint.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    if model_error is not None:
+        joints = list(spec.joints)
+        friction, damping = (model_error.per_joint(name, len(joints)) for name in ("friction", "damping"))
+        for joint, f, c in zip(joints, friction, damping):
+            viscous = np.array(joint.damping)  # [linear, polynomial terms] in MuJoCo >= 3.4
+            viscous[0] = c
+            joint.frictionloss, joint.damping = float(f), viscous
+        if model_error.tool_mass:
+            spec.body(TIP_BODY).mass += model_error.tool_mass
     return spec.compile()
 
 
@@ -92,24 +113,42 @@ class Plant:
         Measured joint angles (rad) and velocities (rad/s), views updated in place.
     tip, wrist : ndarray
         Positions (m, base frame) of the ``tool_tip`` and ``wrist`` bodies.
+    saturated : bool
+        Whether some joint's torque was clipped at its effort limit in the
+        last period (always False on the kinematic plant).
     """
 
     name = ""
 
-    def __init__(self, problem: Problem, physics_dt: float) -> None:
+    def __init__(self, problem: Problem, physics_dt: float, model_error: ModelError | None = None) -> None:
+        check_plant(problem.settings, self.name, str(problem.source))
         self.dt = problem.dt
-        self.model = build_model(problem.robot_file, physics_dt)
+        self.model = build_model(problem.robot_file, physics_dt, model_error)
         self.data = mujoco.MjData(self.model)
         _check_joints(self.model, problem)
         self.q, self.qdot = self.data.qpos, self.data.qvel
         self._bodies = (_body_id(self.model, TIP_BODY), _body_id(self.model, WRIST_BODY))
         self.tip, self.wrist = (self.data.xpos[body] for body in self._bodies)
+        self.sensor = Sensor.from_settings(problem.settings.get("sensor", {}))
+        self.saturated = False
 
     def reset(self, q0: np.ndarray) -> None:
-        """Start at rest at joint angles ``q0``."""
+        """Start at rest at joint angles ``q0`` (and restart the sensor's noise sequence)."""
         mujoco.mj_resetData(self.model, self.data)
         self.q[:] = q0
         mujoco.mj_forward(self.model, self.data)
+        self.saturated = False
+        if self.sensor is not None:
+            self.sensor.reset()
+
+    def measure(self, q: np.ndarray) -> np.ndarray:
+        """What the controller reads of the true joint angles ``q``: ``q`` itself (no copy) without ``[sensor]``.
+
+        With a ``[sensor]`` section, a new array of encoder readings
+        (:class:`qpbench.effects.Sensor`); call it once per tick, in order:
+        the noise is a sequence.
+        """
+        return q if self.sensor is None else self.sensor.measure(q)
 
     def apply(self, qdot_cmd: np.ndarray) -> None:  # pragma: no cover - abstract
         """Hold the finite command ``qdot_cmd`` (rad/s) for one control period."""
@@ -144,7 +183,7 @@ class KinematicPlant(Plant):
     name = "kinematic"
 
     def __init__(self, problem: Problem) -> None:
-        super().__init__(problem, physics_dt=min(problem.dt, 1e-3))
+        super().__init__(problem, physics_dt=min(problem.dt, 1e-3))  # refuses [disturbance], [model_error]
         self._step = np.zeros(problem.q0.shape)
 
     def apply(self, qdot_cmd: np.ndarray) -> None:
@@ -177,11 +216,22 @@ class MujocoPlant(Plant):
     errors obey ``M e'' + K_D2 e' + K_N2 e = 0`` and stay at the level of the
     discretisation until torques saturate (a large or held command).
 
+    ``self.saturated`` says whether the clip changed some joint's torque.
+
     ``mj_step1`` is run after every period, so that ``tip``, ``wrist``, M and
     the bias always belong to the current state.  The impedance term is one
     matrix product, ``[K_N2 K_D2] [q_ref - q; qd_ref - qd]`` (the state read
     with ``mj_getState``), and every vector is preallocated: a period costs the
     physics and a dozen small numpy calls.
+
+    Plant effects.  With ``[model_error]`` MuJoCo steps the true robot
+    (:func:`build_model` with the error) while M and the bias of the
+    feedforward come from the nominal model, evaluated at the measured state
+    on a second ``MjData`` (``mj_fwdPosition``, ``mj_fwdVelocity``): the
+    controller's knowledge, so that the error is not cancelled.  With
+    ``[disturbance]`` the force ``F(k dt)`` (:class:`qpbench.effects.Disturbance`)
+    is set in ``xfrc_applied`` of its body at the start of period ``k`` and
+    held over the period.  Without them the period is the one above, unchanged.
     """
 
     name = "dynamic"
@@ -197,7 +247,8 @@ class MujocoPlant(Plant):
         ctrl.update(problem.settings.get("controller", {}))
         physics_dt = ctrl["physics_dt"] if physics_dt is None else physics_dt
         self.substeps = physics_steps(problem.dt, physics_dt)
-        super().__init__(problem, physics_dt)
+        model_error = ModelError.from_settings(problem.settings.get("model_error", {}))
+        super().__init__(problem, physics_dt, model_error)
         nq = self.model.nv
         self.kp = _gains(ctrl["kp"] if kp is None else kp, nq, "kp")
         self.kd = _gains(ctrl["kd"] if kd is None else kd, nq, "kd")
@@ -208,22 +259,40 @@ class MujocoPlant(Plant):
         self._a, self._tau = np.zeros(nq), np.zeros(nq)
         self._inv_dt, self._half_dt = np.full(nq, 1.0 / self.dt), np.full(nq, 0.5 * self.dt)
         self._tau_min, self._tau_max = effort_limits(self.model)
-        self._bias, self._ctrl = self.data.qfrc_bias, self.data.ctrl
+        self._ctrl = self.data.ctrl
+        # The model of the feedforward: the simulated one, or the nominal one beside a model error.
+        self._nominal = None
+        if model_error is not None:
+            nominal = build_model(problem.robot_file, physics_dt)
+            self._nominal = (nominal, mujoco.MjData(nominal))
+        self._ff_model, self._ff_data = self._nominal or (self.model, self.data)
+        self._bias = self._ff_data.qfrc_bias
+        self.disturbance = Disturbance.from_settings(problem.settings.get("disturbance", {}))
+        self._tick = 0
+        if self.disturbance is not None:
+            self._force = self.data.xfrc_applied[_body_id(self.model, self.disturbance.body), :3]
 
     def reset(self, q0: np.ndarray) -> None:
         super().reset(q0)  # mj_forward: M and the bias of the initial state are ready
         self.q_ref[:] = q0
         self.qd_ref[:] = 0.0
+        self._tick = 0
 
     def apply(self, qdot_cmd: np.ndarray) -> None:
-        m, d, tau, qdd_ref = self.model, self.data, self._tau, self.qdd_ref
+        m, d, tau, qdd_ref, ctrl = self.model, self.data, self._tau, self.qdd_ref, self._ctrl
+        if self._nominal is not None:
+            self._nominal_state()
+        if self.disturbance is not None:
+            self._force[:] = self.disturbance.force(self._tick * self.dt)
+            self._tick += 1
         np.subtract(qdot_cmd, self.qd_ref, out=qdd_ref)
         np.multiply(qdd_ref, self._inv_dt, out=qdd_ref)
-        mujoco.mj_mulM(m, d, tau, qdd_ref)
+        mujoco.mj_mulM(self._ff_model, self._ff_data, tau, qdd_ref)
         tau += self._bias
         tau += self._impedance()
-        np.maximum(tau, self._tau_min, out=tau)  # the effort limits (np.clip costs twice as much)
-        np.minimum(tau, self._tau_max, out=self._ctrl)
+        np.maximum(tau, self._tau_min, out=ctrl)  # the effort limits (np.clip costs twice as much)
+        np.minimum(ctrl, self._tau_max, out=ctrl)
+        self.saturated = bool((ctrl != tau).any())
         mujoco.mj_step2(m, d)
         if self.substeps > 1:
             mujoco.mj_step(m, d, self.substeps - 1)
@@ -233,6 +302,13 @@ class MujocoPlant(Plant):
         np.multiply(increment, self._half_dt, out=increment)
         self.q_ref += increment
         self.qd_ref[:] = qdot_cmd
+
+    def _nominal_state(self) -> None:
+        """M and the bias of the nominal model at the measured state, on the feedforward's ``MjData``."""
+        model, data = self._nominal
+        data.qpos[:], data.qvel[:] = self.q, self.qdot
+        mujoco.mj_fwdPosition(model, data)
+        mujoco.mj_fwdVelocity(model, data)
 
     def _impedance(self) -> np.ndarray:
         """``K_N2 (q_ref - q) + K_D2 (qd_ref - qd)``, in ``self._a``."""

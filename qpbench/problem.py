@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from qpbench import initial
+from qpbench import effects, initial
 from qpbench.codegen import FlatEvaluator, compile_function, span_view
 from qpbench.kinematics import Kinematics, build_kinematics
 from qpbench.paths import problems_dir
@@ -420,6 +420,7 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
     q_nominal = np.array(_per_joint(top["q0"], nq, robot, f"{path}: q0"))
     _check_inside(q_nominal, q_min, q_max, f"{path}: q0")
     _controller_gains(s["controller"], robot, nq, path)
+    effects.check(s, nq, {frame.name for frame in model.frames}, str(path))
     rcm = _trocar(s["trocar"], kin, q_nominal, path)
     start = kin(q_nominal, rcm)["tip"]
     check = tip_motion_check(kin, q_nominal, rcm, qd_max, robot.acceleration)

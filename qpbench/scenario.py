@@ -69,6 +69,26 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kd": Key("vec", help="joint damping (Nm s/rad), one per joint; default: the robot data's"),
         "physics_dt": Key("positive", default=0.0005),
     },
+    # Plant effects (qpbench.effects): no defaults here, so that an absent section stays empty.
+    "disturbance": {
+        "body": Key("str", help="the body the force acts on (default tool_tip)"),
+        "step_force": Key("vec3", help="N, base frame (default 0)"),
+        "step_start": Key("nonnegative", help="s (default 0)"),
+        "step_end": Key("positive", help="s (default: the end of the run)"),
+        "sine_amplitude": Key("vec3", help="N, base frame (default 0)"),
+        "sine_frequency": Key("positive", help="Hz; required with a nonzero sine_amplitude"),
+        "sine_start": Key("nonnegative", help="s (default 0)"),
+    },
+    "sensor": {
+        "noise_std": Key("nonnegative", help="rad, Gaussian per joint (default 0)"),
+        "quantization": Key("nonnegative", help="rad, resolution of the reading (default 0: none)"),
+        "seed": Key("nonnegative_int", help="the noise stream, default 0 (not combined with the run's seed)"),
+    },
+    "model_error": {
+        "tool_mass": Key("nonnegative", help="kg added to the tool tip body of the simulated robot"),
+        "friction": Key("joints", help="Nm, Coulomb joint friction (MuJoCo frictionloss)"),
+        "damping": Key("joints", help="Nm s/rad, viscous joint damping (MuJoCo damping)"),
+    },
 }
 
 

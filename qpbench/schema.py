@@ -21,10 +21,11 @@ class ScenarioError(ValueError):
 class Key:
     """One allowed key: its kind, whether it is required, and its default.
 
-    Kinds: ``float``, ``positive``, ``nonnegative``, ``int``, ``str``, ``bool``,
+    Kinds: ``float``, ``positive``, ``nonnegative``, ``int``, ``nonnegative_int``, ``str``, ``bool``,
     ``vec3`` (3 finite numbers), ``vec`` (a list of finite numbers, its length
     checked where it is known, e.g. one per joint), ``table`` (a list of
-    3-vectors, checked by its user).
+    3-vectors, checked by its user), ``joints`` (a non-negative number for
+    every joint, or a list of them, one per joint, its length checked by its user).
     """
 
     kind: str
@@ -48,15 +49,24 @@ def check_value(key: Key, value: Any, where: str) -> Any:
         return value
     if key.kind in ("vec3", "vec"):
         return _vector(value, 3 if key.kind == "vec3" else None, where)
+    if key.kind == "joints":
+        if isinstance(value, list):
+            values = _vector(value, None, where)
+            if any(v < 0 for v in values):
+                raise ScenarioError(f"{where}: every entry must be non-negative, got {value!r}")
+            return values
+        return check_value(Key("nonnegative"), value, where)
     if key.kind == "table":
         if not isinstance(value, list) or not value:
             raise ScenarioError(f"{where}: expected a non-empty list of [x, y, z] points, got {value!r}")
         return [_vector(row, 3, f"{where}[{i}]") for i, row in enumerate(value)]
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
-    if key.kind == "int":
+    if key.kind in ("int", "nonnegative_int"):
         if value != int(value):
             raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+        if key.kind == "nonnegative_int" and value < 0:
+            raise ScenarioError(f"{where}: must be non-negative, got {value!r}")
         return int(value)
     if key.kind == "positive" and value <= 0:
         raise ScenarioError(f"{where}: must be positive, got {value!r}")

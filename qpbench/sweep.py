@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from qpbench import harness, html_report, initial, results
+from qpbench import effects, harness, html_report, initial, results
 from qpbench.problem import Problem, load_nominal, resolve_problem_path
 from qpbench.registry import backend as make_backend
 from qpbench.registry import backends as registry
@@ -209,6 +209,7 @@ def make_scenario(problem: str | Path, formulation: str | None, plant: str, dura
     duration = nominal.duration if duration is None else float(duration)
     if plant not in ("dynamic", "kinematic"):
         raise ValueError(f"unknown plant {plant!r}; choose dynamic or kinematic")
+    effects.check_plant(nominal.settings, plant, str(path))
     shipped = not Path(problem).exists() and Path(problem).suffix != ".toml"
     return Scenario(name=nominal.name, ref=str(problem) if shipped else str(path.resolve()), sha256=file_sha256(path),
                     formulation=nominal.formulation, plant=plant, duration=duration, preset=preset,

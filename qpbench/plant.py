@@ -292,7 +292,7 @@ class MujocoPlant(Plant):
         tau += self._impedance()
         np.maximum(tau, self._tau_min, out=ctrl)  # the effort limits (np.clip costs twice as much)
         np.minimum(ctrl, self._tau_max, out=ctrl)
-        self.saturated = bool((ctrl != tau).any())
+        self.saturated = ctrl.tolist() != tau.tolist()  # a fifth of the cost of (ctrl != tau).any()
         mujoco.mj_step2(m, d)
         if self.substeps > 1:
             mujoco.mj_step(m, d, self.substeps - 1)

@@ -266,7 +266,9 @@ def simulate(
         rec.status[k] = _STATUS_CODE[step.status]
         rec.tick_us[k] = (t2 - t1) * 1e-3
         if mu is not None:
-            rec.mu[k], rec.solve_us[k] = mu, step.solve_time_us
+            rec.mu[k] = mu
+            if step.ok:  # a held tick's time is no solve time (docs/harness.md)
+                rec.solve_us[k] = step.solve_time_us
         if progress is not None and k % every == 0:
             progress(k / n)
         t3 = clock()

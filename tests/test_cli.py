@@ -338,3 +338,16 @@ def test_a_failing_backend_is_data_exit_0(tmp_path):
     assert result.exit_code == 0, result.output
     summaries = {s["backend"]: s for s in json.loads((tmp_path / "out" / "summary.json").read_text())}
     assert summaries["vprnn-paper"]["failures"] > 0 and summaries["daqp-native"]["failures"] == 0
+
+
+def test_an_unsafe_run_is_reported_on_screen_and_exits_0(tmp_path):
+    """`projected` on `fast`: (22) infeasible from t = 0, held ticks, a red warning per breach; the table says so."""
+    result = invoke("run", "fast", "--solver", "daqp-native", "--duration", "0.3")
+    assert result.exit_code == 0
+    assert "warning: daqp-native UNSAFE:" in result.output and "ticks held (backend failed) from t = 0.000 s" in result.output
+    out = tmp_path / "fast"
+    result = invoke("compare", "fast", "--solvers", "daqp-native", "--formulation", "soft", "--duration", "0.3",
+                    "--no-mu-gain", "--out", str(out))
+    assert result.exit_code == 0 and "UNSAFE" not in result.output
+    header, _, row = (out / "summary.md").read_text().splitlines()[2:5]
+    assert header.rstrip(" |").endswith("safe") and row.rstrip(" |").endswith("True")

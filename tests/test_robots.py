@@ -419,3 +419,23 @@ def test_writer_rejects_an_unphysical_inertia_and_a_broken_chain():
         write_arm_urdf("arm", "test", base, [(stray, Link("l1", base.inertial))], Mount("l1"), Mount("l1"))
     with pytest.raises(ValueError, match="needs both an axis and limits"):
         Joint("j2", "base", "l2", axis=(0, 0, 1))
+
+
+@pytest.mark.parametrize("name", ["lwr4", "iiwa14"])
+def test_torque_derived_acceleration_limits_are_what_the_derivation_gives(name):
+    """Robots without the maker's acceleration limits ship torque-derived ones, rounded down (docs/robots.md)."""
+    from qpbench.robots import resolve_robot, torque_acceleration_limit
+
+    robot = resolve_robot(name, problems_dir(), "test")
+    derived = torque_acceleration_limit(robot.urdf, samples=500)
+    assert robot.acceleration is not None and np.all(robot.acceleration == robot.acceleration[0])
+    assert robot.acceleration[0] <= derived < robot.acceleration[0] + 1.5
+    # at the shipped limit, every acceleration of the box is within the effort limits at random states
+    model = pin.buildModelFromUrdf(str(robot.urdf))
+    data = model.createData()
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
+        qdd = robot.acceleration * rng.choice([-1.0, 1.0], model.nv)
+        tau = pin.rnea(model, data, q, np.zeros(model.nv), qdd)
+        assert np.all(np.abs(tau) <= model.effortLimit)

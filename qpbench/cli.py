@@ -33,12 +33,13 @@ from rich.table import Table
 from rich.text import Text
 
 import qpbench
-from qpbench import html_report, results
+from qpbench import html_report, results, stress
 from qpbench.backend import KINDS, PRESETS, parse_settings
 from qpbench.compare import compare as run_comparison
 from qpbench.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.compare import render as render_folder
 from qpbench.harness import run_ticks
+from qpbench.problem import check_formulation
 from qpbench.safety import warnings_of
 from qpbench.scenario import FORMULATIONS, ScenarioError
 
@@ -312,6 +313,54 @@ def _compare(problem_name: str, solvers: str, plant: str, formulation: str | Non
     for name in outcome.kept:
         console.print(f"{name}: finished earlier, kept (use --rerun to redo)")
     show_folder(outcome.out, outcome.summaries, outcome.title, outcome.left_out)
+
+
+@cli.command("stress")
+@click.option("--solvers", default="all", show_default=True, help="Comma-separated backend names, or all.")
+@click.option("--scenarios", default=",".join(stress.STRESS_SCENARIOS), show_default=True,
+              help="Comma-separated scenarios of problems/ (or paths).")
+@click.option("--formulations", default=",".join(stress.STRESS_FORMULATIONS), show_default=True,
+              help="Comma-separated formulations.")
+@plant_option
+@duration_option
+@backend_options
+@click.option("--out", type=click.Path(path_type=Path), default=Path("out/stress"), show_default=True,
+              help="Suite folder: one compare folder per scenario and formulation, and the side-by-side report.")
+@click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
+@click.option("--jobs", type=click.IntRange(min=1), default=os.cpu_count() or 1, show_default="CPU count",
+              help="Runs in parallel processes.")
+@click.option("--series-every", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Store every N-th tick of the time series.")
+def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None, preset: str,
+                 assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int, series_every: int) -> None:
+    """Compare backends on every stress scenario in every formulation; write stress.md and figures into --out."""
+    _stress(solvers, scenarios, formulations, plant, duration, preset, assignments, out, rerun, jobs, series_every)
+
+
+@user_errors
+def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None, preset: str,
+            assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int, series_every: int) -> None:
+    names = _names(scenarios, "--scenarios")
+    forms = _names(formulations, "--formulations")
+    for formulation in forms:
+        check_formulation(formulation)
+    for name in names:
+        qpbench.load_problem(name)  # every scenario is checked before any work
+    for name in names:
+        for formulation in forms:
+            console.print(f"[bold]{name} ({formulation})[/bold]")
+            _compare(name, solvers, plant, formulation, duration, 0, stress.folder(out, name, formulation), rerun,
+                     False, jobs, series_every, preset, assignments)
+    paths = stress.write_stress_report(out, names, forms)
+    console.print(f"stress suite in {out}/: {', '.join(p.name for p in paths)}")
+
+
+def _names(spec: str, option: str) -> list[str]:
+    """The comma-separated names of ``option``, each once; an error for none."""
+    names = list(dict.fromkeys(s.strip() for s in spec.split(",") if s.strip()))
+    if not names:
+        raise ValueError(f"{option} is empty")
+    return names
 
 
 def stop(bar: Progress) -> None:

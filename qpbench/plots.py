@@ -508,13 +508,16 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
     """One row per scenario: RCM max and tip max (mm, log) and held ticks, one dot per backend.
 
     ``scenarios`` maps a title to the summaries of a compare folder.  The
-    paper's bounds are dashed lines; a dot beyond its bound, or with held
-    ticks (``held_ticks`` where the summary has it, else ``failures``), is red.
-    Backends keep one row order in every panel.
+    safety thresholds (``rcm_safety_mm``, ``tip_safety_mm`` of the summaries,
+    else the paper's 15 mm and 5 mm) are dashed lines; a dot beyond its
+    threshold, or with held ticks (``held_ticks`` where the summary has it,
+    else ``failures``), is red.  Backends keep one row order in every panel.
     """
     names = list(dict.fromkeys(s["backend"] for rows in scenarios.values() for s in rows))
     ypos = {name: len(names) - i for i, name in enumerate(names)}
-    metrics = (("rcm_max_mm", "RCM max [mm]", RCM_BOUND_MM), ("tip_max_mm", "tip max [mm]", TIP_BOUND_MM),
+    first = next((s for rows in scenarios.values() for s in rows), {})
+    rcm_mm, tip_mm = first.get("rcm_safety_mm", RCM_BOUND_MM), first.get("tip_safety_mm", TIP_BOUND_MM)
+    metrics = (("rcm_max_mm", "RCM max [mm]", rcm_mm), ("tip_max_mm", "tip max [mm]", tip_mm),
                ("held_ticks", "held ticks", None))
     fig, axes = plt.subplots(len(scenarios), 3, figsize=(13, 0.3 * len(names) * len(scenarios) + 1.5),
                              layout="constrained", squeeze=False, sharey=True)
@@ -538,7 +541,8 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
             ax.set_title(f"{title}: {label}", fontsize=9)
             ax.grid(True, which="both", axis="x", alpha=0.3)
             ax.set_yticks(list(ypos.values()), list(ypos))
-    fig.suptitle("Stress scenarios: RCM and tip maxima (dashed: the paper's 15 mm and 5 mm) and held ticks")
+    fig.suptitle(f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and {tip_mm:g} mm) "
+                 "and held ticks")
     return fig
 
 

@@ -37,6 +37,7 @@ KINDS: dict[str, str] = {
     "qpsolvers": "QP solvers through qpsolvers",
     "native": "native persistent QP solvers",
     "compiled": "compiled control ticks",
+    "lexicographic": "strict-priority cascades of QPs (lex:NAME)",
     "neural": "neural dynamics",
     "baseline": "baselines",
 }

@@ -147,3 +147,8 @@ def build_kinematics(urdf: Path, wrist: str = "wrist", tip: str = "tool_tip", fl
         "kinematics", [q, r_rcm], [p_tip, p_wrist, E_rcm, J_T, J_rcm, JdH, mu, N], ["q", "r_rcm"], list(OUTPUTS)
     )
     return Kinematics(function=function, d=d, nq=model.nq)
+
+
+def grad_log_manipulability(J: np.ndarray, JdH: np.ndarray) -> np.ndarray:
+    """``grad_q log mu = (J_T◇h) vec((J_T J_T^T)^-1)``, (17)-(18) (vec column-major), in numpy."""
+    return JdH @ np.linalg.inv(J @ J.T).ravel(order="F")

@@ -16,6 +16,16 @@ define ``MISSING``, backend name -> reason, for declared backends it cannot
 provide here (``solvers/qpsolvers_backends.py``: a solver qpsolvers cannot
 import).  A backend name (or alias) defined twice is a :class:`RegistryError`.
 
+Backends built on other backends (``solvers/lex.py``: ``lex:NAME`` runs QP
+backend NAME) are made by a module-level function
+``factory_for(name, registry) -> factory`` for any name that matches one of
+the module's ``PROVIDES`` patterns: :meth:`Registry.resolve` and
+:meth:`Registry.factory` call it for such a name that is not listed (the
+factory's ``name`` is the name it resolves to; a ``ValueError`` from it is
+the user's error), and a name that ``BACKENDS`` maps to ``None`` is made by
+it once every module is imported (a ``ValueError`` then makes the name
+unavailable, with the message as the reason).
+
 ``solvers/`` is importable as the package ``qpbench.solvers`` (installed
 wheels ship it there; in a source checkout :func:`solvers_package` registers
 it).  What solver modules share lives in public modules of the package
@@ -39,6 +49,8 @@ from qpbench.backend import Backend
 from qpbench.paths import solvers_dir
 
 Factory = Callable[..., Backend]
+#: ``factory_for(name, registry)`` of a solver module: the factory of a backend ``name`` made on demand.
+Maker = Callable[[str, "Registry"], Factory]
 PACKAGE = "qpbench.solvers"
 
 
@@ -71,6 +83,9 @@ class Registry:
     available: dict[str, Factory]
     unavailable: dict[str, str]
     aliases: dict[str, str] = field(default_factory=dict)
+    #: ``pattern -> factory_for`` of the modules that make backends on demand (see the module docstring).
+    makers: dict[str, Maker] = field(default_factory=dict)
+    _made: dict[str, Factory] = field(default_factory=dict, repr=False, compare=False)
 
     def names(self) -> list[str]:
         """Available backend names (not aliases), in discovery order."""
@@ -78,9 +93,19 @@ class Registry:
 
     def resolve(self, name: str) -> str:
         """The backend name ``name`` stands for (itself, or an alias's target); ``ValueError`` if unavailable."""
+        return self._lookup(name)[0]
+
+    def _lookup(self, name: str) -> tuple[str, Factory]:
+        """The backend name ``name`` stands for and its factory (listed, or made by a module's ``factory_for``)."""
         target = self.aliases.get(name, name)
         if target in self.available:
-            return target
+            return target, self.available[target]
+        if target in self._made:
+            return self._made[target].name, self._made[target]
+        maker = next((m for pattern, m in self.makers.items() if fnmatch.fnmatchcase(target, pattern)), None)
+        if maker is not None and target not in self.unavailable:
+            factory = self._made[target] = maker(target, self)
+            return factory.name, factory
         label = f"{name!r} ({target})" if target != name else repr(name)
         reason = self.reason(target)
         if reason:
@@ -98,7 +123,7 @@ class Registry:
 
     def factory(self, name: str) -> Factory:
         """The factory of backend ``name`` (or of the backend an alias stands for)."""
-        return self.available[self.resolve(name)]
+        return self._lookup(name)[1]
 
 
 def solvers_package(name: str = PACKAGE, folder: Path | None = None) -> ModuleType:
@@ -151,6 +176,8 @@ def discover_folder(folder: Path, package: str) -> Registry:
     unavailable: dict[str, str] = {}
     aliases = {alias: target for d in declarations for alias, target in d.aliases.items()}
     origin: dict[str, str] = {}
+    makers: dict[str, Maker] = {}
+    deferred: list[str] = []
     for decl in declarations:
         try:
             module = importlib.import_module(f"{package}.{Path(decl.module).stem}")
@@ -161,19 +188,34 @@ def discover_folder(folder: Path, package: str) -> Registry:
         for name, why in getattr(module, "MISSING", {}).items():
             unavailable[name] = why
         defined = getattr(module, "BACKENDS", {})
+        maker = getattr(module, "factory_for", None)
+        if maker is not None:
+            makers.update({pattern: maker for pattern in decl.provides if _is_pattern(pattern)})
         for name, factory in defined.items():
             if not decl.covers(name):
                 raise RegistryError(f"{decl.module}: backend {name!r} is not declared in its PROVIDES {decl.provides}")
-            if name in available:
+            if name in available or name in deferred:
                 raise RegistryError(f"backend {name!r} is defined twice: in {origin[name]} and {decl.module}")
-            available[name], origin[name] = factory, decl.module
+            if factory is None and maker is None:
+                raise RegistryError(f"{decl.module}: backend {name!r} is None in BACKENDS but the module has no factory_for")
+            origin[name] = decl.module
+            if factory is None:
+                deferred.append(name)
+            else:
+                available[name] = factory
         for name in decl.provides:
             if name not in defined and name not in unavailable and not _is_pattern(name):
                 unavailable[name] = f"{decl.module} declares it in PROVIDES but its BACKENDS has no such backend"
-    clash = sorted(set(aliases) & set(available))
+    clash = sorted(set(aliases) & {*available, *deferred})
     if clash:
         raise RegistryError(f"{clash[0]!r} is both a backend and an alias (of {aliases[clash[0]]!r})")
-    return Registry(available=available, unavailable=unavailable, aliases=aliases)
+    registry = Registry(available=available, unavailable=unavailable, aliases=aliases, makers=makers)
+    for name in deferred:  # made once every module is imported: they may build on any other backend
+        try:
+            available[name] = registry.factory(name)
+        except ValueError as exc:
+            unavailable[name] = str(exc)
+    return registry
 
 
 def _is_pattern(name: str) -> bool:

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from qpbench.backend import Backend, Status, StepResult, failed
+from qpbench.kinematics import grad_log_manipulability
 from qpbench.solution import check_instance
 from qpbench.timing import Timer
 
@@ -64,11 +65,6 @@ def damped_pinv(M: np.ndarray, damping: float, rcond: float = RCOND) -> np.ndarr
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
     gain = np.where(s > rcond * s[0], s / (s * s + damping * damping), 0.0)
     return (Vt.T * gain) @ U.T
-
-
-def grad_log_manipulability(J: np.ndarray, JdH: np.ndarray) -> np.ndarray:
-    """``grad_q log mu = (J_T◇h) vec((J_T J_T^T)^-1)``, (17)-(18) (vec column-major)."""
-    return JdH @ np.linalg.inv(J @ J.T).ravel(order="F")
 
 
 def task_priority(

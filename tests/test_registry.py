@@ -96,6 +96,36 @@ def test_a_backend_defined_twice_is_an_error(tmp_path):
         plugins(tmp_path, {"a.py": GOOD.format(name="twin"), "b.py": aliased})
 
 
+MAKER = '''
+from qpbench.backend import Backend
+
+PROVIDES = ("twice:*",)
+
+
+def factory_for(name, registry):
+    inner = registry.factory(name.removeprefix("twice:"))  # a ValueError here is the user's error
+    return type("Twice", (Backend,), {"name": "twice:" + registry.resolve(name.removeprefix("twice:")),
+                                      "kind": inner.kind})
+
+
+BACKENDS = {"twice:good": None, "twice:missing": None}
+'''
+
+
+def test_a_module_can_make_backends_on_demand_from_the_others(tmp_path):
+    registry = plugins(tmp_path, {"good.py": GOOD.format(name="good") + 'ALIASES = {"g": "good"}\n', "twice.py": MAKER})
+    assert registry.names() == ["good", "twice:good"]  # listed: made once every module was imported
+    assert registry.available["twice:good"].name == "twice:good"
+    assert registry.unavailable == {"twice:missing": "unknown backend 'missing'; available: good, twice:good"}
+    assert registry.resolve("twice:g") == "twice:good" and registry.factory("twice:g")().name == "twice:good"
+    with pytest.raises(ValueError, match="unknown backend 'other'"):
+        registry.resolve("twice:other")
+    with pytest.raises(ValueError, match="backend 'twice:missing' is unavailable: unknown backend 'missing'"):
+        registry.resolve("twice:missing")
+    with pytest.raises(RegistryError, match="'twice:x' is None in BACKENDS but the module has no factory_for"):
+        plugins(tmp_path, {"t.py": 'PROVIDES = ("twice:*",)\nBACKENDS = {"twice:x": None}\n'})
+
+
 def test_the_shipped_modules_declare_what_they_define():
     registry = qpbench.backends()
     assert registry.unavailable == {}, registry.unavailable

@@ -83,11 +83,15 @@ class Tasks:
         return self.J.shape[1]
 
 
-def tasks(inst: Instance) -> Tasks:
-    """The :class:`Tasks` of ``inst``, whatever its formulation (the RCM rows always projected)."""
+def tasks(inst: Instance, box: tuple[np.ndarray, np.ndarray] | None = None) -> Tasks:
+    """The :class:`Tasks` of ``inst``, whatever its formulation (the RCM rows always projected).
+
+    ``box`` replaces the instance's joint box ``(inst.lb[:nq], inst.ub[:nq])``.
+    """
     nq = inst.nq
     N = inst.N
-    return Tasks(J=inst.J, v_d=inst.v_d, Jr=N.T @ inst.J_rcm, vr=N.T @ inst.v_rcm, lo=inst.lb[:nq], hi=inst.ub[:nq],
+    lo, hi = (inst.lb[:nq], inst.ub[:nq]) if box is None else box
+    return Tasks(J=inst.J, v_d=inst.v_d, Jr=N.T @ inst.J_rcm, vr=N.T @ inst.v_rcm, lo=lo, hi=hi,
                  grad=grad_log_manipulability(inst.J, inst.JdH))
 
 
@@ -170,7 +174,7 @@ def level_record(level: str, step: StepResult, residual: float) -> dict[str, Any
 
 
 def cascade(inst: Instance, solvers: Sequence["Backend"], weights: Mapping[str, float], eps: float, dt: float,
-            name: str) -> StepResult:
+            name: str, box: tuple[np.ndarray, np.ndarray] | None = None) -> StepResult:
     """Solve the three levels in turn, each by its own backend of ``solvers``; never raises.
 
     Returns the last level's qdot.  Failure modes: level 1 fails -> a
@@ -181,8 +185,9 @@ def cascade(inst: Instance, solvers: Sequence["Backend"], weights: Mapping[str, 
     ran; the residuals are the largest of their QPs'; ``info["levels"]``
     has one :func:`level_record` per level that ran, ``info["rcm_residual"]``
     and ``info["tip_residual"]`` are |Jr qdot - vr| and |J qdot - v_d| of the command.
+    ``box`` replaces the instance's joint box (:func:`tasks`).
     """
-    t = tasks(inst)
+    t = tasks(inst, box)
     steps: list[StepResult] = []
     records: list[dict[str, Any]] = []
     anchor: np.ndarray | None = None

@@ -14,8 +14,14 @@ a fused one (``daqp-compiled`` solves only the instances of its compiled
 tick of (22)), an unknown one.
 
 Settings: ``eps`` (:data:`qpbench.lexicographic.DEFAULT_EPS`), the
-regularization of the levels, and every setting of NAME (``options``,
-``warm_start``, ...), passed to its three instances with the preset.
+regularization of the levels; ``acceleration_bounds`` (True): the levels'
+joint box gets the acceleration bounds ``|qdot - qdot_prev| <= qdd_max dt``
+of the problem's robot (:func:`qpbench.qp.acceleration_box`) where the
+formulation's box has none (``projected``; ``soft`` has them already), since
+a cascade that never holds still loses the trocar on the dynamic plant when
+its commands jump faster than the joints can follow (``docs/backends.md``);
+and every setting of NAME (``options``, ``warm_start``, ...), passed to its
+three instances with the preset.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 
 from qpbench.backend import Backend, StepResult
 from qpbench.lexicographic import DEFAULT_EPS, LEVELS, cascade
+from qpbench.qp import acceleration_box
 
 if TYPE_CHECKING:
     from qpbench.problem import Instance, Problem
@@ -37,7 +44,7 @@ PROVIDES = ("lex:*",)
 #: The inner backends of the listed cascades: the native QP backends.
 LISTED = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
 #: The cascade's own settings (the others go to the inner backend).
-OWN: dict[str, Any] = {"eps": DEFAULT_EPS}
+OWN: dict[str, Any] = {"eps": DEFAULT_EPS, "acceleration_bounds": True}
 
 
 class Lexicographic(Backend):
@@ -54,6 +61,9 @@ class Lexicographic(Backend):
         eps = self.settings["eps"]
         if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not (math.isfinite(eps) and eps > 0):
             raise ValueError(f"backend {self.name!r}: setting eps must be a positive number, got {eps!r}")
+        if not isinstance(self.settings["acceleration_bounds"], bool):
+            raise ValueError(f"backend {self.name!r}: setting acceleration_bounds must be true or false, "
+                             f"got {self.settings['acceleration_bounds']!r}")
         passed = {key: value for key, value in settings.items() if key not in OWN}
         self.levels = tuple(self.inner(preset=preset, **passed) for _ in LEVELS)
 
@@ -67,7 +77,18 @@ class Lexicographic(Backend):
         """The three levels in turn (:func:`qpbench.lexicographic.cascade`)."""
         if self.problem is None:
             raise RuntimeError(f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)")
-        return cascade(inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name)
+        return cascade(inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name,
+                       self._box(inst))
+
+    def _box(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray] | None:
+        """The joint box with the acceleration bounds (:func:`qpbench.qp.acceleration_box`), where the
+        ``acceleration_bounds`` setting asks for them and the instance's formulation has none; else None."""
+        problem = self.problem
+        if not self.settings["acceleration_bounds"] or problem.accelerations_bounded:
+            return None
+        nq = inst.nq
+        previous = np.zeros(nq) if inst.qdot_prev is None else inst.qdot_prev
+        return acceleration_box(inst.lb[:nq], inst.ub[:nq], previous, problem.qdd_max, problem.dt, xp=np)
 
 
 def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:

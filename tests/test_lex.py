@@ -33,7 +33,8 @@ NATIVE = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
 
 
 def cascade_backend(problem: qpbench.Problem, name: str = "lex:daqp-native", **settings) -> qpbench.Backend:
-    backend = qpbench.backend(name, **settings)
+    """The cascade on the instance's own box (no acceleration bounds, which single-tick tests start from rest)."""
+    backend = qpbench.backend(name, **{"acceleration_bounds": False, **settings})
     backend.reset(problem, problem.q0)
     return backend
 
@@ -224,7 +225,7 @@ def test_settings_go_to_the_levels_and_unknown_ones_are_refused(sinusoid):
     backend = qpbench.backend("lex:daqp-native", preset="high", eps=1e-8, options={"iter_limit": 1})
     assert backend.settings["eps"] == 1e-8
     assert all(b.preset == "high" and b.options["iter_limit"] == 1 for b in backend.levels)
-    with pytest.raises(ValueError, match=r"backend 'lex:daqp-native': unknown settings \['bogus'\]; known: eps, options"):
+    with pytest.raises(ValueError, match=r"backend 'lex:daqp-native': unknown settings \['bogus'\]; known: acceleration_bounds, eps, options"):
         qpbench.backend("lex:daqp-native", bogus=1)
     with pytest.raises(ValueError, match=r"backend 'daqp-native': unknown solver option\(s\) \['iter_lmt'\]"):
         qpbench.backend("lex:daqp-native", options={"iter_lmt": 1})
@@ -248,7 +249,8 @@ def test_list_shows_the_cascades_in_their_group():
 def test_the_nominal_sinusoid_runs_as_with_daqp_native(sinusoid):
     """Both tasks hold along the nominal sinusoid, so the cascade's command is (22)'s up to ~1e-6 rad/s a tick
     (test above); over 1000 ticks of 1 ms that moves the tip by < 1e-6 rad/s x 1 s x ~1 m = 1 µm."""
-    cascade = qpbench.run(sinusoid, "lex:daqp-native", plant="dynamic", duration=1.0).summary
+    lex_alone = qpbench.backend("lex:daqp-native", acceleration_bounds=False)
+    cascade = qpbench.run(sinusoid, lex_alone, plant="dynamic", duration=1.0).summary
     plain = qpbench.run(sinusoid, "daqp-native", plant="dynamic", duration=1.0).summary
     assert cascade["failures"] == plain["failures"] == 0
     for key in ("tip_rms_mm", "tip_max_mm", "rcm_rms_mm", "rcm_max_mm"):
@@ -281,8 +283,15 @@ def test_on_the_fast_sinusoid_the_dynamic_plant_never_holds(fast):
     assert cascade.summary["rcm_max_mm"] < plain.summary["rcm_max_mm"]
 
 
-@pytest.mark.xfail(strict=True, reason="without acceleration bounds the torque-limited plant lags the commands "
-                   "by up to 2.5 rad/s and the shaft leaves the trocar by ~43 mm (docs/backends.md)")
 def test_issue_acceptance_rcm_within_1_mm_on_the_fast_sinusoid_dynamic_plant(fast):
+    """With its default acceleration bounds the cascade keeps the trocar on the dynamic plant too."""
     cascade = qpbench.run(fast, "lex:daqp-native", plant="dynamic", duration=2.0)
-    assert held_ticks(cascade) == 0 and cascade.summary["rcm_max_mm"] <= 1.0
+    assert held_ticks(cascade) == 0 and cascade.summary["rcm_max_mm"] <= 1.0 and cascade.summary["safe"]
+    assert cascade.summary["accel_max"] <= fast.qdd_max.max() * (1 + 1e-6)  # DAQP's primal tolerance
+
+
+def test_without_acceleration_bounds_the_plant_lags_and_the_shaft_leaves_the_trocar(fast):
+    """The failure mode the bounds remove: commands jumping by up to ~43 rad/s^2, joints lagging (docs/backends.md)."""
+    alone = qpbench.run(fast, qpbench.backend("lex:daqp-native", acceleration_bounds=False), plant="dynamic",
+                        duration=2.0)
+    assert held_ticks(alone) == 0 and alone.summary["rcm_max_mm"] > 10.0 and not alone.summary["safe"]

@@ -38,6 +38,8 @@ IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 IMPLICIT_METHODS = ("Radau", "BDF", "LSODA")
 PROJECTIONS = ("off", "output", "state")
 INITS = ("zeros", "random")
+#: Most forward-Euler substeps of one control period that ``substeps = "auto"`` may ask (nominal: ~100).
+MAX_SUBSTEPS = 100_000
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
 
@@ -332,10 +334,20 @@ class NeuralBackend(Backend):
         return 1.0
 
     def _substeps(self, inst: "Instance", dt: float) -> int:
+        """Forward-Euler substeps of one period: the setting, or enough for stability (``auto``).
+
+        ``auto`` refuses (``ValueError``, a failed step) a network so stiff that it would need more than
+        :data:`MAX_SUBSTEPS` per period (e.g. formulation ``soft``'s tip weight 1e7 in W), instead of
+        running for hours: an implicit integrator (``integrator = "Radau"``) is the way there.
+        """
         if self.settings["substeps"] != "auto":
             return self.settings["substeps"]
         fastest = self.gain(self.t + dt) * self._rate(inst)  # every schedule is nondecreasing
-        return max(1, math.ceil(dt * fastest)) if math.isfinite(fastest) else 1
+        substeps = max(1, math.ceil(dt * fastest)) if math.isfinite(fastest) else 1
+        if substeps > MAX_SUBSTEPS:
+            raise ValueError(f"forward Euler would need {substeps:.3g} substeps per period for stability (gain x |W|_F "
+                             f"= {fastest:.3g} /s), more than {MAX_SUBSTEPS}: use integrator = 'Radau'")
+        return substeps
 
     def _integrate(self, inst: "Instance", dt: float, y: np.ndarray, rhs: Rhs, jac: Rhs) -> Integration:
         """One period of y' = rhs(t, y) with the configured integrator, from neural time ``t``."""

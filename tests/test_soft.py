@@ -112,3 +112,12 @@ def test_closed_loop_commands_respect_the_acceleration_bounds():
     assert np.all(step <= problem.qdd_max * problem.dt * (1 + 1e-9) + 1e-12)
     assert result.summary["accel_max"] <= problem.qdd_max.max() * (1 + 1e-9)
     assert result.summary["held_ticks"] == 0 and result.summary["safe"]
+
+
+def test_forward_euler_refuses_soft_s_stiff_network_instead_of_running_for_hours():
+    """W holds w_tip = 1e7: the RNN's stable Euler step would need ~1e7 substeps per period; the step fails at once."""
+    problem = fast_problem("soft")
+    backend = qpbench.backend("rnn")
+    backend.reset(problem, problem.q0)
+    step = backend.step(problem.instance(problem.q0, 0.0), problem.dt)
+    assert not step.ok and "forward Euler would need" in step.reason and "Radau" in step.reason

@@ -657,10 +657,10 @@ def _sweep(problem: str, seeds: int, solvers: str, out: Path, workers: int | Non
     if outcome.kept:
         console.print(f"{outcome.kept} runs finished earlier, kept", soft_wrap=True)
     table = Table(title=f"sweep of {problem}: {len(outcome.rows)} runs")
-    for _, header, _ in STAT_COLUMNS[:9]:
+    for _, header, _ in STAT_COLUMNS[:10]:
         table.add_column(Text(header), justify="right")  # Text: "[s]" is no markup
     for line in backend_stats(outcome.rows):
-        table.add_row(*(results.format_cell(line.get(k), f) for k, _, f in STAT_COLUMNS[:9]))
+        table.add_row(*(results.format_cell(line.get(k), f) for k, _, f in STAT_COLUMNS[:10]))
     out_console.print(table)
     console.print(f"results in {out}/ (sweep.csv, report.md, report.html)", soft_wrap=True)
 

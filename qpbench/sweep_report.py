@@ -52,6 +52,19 @@ def converged(row: Row) -> bool:
     return not row.get("error") and row.get("convergence_time_s") is not None
 
 
+def rcm_grew(row: Row) -> bool:
+    """Whether the shaft went further from the trocar than it started, by more than the RCM threshold.
+
+    ``rcm_max_mm > start_rcm_mm + rcm_safety_mm``: a start off the trocar
+    breaches ``safe`` by itself (``docs/harness.md``); this asks whether the
+    approach made it worse (a velocity step the plant cannot follow, say).
+    """
+    start, peak = row.get("start_rcm_mm"), row.get("rcm_max_mm")
+    if row.get("error") or start is None or peak is None:
+        return False
+    return peak > start + (row.get("rcm_safety_mm") or 1.0)
+
+
 def backend_stats(rows: list[Row]) -> list[Row]:
     """One line per backend: counts, rates (%) and percentiles of the key distributions."""
     lines = []
@@ -61,6 +74,7 @@ def backend_stats(rows: list[Row]) -> list[Row]:
             "backend": name, "runs": n, "crashed": sum(bool(r.get("error")) for r in group),
             "converged_pct": 100.0 * sum(map(converged, group)) / n,
             "safe_pct": _rate(group, "safe"),
+            "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
             "failed_tick_runs": sum((r.get("failures") or 0) > 0 for r in group),
         }
         if line["crashed"]:  # what report.html warns about
@@ -79,6 +93,7 @@ def backend_stats(rows: list[Row]) -> list[Row]:
 STAT_COLUMNS = (
     ("backend", "backend", "{}"), ("runs", "runs", "{}"), ("crashed", "crashed", "{}"),
     ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
+    ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
     ("failed_tick_runs", "runs w/ failed ticks", "{}"),
     ("convergence_time_s_median", "conv. median [s]", "{:.3f}"), ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
     ("convergence_time_s_max", "conv. max [s]", "{:.3f}"),
@@ -145,12 +160,13 @@ def report_text(rows: list[Row], config: Row) -> str:
 
 
 def success_figure(rows: list[Row]) -> Figure:
-    """Bars per backend: converged, safe (if recorded) and free of failed ticks, in % of the runs."""
+    """Bars per backend: converged, safe (if recorded), free of failed ticks, RCM not grown (:func:`rcm_grew`), in %."""
     stats = backend_stats(rows)
     bars = [("converged", [s["converged_pct"] for s in stats])]
     if any(s["safe_pct"] is not None for s in stats):
         bars.append(("safe", [s["safe_pct"] or 0.0 for s in stats]))
     bars.append(("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats]))
+    bars.append(("RCM did not grow", [100.0 - s["rcm_grew_pct"] for s in stats]))
     fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
     x, width = np.arange(len(stats)), 0.8 / len(bars)
     for i, (label, heights) in enumerate(bars):

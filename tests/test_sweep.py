@@ -241,3 +241,14 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
     serial = serial_rows(PROBLEM, BACKENDS, range(4), 1.0)
     expected = [as_cells(serial[b, s]) for b in sorted(BACKENDS) for s in range(4)]
     assert [{k: v for k, v in row.items() if k in expected[0]} for row in csv_rows(out)] == expected
+
+
+def test_rcm_grew_compares_the_excursion_with_the_start():
+    from qpbench.sweep_report import backend_stats, rcm_grew
+
+    base = {"backend": "b", "seed": 0, "start_rcm_mm": 5.0, "rcm_safety_mm": 1.0, "convergence_time_s": 1.0}
+    assert not rcm_grew({**base, "rcm_max_mm": 5.9})
+    assert rcm_grew({**base, "rcm_max_mm": 6.1})
+    assert not rcm_grew({**base, "rcm_max_mm": 60.0, "error": "crashed"})
+    rows = [{**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))]
+    assert backend_stats(rows)[0]["rcm_grew_pct"] == 50.0

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import qpsolvers
 
 from qpbench.backend import Status, StepResult, failed
 from qpbench.kinematics import grad_log_manipulability
@@ -95,16 +96,13 @@ def tasks(inst: Instance, box: tuple[np.ndarray, np.ndarray] | None = None) -> T
                  grad=grad_log_manipulability(inst.J, inst.JdH))
 
 
-@dataclass(frozen=True)
-class LevelQP:
-    """One level's QP, ``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``lb <= x <= ub`` (qpsolvers' convention)."""
+#: One level's QP, ``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``lb <= x <= ub``: qpsolvers' own problem type.
+LevelQP = qpsolvers.Problem
 
-    P: np.ndarray
-    q: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
+
+def level_problem(P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> LevelQP:
+    """A level's QP with equalities and a box only (no inequality rows G x <= h)."""
+    return qpsolvers.Problem(P, q, A=A, b=b, lb=lb, ub=ub)
 
 
 def slack_level(t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.ndarray, np.ndarray],
@@ -128,7 +126,7 @@ def slack_level(t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.nd
     A = np.zeros((nk + nw, nq + nw))
     A[:nk, :nq], A[nk:, :nq], A[nk:, nq:] = K, T, -np.eye(nw)
     free = np.full(nw, np.inf)
-    return LevelQP(P, np.zeros(nq + nw), A, np.concatenate([k, v]), np.concatenate([t.lo, -free]),
+    return level_problem(P, np.zeros(nq + nw), A, np.concatenate([k, v]), np.concatenate([t.lo, -free]),
                    np.concatenate([t.hi, free]))
 
 
@@ -151,7 +149,7 @@ def manipulability_level(t: Tasks, x2: np.ndarray, h0: float, h1: float, eps: fl
     terms of (21) vanish on its feasible set.
     """
     A = np.vstack([t.Jr, t.J])
-    return LevelQP((h1 + eps) * np.eye(t.nq), -h0 * t.grad, A, A @ x2, t.lo.copy(), t.hi.copy())
+    return level_problem((h1 + eps) * np.eye(t.nq), -h0 * t.grad, A, A @ x2, t.lo.copy(), t.hi.copy())
 
 
 def level_instance(inst: Instance, qp: LevelQP, level: str) -> Instance:

@@ -171,8 +171,8 @@ def success_figure(rows: list[Row]) -> Figure:
     x, width = np.arange(len(stats)), 0.8 / len(bars)
     for i, (label, heights) in enumerate(bars):
         ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
-    ax.set_xticks(x, [s["backend"] for s in stats], rotation=20, ha="right")
-    ax.set(ylabel="% of runs", ylim=(0, 105), title=f"Success over {stats[0]['runs']} starts" if stats else "")
+    ax.set_xticks(x, [f"{s['backend']}\n({s['runs']} starts)" for s in stats], rotation=20, ha="right")
+    ax.set(ylabel="% of runs", ylim=(0, 105), title="Success over each backend's starts")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     return fig

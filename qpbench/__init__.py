@@ -11,7 +11,7 @@ from qpbench.controller import Controller, controller
 from qpbench.harness import RunResult, run
 from qpbench.problem import Instance, Problem, SingularConfiguration, list_problems, load_nominal, load_problem
 from qpbench.registry import backend, backends
-from qpbench.scenario import FORMULATIONS, ScenarioError
+from qpbench.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 from qpbench.sweep import sweep
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "Comparison",
     "controller",
     "FORMULATIONS",
+    "FORMULATIONS_OF_22",
     "Instance",
     "Problem",
     "RunResult",

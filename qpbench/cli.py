@@ -41,7 +41,7 @@ from qpbench.compare import render as render_folder
 from qpbench.harness import run_ticks
 from qpbench.problem import check_formulation
 from qpbench.safety import warnings_of
-from qpbench.scenario import FORMULATIONS, ScenarioError
+from qpbench.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
 out_console = Console(width=None if sys.stdout.isatty() else 200)
@@ -512,7 +512,7 @@ def _bench(problem_name: str, n_instances: int, solvers: str, presets: str, repe
     out = results.writable_folder(out or Path("out") / f"bench-{problem.name}")
     console.print(f"collecting {n_instances} states along a closed-loop run of {problem.name} ...")
     states = instance_bench.collect_states(problem, n_instances, seed)
-    test_set = instance_bench.build_test_set(problem, states, FORMULATIONS)
+    test_set = instance_bench.build_test_set(problem, states, FORMULATIONS_OF_22)
     with progress_bar() as bar:
         task = bar.add_task("solving", total=len(names) * len(chosen) * len(instance_bench.MODES))
         rows = instance_bench.run_benchmark(

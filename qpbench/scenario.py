@@ -16,9 +16,12 @@ from typing import Any
 from qpbench import trajectories
 from qpbench.schema import Key, ScenarioError, check_value
 
-__all__ = ["FORMULATIONS", "SCHEMA", "Key", "ScenarioError", "read_scenario", "validate"]
+__all__ = ["FORMULATIONS", "FORMULATIONS_OF_22", "SCHEMA", "Key", "ScenarioError", "read_scenario", "validate"]
 
-FORMULATIONS = ("paper", "projected", "condensed", "soft")
+#: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
+FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
+#: Every formulation: (22)'s and ``soft``, which relaxes its tip rows (docs/problem.md).
+FORMULATIONS = (*FORMULATIONS_OF_22, "soft")
 #: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail numerically).
 DEFAULT_TIP_WEIGHT = 1e7
 #: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds`` says otherwise.

@@ -132,7 +132,7 @@ def check_matches(step, ref, backend):
 
 
 @pytest.mark.parametrize("integrator", ["exact", "euler", "RK45"])
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
+@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 def test_vprnn_matches_reference_on_a_frozen_instance(problems_by_formulation, formulation, integrator):
     problem = problems_by_formulation[formulation]
     inst = problem.instance(problem.q0, 0.3)  # on the trocar
@@ -301,7 +301,7 @@ def converged_rnn(problem, inst, name="rnn-shared", **settings):
     return b, run(b, [inst] * 40, 5.0)[-1]
 
 
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
+@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 def test_rnn_matches_reference_once_converged(problems_by_formulation, formulation):
     problem = problems_by_formulation[formulation]
     inst = problem.instance(problem.q0, 0.3)

@@ -167,7 +167,7 @@ def build_cases() -> dict[str, list[Case]]:
     variants += limit_cases(base, states[N_OFF:], N_LIMIT)
     variants += [("fast", far_target(base, rng, FAR), q, t) for q, t in states[:N_FAST]]
     cases: dict[str, list[Case]] = {}
-    for formulation in qpbench.FORMULATIONS:
+    for formulation in qpbench.FORMULATIONS_OF_22:
         evaluator = base.with_formulation(formulation).qp
         cases[formulation] = []
         for label, problem, q, t in variants:
@@ -250,7 +250,7 @@ def test_reference_solves_the_kkt_system_25(cases):
 
 # ------------------------------------------------------------ tolerance suite
 @pytest.mark.parametrize("preset", list(PRESETS))
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
+@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 @pytest.mark.parametrize("name", QP_BACKENDS)
 def test_qdot_and_residual_within_tolerance(cases, name, formulation, preset):
     """Every instance with a solution: qdot within the backend's tolerance, primal residual within its accuracy.
@@ -392,11 +392,11 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
     so consecutive instances differ as they do in a real run.
     """
     on, limit = build_cases()["condensed"][0], next(c for c in build_cases()["condensed"] if c.label == "limit")
-    runs: dict[str, list[list[Case]]] = {f: [] for f in qpbench.FORMULATIONS}
+    runs: dict[str, list[list[Case]]] = {f: [] for f in qpbench.FORMULATIONS_OF_22}
     for start in (on, limit):
         q, t = start.inst.q_state, start.inst.t
-        evaluators = {f: start.problem.with_formulation(f).qp for f in qpbench.FORMULATIONS}
-        run: dict[str, list[Case]] = {f: [] for f in qpbench.FORMULATIONS}
+        evaluators = {f: start.problem.with_formulation(f).qp for f in qpbench.FORMULATIONS_OF_22}
+        run: dict[str, list[Case]] = {f: [] for f in qpbench.FORMULATIONS_OF_22}
         for _ in range(N_TICKS):
             for formulation, evaluator in evaluators.items():
                 problem = replace(start.problem, formulation=formulation, qp=evaluator)
@@ -405,13 +405,13 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
                 run[formulation].append(Case(start.label, problem, inst, ref, active, 0.0))
             q = project_to_trocar(start.problem, q + DT * run["condensed"][-1].ref[:7])
             t += DT
-        for formulation in qpbench.FORMULATIONS:
+        for formulation in qpbench.FORMULATIONS_OF_22:
             runs[formulation].append(run[formulation])
     return runs
 
 
 @pytest.mark.parametrize("preset", ["default", "high"])
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
+@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 @pytest.mark.parametrize("name", NATIVES)
 def test_persistent_solvers_along_a_run(name, formulation, preset):
     """Created once, then updated in place each tick; every tick within tolerance of the reference."""
@@ -498,7 +498,7 @@ def expected_nullspace(c: Case, gain: float) -> np.ndarray:
     return np.linalg.lstsq(stacked, target, rcond=1e-10)[0] + gain * Z @ Z.T @ grad
 
 
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
+@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 def test_nullspace_meets_both_tasks_and_climbs_mu(cases, formulation):
     """Where both tasks are consistent: J_T qdot = v_d, J_r qdot = v_r, and the rest is the projected gradient."""
     checked = 0

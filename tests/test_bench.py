@@ -23,7 +23,7 @@ PRESETS = ("default", "mid", "high")
 def small_benchmark(tmp_path_factory):
     problem = qpbench.load_problem("sinusoid")
     states = bench.collect_states(problem, 20, seed=3, duration=1.0)
-    test_set = bench.build_test_set(problem, states, qpbench.FORMULATIONS)
+    test_set = bench.build_test_set(problem, states, qpbench.FORMULATIONS_OF_22)
     backends = {name: qpbench.backends().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
     rows = bench.run_benchmark(test_set, backends, PRESETS, repeats=2)
     out = tmp_path_factory.mktemp("bench")

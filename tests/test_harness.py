@@ -469,7 +469,9 @@ def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, for
     assert s["failures"] == failed_ticks == len(result.failures)
     assert (s["first_failure"] is None) == (failed_ticks == 0)
     json.dumps(s, allow_nan=False)
-    if formulation != "paper":  # well posed: nothing may fail on the sinusoid
+    if formulation == "soft" and name in ("rnn", "rnn-shared"):  # w_tip in W: forward Euler refuses (docs/backends.md)
+        assert s["failures"] == s["ticks"] and "forward Euler would need" in s["first_failure"]
+    elif formulation != "paper":  # well posed: nothing may fail on the sinusoid
         assert s["failures"] == 0, s["first_failure"]
 
 

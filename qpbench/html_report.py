@@ -189,7 +189,8 @@ def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
 
 def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
     """:data:`~qpbench.results.TABLE_COLUMNS`, plus the :data:`SAFETY_COLUMNS` some row has."""
-    return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if any(c[0] in r for r in rows))
+    shown = {key for key, _, _ in TABLE_COLUMNS}
+    return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if c[0] not in shown and any(c[0] in r for r in rows))
 
 
 def generic_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:

@@ -50,11 +50,9 @@ TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("backend", ("backend",)),
     ("tip [mm]\nRMS/max", ("tip_rms_mm", "tip_max_mm")),
     ("RCM [mm]\nRMS/max", ("rcm_rms_mm", "rcm_max_mm")),
-    ("μ\nmean", ("mu_mean",)),
     ("μ gain\n[%]", ("mu_gain_pct",)),
     ("solve [µs]\nmed/p99", ("solve_us_median", "solve_us_p99")),
-    ("fail\nticks", ("failures",)),
-    ("safe\n", ("safe",)),
+    ("fail/\nsafe", ("failures", "safe")),
 )
 #: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
 SERIES_GZIP_LEVEL = 1
@@ -253,7 +251,7 @@ def terminal_cell(key: str, value: Any) -> str:
     if key == "mu_gain_pct":
         return f"{value:+.2f}"
     if key == "safe":
-        return "yes" if value else "NO"
+        return "ok" if value else "NO"
     return str(value)
 
 

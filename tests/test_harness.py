@@ -32,6 +32,7 @@ from qpbench.harness import (
 )
 from qpbench.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
 from qpbench.problem import Problem, SingularConfiguration
+from qpbench.stress import STRESS_SCENARIOS
 
 SHORT = 0.5  # s, for runs that only need to complete
 
@@ -251,7 +252,7 @@ def test_summary_has_the_documented_keys_in_plain_json(sinusoid):
     assert set(result.summary) == set(METRIC_KEYS) | set(ID_KEYS)
     json.dumps(result.summary, allow_nan=False)
     for value in result.summary.values():
-        assert value is None or type(value) in (str, int, float)
+        assert value is None or type(value) in (str, int, float, bool)
     n = result.summary["ticks"]
     assert n == 200
     for key in ("t", "q", "qdot", "qdot_cmd", "tip", "X_d", "tip_error_mm", "rcm_error_mm", "mu", "solve_us"):
@@ -424,10 +425,10 @@ def test_intermittent_failures_do_not_stop_the_run(sinusoid):
 class SingularAfter(Problem):
     """The sinusoid, whose instance raises after ``t = 0.1 s``."""
 
-    def instance(self, q, t):
+    def instance(self, q, t, qdot_prev=None):
         if t > 0.1:
             raise SingularConfiguration("injected singularity")
-        return super().instance(q, t)
+        return super().instance(q, t, qdot_prev)
 
 
 def test_instance_error_is_a_failed_tick(sinusoid):
@@ -479,4 +480,6 @@ def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, for
 def test_every_shipped_scenario_runs(name):
     assert {"sinusoid", "circle", "sinusoid_offset", "sinusoid_random"} <= set(qpbench.list_problems())
     result = run(name, ExactQP(), plant="dynamic", duration=0.3)
-    assert result.summary["problem"] == name and result.summary["failures"] == 0 and finite_series(result)
+    assert result.summary["problem"] == name and finite_series(result)
+    if name not in STRESS_SCENARIOS:  # a stress scenario may make (22) infeasible: that is what it stresses
+        assert result.summary["failures"] == 0

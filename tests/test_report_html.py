@@ -87,7 +87,9 @@ def test_headers_carry_units():
     assert html_report.header("solve_us_median") == "solve us median"  # the unit is a suffix only
     assert html_report.header("runtime_us") == "runtime [us]"
     columns = html_report.compare_columns([summary("a", held_ticks=0)])
-    assert ("held_ticks", "held ticks", "{}") in columns and ("safe", "safe", "{}") not in columns
+    assert ("held_ticks", "held ticks", "{}") in columns and ("tip_breach_s", "tip breach [s]", "{:.3f}") not in columns
+    keys = [key for key, _, _ in columns]
+    assert len(keys) == len(set(keys)) and "safe" in keys  # the table's own safety columns, once
 
 
 def test_report_is_self_contained_and_complete(compared):

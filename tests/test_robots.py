@@ -296,7 +296,8 @@ def test_robot_data_file(name):
     assert set(data["controller"]) == {"kp", "kd"}
     for gains in data["controller"].values():
         assert len(gains) == model.nq and all(g > 0 for g in gains)
-    assert data.get("limits", {}).get("acceleration") == (PANDA_ACCELERATION if name == "panda" else None)
+    torque_derived = {"lwr4": [11.0] * 7, "iiwa14": [15.0] * 7}  # test_torque_derived_acceleration_limits_...
+    assert data.get("limits", {}).get("acceleration") == (PANDA_ACCELERATION if name == "panda" else torque_derived[name])
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -78,7 +78,8 @@ def test_default_scenario_meets_the_paper_task(sinusoid):
     assert np.linalg.norm(sinusoid.rcm - out["wrist"]) > 0.0
     assert sinusoid.trajectory.kind == "sinusoid" and np.max(np.abs(sinusoid.trajectory.amplitude)) >= 0.02
     assert sinusoid.duration >= 10 and sinusoid.dt == 0.001
-    assert sinusoid.weights == {"h0": 0.1, "h1": 10.0, "h2": 50.0, "h3": 30.0, "h4": 30.0, "k1": 5.0, "k2": 5.0, "alpha": 10.0}
+    assert sinusoid.weights == {"h0": 0.1, "h1": 10.0, "h2": 50.0, "h3": 30.0, "h4": 30.0, "k1": 5.0, "k2": 5.0, "alpha": 10.0,
+                                "w_tip": 1e7}  # w_tip: formulation soft's, unused by (22)
     X_d, Xd_dot = sinusoid.target(0.0)
     np.testing.assert_allclose(X_d, out["tip"], atol=1e-12)
     tip_below = all(sinusoid.target(t)[0][2] < sinusoid.rcm[2] for t in np.linspace(0, 10, 101))

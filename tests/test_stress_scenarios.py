@@ -14,6 +14,7 @@ import math
 import re
 import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -276,7 +277,7 @@ def test_every_stress_scenario_runs_in_closed_loop():
 
 
 def test_the_effects_are_documented():
-    text = (problems_dir().parent / "docs" / "scenarios.md").read_text()
+    text = (Path(__file__).parent.parent / "docs" / "scenarios.md").read_text()  # a checkout's docs (not installed)
     for key in ("step_force", "step_start", "step_end", "sine_amplitude", "sine_frequency", "sine_start",
                 "noise_std", "quantization", "tool_mass", "friction", "damping", *STRESS):
         assert re.search(rf"`{key}`", text), key

@@ -351,10 +351,11 @@ def metrics(
     steady = slice(start, None)
     mu = rec.mu[np.isfinite(rec.mu)]
     excess = limit_excess(rec, problem)
+    violations = excess > LIMIT_TOLERANCE
     mu_mean = _finite_mean(rec.mu)
     thresholds = problem.settings.get("safety", {})
-    safety = safety_metrics(tip_err, rcm_err, rec.status == _STATUS_CODE[Status.FAILED], excess, rec.torque_saturated,
-                            rec.qdot_cmd, problem.dt, **thresholds)
+    safety = safety_metrics(tip_err, rcm_err, rec.status == _STATUS_CODE[Status.FAILED], violations,
+                            rec.torque_saturated, rec.qdot_cmd, problem.dt, **thresholds)
     out = {
         "tip_rms_mm": _rms(tip_err),
         "tip_max_mm": float(tip_err.max()),
@@ -371,8 +372,8 @@ def metrics(
         "convergence_time_s": float(rec.t[start]) if converged else None,
         **_named("solve_us", ("median", "p95", "p99", "max"), percentiles(rec.solve_us, (50, 95, 99, 100))),
         **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
-        "limit_violations": int(np.count_nonzero(excess > 0.0)),
-        "limit_violation_max": float(max(excess.max() + LIMIT_TOLERANCE, 0.0)),
+        "limit_violations": int(np.count_nonzero(violations)),
+        "limit_violation_max": float(max(excess.max(), 0.0)),
         "failures": len(failures),
         "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
         **safety,
@@ -400,11 +401,11 @@ def convergence_index(*within: np.ndarray) -> int | None:
 
 
 def limit_excess(rec: _Series, problem: Problem) -> np.ndarray:
-    """Worst excess per tick of a measured joint angle (rad) or velocity (rad/s) over its limit, beyond
-    :data:`LIMIT_TOLERANCE` (positive: a violation)."""
+    """Worst excess per tick of a measured joint angle (rad) or velocity (rad/s) over its limit (a violation
+    beyond :data:`LIMIT_TOLERANCE`)."""
     over_q = np.maximum(problem.q_min - rec.q, rec.q - problem.q_max)
     over_qd = np.abs(rec.qdot) - problem.qd_max
-    return np.maximum(over_q, over_qd).max(axis=1) - LIMIT_TOLERANCE
+    return np.maximum(over_q, over_qd).max(axis=1)
 
 
 def without_manipulability(problem: Problem) -> Problem:

@@ -40,8 +40,6 @@ PACKAGES = ("qpbench", "numpy", "scipy", "casadi", "pin", "mujoco", "qpsolvers",
             "daqp", "piqp", "quadprog", "matplotlib", "imageio-ffmpeg")
 #: Safety keys of a run summary (shown, and warned about, where a summary has them).
 SAFETY_COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("safe", "safe", "{}"),
-    ("rcm_breach_s", "RCM breach [s]", "{:.3f}"),
     ("tip_breach_s", "tip breach [s]", "{:.3f}"),
     ("held_ticks", "held ticks", "{}"),
 )
@@ -189,8 +187,7 @@ def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
 
 def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
     """:data:`~qpbench.results.TABLE_COLUMNS`, plus the :data:`SAFETY_COLUMNS` some row has."""
-    shown = {key for key, _, _ in TABLE_COLUMNS}
-    return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if c[0] not in shown and any(c[0] in r for r in rows))
+    return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if any(c[0] in r for r in rows))
 
 
 def generic_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:

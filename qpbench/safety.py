@@ -45,7 +45,7 @@ def command_acceleration(qdot_cmd: np.ndarray, dt: float) -> np.ndarray:
     return np.abs(qdot_cmd - previous).max(axis=1) / dt
 
 
-def safety_metrics(tip_err: np.ndarray, rcm_err: np.ndarray, held: np.ndarray, limit_excess: np.ndarray,
+def safety_metrics(tip_err: np.ndarray, rcm_err: np.ndarray, held: np.ndarray, violations: np.ndarray,
                    torque_saturated: np.ndarray, qdot_cmd: np.ndarray, dt: float,
                    rcm_mm: float = DEFAULT_RCM_MM, tip_mm: float = DEFAULT_TIP_MM) -> dict[str, Any]:
     """The :data:`SAFETY_KEYS` of a run from its per-tick series.
@@ -56,8 +56,9 @@ def safety_metrics(tip_err: np.ndarray, rcm_err: np.ndarray, held: np.ndarray, l
         |E_end| and |E_rcm| per tick (mm).
     held
         True where the tick was held because the backend failed.
-    limit_excess
-        Worst excess of a measured joint angle or velocity over its limit per tick (> 0: a violation).
+    violations
+        True where a measured joint angle or velocity was beyond its limit (``qpbench.harness.limit_excess``
+        above ``LIMIT_TOLERANCE``).
     torque_saturated
         True where a joint torque was clipped at its effort limit (dynamic plant).
     qdot_cmd
@@ -70,7 +71,6 @@ def safety_metrics(tip_err: np.ndarray, rcm_err: np.ndarray, held: np.ndarray, l
     rcm_s, rcm_first = breach(rcm_err, rcm_mm, dt)
     tip_s, tip_first = breach(tip_err, tip_mm, dt)
     held_ticks = int(np.count_nonzero(held))
-    violations = limit_excess > 0.0
     return {
         "rcm_safety_mm": float(rcm_mm),
         "tip_safety_mm": float(tip_mm),

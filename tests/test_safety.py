@@ -13,7 +13,7 @@ def series(n: int = 100):
     """A quiet run of n ticks: small errors, no held tick, no violation, a constant command."""
     return {
         "tip_err": np.full(n, 0.5), "rcm_err": np.full(n, 0.1), "held": np.zeros(n, bool),
-        "limit_excess": np.full(n, -0.1), "torque_saturated": np.zeros(n, bool), "qdot_cmd": np.full((n, 2), 0.01),
+        "violations": np.zeros(n, bool), "torque_saturated": np.zeros(n, bool), "qdot_cmd": np.full((n, 2), 0.01),
         "dt": DT,
     }
 
@@ -33,7 +33,7 @@ def test_breaches_are_timed_from_their_first_tick():
     s["rcm_err"][30:45] = 2.5  # 15 ticks above 1 mm from t = 0.030 s
     s["tip_err"][10:12] = 6.0  # 2 ticks above 5 mm
     s["held"][50] = True
-    s["limit_excess"][70:73] = 0.02
+    s["violations"][70:73] = True
     s["torque_saturated"][[5, 6, 90]] = True
     out = safety_metrics(**s)
     assert out["rcm_breach_s"] == 15 * DT and out["rcm_breach_first_s"] == 0.030
@@ -52,7 +52,7 @@ def test_breaches_are_timed_from_their_first_tick():
 
 
 def test_each_breach_alone_makes_a_run_unsafe_but_a_tip_breach_does_not():
-    for key, value in (("rcm_err", 1.01), ("limit_excess", 1e-9)):
+    for key, value in (("rcm_err", 1.01), ("violations", True)):
         s = series()
         s[key][40] = value
         assert safety_metrics(**s)["safe"] is False, key

@@ -20,9 +20,10 @@ Formulations (``docs/problem.md``):
     manipulability term becomes the linear term -h0 (grad log mu)^T qdot.
 ``soft``
     ``condensed`` with a slack on the tip rows (x = [qdot; s], weight
-    ``w_tip``) and, by default, joint acceleration bounds in the box: feasible
-    whenever the RCM rows are, so the robot never holds because the tip is out
-    of reach.
+    ``w_tip``), by default joint acceleration bounds in the box, and the RCM
+    rows' target limited to the RCM rates the box reaches
+    (:func:`qpbench.qp.reachable_rcm_target`): feasible at every state, so
+    the robot never holds because the tip or the trocar is out of reach.
 
 Every formulation can have the acceleration bounds
 ``|qdot - qdot_prev| <= qdd_max dt`` (``[limits] acceleration_bounds``).

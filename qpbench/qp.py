@@ -29,6 +29,10 @@ QP_OUTPUTS = ("P", "q", "A", "b", "lb", "ub", "tip", "wrist", "E_rcm", "J_T", "J
               "X_d", "Xd_dot", "checksum", "convexity")
 #: Inputs of the QP function, in order: the state, the previous command, the time, the scenario's constants.
 QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
+#: Fraction of the inscribed radius of the reachable RCM rates that ``soft``'s RCM target may
+#: use (:func:`reachable_rcm_target`): strictly inside, so that the RCM rows and the box never
+#: meet in one point only.
+RCM_REACH_MARGIN = 0.9
 
 
 @dataclass(frozen=True)
@@ -125,6 +129,52 @@ def acceleration_box(lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp
     return lo2, hi2
 
 
+def reachable_rcm_target(Jr: Any, vr: Any, lo: Any, hi: Any,
+                         margin: float = RCM_REACH_MARGIN) -> Any:
+    """The RCM rows' target ``vr`` limited to RCM rates that a ``qdot`` of the box reaches.
+
+    The rates ``Jr qdot`` of the box ``lo <= qdot <= hi`` form the zonotope
+    ``Z = c + sum_i [-1, 1] g_i`` with centre ``c = Jr (lo + hi) / 2`` and
+    generators ``g_i = Jr[:, i] (hi_i - lo_i) / 2`` (2-vectors: the RCM rows
+    are projected normal to the shaft).  Its support function is
+    ``h(u) = u . c + sum_i |u . g_i|``.  On a centrally symmetric polygon the
+    least of ``h(u) - u . c`` over unit u -- the radius rho of the largest
+    disk about c inside Z -- is reached at an edge normal ``g_j^perp / |g_j|``,
+    so ``rho = min_j sum_i |g_j x g_i| / |g_j|`` over the nonzero generators
+    (0 when Z is a point or a segment).  The target is
+
+    - ``vr`` itself where ``|vr - c| <= margin rho``, bit for bit, so that
+      nothing changes where the RCM rows of (20) are reachable;
+    - else ``c + margin rho (vr - c) / |vr - c|``, the point of that disk
+      nearest to ``vr``.
+
+    So ``Jr qdot = target`` has a solution in the box at every state: the task
+    scaling of Flacco, De Luca and Khatib (IEEE T-RO 31(3), 2015) with the box
+    of the acceleration bounds.  Its residual against ``vr`` is
+    ``max(0, |vr - c| - margin rho)``, between the least one the box allows
+    (the first level of :mod:`qpbench.lexicographic`) and that plus
+    ``R - margin rho``, R the largest ``|z - c|`` over Z.
+
+    ``Jr`` (2 x nq), ``vr`` (2), ``lo`` and ``hi`` (nq) are CasADi SX, or DM
+    to evaluate the same code numerically (``tests/test_soft.py``).
+    """
+    half, c = (hi - lo) / 2, Jr @ ((lo + hi) / 2)
+    G = Jr @ ca.diag(half)
+    norms = ca.sqrt(ca.sum1(G**2)).T
+    cross = ca.fabs(G[0, :].T @ G[1, :] - G[1, :].T @ G[0, :])  # (j, i): |g_j x g_i|
+    support = ca.sum2(cross) / ca.fmax(norms, _TINY) + (norms <= 0) * _HUGE  # g_j = 0: no edge
+    rho = ca.if_else(ca.mmax(norms) > 0, ca.mmin(support), 0)
+    d = vr - c
+    dist, reach = ca.norm_2(d), margin * rho
+    return ca.if_else(dist <= reach, vr, c + reach / ca.fmax(dist, _TINY) * d)
+
+
+#: Floor of the denominators of :func:`reachable_rcm_target` (no 0/0 in a branch not taken).
+_TINY = 1e-300
+#: A support value (m/s) above every real one, for the generators that are zero.
+_HUGE = 1e300
+
+
 def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory) -> ca.Function:
     """The QP of (21)-(22) at one state, in qpsolvers' convention, for ``formulation``.
 
@@ -141,7 +191,9 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     - (22): ``[J 0; Jr 0; 0 K] x = [v_d; v_rcm; vec(I)]``, qdot in Omega, psi free;
     - ``condensed``: psi pinned to vec((J J^T)^-1), the bilinear term becomes
       ``-h0 (J◇h psi)^T qdot = -h0 (grad log mu)^T qdot`` (17) and the h4 term vanishes;
-    - ``soft``: ``condensed`` with a slack on the tip rows (:func:`_tip_slack`);
+    - ``soft``: ``condensed`` with a slack on the tip rows (:func:`_tip_slack`) and the RCM
+      rows' target limited to the rates the box reaches (:func:`reachable_rcm_target`; the
+      h3 penalty of (21) keeps vr: on those hard rows it is a constant);
     - the joint box Omega (:func:`merged_box`) intersected with the acceleration
       bounds (:func:`acceleration_box`; ``qdd_max = inf`` turns them off);
     - checks: ``checksum``, the sum of P, q, A, b and the joint box (NaN or
@@ -169,7 +221,8 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
         if formulation == "condensed":
             A, b, lb, ub = ca.vertcat(J, Jr), ca.vertcat(v_d, vr), lo, hi
         else:
-            P, lin, A, b, lb, ub = _tip_slack(P, lin, J, Jr, v_d, vr, lo, hi, p["w_tip"])
+            reached = reachable_rcm_target(Jr, vr, lo, hi)  # h3's term keeps vr: constant here
+            P, lin, A, b, lb, ub = _tip_slack(P, lin, J, Jr, v_d, reached, lo, hi, p["w_tip"])
     else:
         K = ca.kron(ca.DM.eye(N_TASK), J @ J.T)
         vec_I = ca.DM(np.eye(N_TASK).ravel(order="F"))
@@ -191,7 +244,8 @@ def _tip_slack(P: ca.SX, lin: ca.SX, J: ca.SX, Jr: ca.SX, v_d: ca.SX, vr: ca.SX,
 
     ``x = [qdot; s]``, cost ``1/2 qdot^T P qdot + lin^T qdot + w_tip/2 |s|^2``,
     ``J qdot - s = v_d`` and the RCM rows ``Jr qdot = vr`` hard, s free: feasible
-    whenever the RCM rows are within the box.
+    whenever the RCM rows are within the box, which ``vr`` of
+    :func:`reachable_rcm_target` always is.
     """
     n_tip, nq = J.shape
     P = ca.blockcat([[P, ca.SX(nq, n_tip)], [ca.SX(n_tip, nq), w_tip * ca.SX.eye(n_tip)]])

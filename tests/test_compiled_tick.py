@@ -92,6 +92,52 @@ def test_nominal_sinusoid_matches_and_never_fails(sinusoid):
     np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9)
 
 
+@pytest.fixture(scope="module")
+def off_trocar_soft() -> qpbench.Problem:
+    """``soft`` 5 mm off the trocar (``random_start``, seed 0): its RCM target limited at t = 0."""
+    return qpbench.load_problem("random_start", formulation="soft", seed=0)
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
+def test_soft_off_the_trocar_equals_daqp_native(off_trocar_soft, plant):
+    """``soft``'s limited RCM target in the compiled tick: daqp-native's commands to 1e-9.
+
+    The statuses agree except where casadi's DAQP (0.5, no refactorization) calls a tick
+    inaccurate that the daqp package (0.11) solves: its iterate leaves A x - b at ~1e-12,
+    which the tip slack's multipliers (w_tip |s| ~ 1e6, the tip 50 mm off) make a duality
+    gap above the accuracy 1e-6 (the test below).
+    """
+    compiled = qpbench.run(off_trocar_soft, "daqp-compiled", plant=plant, duration=1.0)
+    native = qpbench.run(off_trocar_soft, "daqp-native", plant=plant, duration=1.0)
+    np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(compiled.series["mu"], native.series["mu"], rtol=1e-12)
+    pairs = set(zip(compiled.series["status"].tolist(), native.series["status"].tolist()))
+    assert pairs <= {(0, 0), (1, 1), (1, 0)} and (0, 0) in pairs
+    assert compiled.summary["failures"] == native.summary["failures"] == 0
+    assert compiled.summary["held_ticks"] == 0
+    rcm = compiled.series["rcm_error_mm"]
+    assert rcm.max() <= rcm[0] + 1e-9 and rcm[-1] < 0.1 * rcm[0]
+
+
+def test_soft_s_status_differences_are_the_duality_gap_of_casadi_s_daqp(off_trocar_soft):
+    """At the start, both cold: the same x to 1e-9; casadi's DAQP inaccurate by its gap alone."""
+    problem = off_trocar_soft
+    inst = problem.instance(problem.q0, 0.0, np.zeros(problem.nq))
+    steps = {}
+    for name in ("daqp-compiled", "daqp-native"):
+        backend = qpbench.backend(name)
+        backend.reset(problem, problem.q0)
+        steps[name] = backend.step(inst, problem.dt)
+    compiled, native = steps["daqp-compiled"], steps["daqp-native"]
+    accuracy = qpbench.backend("daqp-native").accuracy
+    assert native.status is Status.SOLVED and compiled.status is Status.INACCURATE
+    assert np.abs(compiled.x - native.x).max() < 1e-9
+    assert compiled.primal_residual < 1e-9 and compiled.dual_residual < accuracy
+    assert compiled.duality_gap > accuracy
+    assert max(native.primal_residual, native.dual_residual, native.duality_gap) < accuracy
+
+
 @pytest.mark.parametrize("nq", [6, 8])
 def test_other_arms_give_the_same_commands(tmp_path, nq):
     """The 6- and 8-joint arms of tests/test_arms.py: sizes from the model, the same commands as daqp-native."""
@@ -332,25 +378,49 @@ def _states_file(series: dict[str, np.ndarray], path) -> None:
         f.write(" ".join(["0.5", "nan", *["0"] * (2 * series["q"].shape[1] - 1)]) + "\n")
 
 
-@pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler")
+def _exported_statuses(problem: qpbench.Problem, series: dict[str, np.ndarray],
+                       tmp_path) -> np.ndarray:
+    """Export, build and drive ``problem``'s controller through ``series``' states and a bad one.
+
+    Checks that it ran every tick, gave the statuses and commands (1e-9) of ``series`` and
+    failed the bad state; returns its statuses.
+    """
+    out = tmp_path / "controller"
+    ct.export_controller(problem, out)
+    build = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True,
+                           env={**os.environ, "CFLAGS": "-O2"})
+    assert build.returncode == 0, build.stderr
+    _states_file(series, tmp_path / "states.txt")
+    driver = subprocess.run([str(out / "driver"), str(tmp_path / "states.txt")],
+                            capture_output=True, text=True,
+                            env={k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"})
+    assert driver.returncode == 0, driver.stderr
+    assert f"{len(series['t']) + 1} ticks" in driver.stderr
+    lines = np.loadtxt(driver.stdout.splitlines())
+    status, reason, qdot = lines[:, 0].astype(int), lines[:, 1].astype(int), lines[:, 3:]
+    np.testing.assert_array_equal(status[:-1], series["status"])
+    np.testing.assert_allclose(qdot[:-1], series["qdot_cmd"], rtol=0, atol=1e-9)
+    assert status[-1] == 2 and reason[-1] == ct.BAD_INPUT and not qdot[-1].any()
+    return status
+
+
+NO_COMPILER = shutil.which("make") is None or shutil.which("cc") is None
+
+
+@pytest.mark.skipif(NO_COMPILER, reason="needs make and a C compiler")
 def test_exported_controller_builds_and_agrees_with_python(stressed, tmp_path):
     problem = stressed["projected"]
     run = qpbench.run(problem, "daqp-compiled", plant="dynamic", duration=3.0)
-    out = tmp_path / "controller"
-    ct.export_controller(problem, out)
-    build = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True, env={**os.environ, "CFLAGS": "-O2"})
-    assert build.returncode == 0, build.stderr
-    _states_file(run.series, tmp_path / "states.txt")
-    driver = subprocess.run([str(out / "driver"), str(tmp_path / "states.txt")], capture_output=True, text=True,
-                            env={k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"})
-    assert driver.returncode == 0, driver.stderr
-    assert f"{len(run.series['t']) + 1} ticks" in driver.stderr
-    lines = np.loadtxt(driver.stdout.splitlines())
-    status, reason, qdot = lines[:, 0].astype(int), lines[:, 1].astype(int), lines[:, 3:]
-    np.testing.assert_array_equal(status[:-1], run.series["status"])
-    np.testing.assert_allclose(qdot[:-1], run.series["qdot_cmd"], rtol=0, atol=1e-9)
-    assert (status == 2).sum() > 1000 and (status == 0).sum() > 1000  # failed and solved (bound-active) ticks
-    assert status[-1] == 2 and reason[-1] == ct.BAD_INPUT and not qdot[-1].any()
+    status = _exported_statuses(problem, run.series, tmp_path)
+    assert (status == 2).sum() > 1000 and (status == 0).sum() > 1000  # failed, solved ticks
+
+
+@pytest.mark.skipif(NO_COMPILER, reason="needs make and a C compiler")
+def test_exported_soft_controller_agrees_off_the_trocar(off_trocar_soft, tmp_path):
+    """``qpbench export-controller --formulation soft``: the limited RCM target, in C."""
+    run = qpbench.run(off_trocar_soft, "daqp-compiled", plant="dynamic", duration=1.0)
+    status = _exported_statuses(off_trocar_soft, run.series, tmp_path)
+    assert not (status[:-1] == 2).any()  # never held
 
 
 def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):

@@ -37,7 +37,7 @@ KINDS: dict[str, str] = {
     "qpsolvers": "QP solvers through qpsolvers",
     "native": "native persistent QP solvers",
     "compiled": "compiled control ticks",
-    "lexicographic": "strict-priority cascades of QPs (lex:NAME)",
+    "lexicographic": "strict priorities: QP cascades (lex:NAME), DAQP's hierarchical QP",
     "neural": "neural dynamics",
     "baseline": "baselines",
 }

@@ -584,7 +584,8 @@ def _perf(problem_name: str, solvers: str, ticks: int, formulation: str | None, 
 
 @cli.command("export-controller")
 @click.argument("problem")
-@click.option("--solver", default="daqp", show_default=True, help="QP solver of the controller (daqp).")
+@click.option("--solver", default="daqp", show_default=True,
+              help="daqp: the QP of the formulation; daqp-hqp: the strict hierarchy (formulation hierarchy).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder to write.")
 @formulation_option
 def export_controller(problem: str, solver: str, out: Path, formulation: str | None) -> None:
@@ -598,9 +599,12 @@ def _export_controller(problem_name: str, solver: str, out: Path, formulation: s
 
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     written = compiled_tick.export_controller(problem, results.writable_folder(out), solver)
-    daqp = compiled_tick.daqp_location()
-    out_console.print(f"{problem.name} ({problem.formulation}): {', '.join(p.name for p in written)} in {out}/")
-    out_console.print(f"DAQP_INCLUDE={daqp.include}\nDAQP_LIB={daqp.lib}\nbuild: make -C {out}   (docs/deploy.md)")
+    make = (out / "Makefile").read_text()
+    form = "hierarchy" if solver == "daqp-hqp" else problem.formulation
+    out_console.print(f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/")
+    for key in ("DAQP_INCLUDE", "DAQP_LIB"):
+        out_console.print(next(line for line in make.splitlines() if line.startswith(f"{key} ?=")).replace(" ?= ", "="))
+    out_console.print(f"build: make -C {out}   (docs/deploy.md)")
 
 
 @cli.command()

@@ -27,23 +27,26 @@ the settings they share, and the differences are in ``docs/backends.md``.
 
 from __future__ import annotations
 
-import math
-
 import ctypes
 import hashlib
+import importlib.metadata
+import math
 import subprocess
+import sysconfig
 import tempfile
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib.resources import files
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from qpbench.codegen import build_library, cache_dir, densified, find_compiler
 from qpbench.daqp_flags import EXIT_FLAGS
+from qpbench.hierarchy import DAQP_TUNED
+from qpbench.scenario import CONDENSED_FORMS
 from qpbench.problem import CONVEXITY_MARGIN, QP_FIELDS, SINGULAR_MU, Instance, qp_data_layout
 from qpbench.solution import FAILURE_WORDS, packed_residual_function
 from qpbench.tolerances import default_accuracy
@@ -51,8 +54,9 @@ from qpbench.tolerances import default_accuracy
 if TYPE_CHECKING:
     from qpbench.problem import Problem
 
-#: The hand-written template and the files that go with an export (package data of ``qpbench/c``).
-TEMPLATE = ("qpbench_controller.c", "qpbench_controller.h")
+#: The hand-written files every tick compiles with its template, and those that go with an export
+#: (package data of ``qpbench/c``).
+COMMON = ("qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h")
 EXPORT_EXTRAS = ("driver.c", "Makefile")
 #: Inputs of the QP function that the tick knows, by name; ``qdot_prev`` is optional.
 QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
@@ -63,18 +67,25 @@ DAQP_SETTINGS = {"pivot_tol": 1e-8, "iter_limit": 10000}
 #: Settings the C controller takes by name (``qpbench_controller_set``), besides ``accuracy``.
 SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
             "fval_bound", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt")
+#: Those of the hierarchy's tick (DAQP 0.11's settings, ``qpbench_hierarchy.c``).
+HIERARCHY_SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
+                      "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "w_soft", "sing_tol",
+                      "refactor_tol")
+#: The DAQP release whose API ``qpbench/c/daqp_hqp_api.h`` declares (the hierarchy's tick links it).
+DAQP_HQP_VERSION = "0.11."
 
 #: Codes of ``qpbench_tick_info.status`` and ``.reason`` (qpbench_controller.h).
 SOLVED, INACCURATE, FAILED = 0, 1, 2
 OK, BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX = range(8)
-SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUALS = range(8, 14)
+SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUALS, LEVEL_FAILED = range(8, 15)
 #: Reasons found before DAQP runs, on the state or the data (the warm start is kept).
 BEFORE_DAQP = (BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX)
 
 #: ``qpbench_tick_info`` as a numpy record (C layout: six ints, then doubles).
 INFO = np.dtype([("status", np.intc), ("reason", np.intc), ("index", np.intc), ("exitflag", np.intc),
                  ("iterations", np.intc), ("setup", np.intc), ("primal_residual", float),
-                 ("dual_residual", float), ("duality_gap", float), ("mu", float), ("model_us", float),
+                 ("dual_residual", float), ("duality_gap", float), ("tip_residual", float),
+                 ("rcm_residual", float), ("mu", float), ("model_us", float),
                  ("solve_us", float), ("daqp_us", float)], align=True)
 
 
@@ -90,6 +101,8 @@ class TickInfo(NamedTuple):
     primal_residual: float
     dual_residual: float
     duality_gap: float
+    tip_residual: float
+    rcm_residual: float
     mu: float
     model_us: float
     solve_us: float
@@ -98,28 +111,62 @@ class TickInfo(NamedTuple):
 
 @dataclass(frozen=True)
 class DaqpLocation:
-    """DAQP's headers and shared library as the casadi wheel installs them."""
+    """A DAQP to link: compiler flags (the rpath included) and what identifies it in the cache key."""
 
-    include: Path
-    lib: Path
-
-    @property
-    def flags(self) -> tuple[str, ...]:
-        """Compiler flags to build against it, the rpath included."""
-        return (f"-I{self.include}", f"-L{self.lib}", "-ldaqp", f"-Wl,-rpath,{self.lib}", "-lm")
-
-    def headers(self) -> str:
-        """The text of the headers whose structures the tick uses (part of the cache key)."""
-        return "".join((self.include / name).read_text() for name in ("types.h", "api.h", "utils.h"))
+    flags: tuple[str, ...]
+    identity: str
+    include: Path | None = None
+    lib: Path | None = None
 
 
 def daqp_location() -> DaqpLocation:
-    """``casadi/include/daqp`` and the folder of ``casadi/libdaqp.so``; FileNotFoundError if missing."""
+    """casadi's DAQP: ``casadi/include/daqp`` and ``casadi/libdaqp.so``; FileNotFoundError if missing."""
     root = Path(ca.__file__).resolve().parent
-    location = DaqpLocation(root / "include" / "daqp", root)
-    if not (location.include / "api.h").exists() or not (location.lib / "libdaqp.so").exists():
+    include = root / "include" / "daqp"
+    if not (include / "api.h").exists() or not (root / "libdaqp.so").exists():
         raise FileNotFoundError(f"no DAQP in the casadi package at {root} (libdaqp.so and include/daqp/api.h)")
-    return location
+    headers = "".join((include / name).read_text() for name in ("types.h", "api.h", "utils.h"))
+    flags = (f"-I{include}", f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}", "-lm")
+    return DaqpLocation(flags, headers, include, root)
+
+
+def daqp_module_location() -> DaqpLocation:
+    """The ``daqp`` package's DAQP, its Python extension module, which exports DAQP's C API.
+
+    ValueError if its release is not :data:`DAQP_HQP_VERSION` (the one whose
+    API ``daqp_hqp_api.h`` declares).  The module's own references to Python
+    resolve in the Python process that loads the tick; an exported
+    controller links libpython for them, or DAQP's sources (``docs/deploy.md``).
+    """
+    import daqp
+
+    version = importlib.metadata.version("daqp")
+    if not version.startswith(DAQP_HQP_VERSION):
+        raise ValueError(f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API")
+    module = Path(daqp.__file__).resolve()
+    flags = (str(module), f"-Wl,-rpath,{module.parent}", "-lm")
+    return DaqpLocation(flags, f"daqp {version} {module}", None, module.parent)
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """A kind of compiled tick: its template in ``qpbench/c``, the DAQP it links, the settings it takes."""
+
+    name: str
+    template: tuple[str, ...]
+    settable: tuple[str, ...]
+    locate: Callable[[], DaqpLocation]
+
+    def sources(self) -> dict[str, str]:
+        """The hand-written files of the tick."""
+        return template_sources(self.template + COMMON)
+
+
+#: One QP of any formulation by casadi's DAQP (``daqp-compiled``); the strict hierarchy by the
+#: ``daqp`` package's hierarchical QP, on the ``hierarchy`` formulation (``daqp-hqp-compiled``).
+QP_TICK = Flavour("qp", ("qpbench_controller.c",), SETTABLE, daqp_location)
+HIERARCHY_TICK = Flavour("hierarchy", ("qpbench_hierarchy.c", "daqp_hqp_api.h"), HIERARCHY_SETTABLE,
+                         daqp_module_location)
 
 
 def failure_flags() -> list[int]:
@@ -181,7 +228,7 @@ def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accurac
         "QPBENCH_NQ": qp.nnz_in(inputs["q_state"]), "QPBENCH_NX": n, "QPBENCH_NEQ": m,
         "QPBENCH_NDATA": sum(size for _, size in qp_data_layout(n, m).values()),
         "QPBENCH_NPARAMS": qp.nnz_in(inputs["params"]),
-        "QPBENCH_MU_MIN": repr(SINGULAR_MU) if problem.formulation == "condensed" else "(-1.0)",
+        "QPBENCH_MU_MIN": repr(SINGULAR_MU) if problem.formulation in CONDENSED_FORMS else "(-1.0)",
         "QPBENCH_CONVEXITY_MARGIN": repr(CONVEXITY_MARGIN),
         "QPB_QP": qp.name(), "QPB_RES": residuals.name(),
         **{f"QPB_{f}_SZ_{k}": f"{fn.name()}_SZ_{k}" for f, fn in (("QP", qp), ("RES", residuals))
@@ -190,7 +237,7 @@ def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accurac
         **{f"QPB_OUT_{name.upper()}": qp.index_out(name) for name in QP_READ},
         "QPB_FLAG_IS_FAILURE(flag)": f"({failures})",
         "QPB_ACCURACY": repr(accuracy if accuracy is not None else default_accuracy("daqp")),
-        **{f"QPB_DAQP_{k.upper()}": repr(v) for k, v in DAQP_SETTINGS.items()},
+        **{f"QPB_DAQP_{k.upper()}": repr(v) for k, v in {**DAQP_SETTINGS, **DAQP_TUNED}.items()},
     }
     if bake:
         defines["QPB_PARAMS"] = "{" + ", ".join(c_double(v) for v in problem.params) + "}"
@@ -200,46 +247,57 @@ def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accurac
     return "\n".join(lines)
 
 
-def template_sources(names: tuple[str, ...] = TEMPLATE) -> dict[str, str]:
+def template_sources(names: tuple[str, ...]) -> dict[str, str]:
     """The hand-written files of ``qpbench/c`` by name."""
     folder = files("qpbench") / "c"
     return {name: (folder / name).read_text() for name in names}
 
 
-def build(problem: "Problem") -> Path | None:
+def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
     """The compiled tick of ``problem``'s formulation: a cached shared library, None without a C compiler.
 
     Keyed by the hash of every source and of the DAQP it links; compiled
     atomically (:func:`qpbench.codegen.build_library`).  The path is kept on
-    the problem's QP evaluator (``problem.qp.tick_library``), so that later
+    the problem's QP evaluator (``problem.qp.tick_libraries``), so that later
     backends of the same problem skip the code generation.  Without a
-    compiler, or if compiling fails, it warns (as :mod:`qpbench.codegen`
-    does) and returns None: the caller falls back to the Python path.
+    compiler, without the DAQP the flavour links, or if compiling fails, it
+    warns (as :mod:`qpbench.codegen` does) and returns None: the caller falls
+    back to the Python path.
     """
-    known = getattr(problem.qp, "tick_library", None)
+    known = getattr(problem.qp, "tick_libraries", {}).get(flavour.name)
     if known is not None and known.exists():
         return known
-    sources = {**generate(problem), **template_sources()}
-    daqp = daqp_location()
-    digest = hashlib.sha256(repr((sorted(sources.items()), daqp.flags, daqp.headers())).encode()).hexdigest()[:16]
-    library = cache_dir() / f"tick_{problem.qp.function.name()}_{digest}.so"
-    if library.exists():
-        problem.qp.tick_library = library
-        return library
+    try:
+        daqp = flavour.locate()
+    except (FileNotFoundError, ValueError, ImportError) as exc:
+        warnings.warn(f"no compiled {flavour.name} tick ({exc}): running the Python path instead", stacklevel=2)
+        return None
+    sources = {**generate(problem), **flavour.sources()}
+    digest = hashlib.sha256(repr((sorted(sources.items()), daqp.flags, daqp.identity)).encode()).hexdigest()[:16]
+    library = cache_dir() / f"tick_{flavour.name}_{problem.qp.function.name()}_{digest}.so"
+    if not library.exists() and not _compiled(sources, library, daqp):
+        return None
+    if not hasattr(problem.qp, "tick_libraries"):
+        problem.qp.tick_libraries = {}
+    problem.qp.tick_libraries[flavour.name] = library
+    return library
+
+
+def _compiled(sources: dict[str, str], library: Path, daqp: DaqpLocation) -> bool:
+    """Compile ``sources`` into ``library`` against ``daqp``; False (with a warning) where it cannot."""
     compiler = find_compiler()
     if compiler is None:
-        warnings.warn("no C compiler found: the compiled tick runs daqp-native's Python path instead (slower)",
-                      stacklevel=2)
-        return None
+        warnings.warn("no C compiler found: the compiled tick runs its backend's Python path instead (slower)",
+                      stacklevel=3)
+        return False
     try:
         build_library(sources, library, compiler, daqp.flags)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = (getattr(exc, "stderr", b"") or b"").decode(errors="replace").strip()
         warnings.warn(f"compiling the tick failed ({exc}{': ' + detail[:500] if detail else ''}); falling back to "
-                      "daqp-native's Python path", stacklevel=2)
-        return None
-    problem.qp.tick_library = library
-    return library
+                      "the backend's Python path", stacklevel=3)
+        return False
+    return True
 
 
 _p = ctypes.c_void_p
@@ -253,8 +311,9 @@ class CompiledTick:
     :meth:`info` read its results (overwritten by the next call).
     """
 
-    def __init__(self, library: Path, problem: "Problem") -> None:
+    def __init__(self, library: Path, problem: "Problem", flavour: Flavour = QP_TICK) -> None:
         self.lib = ctypes.CDLL(str(library))
+        self.flavour = flavour
         qp = problem.qp.function
         self.nq, self.n, self.m = (qp.nnz_in(qp.index_in("q_state")), qp.size1_out(qp.index_out("P")),
                                    qp.size1_out(qp.index_out("A")))
@@ -300,9 +359,10 @@ class CompiledTick:
             self._free(handle)
 
     def set(self, name: str, value: float) -> None:
-        """Set ``accuracy`` or a DAQP setting (:data:`SETTABLE`); ValueError naming an unknown one."""
+        """Set ``accuracy`` or a DAQP setting (``flavour.settable``); ValueError naming an unknown one."""
         if self.lib.qpbench_controller_set(self._handle, name.encode(), float(value)) != 0:
-            raise ValueError(f"unknown setting {name!r} of the compiled DAQP tick; known: accuracy, {', '.join(SETTABLE)}")
+            known = ", ".join(self.flavour.settable)
+            raise ValueError(f"unknown setting {name!r} of the compiled DAQP tick; known: accuracy, {known}")
 
     def set_params(self, params: np.ndarray) -> None:
         """The problem's constants (``Problem.params``); drops the warm start."""
@@ -342,35 +402,100 @@ class CompiledTick:
         return TickInfo(*self.record.item())
 
 
-def load_tick(problem: "Problem") -> CompiledTick | None:
-    """:func:`build` and load the tick of ``problem`` (constants set); None where it cannot be compiled."""
-    library = build(problem)
-    return None if library is None else CompiledTick(library, problem)
+def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CompiledTick | None:
+    """:func:`build` and load the tick of ``problem`` (constants set); None where it cannot be compiled.
+
+    The hierarchy's tick is refused (with a warning) unless the DAQP it links
+    reads back DAQP's documented defaults through the declared API
+    (``qpbench_daqp_abi`` of ``qpbench_hierarchy.c``).
+    """
+    library = build(problem, flavour)
+    if library is None:
+        return None
+    tick = CompiledTick(library, problem, flavour)
+    if flavour is HIERARCHY_TICK and tick.lib.qpbench_daqp_abi() != 0:
+        warnings.warn("the installed daqp does not match the C API the hierarchy's tick declares "
+                      "(qpbench/c/daqp_hqp_api.h): running the Python path instead", stacklevel=2)
+        return None
+    return tick
+
+
+#: The compiled tick of each exportable solver: ``--solver`` of ``qpbench export-controller``.
+EXPORTS = {"daqp": QP_TICK, "daqp-hqp": HIERARCHY_TICK}
 
 
 def export_controller(problem: "Problem", out: Path, solver: str = "daqp",
                       accuracy: float | None = None) -> list[Path]:
     """Write the standalone controller of ``problem`` into ``out``: sources, header, driver, Makefile.
 
-    The problem's constants are baked in (``qpbench_controller_new`` needs
-    nothing else); ``DAQP_INCLUDE`` and ``DAQP_LIB`` of the Makefile default
-    to :func:`daqp_location`.  ValueError for a solver without a compiled
-    tick, or for formulation ``paper``, whose rank-deficient equalities
-    casadi's DAQP cannot reduce (every tick would fail).  Returns the files.
+    ``solver`` is ``daqp`` (the QP of ``problem``'s formulation, casadi's
+    DAQP) or ``daqp-hqp`` (the strict hierarchy: the ``hierarchy`` formulation
+    of ``problem``, the ``daqp`` package's DAQP).  The problem's constants
+    are baked in (``qpbench_controller_new`` needs nothing else); the
+    Makefile's ``DAQP_INCLUDE`` and ``DAQP_LDLIBS`` default to the DAQP
+    that qpbench links (:func:`makefile`).  ValueError for another solver,
+    or for formulation ``paper`` with ``daqp``, whose rank-deficient
+    equalities casadi's DAQP cannot reduce (every tick would fail).
+    Returns the files.
     """
     from qpbench.results import write_atomic
 
-    if solver != "daqp":
-        raise ValueError(f"no compiled controller for solver {solver!r}: only daqp (docs/deploy.md)")
-    if problem.formulation == "paper":
+    if solver not in EXPORTS:
+        raise ValueError(f"no compiled controller for solver {solver!r}: choose {' or '.join(EXPORTS)} "
+                         "(docs/deploy.md)")
+    flavour = EXPORTS[solver]
+    if flavour is HIERARCHY_TICK:
+        problem = hierarchy_problem(problem)
+    elif problem.formulation == "paper":
         raise ValueError("formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
                          "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
                          "or 'condensed' (docs/deploy.md)")
-    daqp = daqp_location()
-    sources = {**generate(problem, bake=True, accuracy=accuracy), **template_sources(TEMPLATE + EXPORT_EXTRAS)}
-    sources["Makefile"] = (sources["Makefile"].replace("@DAQP_INCLUDE@", str(daqp.include))
-                           .replace("@DAQP_LIB@", str(daqp.lib)))
+    daqp = flavour.locate()
+    sources = {**generate(problem, bake=True, accuracy=accuracy), **flavour.sources(),
+               **template_sources(EXPORT_EXTRAS)}
+    sources["Makefile"] = makefile(sources["Makefile"], flavour, daqp)
     out.mkdir(parents=True, exist_ok=True)
     for name, text in sources.items():
         write_atomic(out / name, text)
     return [out / name for name in sources]
+
+
+def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
+    """The export's Makefile: the flavour's template file and the DAQP it links by default.
+
+    casadi's DAQP links as ``-ldaqp`` with its headers; the ``daqp``
+    package's DAQP is its Python extension module, whose references to
+    Python are met by linking libpython (``docs/deploy.md``; ``make DAQP_SRC=``
+    compiles DAQP's own sources instead).
+    """
+    if flavour is QP_TICK:
+        include, lib, ldlibs = daqp.include, daqp.lib, "-L$(DAQP_LIB) -ldaqp -Wl,-rpath,$(DAQP_LIB)"
+        release, origin = "casadi's DAQP (0.5)", f"casadi's, {daqp.lib}"
+    else:
+        libdir = sysconfig.get_config_var("LIBDIR")
+        libpython = f"python{sysconfig.get_config_var('LDVERSION')}"
+        include, lib = ".", daqp.lib
+        ldlibs = f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} " \
+                 f"-Wl,-rpath,{libdir}"
+        release, origin = f"DAQP {DAQP_HQP_VERSION}x", daqp.identity
+    headers = " ".join(name for name in flavour.template if name.endswith(".h"))
+    values = {"CONTROLLER": flavour.template[0].removesuffix(".c"), "DAQP_INCLUDE": str(include),
+              "DAQP_LIB": str(lib), "DAQP_LDLIBS": ldlibs, "HEADERS": headers, "DAQP_RELEASE": release,
+              "DAQP_ORIGIN": origin}
+    for key, value in values.items():
+        template = template.replace(f"@{key}@", value)
+    return template
+
+
+def hierarchy_problem(problem: "Problem", acceleration_bounds: bool = True) -> "Problem":
+    """``problem`` in the ``hierarchy`` formulation, with the acceleration bounds where asked for.
+
+    The hierarchy's tick solves this problem whatever the scenario's
+    formulation, as ``daqp-hqp`` reads the tasks of any formulation
+    (:func:`qpbench.lexicographic.task_box`: the bounds are on where the
+    setting or the formulation asks for them).
+    """
+    bounded = acceleration_bounds or problem.accelerations_bounded
+    if problem.formulation == "hierarchy" and problem.accelerations_bounded == bounded:
+        return problem
+    return replace(problem.with_formulation("hierarchy"), acceleration_bounds=bounded)

@@ -44,9 +44,11 @@ import qpsolvers
 from qpbench.backend import Status, StepResult, failed
 from qpbench.kinematics import grad_log_manipulability
 from qpbench.problem import Instance
+from qpbench.qp import acceleration_box
 
 if TYPE_CHECKING:
     from qpbench.backend import Backend
+    from qpbench.problem import Problem
 
 #: The priority levels, highest first.
 LEVELS = ("rcm", "tip", "manipulability")
@@ -94,6 +96,24 @@ def tasks(inst: Instance, box: tuple[np.ndarray, np.ndarray] | None = None) -> T
     lo, hi = (inst.lb[:nq], inst.ub[:nq]) if box is None else box
     return Tasks(J=inst.J, v_d=inst.v_d, Jr=N.T @ inst.J_rcm, vr=N.T @ inst.v_rcm, lo=lo, hi=hi,
                  grad=grad_log_manipulability(inst.J, inst.JdH))
+
+
+def task_box(inst: Instance, problem: "Problem", acceleration_bounds: bool) -> tuple[np.ndarray, np.ndarray] | None:
+    """The joint box of the hierarchy's levels: the instance's, with the acceleration bounds added.
+
+    The bounds ``|qdot - qdot_prev| <= qdd_max dt`` of the problem's robot
+    (:func:`qpbench.qp.acceleration_box`) are added where
+    ``acceleration_bounds`` asks for them and the formulation's box has none
+    (``projected``; ``soft`` and ``hierarchy`` have them already): a hierarchy
+    that never holds still loses the trocar on the dynamic plant when its
+    commands jump faster than the joints can follow (``docs/backends.md``).
+    None: the instance's box as it is.
+    """
+    if not acceleration_bounds or problem.accelerations_bounded:
+        return None
+    nq = inst.nq
+    previous = np.zeros(nq) if inst.qdot_prev is None else inst.qdot_prev
+    return acceleration_box(inst.lb[:nq], inst.ub[:nq], previous, problem.qdd_max, problem.dt, xp=np)
 
 
 #: One level's QP, ``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``lb <= x <= ub``: qpsolvers' own problem type.

@@ -46,7 +46,8 @@ from qpbench.kinematics import Kinematics, build_kinematics
 from qpbench.paths import problems_dir
 from qpbench.qp import N_TASK, build_qp_function, merged_box, param_layout
 from qpbench.robots import Robot, resolve_robot
-from qpbench.scenario import ACCELERATION_BOUNDED, DEFAULT_TIP_WEIGHT, FORMULATIONS, ScenarioError, read_scenario
+from qpbench.scenario import (ACCELERATION_BOUNDED, CONDENSED_FORMS, DEFAULT_TIP_WEIGHT, FORMULATIONS, ScenarioError,
+                              read_scenario)
 from qpbench.trajectories import Context, LimitCheck, Trajectory, make_trajectory
 
 #: Array fields of :class:`Instance` that are outputs of the compiled QP function, by output name.
@@ -360,7 +361,7 @@ class Problem:
             if not math.isfinite(t):
                 raise ValueError(f"t must be a finite time in seconds, got {t!r}")
         mu = float(flat[self._mu_index])
-        if self.formulation in ("condensed", "soft") and mu < SINGULAR_MU:
+        if self.formulation in CONDENSED_FORMS and mu < SINGULAR_MU:
             raise SingularConfiguration(f"J_T J_T^T is singular (mu = {mu:.1e}): the {self.formulation} form is "
                                         "undefined here")
         return Instance.from_buffer(flat, self._spans, self._data_stop, finite and convexity > CONVEXITY_MARGIN,

@@ -22,6 +22,10 @@ from qpbench.trajectories import Trajectory
 
 N_TASK = 3  # n of the paper: Cartesian dimension
 N_PSI = N_TASK * N_TASK
+#: Rows of the hierarchy's levels: the tip (J_T) and the RCM projected normal to the shaft (N^T J_rcm).
+N_TIP, N_RCM = N_TASK, N_TASK - 1
+#: Regularization added to h1 in the ``hierarchy`` formulation's P (as the cascade's eps).
+HIERARCHY_EPS = 1e-9
 WEIGHT_NAMES = ("h0", "h1", "h2", "h3", "h4", "k1", "k2", "alpha")
 
 #: Outputs of the QP function, in order.
@@ -142,6 +146,9 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     - ``condensed``: psi pinned to vec((J J^T)^-1), the bilinear term becomes
       ``-h0 (J◇h psi)^T qdot = -h0 (grad log mu)^T qdot`` (17) and the h4 term vanishes;
     - ``soft``: ``condensed`` with a slack on the tip rows (:func:`_tip_slack`);
+    - ``hierarchy``: x = qdot, ``P = (h1 + eps) I``, ``q = -h0 grad log mu`` and the rows
+      ``[J; Jr]`` with each level's rows turned to equal norms (:mod:`qpbench.hierarchy`):
+      the levels of the strict hierarchy RCM > tip > manipulability as one QP's data;
     - the joint box Omega (:func:`merged_box`) intersected with the acceleration
       bounds (:func:`acceleration_box`; ``qdd_max = inf`` turns them off);
     - checks: ``checksum``, the sum of P, q, A, b and the joint box (NaN or
@@ -163,7 +170,11 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     P11 = h1 * ca.SX.eye(nq) + h2 * J.T @ J + h3 * Jr.T @ Jr
     q1 = -h2 * J.T @ v_d - h3 * Jr.T @ vr
     lo, hi = acceleration_box(*merged_box(q, q_min, q_max, qd_max, alpha), qdot_prev, p["qdd_max"], p["dt"])
-    if formulation in ("condensed", "soft"):
+    if formulation == "hierarchy":
+        grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
+        P, lin = (h1 + HIERARCHY_EPS) * ca.SX.eye(nq), -h0 * grad_log_mu
+        (A, b), lb, ub = hierarchy_rows(J, v_d, Jr, vr), lo, hi
+    elif formulation in ("condensed", "soft"):
         grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
         P, lin = P11, q1 - h0 * grad_log_mu
         if formulation == "condensed":
@@ -198,6 +209,61 @@ def _tip_slack(P: ca.SX, lin: ca.SX, J: ca.SX, Jr: ca.SX, v_d: ca.SX, vr: ca.SX,
     A = ca.blockcat([[J, -ca.SX.eye(n_tip)], [Jr, ca.SX(Jr.shape[0], n_tip)]])
     inf = ca.DM.inf(n_tip)
     return P, ca.vertcat(lin, ca.SX(n_tip, 1)), A, ca.vertcat(v_d, vr), ca.vertcat(lo, -inf), ca.vertcat(hi, inf)
+
+
+def _rotate(T: Any, v: Any, i: int, j: int, angle: Any) -> tuple[Any, Any]:
+    """Rows i and j of ``T`` and entries of ``v`` turned by the Givens rotation of ``angle``."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    Ti, Tj, vi, vj = T[i, :], T[j, :], v[i], v[j]
+    T[i, :], T[j, :] = c * Ti + s * Tj, c * Tj - s * Ti
+    v[i], v[j] = c * vi + s * vj, c * vj - s * vi
+    return T, v
+
+
+def _angle(T: Any, i: int, j: int, target: Any | None) -> Any:
+    """The rotation of rows i, j after which row i has squared norm ``target`` (None: the two equal).
+
+    With ``a = |T_i|^2``, ``b = |T_j|^2``, ``g = T_i . T_j``, the rotated row i
+    has ``(a + b)/2 + (a - b)/2 cos 2t + g sin 2t``; equal norms need
+    ``tan 2t = -(a - b) / (2 g)``, a target ``m`` between a and b needs
+    ``R cos(2t - phi) = m - (a + b)/2`` with ``R = |((a - b)/2, g)|``.
+    """
+    a, b, g = ca.dot(T[i, :], T[i, :]), ca.dot(T[j, :], T[j, :]), ca.dot(T[i, :], T[j, :])
+    if target is None:
+        return 0.5 * ca.atan2(b - a, 2 * g)
+    half, radius = (a - b) / 2, ca.sqrt(((a - b) / 2) ** 2 + g**2)
+    ratio = ca.if_else(radius > 0, (target - (a + b) / 2) / ca.fmax(radius, 1e-300), 0)
+    return 0.5 * (ca.atan2(g, half) + ca.acos(ca.fmin(1, ca.fmax(-1, ratio))))
+
+
+def equal_norm_rows(T: Any, v: Any) -> tuple[Any, Any]:
+    """``(U T, U v)`` with U orthogonal and the rows of ``U T`` of equal norm (1 to 3 rows; CasADi SX).
+
+    Givens rotations without branches (Schur-Horn): for two rows, one
+    rotation equalizes them; for three, rows 0 and 1 are equalized, then
+    rows 0 and 2 turned until row 0 has the mean squared norm (which lies
+    between theirs), then rows 1 and 2 equalized (their sum is twice the mean).
+    ``|U (T x - v)| = |T x - v|`` for every x: the level's least squares is unchanged.
+    """
+    k = T.shape[0]
+    if k == 1:
+        return T, v
+    if k not in (2, 3):
+        raise ValueError(f"equal_norm_rows: {k} rows; the hierarchy's levels have 1 to 3")
+    T, v = ca.SX(T), ca.SX(v)
+    T, v = _rotate(T, v, 0, 1, _angle(T, 0, 1, None))
+    if k == 3:
+        mean = ca.sumsqr(T) / 3
+        T, v = _rotate(T, v, 0, 2, _angle(T, 0, 2, mean))
+        T, v = _rotate(T, v, 1, 2, _angle(T, 1, 2, None))
+    return T, v
+
+
+def hierarchy_rows(J: Any, v_d: Any, Jr: Any, vr: Any) -> tuple[Any, Any]:
+    """The instance's rows ``[J_T; N^T J_rcm]`` and targets, each level's rows of equal norm (SX)."""
+    tip, v_tip = equal_norm_rows(J, v_d)
+    rcm, v_rcm = equal_norm_rows(Jr, vr)
+    return ca.vertcat(tip, rcm), ca.vertcat(v_tip, v_rcm)
 
 
 def build_residual_function(n: int, m: int) -> ca.Function:

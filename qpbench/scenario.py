@@ -20,8 +20,11 @@ __all__ = ["FORMULATIONS", "FORMULATIONS_OF_22", "SCHEMA", "Key", "ScenarioError
 
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
-#: Every formulation: (22)'s and ``soft``, which relaxes its tip rows (docs/problem.md).
-FORMULATIONS = (*FORMULATIONS_OF_22, "soft")
+#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of the
+#: strict hierarchy as one QP's data (docs/problem.md).
+FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
+#: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
+CONDENSED_FORMS = ("condensed", "soft", "hierarchy")
 #: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail numerically).
 DEFAULT_TIP_WEIGHT = 1e7
 #: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds`` says otherwise.

@@ -16,7 +16,7 @@ no ``eq_reduction``, so on ``paper`` (15 equality rows of rank 14) every tick
 fails with "overdetermined initial active set" (``docs/backends.md``).
 
 Without a C compiler it warns and runs ``daqp-native``'s Python path
-instead (the same answers, slower).  Settings: ``options`` (None), DAQP
+instead (the same answers, slower; :class:`qpbench.compiled_backend.CompiledBackend`).  Settings: ``options`` (None), DAQP
 settings by name (:data:`qpbench.compiled_tick.SETTABLE`).
 """
 
@@ -27,14 +27,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from qpbench import compiled_tick as ct
-from qpbench.backend import Backend, Status, StepResult, failed
 from qpbench import solution
-from qpbench.tolerances import default_accuracy, solver_options
+from qpbench.backend import Status, StepResult, failed
+from qpbench.compiled_backend import CompiledBackend
 from qpbench.daqp_flags import failure_message, status_text
-from qpbench.solvers.daqp_native import TUNED, DaqpNative
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
+    from qpbench.problem import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.registry).
 PROVIDES = ("daqp-compiled",)
@@ -42,94 +41,23 @@ PROVIDES = ("daqp-compiled",)
 _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 
 
-class DaqpCompiled(Backend):
+class DaqpCompiled(CompiledBackend):
     """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C, residuals and status in C."""
 
     name = "daqp-compiled"
-    kind = "compiled"
-    solver = "daqp"
-    fused: ClassVar[bool] = True
-    default_accuracy = default_accuracy("daqp")
-    defaults: ClassVar[dict[str, Any]] = {"options": None}
-
-    def __init__(self, preset: str = "default", **settings: Any) -> None:
-        super().__init__(preset, **settings)
-        self.options = {**solver_options(self.solver, preset), **(self.settings["options"] or {})}
-        unknown = sorted(set(self.options) - set(ct.SETTABLE))
-        if unknown:
-            raise ValueError(f"backend {self.name!r}: DAQP settings {unknown} are not in casadi's DAQP; "
-                             f"known: {', '.join(ct.SETTABLE)}")
-        self._tick: ct.CompiledTick | None = None
-        self._qp: Any = None  # the problem's QP evaluator the tick was built for
-        self._fallback: DaqpNative | None = None
-
-    def reset(self, problem: "Problem", q: np.ndarray) -> None:
-        """Build (or reuse) the compiled tick of ``problem``, set its constants, drop the warm start."""
-        super().reset(problem, q)
-        if self._qp is not problem.qp:
-            self._tick, self._qp = ct.load_tick(problem), problem.qp
-            if self._tick is not None:
-                self._tick.set("accuracy", self.accuracy)
-                for key, value in self.options.items():
-                    self._tick.set(key, value)
-        if self._tick is None:  # no compiler: daqp-native's Python path
-            self._fallback = DaqpNative(self.preset, options={**TUNED, **self.options})
-            self._fallback.reset(problem, q)
-        else:
-            self._fallback = None
-            self._tick.set_params(problem.params)
-
-    @property
-    def compiled(self) -> bool:
-        """Whether the ticks run in C (False: the Python fallback)."""
-        return self._tick is not None
-
-    def tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
-             qdot_prev: np.ndarray | None = None) -> tuple[StepResult, float | None]:
-        """One control tick from the state (the fused hook of the harness): the step and mu.
-
-        ``qdot_prev`` is the previous command (None: zeros, as for
-        ``problem.instance``).  mu is None where no instance could be built.
-        A failure is a failed step, never an exception.
-        """
-        tick = self._tick
-        if tick is None:
-            return self._python_tick(problem, q, t, dt, qdot_prev)
-        if getattr(q, "shape", None) != tick.shape and np.shape(q) != tick.shape:
-            return failed(f"instance: ValueError: q must be {tick.nq} finite joint angles, got {q!r}", nq=tick.nq), None
-        if tick.tick(q, t, qdot_prev) == ct.SOLVED:
-            return self._solved()
-        return self._not_solved(problem, q, t, qdot_prev)
-
-    def _python_tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
-                     qdot_prev: np.ndarray | None) -> tuple[StepResult, float | None]:
-        """The harness's own path (``problem.instance`` and ``step``) with ``daqp-native``."""
-        try:
-            inst = problem.instance(q, t, qdot_prev)
-        except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
-            return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
-        return self._fallback.step(inst, dt), inst.mu
+    flavour: ClassVar[ct.Flavour] = ct.QP_TICK
+    fallback: ClassVar[str] = "daqp-native"
 
     def _solved(self) -> tuple[StepResult, float]:
         """The StepResult of a solved tick, read from the controller's buffers, and mu."""
         tick = self._tick
-        _, _, _, _, iterations, setup, rp, rd, gap, mu, model_us, solve_us, daqp_us = tick.record.item()
+        info = tick.info()
         x = tick.x.copy()
-        info = {"setup": bool(setup), "internal_us": daqp_us, "model_us": model_us, "mu": mu,
-                "found": True}  # solved in C: DAQP reported success (qpbench.bench's "found")
-        return StepResult(x[: tick.nq], Status.SOLVED, solve_us, iterations, rp, rd, gap, "", x, info), mu
-
-    def _not_solved(self, problem: "Problem", q: np.ndarray, t: float,
-                    qdot_prev: np.ndarray | None) -> tuple[StepResult, float | None]:
-        """A tick that is not solved, worded by the Python path that would have reached the same verdict."""
-        info = self._tick.info()
-        if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
-            try:
-                problem.instance(q, t, qdot_prev)
-            except Exception as exc:  # noqa: BLE001
-                return failed(f"instance: {type(exc).__name__}: {exc}", nq=self._tick.nq), None
-            return failed(f"instance: the state is invalid (compiled tick reason {info.reason})", nq=self._tick.nq), None
-        return self._classified(info), info.mu
+        extras: dict[str, Any] = {"setup": bool(info.setup), "internal_us": info.daqp_us, "model_us": info.model_us,
+                                  "mu": info.mu, "found": True}  # solved in C: DAQP reported success
+        step = StepResult(x[: tick.nq], Status.SOLVED, info.solve_us, info.iterations, info.primal_residual,
+                          info.dual_residual, info.duality_gap, "", x, extras)
+        return step, info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
         """The StepResult of a tick the C code classified as inaccurate or failed, with the Python path's words."""
@@ -167,6 +95,8 @@ class DaqpCompiled(Backend):
                           f"not those of the compiled {self.problem.formulation} tick")
         status = self._tick.solve(inst.qp_data(), certified=True)
         return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())
+
+
 
 
 BACKENDS = {DaqpCompiled.name: DaqpCompiled}

@@ -15,11 +15,8 @@ tick of (22)), an unknown one.
 
 Settings: ``eps`` (:data:`qpbench.lexicographic.DEFAULT_EPS`), the
 regularization of the levels; ``acceleration_bounds`` (True): the levels'
-joint box gets the acceleration bounds ``|qdot - qdot_prev| <= qdd_max dt``
-of the problem's robot (:func:`qpbench.qp.acceleration_box`) where the
-formulation's box has none (``projected``; ``soft`` has them already), since
-a cascade that never holds still loses the trocar on the dynamic plant when
-its commands jump faster than the joints can follow (``docs/backends.md``);
+joint box gets the acceleration bounds of the problem's robot where the
+formulation's box has none (:func:`qpbench.lexicographic.task_box`);
 and every setting of NAME (``options``, ``warm_start``, ...), passed to its
 three instances with the preset.
 """
@@ -32,8 +29,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from qpbench.backend import Backend, StepResult
-from qpbench.lexicographic import DEFAULT_EPS, LEVELS, cascade
-from qpbench.qp import acceleration_box
+from qpbench.lexicographic import DEFAULT_EPS, LEVELS, cascade, task_box
 
 if TYPE_CHECKING:
     from qpbench.problem import Instance, Problem
@@ -77,18 +73,8 @@ class Lexicographic(Backend):
         """The three levels in turn (:func:`qpbench.lexicographic.cascade`)."""
         if self.problem is None:
             raise RuntimeError(f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)")
-        return cascade(inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name,
-                       self._box(inst))
-
-    def _box(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray] | None:
-        """The joint box with the acceleration bounds (:func:`qpbench.qp.acceleration_box`), where the
-        ``acceleration_bounds`` setting asks for them and the instance's formulation has none; else None."""
-        problem = self.problem
-        if not self.settings["acceleration_bounds"] or problem.accelerations_bounded:
-            return None
-        nq = inst.nq
-        previous = np.zeros(nq) if inst.qdot_prev is None else inst.qdot_prev
-        return acceleration_box(inst.lb[:nq], inst.ub[:nq], previous, problem.qdd_max, problem.dt, xp=np)
+        box = task_box(inst, self.problem, self.settings["acceleration_bounds"])
+        return cascade(inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name, box)
 
 
 def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:

@@ -170,7 +170,7 @@ def test_settings_are_those_of_the_daqp_package():
 
 
 def test_failure_flags_follow_the_status_rule():
-    assert ct.failure_flags() == [-1, -5, -6]  # infeasible, non convex, overdetermined: the FAILURE_WORDS
+    assert ct.failure_flags() == [-1, -5, -6, -8]  # infeasible, non convex, overdetermined, unsupported
 
 
 def test_the_c_checks_and_status_rule_are_the_python_ones(sinusoid):
@@ -361,7 +361,7 @@ def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):
     assert f"DAQP_INCLUDE={daqp_dir.include}" in result.output and f"DAQP_LIB={daqp_dir.lib}" in result.output
     names = {p.name for p in (tmp_path / "c").iterdir()}
     assert names == {"qpbench_casadi.c", "qpbench_casadi.h", "qpbench_model.h", "qpbench_controller.c",
-                     "qpbench_controller.h", "driver.c", "Makefile"}
+                     "qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h", "driver.c", "Makefile"}
     assert "#define QPB_PARAMS {" in (tmp_path / "c" / "qpbench_model.h").read_text()
     for args, words in ((["--formulation", "paper"], "formulation 'paper'"), (["--solver", "osqp"], "'osqp'")):
         result = runner.invoke(cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "x"), *args])

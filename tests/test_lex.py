@@ -241,8 +241,8 @@ def test_list_shows_the_cascades_in_their_group():
     assert result.exit_code == 0
     lines = result.output.split("backends")[1].splitlines()
     start = next(i for i, line in enumerate(lines) if KINDS["lexicographic"] in line)
-    assert "lex:daqp-native" in lines[start]
-    assert all(f"lex:{n}" in "\n".join(lines[start:start + len(NATIVE)]) for n in NATIVE)
+    group = "\n".join(lines[start:start + len(NATIVE) + 1])  # and DAQP's hierarchy, daqp-hqp
+    assert all(f"lex:{n}" in group for n in NATIVE) and "daqp-hqp" in group
 
 
 # ------------------------------------------------------------------ closed loops

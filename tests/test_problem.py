@@ -39,7 +39,8 @@ def equality_solution(inst):
 
 
 def test_shapes_per_formulation(problems_by_formulation):
-    expected = {"paper": (16, 15, 31), "projected": (16, 14, 30), "condensed": (7, 5, 12), "soft": (10, 5, 15)}
+    expected = {"paper": (16, 15, 31), "projected": (16, 14, 30), "condensed": (7, 5, 12), "soft": (10, 5, 15),
+                "hierarchy": (7, 5, 12)}
     for formulation, problem in problems_by_formulation.items():
         inst = problem.instance(problem.q0, 0.0)
         n, m, nz = expected[formulation]

@@ -42,7 +42,8 @@ enum {
     QPBENCH_NO_SOLUTION = 10,    /* DAQP returned a non-finite x */
     QPBENCH_SOLVER_FAILED = 11,  /* DAQP reported an infeasible or non-convex problem or an error */
     QPBENCH_NOT_CONVERGED = 12,  /* DAQP did not report success (cycling, iteration limit, ...) */
-    QPBENCH_RESIDUALS = 13       /* success reported, but a residual above the accuracy */
+    QPBENCH_RESIDUALS = 13,      /* success reported, but a residual above the accuracy */
+    QPBENCH_LEVEL_FAILED = 14    /* hierarchy: a level could not be solved; x meets the levels above it */
 };
 
 typedef struct {
@@ -53,6 +54,7 @@ typedef struct {
     int iterations;        /* DAQP's iterations */
     int setup;             /* 1 if this tick set DAQP up from scratch (first tick, after a failure or reset) */
     double primal_residual, dual_residual, duality_gap; /* qpsolvers' definitions; NaN if not computed */
+    double tip_residual, rcm_residual; /* |J_T qdot - v_d|, |N^T (J_rcm qdot - v_rcm)| (hierarchy); else NaN */
     double mu;             /* manipulability (5) at q; NaN if not computed */
     double model_us;       /* time in the generated QP function */
     double solve_us;       /* time loading the QP into DAQP and solving it */

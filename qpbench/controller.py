@@ -28,8 +28,8 @@ from qpbench.registry import backend as make_backend
 if TYPE_CHECKING:
     from qpbench.problem import Problem
 
-#: Solvers with a compiled tick, and the backend that runs it.
-COMPILED = {"daqp": "daqp-compiled"}
+#: Solvers with a compiled tick, and the backend that runs it (``daqp-hqp``: the strict hierarchy).
+COMPILED = {"daqp": "daqp-compiled", "daqp-hqp": "daqp-hqp-compiled"}
 
 
 class Controller:
@@ -40,7 +40,8 @@ class Controller:
     problem
         The loaded problem (scenario, formulation).
     solver
-        ``"daqp"`` (the only solver with a compiled tick, :data:`COMPILED`).
+        ``"daqp"`` (the QP of the problem's formulation) or ``"daqp-hqp"`` (the
+        strict hierarchy RCM > tip > manipulability), :data:`COMPILED`.
     preset, options
         As for the ``daqp-compiled`` backend (``docs/backends.md``).
     """

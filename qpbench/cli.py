@@ -40,7 +40,7 @@ from qpbench.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.compare import render as render_folder
 from qpbench.harness import run_ticks
 from qpbench.problem import check_formulation
-from qpbench.safety import warnings_of
+from qpbench.safety import warning_label, warnings_of
 from qpbench.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
@@ -399,7 +399,8 @@ def show_folder(out: Path, summaries: list[dict[str, Any]], title: str, left_out
 
 def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
     """The terminal's comparison table (:data:`qpbench.results.TERMINAL_COLUMNS`), readable at 80 columns."""
-    table = Table(title=title, box=None, pad_edge=False, header_style="bold")  # two spaces between columns
+    notes = "\n".join(results.terminal_notes(summaries)) or None
+    table = Table(title=title, caption=notes, box=None, pad_edge=False, header_style="bold")  # 2 spaces apart
     for index, (header, _) in enumerate(results.TERMINAL_COLUMNS):
         table.add_column(Text(header), justify="left" if index == 0 else "right", no_wrap=True)  # Text: "[mm]" is no markup
     for row, summary in zip(results.terminal_rows(summaries), summaries):
@@ -409,12 +410,16 @@ def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
 
 
 def print_warnings(summaries: list[dict[str, Any]]) -> None:
-    """One line per run that crashed, and per breach of an unsafe run (:func:`qpbench.safety.warnings_of`)."""
+    """One line per run that crashed, and per breach (:func:`qpbench.safety.warnings_of`): a red
+    ``warning: BACKEND UNSAFE: ...`` where it makes the run unsafe, a yellow
+    ``warning: BACKEND: ...`` where it does not."""
     for summary in summaries:
         if summary.get("error"):
             console.print(f"[red]{summary['backend']}: run crashed: {summary['error']}[/red]")
-        for line in warnings_of(summary):
-            console.print(Text(f"warning: {summary['backend']} UNSAFE: {line}", style="red"))
+        for notice in warnings_of(summary):
+            label = warning_label(summary["backend"], notice)
+            console.print(Text(f"warning: {label}: {notice.text}",
+                               style="red" if notice.unsafe else "yellow"))
 
 
 @cli.command()

@@ -40,7 +40,7 @@ from qpbench.plant import Plant, make_plant
 from qpbench.problem import Problem, load_problem
 from qpbench.registry import backend as make_backend
 from qpbench.results import json_ready
-from qpbench.safety import SAFETY_KEYS, safety_metrics
+from qpbench.safety import SAFETY_KEYS, JointLimits, safety_metrics
 from qpbench.timing import percentiles
 
 #: Codes of the ``status`` series.
@@ -54,13 +54,10 @@ METRIC_KEYS = (
     "rcm_rms_mm", "rcm_max_mm", "rcm_rms_steady_mm", "rcm_max_steady_mm",
     "mu_mean", "mu_min", "mu_gain_pct", "convergence_time_s",
     *TIMING_KEYS,
-    "limit_violations", "limit_violation_max", "failures", "first_failure", *SAFETY_KEYS,
+    "failures", "first_failure", *SAFETY_KEYS,
 )  # fmt: skip
 #: The keys that identify a run in ``RunResult.summary``.
 ID_KEYS = ("problem", "backend", "formulation", "plant", "duration_s", "seed", "ticks")
-#: A measured joint angle (rad) or velocity (rad/s) counts as beyond its limit only by more than this: a
-#: solver's rounding at an active bound (1e-13 on the kinematic plant) is not a violation.
-LIMIT_TOLERANCE = 1e-6
 #: A command beyond this multiple of a joint's velocity limit is refused (a failed step).
 COMMAND_LIMIT = 10.0
 #: Progress callbacks are called this many times per simulated run.
@@ -350,12 +347,12 @@ def metrics(
     converged = start is not None
     steady = slice(start, None)
     mu = rec.mu[np.isfinite(rec.mu)]
-    excess = limit_excess(rec, problem)
-    violations = excess > LIMIT_TOLERANCE
     mu_mean = _finite_mean(rec.mu)
     thresholds = problem.settings.get("safety", {})
-    safety = safety_metrics(tip_err, rcm_err, rec.status == _STATUS_CODE[Status.FAILED], violations,
-                            rec.torque_saturated, rec.qdot_cmd, problem.dt, **thresholds)
+    limits = JointLimits(problem.q_min, problem.q_max, problem.qd_max, problem.qdd_max)
+    held = rec.status == _STATUS_CODE[Status.FAILED]
+    safety = safety_metrics(tip_err, rcm_err, held, rec.torque_saturated, rec.q, rec.qdot,
+                            rec.qdot_cmd, limits, problem.dt, **thresholds)
     out = {
         "tip_rms_mm": _rms(tip_err),
         "tip_max_mm": float(tip_err.max()),
@@ -372,8 +369,6 @@ def metrics(
         "convergence_time_s": float(rec.t[start]) if converged else None,
         **_named("solve_us", ("median", "p95", "p99", "max"), percentiles(rec.solve_us, (50, 95, 99, 100))),
         **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
-        "limit_violations": int(np.count_nonzero(violations)),
-        "limit_violation_max": float(max(excess.max(), 0.0)),
         "failures": len(failures),
         "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
         **safety,
@@ -398,14 +393,6 @@ def convergence_index(*within: np.ndarray) -> int | None:
     if bad.size == 0:
         return 0
     return None if bad[-1] == ok.size - 1 else int(bad[-1]) + 1
-
-
-def limit_excess(rec: _Series, problem: Problem) -> np.ndarray:
-    """Worst excess per tick of a measured joint angle (rad) or velocity (rad/s) over its limit (a violation
-    beyond :data:`LIMIT_TOLERANCE`)."""
-    over_q = np.maximum(problem.q_min - rec.q, rec.q - problem.q_max)
-    over_qd = np.abs(rec.qdot) - problem.qd_max
-    return np.maximum(over_q, over_qd).max(axis=1)
 
 
 def without_manipulability(problem: Problem) -> Problem:

@@ -33,7 +33,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from qpbench.results import TABLE_COLUMNS, format_cell, json_ready, write_atomic, write_json
+from qpbench.results import TABLE_COLUMNS, flagged, json_ready, table_cell, write_atomic, write_json
+from qpbench.safety import warning_label, warnings_of
 
 #: Packages whose versions the environment lists (distribution names).
 PACKAGES = ("qpbench", "numpy", "scipy", "casadi", "pin", "mujoco", "qpsolvers", "osqp", "proxsuite", "clarabel",
@@ -214,25 +215,20 @@ def figure_files(folder: Path) -> list[Path]:
 
 
 def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """One line per problem of a run: a crash, failed (held) ticks, limit violations, an unsafe run."""
+    """One line per problem of a run: a crash, failed (held) ticks, and the safety warnings of
+    :func:`qpbench.safety.warnings_of` (``BACKEND UNSAFE: ...`` where they make the run unsafe)."""
     lines = []
     for r in rows:
         name = r.get("backend", "?")
         if r.get("error"):
             lines.append(f"{name}: run crashed: {r['error']}")
-        if r.get("failures"):
+        if r.get("failures") and not r.get("held_ticks"):  # else warnings_of says it, with when
             first = f" (first: {r['first_failure']})" if r.get("first_failure") else ""
             lines.append(f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the robot{first}")
-        if r.get("limit_violations"):
-            lines.append(f"{name}: joint position or velocity limit exceeded on {r['limit_violations']} ticks "
-                         f"(worst excess {r.get('limit_violation_max', float('nan')):.3g} rad or rad/s)")
-        if r.get("safe") is False:
-            lines.append(f"{name}: unsafe run (safe = false)")
-        for key, what in (("rcm_breach_s", "RCM"), ("tip_breach_s", "tip")):
-            if r.get(key):
-                lines.append(f"{name}: {what} error beyond its safety bound for {r[key]:.3f} s")
-        if r.get("held_ticks") and r.get("held_ticks") != r.get("failures"):
-            lines.append(f"{name}: {r['held_ticks']} held ticks")
+        notices = warnings_of(dict(r))
+        lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
+        if r.get("safe") is False and not any(n.unsafe for n in notices):
+            lines.append(f"{name} UNSAFE: unsafe run (safe = false)")
     return lines
 
 
@@ -355,7 +351,7 @@ th { background: #f3f3f3; cursor: pointer; user-select: none; position: sticky; 
      vertical-align: bottom; min-width: 3.5em; }
 th[data-order="asc"]::after { content: " \\25B2"; } th[data-order="desc"]::after { content: " \\25BC"; }
 td:first-child, th:first-child { text-align: left; }
-tr.bad td { background: #fdecea; }
+tr.bad td { background: #fdecea; } td.flag { color: #b71c1c; font-weight: bold; }
 td.agree { color: #1b7a1b; text-align: left; } td.disagree { color: #b71c1c; text-align: left; }
 td small { color: #666; } .scroll { overflow-x: auto; }
 figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
@@ -404,13 +400,15 @@ def _sort_value(value: Any) -> str:
 
 
 def table_html(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str, str]], table_id: str) -> str:
-    """A sortable table; a row with a crash, failures or an unsafe flag is marked ``bad``."""
+    """A sortable table; a row with a crash, failures or an unsafe flag is marked ``bad``, a
+    :data:`~qpbench.results.FLAGGED` cell (``accel_max`` above the robot's limit) ``flag``."""
     head = "".join(f"<th>{_esc(title)}</th>" for _, title, _ in columns)
     body = []
     for r in rows:
         bad = r.get("error") or r.get("failures") or r.get("safe") is False or r.get("held_ticks")
-        cells = "".join(f'<td data-v="{_esc(_sort_value(r.get(k)))}">{_esc(format_cell(r.get(k), fmt))}</td>'
-                        for k, _, fmt in columns)
+        cells = "".join(f'<td data-v="{_esc(_sort_value(r.get(k)))}"'
+                        f'{" class=flag" if flagged(r, k) else ""}>'
+                        f"{_esc(table_cell(r, k, fmt))}</td>" for k, _, fmt in columns)
         body.append(f'<tr{" class=bad" if bad else ""}>{cells}</tr>')
     return (f'<div class="scroll"><table class="sortable" id="{table_id}"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table></div>")
@@ -484,7 +482,8 @@ def report_html(folder: Folder) -> str:
     warnings = bench_warnings(folder.rows) if folder.kind == "bench" else run_warnings(folder.rows)
     warning_box = (f'<div class="warnings" id="warnings"><b>Warnings</b><ul>'
                    f"{''.join(f'<li>{_esc(w)}</li>' for w in warnings)}</ul></div>" if warnings else
-                   '<div class="ok" id="warnings">No failed ticks, crashes, limit violations or unsafe runs.</div>')
+                   '<div class="ok" id="warnings">No failed ticks, crashes, limit violations, '
+                   'breaches or unsafe runs.</div>')
     sections = [
         f"<h1>{_esc(folder.title)}</h1>",
         f"<p class=meta>qpbench report of <code>{_esc(folder.path)}</code>, written "

@@ -38,12 +38,16 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("convergence_time_s", "conv. [s]", "{:.3f}"),
     ("solve_us_median", "solve med [us]", "{:.1f}"),
     ("solve_us_p99", "solve p99 [us]", "{:.1f}"),
-    ("limit_violations", "violations", "{}"),
+    ("command_violations", "limit viol. (cmd)", "{}"),
+    ("measured_violations", "limit viol. (plant)", "{}"),
     ("failures", "failures", "{}"),
     ("rcm_breach_s", "RCM breach [s]", "{:.3f}"),
     ("accel_max", "accel max [rad/s^2]", "{:.3g}"),
     ("safe", "safe", "{}"),
 )
+#: Cells marked where the run's summary says so: key -> (the summary key that flags it, the mark
+#: appended to the cell).
+FLAGGED: dict[str, tuple[str, str]] = {"accel_max": ("accel_violations", " > limit")}
 #: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired columns,
 #: with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
 TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -54,6 +58,9 @@ TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("solve [µs]\nmed/p99", ("solve_us_median", "solve_us_p99")),
     ("fail/\nsafe", ("failures", "safe")),
 )
+#: The terminal's marks (as :data:`FLAGGED`), explained under the table by :data:`TERMINAL_NOTES`.
+TERMINAL_FLAGGED: dict[str, tuple[str, str]] = {"safe": ("accel_violations", "*")}
+TERMINAL_NOTES = {"accel_violations": "*: commanded acceleration above the robot's limit"}
 #: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
 SERIES_GZIP_LEVEL = 1
 
@@ -238,6 +245,20 @@ def format_cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
+def flagged(summary: dict[str, Any], key: str,
+            marks: dict[str, tuple[str, str]] = FLAGGED) -> bool:
+    """Whether the cell ``key`` of ``summary`` carries its mark of ``marks`` (:data:`FLAGGED`:
+    ``accel_max`` above the robot's acceleration limit, ``accel_violations`` > 0; never for a
+    summary without the flag's key)."""
+    return key in marks and bool(summary.get(marks[key][0]))
+
+
+def table_cell(summary: dict[str, Any], key: str, fmt: str) -> str:
+    """A cell of :data:`TABLE_COLUMNS`: :func:`format_cell`, and its :data:`FLAGGED` mark."""
+    text = format_cell(summary.get(key), fmt)
+    return text + FLAGGED[key][1] if flagged(summary, key) else text
+
+
 def terminal_cell(key: str, value: Any) -> str:
     """A cell of :data:`TERMINAL_COLUMNS`: as few characters as the value needs at its precision."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
@@ -256,13 +277,28 @@ def terminal_cell(key: str, value: Any) -> str:
 
 
 def terminal_rows(summaries: Iterable[dict[str, Any]]) -> list[list[str]]:
-    """The terminal table (:data:`TERMINAL_COLUMNS`) as strings, one row per backend; pairs as ``a/b``."""
-    return [["/".join(terminal_cell(k, s.get(k)) for k in keys) for _, keys in TERMINAL_COLUMNS] for s in summaries]
+    """The terminal table (:data:`TERMINAL_COLUMNS`) as strings, one row per backend; pairs as
+    ``a/b``; the :data:`TERMINAL_FLAGGED` marks appended."""
+    return [["/".join(_terminal_text(s, k) for k in keys) for _, keys in TERMINAL_COLUMNS]
+            for s in summaries]
+
+
+def terminal_notes(summaries: Iterable[dict[str, Any]]) -> list[str]:
+    """The :data:`TERMINAL_NOTES` of the marks some row of the terminal table carries."""
+    rows = list(summaries)
+    return [note for key, note in TERMINAL_NOTES.items() if any(s.get(key) for s in rows)]
+
+
+def _terminal_text(summary: dict[str, Any], key: str) -> str:
+    text = terminal_cell(key, summary.get(key))
+    if flagged(summary, key, TERMINAL_FLAGGED):
+        return text + TERMINAL_FLAGGED[key][1]
+    return text
 
 
 def table_rows(summaries: Iterable[dict[str, Any]]) -> list[list[str]]:
     """The comparison table as strings, one row per backend."""
-    return [[format_cell(s.get(key), fmt) for key, _, fmt in TABLE_COLUMNS] for s in summaries]
+    return [[table_cell(s, key, fmt) for key, _, fmt in TABLE_COLUMNS] for s in summaries]
 
 
 def markdown_table(summaries: Iterable[dict[str, Any]]) -> str:

@@ -61,6 +61,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "safety": {
         "rcm_mm": Key("positive", default=1.0, help="RCM error (mm) above which a run breaches the trocar"),
         "tip_mm": Key("positive", default=5.0, help="tip error (mm) above which a run breaches the tracking bound"),
+        "measured_limit_pct": Key("nonnegative", default=1.0,
+                                  help="% of a joint's limit (its range for an angle) by which the "
+                                       "measured state may exceed it before it counts"),
     },
     "initial": {
         "tip_offset": Key("vec3", default=[0.0, 0.0, 0.0]),

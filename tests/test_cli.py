@@ -313,16 +313,19 @@ def test_compare_table_is_readable_at_80_columns(compared):
     out, _ = compared
     summaries = json.loads((out / "summary.json").read_text())
     worst = {**summaries[0], "backend": "qpsolvers:quadprog", "tip_rms_mm": 31.3, "tip_max_mm": 54.4, "rcm_rms_mm": 123.4,
-             "rcm_max_mm": 1234.5, "mu_gain_pct": -12.34, "solve_us_median": 1011.0, "solve_us_p99": 39190.0, "failures": 9150}
+             "rcm_max_mm": 1234.5, "mu_gain_pct": -12.34, "solve_us_median": 1011.0, "solve_us_p99": 39190.0, "failures": 9150,
+             "accel_violations": 10000}
+    longest = {**worst, "backend": "lex:proxsuite-native"}  # the longest shipped backend name
     crashed = {"backend": "vprnn-paper", "error": "RuntimeError: boom", "failures": None}
     console = Console(width=80, record=True, color_system=None)
-    console.print(comparison_table([*summaries, worst, crashed], "sinusoid (projected, dynamic plant)"))
+    console.print(comparison_table([*summaries, worst, longest, crashed], "sinusoid (projected, dynamic plant)"))
     text = console.export_text()
     lines = text.splitlines()
     assert max(len(line) for line in lines) <= 80 and "…" not in text
-    for unit in ("tip [mm]", "RCM [mm]", "solve [µs]", "[%]"):
+    for unit in ("tip [mm]", "RCM [mm]", "solve [µs]", "[%]", "*: commanded acceleration above"):
         assert unit in text
-    for row in ("qpsolvers:quadprog   31.3/54.4   123.4/1234", "1011/39190  9150", "vprnn-paper"):
+    for row in ("qpsolvers:quadprog   31.3/54.4   123.4/1234", "1011/39190  9150/ok*", "vprnn-paper",
+                "lex:proxsuite-native"):
         assert row.split()[0] in text and all(part in text for part in row.split())
 
 
@@ -351,3 +354,15 @@ def test_an_unsafe_run_is_reported_on_screen_and_exits_0(tmp_path):
     assert result.exit_code == 0 and "UNSAFE" not in result.output
     header, _, row = (out / "summary.md").read_text().splitlines()[2:5]
     assert header.rstrip(" |").endswith("safe") and row.rstrip(" |").endswith("True")
+
+
+def test_a_lagging_tip_is_warned_on_screen_but_not_unsafe():
+    """`soft` on `fast`: the tip lags the target by up to 65 mm, the shaft stays in the trocar:
+    warned, still safe."""
+    result = invoke("run", "fast", "--formulation", "soft", "--solver", "daqp-native",
+                    "--duration", "1")
+    assert result.exit_code == 0, result.output
+    text = result.output  # warnings are lines of their own, never wrapped (soft_wrap)
+    assert ("warning: daqp-native: tip error above 5 mm for 0.989 s from t = 0.011 s "
+            "(max 65.3 mm): the tip lags, the run is not unsafe for it") in text
+    assert "UNSAFE" not in text and '"safe": true' in text

@@ -117,6 +117,26 @@ class Constant(Backend):
         return StepResult(qdot=self.qdot.copy(), status=Status.SOLVED, solve_time_us=0.0)
 
 
+class Ramp(Backend):
+    """Commands ``values[k]`` on one joint at tick k (zero on the others), whatever the instance."""
+
+    name = "test-ramp"
+
+    def __init__(self, values: np.ndarray, joint: int) -> None:
+        super().__init__()
+        self.values, self.joint, self.k = np.asarray(values, dtype=float), joint, 0
+
+    def reset(self, problem, q) -> None:
+        super().reset(problem, q)
+        self.k = 0
+
+    def solve(self, inst, dt):
+        qdot = np.zeros(inst.q_state.shape[0])
+        qdot[self.joint] = self.values[min(self.k, self.values.size - 1)]
+        self.k += 1
+        return StepResult(qdot=qdot, status=Status.SOLVED, solve_time_us=0.0)
+
+
 def finite_series(result) -> bool:
     return all(np.all(np.isfinite(result.series[key])) for key in ("q", "qdot", "qdot_cmd", "tip", "X_d"))
 
@@ -392,8 +412,25 @@ def test_velocity_limit_violations_are_counted(sinusoid):
     qdot = np.zeros(7)
     qdot[6] = 1.1 * sinusoid.qd_max[6]
     s = run(sinusoid, Constant(qdot), plant="kinematic", duration=0.2).summary
-    assert s["limit_violations"] == 199  # every tick after the first (the robot starts at rest)
-    assert s["limit_violation_max"] == pytest.approx(0.1 * sinusoid.qd_max[6])
+    assert s["command_violations"] == 200  # the controller's, from tick 0
+    assert s["command_violation_first_s"] == 0.0
+    assert s["measured_violations"] == 199  # every tick after the first (the robot starts at rest)
+    assert s["limit_violations"] == 200 and s["safe"] is False
+    assert s["command_excess_max"] == pytest.approx(0.1 * sinusoid.qd_max[6])
+    assert s["measured_excess_max"] == pytest.approx(0.1 * sinusoid.qd_max[6])
+    assert s["measured_excess_pct"] == pytest.approx(10.0)
+    assert s["accel_violations"] == 1 and s["accel_violation_first_s"] == 0.0  # the step from rest
+
+
+def test_the_dynamic_plants_overshoot_is_not_the_controllers(sinusoid):
+    """Joint 6 ramped at its acceleration limit to its velocity limit: MuJoCo's speed overshoots
+    the limit by 1.1e-4 rad/s (0.003 %) on 56 ticks from t = 0.544 s, within the 1 % tolerance:
+    no violation, the plant's excess reported."""
+    ramp = np.minimum(np.arange(1, 601) * sinusoid.qdd_max[5] * sinusoid.dt, sinusoid.qd_max[5])
+    s = run(sinusoid, Ramp(ramp, joint=5), plant="dynamic", duration=0.6).summary
+    assert s["command_violations"] == 0 and s["accel_violations"] == 0
+    assert s["measured_excess_max"] > 0.0 and s["measured_excess_pct"] < 1.0
+    assert s["measured_violations"] == 0 and s["limit_violations"] == 0
 
 
 # --- failures -------------------------------------------------------------------

@@ -22,6 +22,7 @@ from click.testing import CliRunner
 
 from qpbench import html_report
 from qpbench.cli import cli
+from qpbench.results import markdown_table
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 #: Flags of a headless Chromium that needs no display, no sandbox (root in a container) and no network.
@@ -73,13 +74,36 @@ def test_equal_metrics_are_not_better():
 def test_warnings_name_failures_violations_and_safety_keys():
     rows = [summary("ok"), summary("held", failures=9150, first_failure="diverged (t = 0.850 s)"),
             summary("wild", limit_violations=3, limit_violation_max=0.2),
-            summary("unsafe", safe=False, rcm_breach_s=0.25, held_ticks=12), {"backend": "crash", "error": "Boom"}]
+            summary("unsafe", safe=False, rcm_breach_s=0.25, held_ticks=12),
+            summary("split", safe=True, command_violations=0, measured_violations=4,
+                    measured_limit_pct=1.0, measured_violation_first_s=0.5, measured_excess_pct=3.0,
+                    measured_excess_max=0.06, tip_breach_s=1.5, tip_breach_first_s=0.2,
+                    tip_max_mm=65.0, accel_violations=2, accel_violation_first_s=0.0,
+                    accel_max=216.0, accel_max_ratio=19.6),
+            {"backend": "crash", "error": "Boom"}]
     text = "\n".join(html_report.run_warnings(rows))
-    assert "ok:" not in text
+    assert "ok:" not in text and "ok UNSAFE" not in text
     assert "held: 9150 of 1000 ticks failed" in text and "diverged" in text
-    assert "wild: joint position or velocity limit exceeded on 3 ticks" in text
-    assert "unsafe: unsafe run" in text and "RCM error beyond its safety bound for 0.250 s" in text
-    assert "unsafe: 12 held ticks" in text and "crash: run crashed: Boom" in text
+    assert ("wild UNSAFE: 3 ticks beyond a joint limit (worst 0.2; the measured state, in a "
+            "summary written before") in text
+    assert "unsafe UNSAFE: RCM error above 1 mm for 0.250 s (max 0.005 mm)" in text
+    assert "unsafe UNSAFE: 12 ticks held (backend failed)" in text
+    assert "crash: run crashed: Boom" in text
+    assert "split UNSAFE" not in text  # the terminal's words: the plant's, tip, acceleration
+    for line in ("measured joint state beyond a limit by more than 1 % on 4 ticks from t = 0.500 s",
+                 "tip error above 5 mm for 1.500 s from t = 0.200 s (max 65 mm): the tip lags",
+                 "commanded acceleration above the robot's limit on 2 ticks from t = 0.000 s"):
+        assert f"split: {line}" in text
+
+
+def test_an_acceleration_beyond_the_limit_is_flagged_in_the_tables():
+    rows = [summary("fast", accel_max=216.0, accel_violations=1, accel_max_ratio=19.6),
+            summary("bounded", accel_max=11.0, accel_violations=0), summary("old", accel_max=216.0)]
+    page = html_report.table_html(rows, html_report.compare_columns(rows), "summary")
+    assert page.count("class=flag") == 1 and "216 &gt; limit</td>" in page and ">11</td>" in page
+    md = markdown_table(rows)
+    assert "| 216 > limit |" in md and "| 11 |" in md
+    assert "| 216 |" in md  # an old summary: no limit known, no mark
 
 
 def test_headers_carry_units():

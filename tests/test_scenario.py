@@ -44,6 +44,9 @@ BAD_VARIANTS = [
     ("not TOML", r"^\[weights\]", "[weights", r"not valid TOML"),
     ("missing robot file", r'^robot = .*$', 'robot = "robots/none.urdf"', r"robot: no such file"),
     ("boolean is not a number", r"^dt = 0.001", "dt = true", r"dt: expected a finite number"),
+    ("negative measured tolerance", r"^\[weights\]",
+     "[safety]\nmeasured_limit_pct = -1\n\n[weights]",
+     r"\[safety\] measured_limit_pct: must be non-negative"),
 ]
 
 
@@ -103,3 +106,13 @@ def test_circle_passes_through_the_start_and_has_its_radius():
     np.testing.assert_allclose(points[0], start, atol=1e-12)
     centre = points.mean(axis=0)
     np.testing.assert_allclose(np.linalg.norm(points - centre, axis=1), problem.trajectory.radius, atol=1e-9)
+
+
+def test_the_safety_thresholds_reach_the_summary(scenario_dir):
+    """``[safety] measured_limit_pct`` (default 1 %) is the measured state's tolerance, recorded
+    in the summary."""
+    assert qpbench.load_problem("sinusoid").settings["safety"]["measured_limit_pct"] == 1.0
+    path = write_variant(scenario_dir, r"^\[weights\]",
+                         "[safety]\nmeasured_limit_pct = 5\ntip_mm = 2.0\n\n[weights]")
+    summary = qpbench.run(path, "nullspace", plant="kinematic", duration=0.01).summary
+    assert summary["measured_limit_pct"] == 5.0 and summary["tip_safety_mm"] == 2.0

@@ -20,8 +20,11 @@ __all__ = ["FORMULATIONS", "FORMULATIONS_OF_22", "SCHEMA", "Key", "ScenarioError
 
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
-#: Every formulation: (22)'s and ``soft``, which relaxes its tip rows (docs/problem.md).
-FORMULATIONS = (*FORMULATIONS_OF_22, "soft")
+#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of the
+#: strict hierarchy as one QP's data (docs/problem.md).
+FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
+#: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
+CONDENSED_FORMS = ("condensed", "soft", "hierarchy")
 #: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail numerically).
 DEFAULT_TIP_WEIGHT = 1e7
 #: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds`` says otherwise.
@@ -61,6 +64,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "safety": {
         "rcm_mm": Key("positive", default=1.0, help="RCM error (mm) above which a run breaches the trocar"),
         "tip_mm": Key("positive", default=5.0, help="tip error (mm) above which a run breaches the tracking bound"),
+        "measured_limit_pct": Key("nonnegative", default=1.0,
+                                  help="% of a joint's limit (its range for an angle) by which the "
+                                       "measured state may exceed it before it counts"),
     },
     "initial": {
         "tip_offset": Key("vec3", default=[0.0, 0.0, 0.0]),

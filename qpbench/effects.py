@@ -34,8 +34,10 @@ from qpbench.schema import ScenarioError
 
 #: Body of ``[disturbance]`` (and of ``[model_error] tool_mass``) unless the scenario names another.
 TIP_BODY = "tool_tip"
-#: Sections that only the MuJoCo (``dynamic``) plant can simulate.
+#: Sections that only the MuJoCo plants (``dynamic``, ``stiff``) can simulate.
 DYNAMIC_ONLY = ("disturbance", "model_error")
+#: The plants that simulate the dynamics (:data:`qpbench.plant.PLANTS` but the kinematic one).
+MUJOCO_PLANTS = ("dynamic", "stiff")
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -159,15 +161,16 @@ def check(sections: dict[str, dict[str, Any]], nq: int, bodies: set[str], source
 
 
 def check_plant(settings: dict[str, dict[str, Any]], plant: str, source: str) -> None:
-    """Refuse a ``[disturbance]`` or ``[model_error]`` section on a plant other than ``dynamic``.
+    """Refuse ``[disturbance]`` or ``[model_error]`` on a plant not of :data:`MUJOCO_PLANTS`.
 
     Raises ``ValueError`` naming the file, the section's first key and the plant.
     """
-    if plant == "dynamic":
+    if plant in MUJOCO_PLANTS:
         return
     for section in DYNAMIC_ONLY:
         spec = settings.get(section, {})
         if spec:
             key = next(iter(spec))
-            raise ValueError(f"{source}: [{section}] {key}: only the dynamic (MuJoCo) plant simulates it, "
-                             f"not the {plant} plant; run with --plant dynamic or remove the section")
+            raise ValueError(f"{source}: [{section}] {key}: only the dynamic and stiff (MuJoCo) "
+                             f"plants simulate it, not the {plant} plant; run with --plant "
+                             "dynamic or remove the section")

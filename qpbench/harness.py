@@ -133,7 +133,7 @@ class _Series:
 def run(
     problem: str | Path | Problem,
     backend: str | Backend,
-    plant: str = "dynamic",
+    plant: str | Plant = "dynamic",
     duration: float | None = None,
     seed: int = 0,
     formulation: str | None = None,
@@ -153,7 +153,8 @@ def run(
         A backend name (``qpbench.backend(name)``) or a :class:`Backend`; it is
         ``reset`` at the start of the run.
     plant
-        ``"dynamic"`` (MuJoCo, default) or ``"kinematic"``.
+        ``"dynamic"`` (MuJoCo, default), ``"kinematic"`` or ``"stiff"``
+        (:data:`qpbench.plant.PLANTS`), or a :class:`Plant` built for the problem.
     duration
         Seconds to simulate; the scenario's duration by default.
     formulation
@@ -170,7 +171,8 @@ def run(
     backend = make_backend(backend) if isinstance(backend, str) else backend
     n = run_ticks(problem, duration)
     split = 0.5 if mu_baseline else 1.0
-    series, failures = simulate(problem, backend, make_plant(plant, problem), n, _scaled(progress, 0.0, split))
+    plant = _plant(plant, problem)
+    series, failures = simulate(problem, backend, plant, n, _scaled(progress, 0.0, split))
     baseline = None
     if mu_baseline:
         baseline = baseline_mu_mean(problem, backend, plant, n * problem.dt, progress=_scaled(progress, 0.5, 0.5))
@@ -178,7 +180,7 @@ def run(
         "problem": problem.name,
         "backend": getattr(backend, "name", "") or type(backend).__name__,
         "formulation": problem.formulation,
-        "plant": plant,
+        "plant": plant.name,
         "duration_s": n * problem.dt,
         "seed": int(seed),
         "ticks": n,
@@ -187,7 +189,8 @@ def run(
     return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
 
 
-def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str = "dynamic", duration: float | None = None,
+def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str | Plant = "dynamic",
+                     duration: float | None = None,
                      progress: Callable[[float], None] | None = None) -> float | None:
     """Mean manipulability of ``backend`` on ``problem`` with h0 = 0: the reference of ``mu_gain_pct``.
 
@@ -208,8 +211,8 @@ def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str = "dyn
         The mean of the run's finite ``mu``; None if no tick built an instance.
     """
     backend = make_backend(backend) if isinstance(backend, str) else backend
-    base, _ = simulate(without_manipulability(problem), backend, make_plant(plant, problem), run_ticks(problem, duration),
-                       progress)  # fmt: skip
+    base, _ = simulate(without_manipulability(problem), backend, _plant(plant, problem),
+                       run_ticks(problem, duration), progress)  # fmt: skip
     return _finite_mean(base.mu)
 
 
@@ -274,11 +277,45 @@ def simulate(
         t3 = clock()
         rec.plant_us[k] = (t3 - t2 + t1 - t0) * 1e-3
         t0 = t3
-    rec.tip[:], rec.wrist[:] = plant.body_positions(rec.q)
-    rec.X_d[:] = problem.trajectory.sample(rec.t)
+    _positions(rec, problem, plant)
     if progress is not None:
         progress(1.0)
     return rec, failures
+
+
+def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
+    """The recorded ``commands`` (ticks x nq, rad/s) applied open loop to ``plant``, from q0.
+
+    The closed loop of :func:`simulate` with the controller taken out: tick
+    k reads the state into the record, then holds ``commands[k]`` for one
+    period, whatever the state.  On the plant a run was made on, the
+    recorded commands of that run give back its q bit for bit (the plants
+    are deterministic in their commands, the sensor only feeds the
+    controller).  The summary has :func:`metrics` of the replay (``mu``
+    and the times are NaN: no instance is built, nothing is solved) and
+    the identification keys, ``backend`` ``"replay"``.
+    """
+    commands = np.asarray(commands, dtype=float)
+    n = commands.shape[0]
+    rec = _Series(n, problem.q0.size, problem.dt)
+    rec.qdot_cmd[:] = commands
+    rec.tick_us[:] = np.nan  # no controller ran
+    plant.reset(problem.q0)
+    for k, (state, command) in enumerate(zip(rec.state, rec.qdot_cmd)):
+        plant.read_state(state)
+        plant.apply(command)
+        rec.torque_saturated[k] = plant.saturated
+    _positions(rec, problem, plant)
+    summary = {"problem": problem.name, "backend": "replay", "formulation": problem.formulation,
+               "plant": plant.name, "duration_s": n * problem.dt, "seed": None, "ticks": n,
+               **metrics(rec, problem, [])}
+    return RunResult(summary=summary, series=_series_dict(rec, problem))
+
+
+def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
+    """Fill ``tip``, ``wrist`` (the plant's bodies at the recorded q) and ``X_d`` of a record."""
+    rec.tip[:], rec.wrist[:] = plant.body_positions(rec.q)
+    rec.X_d[:] = problem.trajectory.sample(rec.t)
 
 
 def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float,
@@ -411,6 +448,11 @@ def limit_excess(rec: _Series, problem: Problem) -> np.ndarray:
 def without_manipulability(problem: Problem) -> Problem:
     """The same problem with h0 = 0 (no manipulability term), the baseline of ``mu_gain_pct``."""
     return replace(problem, weights={**problem.weights, "h0": 0.0})
+
+
+def _plant(plant: str | Plant, problem: Problem) -> Plant:
+    """``plant`` itself, or the plant of that name for ``problem``."""
+    return plant if isinstance(plant, Plant) else make_plant(plant, problem)
 
 
 def _resolve_problem(problem: str | Path | Problem, formulation: str | None, seed: int) -> Problem:

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from qpbench import effects, harness, html_report, initial, results
+from qpbench.plant import PLANTS
 from qpbench.problem import Problem, load_nominal, resolve_problem_path
 from qpbench.registry import backend as make_backend
 from qpbench.registry import backends as registry
@@ -207,8 +208,8 @@ def make_scenario(problem: str | Path, formulation: str | None, plant: str, dura
     initial.apply(nominal, seed)  # the [initial] section's own checks
     harness.run_ticks(nominal, duration)  # a finite duration, and a run small enough to hold (docs/cli.md)
     duration = nominal.duration if duration is None else float(duration)
-    if plant not in ("dynamic", "kinematic"):
-        raise ValueError(f"unknown plant {plant!r}; choose dynamic or kinematic")
+    if plant not in PLANTS:
+        raise ValueError(f"unknown plant {plant!r}; choose {', '.join(PLANTS)}")
     effects.check_plant(nominal.settings, plant, str(path))
     shipped = not Path(problem).exists() and Path(problem).suffix != ".toml"
     return Scenario(name=nominal.name, ref=str(problem) if shipped else str(path.resolve()), sha256=file_sha256(path),

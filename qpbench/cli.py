@@ -38,7 +38,9 @@ from qpbench.backend import KINDS, PRESETS, parse_settings
 from qpbench.compare import compare as run_comparison
 from qpbench.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.compare import render as render_folder
+from qpbench.floor import FloorSettings
 from qpbench.harness import run_ticks
+from qpbench.plant import PLANTS, STIFF_KP
 from qpbench.problem import check_formulation
 from qpbench.safety import warnings_of
 from qpbench.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
@@ -127,8 +129,9 @@ formulation_option = click.option(
     "--formulation", type=click.Choice(FORMULATIONS), default=None, help="Override the scenario's formulation."
 )
 plant_option = click.option(
-    "--plant", type=click.Choice(["dynamic", "kinematic"]), default="dynamic", show_default=True,
-    help="MuJoCo dynamics, or q integrated exactly from qdot.",
+    "--plant", type=click.Choice(list(PLANTS)), default="dynamic", show_default=True,
+    help="MuJoCo dynamics (Table I joint gains), q integrated exactly from qdot, or MuJoCo with "
+         "stiff joints.",
 )
 duration_option = click.option("--duration", type=Duration(), default=None,
                                help="Seconds to simulate (default: the scenario's).")
@@ -331,15 +334,30 @@ def _compare(problem_name: str, solvers: str, plant: str, formulation: str | Non
               help="Runs in parallel processes.")
 @click.option("--series-every", type=click.IntRange(min=1), default=10, show_default=True,
               help="Store every N-th tick of the time series.")
-def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None, preset: str,
-                 assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int, series_every: int) -> None:
+@click.option("--floor/--no-floor", "with_floor", default=True, show_default=True,
+              help="Say whether each unsafe run is the controller's fault or the plant's "
+                   "(kinematic and stiff counterfactual runs, docs/harness.md 'Plant floors').")
+@click.option("--floor-stiffness", type=click.FloatRange(min=0.0, min_open=True), default=STIFF_KP,
+              show_default=True,
+              help="Joint stiffness (Nm/rad, every joint) of the stiff plant of the floors.")
+@click.option("--floor-closed-loop", is_flag=True,
+              help="Also run each unsafe run's controller in closed loop on the stiff plant.")
+def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str,
+                 duration: float | None, preset: str, assignments: tuple[str, ...], out: Path,
+                 rerun: bool, jobs: int, series_every: int, with_floor: bool,
+                 floor_stiffness: float, floor_closed_loop: bool) -> None:
     """Compare backends on every stress scenario in every formulation; write stress.md and figures into --out."""
-    _stress(solvers, scenarios, formulations, plant, duration, preset, assignments, out, rerun, jobs, series_every)
+    floor_settings = None
+    if with_floor:
+        floor_settings = FloorSettings(floor_stiffness, closed_loop=floor_closed_loop)
+    _stress(solvers, scenarios, formulations, plant, duration, preset, assignments, out, rerun,
+            jobs, series_every, floor_settings)
 
 
 @user_errors
-def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None, preset: str,
-            assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int, series_every: int) -> None:
+def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None,
+            preset: str, assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int,
+            series_every: int, floor_settings: FloorSettings | None = None) -> None:
     names = _names(scenarios, "--scenarios")
     forms = _names(formulations, "--formulations")
     for formulation in forms:
@@ -351,8 +369,29 @@ def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duratio
             console.print(f"[bold]{name} ({formulation})[/bold]")
             _compare(name, solvers, plant, formulation, duration, 0, stress.folder(out, name, formulation), rerun,
                      False, jobs, series_every, preset, assignments)
+    if floor_settings is not None:
+        _floors(out, names, forms, floor_settings, jobs)
     paths = stress.write_stress_report(out, names, forms)
     console.print(f"stress suite in {out}/: {', '.join(p.name for p in paths)}")
+
+
+def _floors(out: Path, names: list[str], forms: list[str], settings: FloorSettings,
+            jobs: int) -> None:
+    """The floors of the suite's unsafe runs, a line each; an interrupt keeps what is recorded."""
+    def report(label: str, done: int, total: int, record: dict[str, Any]) -> None:
+        kin = record.get("kinematic") or {}
+        rcm = kin.get("rcm_max_mm", float("nan"))
+        what = record.get("error") or (f"kinematic RCM max {rcm:.3g} mm, "
+                                       f"{'safe' if kin.get('safe') else 'unsafe'}")
+        console.print(f"floor {done}/{total} {label}: {what}")
+
+    try:
+        with interrupts_as_keyboard_interrupt():
+            stress.compute_floors(out, names, forms, settings, jobs, report)
+    except KeyboardInterrupt:
+        console.print(f"qpbench: interrupted; the floors recorded so far are kept in {out}/: "
+                      "the same command resumes")
+        sys.exit(INTERRUPTED)
 
 
 def _names(spec: str, option: str) -> list[str]:

@@ -93,6 +93,7 @@ class Folder:
     config: dict[str, Any] = field(default_factory=dict)
     environment: dict[str, Any] | None = None
     figures: list[Path] = field(default_factory=list)
+    floor: dict[str, Any] | None = None  # floor.json of a stress folder (qpbench.floor)
 
 
 # ---------------------------------------------------------------- environment
@@ -156,7 +157,7 @@ def read_folder(folder: Path) -> Folder:
     else:
         raise ValueError(f"{folder} holds no summary table (summary.json, summary.csv or aggregate.json)")
     return Folder(folder, kind, title, list(rows), columns, config, _json(folder / "environment.json"),
-                  figure_files(folder))
+                  figure_files(folder), _json(folder / "floor.json"))
 
 
 def _json(path: Path) -> Any:
@@ -455,6 +456,56 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
     )
 
 
+#: Columns of the floor table of a stress folder (``floor.json``, :mod:`qpbench.floor`).
+FLOOR_COLUMNS = (("rcm_max_mm", "this plant"), ("kinematic", "kinematic"),
+                 ("dynamic_replay", "dynamic, open loop"), ("stiff_replay", "stiff, open loop"),
+                 ("stiff_closed_loop", "stiff, closed loop"))
+
+
+def floor_html(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
+    """The plant-or-controller section of a stress folder: the scenario's verdict, a row per run.
+
+    Rows whose run no longer matches what the floor was computed against
+    (another ``safe`` or RCM max in the summary table) are named as stale.
+    """
+    runs = summary.get("runs", {})
+    stale = [r["backend"] for r in rows if _floor_key(runs.get(r["backend"], {})) != _floor_key(r)]
+    head = ("<tr><th>backend</th><th>verdict</th>"
+            + "".join(f"<th>RCM max [mm]: {_esc(t)}</th>" for _, t in FLOOR_COLUMNS)
+            + "<th>why</th></tr>")
+    body = "".join(_floor_row(name, run) for name, run in runs.items())
+    note = (f"<p class=warnings>Stale for {_esc(', '.join(stale))}: the runs changed after the "
+            "floors were computed; rerun <code>qpbench stress</code>.</p>" if stale else "")
+    stiff = summary.get("stiff") or {}
+    kp = f"{max(stiff['kp']):g} Nm/rad" if stiff.get("kp") else "stiffer"
+    return (f"<h2 id=floor>Plant or controller: {_esc(summary.get('label', '?'))}</h2>"
+            f"<p>{_esc(summary.get('headline', ''))}</p>"
+            "<p class=meta>An unsafe run is the controller's when the controller is unsafe on "
+            "the kinematic plant too (perfect tracking of its own commands), the plant's when it "
+            "is safe there. Open loop: the kinematic run's commands replayed on the plant; stiff: "
+            f"{_esc(kp)} joints (docs/harness.md, <i>Plant floors</i>).</p>{note}"
+            f'<div class="scroll"><table class="sortable" id="floor-table"><thead>{head}</thead>'
+            f"<tbody>{body}</tbody></table></div>")
+
+
+def _floor_key(run: Mapping[str, Any]) -> tuple[Any, Any]:
+    """What a floor summary must agree on with the summary table: ``safe`` and the RCM max."""
+    return run.get("safe"), run.get("rcm_max_mm")
+
+
+def _floor_row(name: str, run: Mapping[str, Any]) -> str:
+    """A row of :func:`floor_html`: the verdict, the RCM maxima of :data:`FLOOR_COLUMNS`, why."""
+    verdict = run.get("verdict")
+    parts = [(run.get(key) or {}).get("rcm_max_mm") for key, _ in FLOOR_COLUMNS[1:]]
+    values = [run.get("rcm_max_mm"), *parts]
+    cells = "".join(f'<td data-v="{_esc(_sort_value(v))}">{_esc(format_cell(v, "{:.3g}"))}</td>'
+                    for v in values)
+    return (f"<tr{' class=bad' if verdict in ('controller', 'plant') else ''}>"
+            f"<td data-v='{_esc(name)}'>{_esc(name)}</td>"
+            f"<td data-v='{_esc(verdict or '')}'>{_esc(verdict or '-')}</td>{cells}"
+            f"<td style='text-align:left'>{_esc(run.get('reason', ''))}</td></tr>")
+
+
 def figures_html(figures: Sequence[Path]) -> str:
     """Every figure as an ``<img>`` with a base64 PNG data URI and its caption."""
     parts = []
@@ -492,6 +543,7 @@ def report_html(folder: Folder) -> str:
         warning_box,
         f"<h2>Summary</h2>{table_html(folder.rows, folder.columns, 'summary')}",
         claims_html(folder.rows) if folder.kind == "compare" else "",
+        floor_html(folder.floor, folder.rows) if folder.floor else "",
         f"<h2>Figures</h2>{figures_html(folder.figures)}" if folder.figures else "",
         f"<h2>Configuration</h2><pre>{_esc(json.dumps(json_ready(folder.config), indent=2))}</pre>",
         environment_html(folder.environment),

@@ -6,9 +6,16 @@
 
 - ``stress.md``: one table per formulation, a row per backend and a column per
   scenario, each cell ``RCM max [mm] / held ticks`` and ``UNSAFE`` where the
-  run was (``docs/harness.md``, "Safety keys");
-- ``stress.json``: the same numbers;
+  run was (``docs/harness.md``, "Safety keys"), with whose fault it is
+  (``plant`` or ``controller``, :func:`qpbench.floor.verdict`) where the
+  floors were computed; then, per formulation, what limits each scenario and
+  its floors (:func:`qpbench.floor.scenario_summary`);
+- ``stress.json``: the same numbers (each summary with its ``verdict``);
+- ``floor.json``: ``formulation -> scenario ->`` the floor summary of the folder;
 - ``stress-<formulation>.png``: :func:`qpbench.plots.stress_figure`.
+
+``qpbench stress`` computes the floors between the comparisons and the report
+(:func:`compute_floors`, unless ``--no-floor``).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from qpbench import floor
 from qpbench.plots import write_stress_figure
 from qpbench.results import format_cell, write_atomic, write_json
 
@@ -27,29 +35,78 @@ STRESS_SCENARIOS = ("fast", "unreachable", "start_moving", "near_limit", "singul
 STRESS_FORMULATIONS = ("projected", "soft")
 
 
+def scenario_name(scenario: str) -> str:
+    """A ``--scenarios`` entry as the suite names it: a scenario of ``problems/``, a TOML's stem."""
+    return Path(scenario).stem if scenario.endswith(".toml") else scenario
+
+
 def folder(out: Path, scenario: str, formulation: str) -> Path:
-    """The compare folder of ``scenario`` in ``formulation`` under ``out``."""
-    return Path(out) / f"{scenario}-{formulation}"
+    """The compare folder of ``scenario`` (:func:`scenario_name`) in ``formulation``."""
+    return Path(out) / f"{scenario_name(scenario)}-{formulation}"
 
 
 def cell(summary: dict[str, Any] | None) -> str:
-    """``RCM max / held ticks`` of one run, ``UNSAFE`` appended when it was; ``-`` for a missing run."""
+    """``RCM max / held ticks`` of one run, ``UNSAFE`` appended when it was, with its ``verdict``.
+
+    ``-`` for a missing run, ``crashed`` for a crashed one.
+    """
     if summary is None or summary.get("error"):
         return "crashed" if summary else "-"
-    text = f"{format_cell(summary.get('rcm_max_mm'), '{:.3g}')} / {summary.get('held_ticks', summary.get('failures'))}"
-    return text if summary.get("safe", True) else f"**{text} UNSAFE**"
+    held = summary.get("held_ticks", summary.get("failures"))
+    text = f"{format_cell(summary.get('rcm_max_mm'), '{:.3g}')} / {held}"
+    if summary.get("safe", True):
+        return text
+    fault = summary.get("verdict")
+    return f"**{text} UNSAFE**" + (f" ({fault})" if fault in ("plant", "controller") else "")
 
 
-def collect(out: Path, scenarios: Sequence[str], formulations: Sequence[str]) -> dict[str, dict[str, dict[str, Any]]]:
-    """``formulation -> scenario -> backend -> summary`` of the finished folders under ``out``."""
+def collect(out: Path, scenarios: Sequence[str],
+            formulations: Sequence[str]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``formulation -> scenario -> backend -> summary`` of the finished folders under ``out``.
+
+    Each summary gets the ``verdict`` of the folder's ``floor.json`` where it has one.
+    """
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for formulation in formulations:
         for scenario in scenarios:
             path = folder(out, scenario, formulation) / "summary.json"
             if path.exists():
+                verdicts = _floor_summary(path.parent).get("runs", {})
                 rows = {s["backend"]: s for s in json.loads(path.read_text())}
-                table.setdefault(formulation, {})[scenario] = rows
+                for name, summary in rows.items():
+                    summary["verdict"] = verdicts.get(name, {}).get("verdict")
+                table.setdefault(formulation, {})[scenario_name(scenario)] = rows
     return table
+
+
+def _floor_summary(path: Path) -> dict[str, Any]:
+    """The ``floor.json`` of a compare folder, ``{}`` if there is none."""
+    file = Path(path) / floor.SUMMARY_FILE
+    return json.loads(file.read_text()) if file.exists() else {}
+
+
+def floors(out: Path,
+           table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``formulation -> scenario ->`` floor summary (``floor.json``) of the folders of ``table``."""
+    found: dict[str, dict[str, dict[str, Any]]] = {}
+    for formulation, scenarios in table.items():
+        for scenario in scenarios:
+            summary = _floor_summary(folder(out, scenario, formulation))
+            if summary:
+                found.setdefault(formulation, {})[scenario] = summary
+    return found
+
+
+def compute_floors(out: Path, scenarios: Sequence[str], formulations: Sequence[str],
+                   settings: floor.FloorSettings | None = None, jobs: int = 1,
+                   progress: floor.FloorProgress | None = None) -> list[dict[str, Any]]:
+    """:func:`qpbench.floor.compute` (default settings unless ``settings``) on the suite's folders.
+
+    Returns the records made now.
+    """
+    folders = [folder(out, s, f) for f in formulations for s in scenarios]
+    finished = [f for f in folders if (f / "summary.json").exists()]
+    return floor.compute(finished, settings or floor.FloorSettings(), jobs, progress)
 
 
 def markdown(table: dict[str, dict[str, dict[str, Any]]]) -> str:
@@ -67,16 +124,56 @@ def markdown(table: dict[str, dict[str, dict[str, Any]]]) -> str:
     return "\n".join(lines)
 
 
+def floor_markdown(found: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """Per formulation, what limits each scenario (plant or controllers), and its floors."""
+    headers = ["scenario", "verdict", "unsafe: plant / controller", "kinematic", "this plant",
+               "this plant, open loop", "stiff, open loop", "stiff, closed loop"]
+    lines = ["# Plant or controller", "", FLOOR_INTRO, ""]
+    for formulation, scenarios in found.items():
+        lines += [f"## {formulation}", "", "| " + " | ".join(headers) + " |",
+                  "|---" * len(headers) + "|"]
+        lines += [_floor_line(scenario, summary) for scenario, summary in scenarios.items()]
+        lines += [""] + [f"- {name}: {summary['headline']}" for name, summary in scenarios.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+#: What the "Plant or controller" part of ``stress.md`` says first.
+FLOOR_INTRO = (
+    "An unsafe run is the controller's when the controller is unsafe on the kinematic plant too "
+    "(perfect tracking of its own commands), the plant's when it is safe there. Floors: RCM max "
+    "[mm] of the best run the plant limits (else of the best unsafe run), in closed loop on the "
+    "kinematic plant, on this plant (the run), and for the kinematic run's commands replayed open "
+    "loop on this plant and on the stiff plant (docs/harness.md, *Plant floors*)."
+)
+
+
+def _floor_line(scenario: str, summary: dict[str, Any]) -> str:
+    """A row of :func:`floor_markdown`: the label, the counts, the floors."""
+    f, c = summary["floors"], summary["counts"]
+    keys = ("kinematic", "dynamic", "dynamic_replay", "stiff_replay", "stiff_closed_loop")
+    label = f"**{summary['label']}**" if summary["label"] == "plant-limited" else summary["label"]
+    floors_ = " | ".join(format_cell(f.get(k), "{:.3g}") for k in keys)
+    counts = f"{c['plant']} / {c['controller']} of {summary['unsafe']}"
+    return f"| {scenario} | {label} | {counts} | {floors_} |"
+
+
 def write_stress_report(out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
                         formulations: Sequence[str] = STRESS_FORMULATIONS) -> list[Path]:
-    """``stress.md``, ``stress.json`` and one ``stress-<formulation>.png`` per formulation in ``out``; the paths."""
+    """``stress.md``, ``stress.json``, ``floor.json`` and ``stress-<formulation>.png`` in ``out``.
+
+    Returns the paths written.
+    """
     out = Path(out)
     table = collect(out, scenarios, formulations)
     if not table:
         raise ValueError(f"{out}: no finished stress folder (<scenario>-<formulation>/summary.json) to report")
-    write_atomic(out / "stress.md", markdown(table))
+    found = floors(out, table)
+    text = markdown(table) + ("\n" + floor_markdown(found) if found else "")
+    write_atomic(out / "stress.md", text)
     write_json(out / "stress.json", table)
-    paths = [out / "stress.md", out / "stress.json"]
+    write_json(out / floor.SUMMARY_FILE, found)
+    paths = [out / "stress.md", out / "stress.json", out / floor.SUMMARY_FILE]
     for formulation, rows in table.items():
         folders = [folder(out, scenario, formulation) for scenario in rows]
         paths.append(write_stress_figure(out / f"stress-{formulation}.png", folders))

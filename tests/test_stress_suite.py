@@ -21,10 +21,14 @@ def test_stress_suite_writes_the_side_by_side_report(tmp_path):
     table = json.loads((out / "stress.json").read_text())
     assert table["projected"]["fast"]["daqp-native"]["safe"] is False
     assert table["soft"]["fast"]["daqp-native"]["safe"] is True
-    text = (out / "stress.md").read_text()
+    text, floors = (out / "stress.md").read_text().split("# Plant or controller")
     projected, soft = text.split("## soft")
-    assert "| daqp-native | **" in projected and "UNSAFE** | 0/1 |" in projected
+    assert "| daqp-native | **" in projected and "UNSAFE** (controller) | 0/1 |" in projected
     assert "| daqp-native | " in soft and "UNSAFE" not in soft and soft.rstrip().endswith("| 1/1 |")
+    # projected holds on the kinematic plant too: the controller's fault, not the plant's
+    assert "| fast | controller | 0 / 1 of 1 |" in floors.split("## soft")[0]
+    floor = json.loads((out / "floor.json").read_text())
+    assert floor["projected"]["fast"]["label"] == "controller"
     for formulation in ("projected", "soft"):
         image = matplotlib.image.imread(out / f"stress-{formulation}.png")
         assert image.shape[0] > 100 and image.std() > 0.01  # a drawn figure, not a blank one

@@ -46,6 +46,7 @@ recorded, like ``qpbench compare`` does), then writes ``FOLDER/floor.json``
 from __future__ import annotations
 
 import collections
+import ctypes
 import json
 import multiprocessing
 import os
@@ -86,6 +87,8 @@ VERDICTS = ("safe", "controller", "plant")
 LABELS = ("safe", "plant-limited", "controller", "mixed", "unclassified")
 #: The folder of the floor records, and the scenario summary, in a compare folder.
 FLOOR_DIR, SUMMARY_FILE = "floor", "floor.json"
+#: ``prctl`` option: the signal a process gets when its parent dies (``linux/prctl.h``).
+_PR_SET_PDEATHSIG = 1
 #: ``progress(label, done, total, record)``: the floor ``label`` (``folder: backend``) is recorded.
 FloorProgress = Callable[[str, int, int, dict[str, Any]], None]
 
@@ -431,9 +434,9 @@ def compute(
 
     Each folder's lock (:class:`qpbench.compare.FolderLock`) is held
     throughout.  With ``jobs`` > 1 the floors run in worker processes (fork;
-    they ignore SIGINT and SIGTERM, the parent records what they return), and
-    an interrupt terminates them: every record written before it is kept,
-    and the same call resumes.
+    they ignore SIGINT, the parent records what they return), and an
+    interrupt terminates them: every record written before it is kept, and
+    the same call resumes.
     """
     folders = [Path(f) for f in folders]
     with ExitStack() as locks:
@@ -464,7 +467,8 @@ def _pool(jobs: int, lock_fds: Sequence[int]) -> Iterator[Any]:
     """A fork pool of ``jobs`` workers (None for fewer than 2), terminated on any exception in it.
 
     The workers close the inherited folder locks ``lock_fds`` (the parent holds them) and ignore
-    SIGINT and SIGTERM: an interrupt is the parent's, which terminates them.
+    SIGINT: an interrupt is the parent's, which terminates them (SIGTERM); they record nothing
+    themselves, so a killed worker leaves no partial file.
     """
     if jobs < 2:
         yield None
@@ -487,11 +491,17 @@ def _execute(task: FloorTask) -> tuple[FloorTask, dict[str, Any]]:
 
 
 def _worker_start(lock_fds: tuple[int, ...]) -> None:
-    """A worker's interrupts are its parent's (it terminates the pool), the folder locks too."""
+    """Start a worker: Ctrl-C is its parent's (which terminates the pool), the folder locks too.
+
+    It dies with its parent (Linux ``PR_SET_PDEATHSIG``): an orphan would wait for tasks forever.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     for fd in lock_fds:
         os.close(fd)
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the parent's terminate() is what stops them
+        pass
 
 
 def write_summary(folder: Path) -> dict[str, Any]:

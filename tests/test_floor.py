@@ -319,3 +319,41 @@ def test_stress_marks_a_disturbance_plant_limited_and_resumes(tmp_path):
     )  # other settings: redo
     again = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert again.exit_code == 0 and "floor 1/1" not in again.output
+
+
+def test_an_interrupted_floor_pool_keeps_its_records_and_resumes(tmp_path):
+    out, scenario = tmp_path / "stress", early_disturbance(tmp_path)
+    args = [
+        "stress",
+        "--solvers",
+        "daqp-native,osqp-native",
+        "--scenarios",
+        str(scenario),
+        "--formulations",
+        "projected",
+        "--duration",
+        "0.3",
+        "--jobs",
+        "1",
+        "--no-floor",
+        "--out",
+        str(out),
+    ]
+    result = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    compare_folder = folder(out, str(scenario), "projected")
+    assert (
+        len(floor.pending(compare_folder, floor.FloorSettings())) == 2
+    )  # --no-floor computed none
+
+    def interrupt(label, done, total, record):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        floor.compute([compare_folder], jobs=2, progress=interrupt)
+    assert len(list((compare_folder / "floor").glob("*.json"))) == 1  # the first one, written whole
+    assert not list(compare_folder.rglob(".*.tmp"))
+    left = floor.pending(compare_folder, floor.FloorSettings())
+    assert len(left) == 1
+    assert [r["backend"] for r in floor.compute([compare_folder])] == [left[0].backend]
+    assert json.loads((compare_folder / "floor.json").read_text())["label"] == "plant-limited"

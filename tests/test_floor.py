@@ -76,6 +76,27 @@ def early_disturbance(tmp_path):
     return path
 
 
+def stress_cli(out, scenario, solvers, duration, *extra):
+    """``qpbench stress`` of ``scenario`` in ``projected``, one job: its arguments and result."""
+    args = [
+        "stress",
+        "--solvers",
+        solvers,
+        "--scenarios",
+        str(scenario),
+        "--formulations",
+        "projected",
+        "--duration",
+        duration,
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+        *extra,
+    ]
+    return args, CliRunner().invoke(cli, args, catch_exceptions=False)
+
+
 def test_replaying_a_kinematic_run_gives_it_back_bit_for_bit():
     problem = load_problem("sinusoid")
     run = harness.run(problem, "daqp-native", plant="kinematic", duration=0.3)
@@ -273,22 +294,7 @@ def test_scenario_summary_floors_are_the_best_plant_limited_run():
 
 def test_stress_marks_a_disturbance_plant_limited_and_resumes(tmp_path):
     out, scenario = tmp_path / "stress", early_disturbance(tmp_path)
-    args = [
-        "stress",
-        "--solvers",
-        "daqp-native",
-        "--scenarios",
-        str(scenario),
-        "--formulations",
-        "projected",
-        "--duration",
-        "0.6",
-        "--jobs",
-        "1",
-        "--out",
-        str(out),
-    ]
-    result = CliRunner().invoke(cli, args, catch_exceptions=False)
+    args, result = stress_cli(out, scenario, "daqp-native", "0.6")
     assert result.exit_code == 0, result.output
     assert "floor 1/1 disturbance_early-projected: daqp-native: kinematic RCM max" in result.output
     suite = json.loads((out / "floor.json").read_text())["projected"]["disturbance_early"]
@@ -323,28 +329,10 @@ def test_stress_marks_a_disturbance_plant_limited_and_resumes(tmp_path):
 
 def test_an_interrupted_floor_pool_keeps_its_records_and_resumes(tmp_path):
     out, scenario = tmp_path / "stress", early_disturbance(tmp_path)
-    args = [
-        "stress",
-        "--solvers",
-        "daqp-native,osqp-native",
-        "--scenarios",
-        str(scenario),
-        "--formulations",
-        "projected",
-        "--duration",
-        "0.3",
-        "--jobs",
-        "1",
-        "--no-floor",
-        "--out",
-        str(out),
-    ]
-    result = CliRunner().invoke(cli, args, catch_exceptions=False)
+    _, result = stress_cli(out, scenario, "daqp-native,osqp-native", "0.3", "--no-floor")
     assert result.exit_code == 0, result.output
     compare_folder = folder(out, str(scenario), "projected")
-    assert (
-        len(floor.pending(compare_folder, floor.FloorSettings())) == 2
-    )  # --no-floor computed none
+    assert len(floor.pending(compare_folder, floor.FloorSettings())) == 2  # --no-floor: none yet
 
     def interrupt(label, done, total, record):
         raise KeyboardInterrupt

@@ -33,7 +33,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from qpbench.results import TABLE_COLUMNS, flagged, json_ready, table_cell, write_atomic, write_json
+from qpbench.results import TABLE_COLUMNS, flagged, format_cell, json_ready, table_cell, write_atomic, write_json
 from qpbench.safety import warning_label, warnings_of
 
 #: Packages whose versions the environment lists (distribution names).

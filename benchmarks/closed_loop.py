@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 import qpbench
-from qpbench.harness import METRIC_KEYS
-from qpbench.plant import PLANTS
-from qpbench.results import read_series, series_path
+from qpbench.sim.harness import METRIC_KEYS
+from qpbench.sim.plant import PLANTS
+from qpbench.experiments.folders import read_series, series_path
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -2,7 +2,7 @@
 
 Along a closed loop of the cascade (preset ``high``) on each scenario, every
 instance is solved again by ``daqp.solve`` with the hierarchy's data
-(``qpbench.hierarchy``) at several values of DAQP's ``rho_soft``; printed per
+(``qpbench.backends.hierarchy``) at several values of DAQP's ``rho_soft``; printed per
 scenario and value: the median and largest |dqdot| (rad/s), DAQP's exit flags
 and the ticks whose tip residual is worse than the cascade's by more than
 1e-6.  Then, on two scenarios, what a persistent warm-started ``daqp.Model``
@@ -22,10 +22,10 @@ import daqp
 import numpy as np
 
 import qpbench
-from qpbench import hierarchy
-from qpbench.harness import simulate
-from qpbench.html_report import cpu_model
-from qpbench.plant import make_plant
+from qpbench.backends import hierarchy
+from qpbench.sim.harness import simulate
+from qpbench.experiments.environment import cpu_model
+from qpbench.sim.plant import make_plant
 
 RHO_SOFT = (1e-6, 1e-7, 1e-8, 1e-9)
 SCENARIOS = ("fast", "unreachable", "start_moving", "sinusoid", "near_limit", "singular", "noise",

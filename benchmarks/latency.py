@@ -29,9 +29,9 @@ import numpy as np
 import qpsolvers
 
 import qpbench
-from qpbench.backend import Timer
+from qpbench.backends.base import Timer
 
-from qpbench.states import trocar_rollout
+from states import trocar_rollout
 
 
 def parse_args() -> argparse.Namespace:
@@ -94,7 +94,7 @@ def main() -> None:
     problem = qpbench.load_problem(args.problem, formulation=args.formulation)
     states = trocar_rollout(problem, args.ticks, problem.dt)
     instances = [problem.instance(q, t) for q, t in states]
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     qp = [n for n, f in registry.available.items() if f.is_qp] + ["nullspace"]
     names = qp if args.backends == "all" else args.backends.split(",")
     print(f"problem {problem.name}, formulation {problem.formulation}, preset {args.preset}, "

@@ -70,7 +70,7 @@ def plain_loop(args: argparse.Namespace) -> float:
 
 def task_loop(args: argparse.Namespace) -> float:
     """Seconds for the tasks as a loop of the sweep's task function in this process (no Dask)."""
-    from qpbench.sweep import make_scenario, run_task
+    from qpbench.experiments.sweep import make_scenario, run_task
 
     scenario = make_scenario(args.problem, None, "dynamic", args.duration, 0)
     start = time.perf_counter()
@@ -103,7 +103,7 @@ def round_trip_ms(count: int = 1000) -> float:
     """Milliseconds per task of ``count`` no-op tasks through a 1-worker local cluster: Dask's own cost."""
     from distributed import as_completed
 
-    from qpbench.sweep import dask_client
+    from qpbench.experiments.sweep import dask_client
 
     with dask_client(1, None) as client:
         client.submit(abs, -1, pure=False).result()  # the worker is up
@@ -117,7 +117,7 @@ def backend_seconds(args: argparse.Namespace) -> dict[str, float]:
     """Wall seconds of one run of the scenario's duration per available backend (scaled from a shorter run)."""
     duration = qpbench.load_problem(args.problem).duration
     seconds = {}
-    for name in qpbench.backends().names():
+    for name in qpbench.registry().names():
         start = time.perf_counter()
         qpbench.run(args.problem, name, duration=args.backend_duration, seed=0)
         seconds[name] = (time.perf_counter() - start) * duration / args.backend_duration

@@ -33,17 +33,22 @@ from rich.table import Table
 from rich.text import Text
 
 import qpbench
-from qpbench import html_report, results, stress
-from qpbench.backend import KINDS, PRESETS, parse_settings
-from qpbench.compare import compare as run_comparison
-from qpbench.compare import interrupts_as_keyboard_interrupt, resolve_backends
-from qpbench.compare import render as render_folder
-from qpbench.floor import FloorSettings
-from qpbench.harness import run_ticks
-from qpbench.plant import PLANTS, STIFF_KP
-from qpbench.problem import check_formulation
-from qpbench.safety import warning_label, warnings_of
-from qpbench.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
+from qpbench.report import html as html_report
+from qpbench.common import files
+from qpbench.experiments.environment import record_environment
+from qpbench.report import tables
+from qpbench.experiments import stress
+from qpbench.backends.base import KINDS, PRESETS, parse_settings
+from qpbench import api
+from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
+from qpbench.report.folder import render as render_folder
+from qpbench.report.stress_report import write_stress_report
+from qpbench.experiments.floor import FloorSettings
+from qpbench.sim.harness import run_ticks
+from qpbench.sim.plant import PLANTS, STIFF_KP
+from qpbench.model.problem import check_formulation
+from qpbench.sim.safety import warning_label, warnings_of
+from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
 out_console = Console(width=None if sys.stdout.isatty() else 200)
@@ -147,6 +152,12 @@ def backend_options(command: Callable) -> Callable:
                         help="Accuracy preset of every backend.")(command)
 
 
+def scheduler_option(command: Callable) -> Callable:
+    """``--scheduler ADDRESS``: run the tasks on a running Dask scheduler instead of local processes."""
+    return click.option("--scheduler", default=None,
+                        help="Address of a running Dask scheduler (tcp://host:8786) to run the runs on.")(command)
+
+
 @click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(qpbench.__version__, prog_name="qpbench")
 def cli() -> None:
@@ -170,7 +181,7 @@ def _list() -> None:
         except ScenarioError as exc:
             table.add_row(name, f"[red]invalid: {exc}[/red]")
     out_console.print(table)
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     aliases: dict[str, list[str]] = {}
     for alias, target in registry.aliases.items():
         aliases.setdefault(target, []).append(alias)
@@ -221,7 +232,7 @@ def _show(problem_name: str, formulation: str | None) -> None:
 
 def parse_solvers(spec: str) -> list[str]:
     """``all`` or a comma-separated list of backend names or aliases: backend names, each once, each checked."""
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     if spec == "all":
         return registry.names()
     names = [s.strip() for s in spec.split(",") if s.strip()]
@@ -253,15 +264,15 @@ def _run(problem_name: str, solver: str, plant: str, formulation: str | None, du
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
     run_ticks(problem, duration)
     if json_file:
-        results.writable_file(json_file)
+        files.writable_file(json_file)
     backend = qpbench.backend(name, preset=preset, **settings)
     with progress_bar() as bar:
         task = bar.add_task(name, total=1.0)
         result = qpbench.run(problem, backend, plant=plant, duration=duration, seed=seed,
                              progress=lambda f: bar.update(task, completed=f))
-    summary = results.json_ready({**result.summary, "preset": preset, "settings": settings})
+    summary = files.json_ready({**result.summary, "preset": preset, "settings": settings})
     if json_file:
-        results.write_json(json_file, summary)
+        files.write_json(json_file, summary)
     out_console.print_json(json.dumps(summary))
     print_warnings([summary])
 
@@ -283,18 +294,19 @@ def _run(problem_name: str, solver: str, plant: str, formulation: str | None, du
               help="Runs in parallel processes (use 1 for the cleanest latency figures).")
 @click.option("--series-every", type=click.IntRange(min=1), default=1, show_default=True,
               help="Store every N-th tick of the time series (metrics always use every tick).")
+@scheduler_option
 def compare(problem: str, solvers: str, plant: str, formulation: str | None, duration: float | None, seed: int,
             preset: str, assignments: tuple[str, ...], out: Path | None, rerun: bool, mu_gain: bool, jobs: int,
-            series_every: int) -> None:
+            series_every: int, scheduler: str | None) -> None:
     """Run every backend on PROBLEM; write tables, time series and plots into --out."""
     _compare(problem, solvers, plant, formulation, duration, seed, out, rerun, mu_gain, jobs, series_every, preset,
-             assignments)
+             assignments, scheduler)
 
 
 @user_errors
 def _compare(problem_name: str, solvers: str, plant: str, formulation: str | None, duration: float | None,
              seed: int, out: Path | None, rerun: bool, mu_gain: bool, jobs: int = 1, series_every: int = 1,
-             preset: str = "default", assignments: tuple[str, ...] = ()) -> None:
+             preset: str = "default", assignments: tuple[str, ...] = (), scheduler: str | None = None) -> None:
     settings = parse_settings(assignments)
     names = parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
@@ -302,13 +314,13 @@ def _compare(problem_name: str, solvers: str, plant: str, formulation: str | Non
     bar = progress_bar()  # started by the first progress report: an input error prints only its line
     try:
         with interrupts_as_keyboard_interrupt():
-            outcome = run_comparison(problem, names, target, plant=plant, duration=duration, seed=seed,
-                                     mu_gain=mu_gain, jobs=jobs, series_every=series_every, rerun=rerun,
-                                     preset=preset, settings=settings,
-                                     progress=_comparison_progress(bar, parallel=jobs > 1))
+            outcome = api.compare(problem, names, target, plant=plant, duration=duration, seed=seed,
+                                  mu_gain=mu_gain, jobs=jobs, scheduler=scheduler, series_every=series_every,
+                                  rerun=rerun, preset=preset, settings=settings,
+                                  progress=_comparison_progress(bar, parallel=jobs > 1 or scheduler is not None))
     except KeyboardInterrupt:
         stop(bar)
-        kept = len(list((target / "runs").glob("*.json"))) if (target / "runs").is_dir() else 0
+        kept = len(list(target.glob("runs/*/*.json")))
         console.print(f"qpbench: interrupted; {kept} finished runs are kept in {target}/: the same command resumes")
         sys.exit(INTERRUPTED)
     finally:
@@ -342,22 +354,24 @@ def _compare(problem_name: str, solvers: str, plant: str, formulation: str | Non
               help="Joint stiffness (Nm/rad, every joint) of the stiff plant of the floors.")
 @click.option("--floor-closed-loop", is_flag=True,
               help="Also run each unsafe run's controller in closed loop on the stiff plant.")
+@scheduler_option
 def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str,
                  duration: float | None, preset: str, assignments: tuple[str, ...], out: Path,
                  rerun: bool, jobs: int, series_every: int, with_floor: bool,
-                 floor_stiffness: float, floor_closed_loop: bool) -> None:
+                 floor_stiffness: float, floor_closed_loop: bool, scheduler: str | None) -> None:
     """Compare backends on every stress scenario in every formulation; write stress.md and figures into --out."""
     floor_settings = None
     if with_floor:
         floor_settings = FloorSettings(floor_stiffness, closed_loop=floor_closed_loop)
     _stress(solvers, scenarios, formulations, plant, duration, preset, assignments, out, rerun,
-            jobs, series_every, floor_settings)
+            jobs, series_every, floor_settings, scheduler)
 
 
 @user_errors
 def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None,
             preset: str, assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int,
-            series_every: int, floor_settings: FloorSettings | None = None) -> None:
+            series_every: int, floor_settings: FloorSettings | None = None,
+            scheduler: str | None = None) -> None:
     names = _names(scenarios, "--scenarios")
     forms = _names(formulations, "--formulations")
     for formulation in forms:
@@ -368,10 +382,13 @@ def _stress(solvers: str, scenarios: str, formulations: str, plant: str, duratio
         for formulation in forms:
             console.print(f"[bold]{name} ({formulation})[/bold]")
             _compare(name, solvers, plant, formulation, duration, 0, stress.folder(out, name, formulation), rerun,
-                     False, jobs, series_every, preset, assignments)
+                     False, jobs, series_every, preset, assignments, scheduler)
     if floor_settings is not None:
         _floors(out, names, forms, floor_settings, jobs)
-    paths = stress.write_stress_report(out, names, forms)
+        for name in names:
+            for formulation in forms:
+                html_report.write_report(stress.folder(out, name, formulation))  # with the floors
+    paths = write_stress_report(out, names, forms)
     console.print(f"stress suite in {out}/: {', '.join(p.name for p in paths)}")
 
 
@@ -409,7 +426,7 @@ def stop(bar: Progress) -> None:
 
 
 def _comparison_progress(bar: Progress, parallel: bool) -> Callable[[str, float, int, int], None]:
-    """A :data:`qpbench.compare.ProgressCallback` drawing on ``bar``: a row per run, or one row for a pool."""
+    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``: a row per run, or one row for a pool."""
     rows: dict[str, TaskID] = {}
 
     def update(label: str, fraction: float, done: int, total: int) -> None:
@@ -437,19 +454,19 @@ def show_folder(out: Path, summaries: list[dict[str, Any]], title: str, left_out
 
 
 def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
-    """The terminal's comparison table (:data:`qpbench.results.TERMINAL_COLUMNS`), readable at 80 columns."""
-    notes = "\n".join(results.terminal_notes(summaries)) or None
+    """The terminal's comparison table (:data:`qpbench.report.tables.TERMINAL_COLUMNS`), readable at 80 columns."""
+    notes = "\n".join(tables.terminal_notes(summaries)) or None
     table = Table(title=title, caption=notes, box=None, pad_edge=False, header_style="bold")  # 2 spaces apart
-    for index, (header, _) in enumerate(results.TERMINAL_COLUMNS):
+    for index, (header, _) in enumerate(tables.TERMINAL_COLUMNS):
         table.add_column(Text(header), justify="left" if index == 0 else "right", no_wrap=True)  # Text: "[mm]" is no markup
-    for row, summary in zip(results.terminal_rows(summaries), summaries):
+    for row, summary in zip(tables.terminal_rows(summaries), summaries):
         bad = summary.get("error") or summary.get("failures") or summary.get("safe") is False
         table.add_row(*map(Text, row), style="red" if bad else None)
     return table
 
 
 def print_warnings(summaries: list[dict[str, Any]]) -> None:
-    """One line per run that crashed, and per breach (:func:`qpbench.safety.warnings_of`): a red
+    """One line per run that crashed, and per breach (:func:`qpbench.sim.safety.warnings_of`): a red
     ``warning: BACKEND UNSAFE: ...`` where it makes the run unsafe, a yellow
     ``warning: BACKEND: ...`` where it does not."""
     for summary in summaries:
@@ -471,7 +488,7 @@ def report(directory: Path) -> None:
 @user_errors
 def _report(directory: Path) -> None:
     if (directory / "aggregate.json").exists():
-        render_bench(results.writable_folder(directory))
+        render_bench(files.writable_folder(directory))
         return
     rendered = render_folder(directory)
     show_folder(directory, rendered.summaries, rendered.title, rendered.left_out)
@@ -497,7 +514,7 @@ def video(problem: str, solver: str | None, solvers: str | None, out: Path | Non
 @user_errors
 def _video(problem_name: str, solver: str | None, solvers: str | None, out: Path | None, duration: float | None,
            plant: str, formulation: str | None, fps: int, size: str) -> None:
-    from qpbench.video import RenderingUnavailable, make_video, parse_size
+    from qpbench.report.video import RenderingUnavailable, make_video, parse_size
 
     if not (solver or solvers):
         raise ValueError("give --solver NAME or --solvers A,B")
@@ -505,7 +522,7 @@ def _video(problem_name: str, solver: str | None, solvers: str | None, out: Path
     panel = parse_size(size)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     run_ticks(problem, duration)
-    out = results.writable_file(out or Path("out") / f"{problem.name}-{'-'.join(map(results.file_stem, names))}.mp4")
+    out = files.writable_file(out or Path("out") / f"{problem.name}-{'-'.join(map(files.file_stem, names))}.mp4")
     with progress_bar() as bar:
         rows: dict[str, TaskID] = {}
 
@@ -540,7 +557,7 @@ def bench(problem: str, n_instances: int, solvers: str, presets: str, repeats: i
 @user_errors
 def _bench(problem_name: str, n_instances: int, solvers: str, presets: str, repeats: int, seed: int,
            out: Path | None) -> None:
-    from qpbench import bench as instance_bench
+    from qpbench.experiments import bench as instance_bench
 
     available = instance_bench.qp_backends()
     names = list(available) if solvers == "all" else parse_solvers(solvers)
@@ -553,7 +570,7 @@ def _bench(problem_name: str, n_instances: int, solvers: str, presets: str, repe
         raise ValueError(f"unknown settings {unknown}; choose from {', '.join(instance_bench.SETTINGS)}")
     problem = qpbench.load_problem(problem_name, seed=seed)
     run_ticks(problem)
-    out = results.writable_folder(out or Path("out") / f"bench-{problem.name}")
+    out = files.writable_folder(out or Path("out") / f"bench-{problem.name}")
     console.print(f"collecting {n_instances} states along a closed-loop run of {problem.name} ...")
     states = instance_bench.collect_states(problem, n_instances, seed)
     test_set = instance_bench.build_test_set(problem, states, FORMULATIONS_OF_22)
@@ -565,14 +582,14 @@ def _bench(problem_name: str, n_instances: int, solvers: str, presets: str, repe
         )
     meta = {"problem": problem.name, "seed": seed, "repeats": repeats, "settings": chosen, "backends": names}
     instance_bench.write_outputs(out, rows, test_set, meta)
-    html_report.record_environment(out)
+    record_environment(out)
     out_console.print((out / "report.md").read_text())
     render_bench(out)
 
 
 def render_bench(out: Path) -> None:
     """The Pareto figure and report.html of an instance-benchmark folder."""
-    from qpbench.plots import write_bench_figures
+    from qpbench.report.figures import write_bench_figures
 
     write_bench_figures(out)
     console.print(f"results in {out}/, report: {html_report.write_report(out)}")
@@ -592,7 +609,7 @@ def perf(problem: str, solvers: str, ticks: int, formulation: str | None, preset
 @user_errors
 def _perf(problem_name: str, solvers: str, ticks: int, formulation: str | None, preset: str = "default",
           assignments: tuple[str, ...] = ()) -> None:
-    from qpbench.perf import PIECES, fused_summary, run_perf
+    from qpbench.experiments.perf import PIECES, fused_summary, run_perf
 
     settings = parse_settings(assignments)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
@@ -639,10 +656,10 @@ def export_controller(problem: str, solver: str, out: Path, formulation: str | N
 
 @user_errors
 def _export_controller(problem_name: str, solver: str, out: Path, formulation: str | None) -> None:
-    from qpbench import compiled_tick
+    from qpbench.backends import compiled_tick
 
     problem = qpbench.load_problem(problem_name, formulation=formulation)
-    written = compiled_tick.export_controller(problem, results.writable_folder(out), solver)
+    written = compiled_tick.export_controller(problem, files.writable_folder(out), solver)
     make = (out / "Makefile").read_text()
     form = "hierarchy" if solver == "daqp-hqp" else problem.formulation
     out_console.print(f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/")
@@ -674,8 +691,8 @@ def sweep(problem: str, seeds: int, solvers: str, out: Path | None, workers: int
 def _sweep(problem: str, seeds: int, solvers: str, out: Path, workers: int | None, scheduler: str | None,
            duration: float | None, formulation: str | None, plant: str, preset: str = "default",
            assignments: tuple[str, ...] = ()) -> None:
-    from qpbench.sweep import ClusterError
-    from qpbench.sweep_report import STAT_COLUMNS, backend_stats
+    from qpbench.experiments.runner import ClusterError
+    from qpbench.report.sweep_report import STAT_COLUMNS, backend_stats
 
     counts, bar, rows = {"crashed": 0, "failed": 0}, progress_bar(), []
 
@@ -708,7 +725,7 @@ def _sweep(problem: str, seeds: int, solvers: str, out: Path, workers: int | Non
     for _, header, _ in STAT_COLUMNS[:10]:
         table.add_column(Text(header), justify="right")  # Text: "[s]" is no markup
     for line in backend_stats(outcome.rows):
-        table.add_row(*(results.format_cell(line.get(k), f) for k, _, f in STAT_COLUMNS[:10]))
+        table.add_row(*(tables.format_cell(line.get(k), f) for k, _, f in STAT_COLUMNS[:10]))
     out_console.print(table)
     console.print(f"results in {out}/ (sweep.csv, report.md, report.html)", soft_wrap=True)
 

@@ -7,7 +7,7 @@ is created at the first step after reset with the cones
 ``ZeroCone(m)`` for ``A x = b`` and ``NonnegativeCone`` for the finite
 bounds as rows ``x_i <= ub_i`` and ``-x_i <= -lb_i``; P (upper triangle)
 and the constraint matrix keep a fixed pattern, every entry that is not a
-structural zero of the problem (:meth:`~qpbench.problem.Instance.layout`), so each tick is
+structural zero of the problem (:meth:`~qpbench.model.problem.Instance.layout`), so each tick is
 ``DefaultSolver.update(P=..., q=..., A=..., b=...)`` then ``solve()``.
 In-place updates need ``presolve_enable = False`` (set here) and
 ``is_data_update_allowed()``; where Clarabel refuses them the solver is
@@ -29,15 +29,15 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar
 import clarabel
 import numpy as np
 
-from qpbench.persistent import PersistentBackend
-from qpbench.solution import SolverOutput
-from qpbench.sparsity import CscPattern, RowStack, finite_bounds, gather
-from qpbench.tolerances import default_accuracy
+from qpbench.backends.persistent import PersistentBackend
+from qpbench.backends.solution import SolverOutput
+from qpbench.backends.sparsity import CscPattern, RowStack, finite_bounds, gather
+from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("clarabel-native",)
 
 

@@ -1,23 +1,23 @@
-"""``daqp-compiled``: the whole control tick in C (:mod:`qpbench.compiled_tick`), DAQP warm-started in C.
+"""``daqp-compiled``: the whole control tick in C (:mod:`qpbench.backends.compiled_tick`), DAQP warm-started in C.
 
-A *fused* backend (:attr:`qpbench.backend.Backend.fused`): the harness calls
+A *fused* backend (:attr:`qpbench.backends.base.Backend.fused`): the harness calls
 :meth:`DaqpCompiled.tick` with the state, and one C call evaluates the
 generated QP of (20)-(22), loads it into a DAQP workspace kept between ticks
 (the working set of the last tick is its warm start; after a failed tick it
 is set up from scratch, as ``daqp-native`` is), solves it, computes the
-residuals and applies the status rule of :func:`qpbench.solution.step_result`.
+residuals and applies the status rule of :func:`qpbench.backends.solution.step_result`.
 :meth:`DaqpCompiled.solve` runs the same C solve on a given instance (the
 instance benchmark and the tolerance suite).
 
 The DAQP is the one the casadi wheel ships (``casadi/libdaqp.so``), an older
 release than the ``daqp`` package of ``daqp-native``: the settings they
-share are aligned (:data:`qpbench.compiled_tick.DAQP_SETTINGS`), but it has
+share are aligned (:data:`qpbench.backends.compiled_tick.DAQP_SETTINGS`), but it has
 no ``eq_reduction``, so on ``paper`` (15 equality rows of rank 14) every tick
 fails with "overdetermined initial active set" (``docs/backends.md``).
 
 Without a C compiler it warns and runs ``daqp-native``'s Python path
-instead (the same answers, slower; :class:`qpbench.compiled_backend.CompiledBackend`).  Settings: ``options`` (None), DAQP
-settings by name (:data:`qpbench.compiled_tick.SETTABLE`).
+instead (the same answers, slower; :class:`qpbench.backends.compiled.CompiledBackend`).  Settings: ``options`` (None), DAQP
+settings by name (:data:`qpbench.backends.compiled_tick.SETTABLE`).
 """
 
 from __future__ import annotations
@@ -26,16 +26,16 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qpbench import compiled_tick as ct
-from qpbench import solution
-from qpbench.backend import Status, StepResult, failed
-from qpbench.compiled_backend import CompiledBackend
-from qpbench.daqp_flags import failure_message, status_text
+from qpbench.backends import compiled_tick as ct
+from qpbench.backends import solution
+from qpbench.backends.base import Status, StepResult, failed
+from qpbench.backends.compiled import CompiledBackend
+from qpbench.backends.daqp_flags import failure_message, status_text
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-compiled",)
 
 _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)

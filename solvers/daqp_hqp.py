@@ -1,7 +1,7 @@
 """``daqp-hqp``: the strict hierarchy RCM > tip > manipulability in one DAQP call.
 
-The levels of :mod:`qpbench.lexicographic`'s cascade (``lex:NAME``: three
-QPs a tick) as one hierarchical QP (:mod:`qpbench.hierarchy`), solved by
+The levels of :mod:`qpbench.backends.lexicographic`'s cascade (``lex:NAME``: three
+QPs a tick) as one hierarchical QP (:mod:`qpbench.backends.hierarchy`), solved by
 ``daqp.solve(H, f, A, bupper, blower, sense, break_points)``: the joint box
 hard, then the RCM rows, then the tip rows, each level's violation minimized
 in turn, and the manipulability objective with what freedom is left.  The
@@ -12,7 +12,7 @@ Where both tasks are feasible its command is the cascade's (and
 ``condensed``'s); elsewhere it is the cascade's up to DAQP's tolerances
 (``docs/backends.md``, "Strict priorities in one call"): the levels' slacks
 are accepted below ``primal_tol`` and penalized with ``rho_soft`` until
-DAQP's proximal iterations settle (:data:`qpbench.hierarchy.DAQP_TUNED`
+DAQP's proximal iterations settle (:data:`qpbench.backends.hierarchy.DAQP_TUNED`
 lowers ``rho_soft`` from 1e-6 to 1e-8: medians of 1e-8 to 2e-6 on the stress
 scenarios), and
 where a level's dual is degenerate DAQP may keep a box constraint that the
@@ -23,7 +23,7 @@ forms its working set level by level at every call, and a warm-started
 persistent ``daqp.Model`` took the same iterations here (``docs/backends.md``).
 
 Settings: ``acceleration_bounds`` (True), the cascade's rule
-(:func:`qpbench.lexicographic.task_box`); ``options`` (None), DAQP settings
+(:func:`qpbench.backends.lexicographic.task_box`); ``options`` (None), DAQP settings
 (``daqp.Model().settings``) over ``DAQP_TUNED`` and the preset's.
 """
 
@@ -34,17 +34,17 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import daqp
 import numpy as np
 
-from qpbench import hierarchy
-from qpbench.backend import Backend, StepResult, failed
-from qpbench.daqp_flags import status_text
-from qpbench.lexicographic import task_box
-from qpbench.timing import Timer
-from qpbench.tolerances import default_accuracy
+from qpbench.backends import hierarchy
+from qpbench.backends.base import Backend, StepResult, failed
+from qpbench.backends.daqp_flags import status_text
+from qpbench.backends.lexicographic import task_box
+from qpbench.common.timing import Timer
+from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
+    from qpbench.model.problem import Instance, Problem
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp",)
 
 
@@ -80,7 +80,7 @@ class DaqpHqp(Backend):
         return (self._H, *hierarchy.task_data(inst, problem.weights["h0"]), lo, hi)
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
-        """One hierarchical solve (:func:`qpbench.hierarchy.step_result` classifies it)."""
+        """One hierarchical solve (:func:`qpbench.backends.hierarchy.step_result` classifies it)."""
         with Timer() as timer:
             H, f, A, b, lo, hi = self.levels(inst)
             data = hierarchy.daqp_data(H, f, A, b, lo, hi)

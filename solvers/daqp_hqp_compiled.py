@@ -1,20 +1,20 @@
 """``daqp-hqp-compiled``: the strict hierarchy RCM > tip > manipulability, the whole tick in C.
 
-``daqp-hqp`` compiled (:mod:`qpbench.compiled_tick`, template
+``daqp-hqp`` compiled (:mod:`qpbench.backends.compiled_tick`, template
 ``qpbench/c/qpbench_hierarchy.c``): one C call a tick evaluates the generated
 QP function of the ``hierarchy`` formulation of the run's problem (the tasks
 of (20), each level's rows of equal norm, the manipulability objective, the
-joint box with the acceleration bounds; :mod:`qpbench.hierarchy`), solves it
+joint box with the acceleration bounds; :mod:`qpbench.backends.hierarchy`), solves it
 with one call of DAQP's hierarchical QP (the ``daqp`` package's DAQP, whose
 C API ``qpbench/c/daqp_hqp_api.h`` declares) and applies the status rule of
-:func:`qpbench.hierarchy.step_result`.  Whatever the scenario's formulation,
+:func:`qpbench.backends.hierarchy.step_result`.  Whatever the scenario's formulation,
 the tick solves its ``hierarchy`` formulation, as ``daqp-hqp`` reads the
 tasks of any formulation: the two give the same commands.
 
 Without a C compiler, or with a ``daqp`` other than the release the tick
 declares, it warns and runs ``daqp-hqp``'s Python path.  Settings:
 ``options`` (None), DAQP settings by name
-(:data:`qpbench.compiled_tick.HIERARCHY_SETTABLE`); ``acceleration_bounds``
+(:data:`qpbench.backends.compiled_tick.HIERARCHY_SETTABLE`); ``acceleration_bounds``
 (True), as for ``daqp-hqp``.
 """
 
@@ -22,17 +22,17 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from qpbench import compiled_tick as ct
-from qpbench import hierarchy
-from qpbench.backend import Status, StepResult, failed
-from qpbench.compiled_backend import CompiledBackend
-from qpbench.daqp_flags import status_text
-from qpbench.solution import check_instance
+from qpbench.backends import compiled_tick as ct
+from qpbench.backends import hierarchy
+from qpbench.backends.base import Status, StepResult, failed
+from qpbench.backends.compiled import CompiledBackend
+from qpbench.backends.daqp_flags import status_text
+from qpbench.backends.solution import check_instance
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
+    from qpbench.model.problem import Instance, Problem
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp-compiled",)
 
 _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
@@ -54,7 +54,7 @@ class DaqpHqpCompiled(CompiledBackend):
         self.options = {**hierarchy.DAQP_TUNED, **self.options}
 
     def tick_problem(self, problem: "Problem") -> "Problem":
-        """``problem``'s ``hierarchy`` formulation (:func:`qpbench.compiled_tick.hierarchy_problem`)."""
+        """``problem``'s ``hierarchy`` formulation (:func:`qpbench.backends.compiled_tick.hierarchy_problem`)."""
         return ct.hierarchy_problem(problem, self.settings["acceleration_bounds"])
 
     def fallback_settings(self) -> dict[str, Any]:
@@ -72,7 +72,7 @@ class DaqpHqpCompiled(CompiledBackend):
                           x.copy(), extras), info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
-        """A tick C did not solve, classified again by :func:`qpbench.hierarchy.step_result` (they must agree)."""
+        """A tick C did not solve, classified again by :func:`qpbench.backends.hierarchy.step_result` (they must agree)."""
         tick = self._tick
         inst = tick.instance()
         if info.reason in ct.BEFORE_DAQP:

@@ -36,16 +36,16 @@ from typing import TYPE_CHECKING, Any, Mapping
 import daqp
 import numpy as np
 
-from qpbench.daqp_flags import EQUALITY, failure_message, status_text
-from qpbench.persistent import PersistentBackend
-from qpbench.solution import SolverOutput
-from qpbench.sparsity import gather
-from qpbench.tolerances import default_accuracy
+from qpbench.backends.daqp_flags import EQUALITY, failure_message, status_text
+from qpbench.backends.persistent import PersistentBackend
+from qpbench.backends.solution import SolverOutput
+from qpbench.backends.sparsity import gather
+from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-native",)
 
 #: DAQP settings that differ from DAQP's defaults here (see the module docstring).

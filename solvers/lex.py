@@ -1,6 +1,6 @@
 """``lex:NAME``: the strict-priority cascade RCM > tip > manipulability, each level solved by QP backend NAME.
 
-The engine is :mod:`qpbench.lexicographic` (the three level QPs and the
+The engine is :mod:`qpbench.backends.lexicographic` (the three level QPs and the
 cascade, with the equations); this module makes a backend of it for any QP
 backend NAME (``Backend.is_qp``): ``lex:daqp-native``, ``lex:qpsolvers:osqp``,
 ``lex:osqp`` (the alias's target, so the same backend).  Each level has its
@@ -8,15 +8,15 @@ own instance of NAME, so a persistent solver keeps one warm start per level.
 
 Listed (``qpbench list``, ``compare --solvers all``): the cascade over each
 native QP backend (:data:`LISTED`); every other ``lex:NAME`` is made on
-demand by :func:`factory_for` (:mod:`qpbench.registry`).  Refused with a
+demand by :func:`factory_for` (:mod:`qpbench.backends.registry`).  Refused with a
 one-line error: a NAME that is not a QP backend (``nullspace``, ``vprnn``),
 a fused one (``daqp-compiled`` solves only the instances of its compiled
 tick of (22)), an unknown one.
 
-Settings: ``eps`` (:data:`qpbench.lexicographic.DEFAULT_EPS`), the
+Settings: ``eps`` (:data:`qpbench.backends.lexicographic.DEFAULT_EPS`), the
 regularization of the levels; ``acceleration_bounds`` (True): the levels'
 joint box gets the acceleration bounds of the problem's robot where the
-formulation's box has none (:func:`qpbench.lexicographic.task_box`);
+formulation's box has none (:func:`qpbench.backends.lexicographic.task_box`);
 and every setting of NAME (``options``, ``warm_start``, ...), passed to its
 three instances with the preset.
 """
@@ -28,14 +28,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qpbench.backend import Backend, StepResult
-from qpbench.lexicographic import DEFAULT_EPS, LEVELS, cascade, task_box
+from qpbench.backends.base import Backend, StepResult
+from qpbench.backends.lexicographic import DEFAULT_EPS, LEVELS, cascade, task_box
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
-    from qpbench.registry import Factory, Registry
+    from qpbench.model.problem import Instance, Problem
+    from qpbench.backends.registry import Factory, Registry
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("lex:*",)
 #: The inner backends of the listed cascades: the native QP backends.
 LISTED = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
@@ -44,7 +44,7 @@ OWN: dict[str, Any] = {"eps": DEFAULT_EPS, "acceleration_bounds": True}
 
 
 class Lexicographic(Backend):
-    """The cascade of :mod:`qpbench.lexicographic`, one instance of the QP backend :attr:`inner` per level."""
+    """The cascade of :mod:`qpbench.backends.lexicographic`, one instance of the QP backend :attr:`inner` per level."""
 
     kind: ClassVar[str] = "lexicographic"
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible (docs/backends.md).
@@ -70,7 +70,7 @@ class Lexicographic(Backend):
             level.reset(problem, q)
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
-        """The three levels in turn (:func:`qpbench.lexicographic.cascade`)."""
+        """The three levels in turn (:func:`qpbench.backends.lexicographic.cascade`)."""
         if self.problem is None:
             raise RuntimeError(f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)")
         box = task_box(inst, self.problem, self.settings["acceleration_bounds"])
@@ -91,7 +91,7 @@ def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:
     attributes = {
         "name": name, "inner": staticmethod(inner), "defaults": {**OWN, **inner_defaults},
         "default_accuracy": getattr(inner, "default_accuracy", Backend.default_accuracy),
-        "__doc__": f"RCM > tip > manipulability, each level solved by {inner_name!r} (qpbench.lexicographic).",
+        "__doc__": f"RCM > tip > manipulability, each level solved by {inner_name!r} (qpbench.backends.lexicographic).",
     }
     return type(f"Lex_{inner_name}", (Lexicographic,), attributes)
 
@@ -111,5 +111,5 @@ def factory_for(name: str, registry: "Registry") -> type[Lexicographic]:
     return lex_class(target, inner)
 
 
-#: Made by :func:`factory_for` once every module is imported (qpbench.registry).
+#: Made by :func:`factory_for` once every module is imported (qpbench.backends.registry).
 BACKENDS = {f"lex:{inner}": None for inner in LISTED}

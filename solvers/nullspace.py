@@ -38,15 +38,15 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qpbench.backend import Backend, Status, StepResult, failed
-from qpbench.kinematics import grad_log_manipulability
-from qpbench.solution import check_instance
-from qpbench.timing import Timer
+from qpbench.backends.base import Backend, Status, StepResult, failed
+from qpbench.model.kinematics import grad_log_manipulability
+from qpbench.backends.solution import check_instance
+from qpbench.common.timing import Timer
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("nullspace",)
 
 

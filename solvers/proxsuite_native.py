@@ -32,14 +32,14 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 from proxsuite import proxqp
 
-from qpbench.persistent import PersistentBackend
-from qpbench.solution import SolverOutput
-from qpbench.tolerances import default_accuracy
+from qpbench.backends.persistent import PersistentBackend
+from qpbench.backends.solution import SolverOutput
+from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("proxsuite-native",)
 
 

@@ -16,7 +16,7 @@ Settings
     ignore it, such as Clarabel, DAQP and quadprog, ignore it).
 ``options`` (None)
     a dict of solver keywords forwarded to ``solve_problem``; they override
-    the preset's keywords (:data:`qpbench.tolerances.TOLERANCES`).
+    the preset's keywords (:data:`qpbench.backends.presets.TOLERANCES`).
 
 Status, residuals and the presets follow :func:`step_result`.
 """
@@ -29,16 +29,16 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import qpsolvers
 
-from qpbench.backend import Backend, StepResult, failed
-from qpbench.solution import Residuals, SolverOutput, check_instance, qp_problem, step_result
-from qpbench.timing import Timer
-from qpbench.tolerances import default_accuracy, solver_options
+from qpbench.backends.base import Backend, StepResult, failed
+from qpbench.backends.solution import Residuals, SolverOutput, check_instance, qp_problem, step_result
+from qpbench.common.timing import Timer
+from qpbench.backends.presets import default_accuracy, solver_options
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
+    from qpbench.model.problem import Instance, Problem
 
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("qpsolvers:*",)
 #: Short names of three of them.
 ALIASES = {"osqp": "qpsolvers:osqp", "proxsuite": "qpsolvers:proxqp", "clarabel": "qpsolvers:clarabel"}
@@ -103,7 +103,7 @@ def _backend_class(name: str, solver: str) -> type[QpsolversBackend]:
 
 
 BACKENDS = {f"qpsolvers:{solver}": _backend_class(f"qpsolvers:{solver}", solver) for solver in qpsolvers.available_solvers}
-#: Why an alias's solver is missing here (qpbench.registry reports it under the backend name).
+#: Why an alias's solver is missing here (qpbench.backends.registry reports it under the backend name).
 MISSING = {
     target: f"qpsolvers finds no solver {target.partition(':')[2]!r} here (is its package installed?)"
     for target in ALIASES.values() if target not in BACKENDS

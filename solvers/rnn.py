@@ -44,13 +44,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from qpbench import neural
-from qpbench.codegen import compile_function
+from qpbench.backends import neural
+from qpbench.model.codegen import compile_function
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance, Problem
+    from qpbench.model.problem import Instance, Problem
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("rnn", "rnn-shared")
 
 #: Table I, RNN column: h0, h1, h2, h4, k1, and lambda = 0.5 as the box gain alpha (the module docstring).

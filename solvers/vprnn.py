@@ -40,12 +40,12 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgesv
 
-from qpbench import neural
+from qpbench.backends import neural
 
 if TYPE_CHECKING:
-    from qpbench.problem import Instance
+    from qpbench.model.problem import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.registry).
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("vprnn", "vprnn-paper")
 
 LinearSolve = Callable[[np.ndarray, np.ndarray], np.ndarray]

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import qpbench
-from qpbench.paths import problems_dir
+from qpbench.model.paths import problems_dir
 
 DATA = Path(__file__).parent / "data"
 Q0 = [0.3, -0.25, -0.3, 1.45, 0.2, -1.3, 0.0]

@@ -16,9 +16,9 @@ import qpsolvers
 from scipy.integrate import quad, solve_ivp
 
 import qpbench
-from qpbench.backend import Status
-from qpbench.codegen import CompiledFunction, SXFunction
-from qpbench import neural
+from qpbench.backends.base import Status
+from qpbench.model.codegen import CompiledFunction, SXFunction
+from qpbench.backends import neural
 from qpbench.solvers.rnn import CHUNK, RNN, RNN_WEIGHTS, CompiledEuler
 
 DT = 1e-3
@@ -69,7 +69,7 @@ def off_trocar(problems_by_formulation):
 
 
 def test_neural_backends_are_available():
-    names = qpbench.backends().names()
+    names = qpbench.registry().names()
     assert "vprnn" in names and "rnn" in names
     assert not qpbench.backend("vprnn").is_qp and not qpbench.backend("rnn").is_qp
 
@@ -332,7 +332,7 @@ def test_rnn_table1_weights_solve_the_reweighted_problem(problems_by_formulation
 
 def test_rnn_table1_weights_are_table_1s_rnn_column_and_keep_the_h0_0_baseline(problems_by_formulation):
     """h0 = 0.01, h1 = 0.01, h2 = 1, h4 = 1, k1 = 5, lambda = 0.5 (as alpha); h3, k2 the scenario's; h0 = 0 stays 0."""
-    from qpbench.harness import without_manipulability
+    from qpbench.sim.harness import without_manipulability
     from qpbench.solvers.rnn import table1_weights
 
     weights = problems_by_formulation["projected"].weights

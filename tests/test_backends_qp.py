@@ -26,13 +26,14 @@ import scipy.linalg
 import scipy.optimize
 
 import qpbench
-from qpbench.backend import PRESETS, Status
+from qpbench.backends.base import PRESETS, Status
 
-from qpbench import solution, sparsity
-from qpbench.states import project_to_trocar, trocar_states
+from qpbench.backends import solution
+from qpbench.backends import sparsity
+from states import project_to_trocar, trocar_states
 from qpbench.solvers import nullspace
 
-REGISTRY = qpbench.backends()
+REGISTRY = qpbench.registry()
 QP_BACKENDS = sorted(name for name, factory in REGISTRY.available.items() if factory.is_qp)
 EXPECTED = {"qpsolvers:osqp", "qpsolvers:proxqp", "qpsolvers:clarabel", "osqp-native", "proxsuite-native",
             "clarabel-native", "daqp-native", "daqp-compiled", "nullspace", "qpsolvers:daqp"}

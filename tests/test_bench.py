@@ -11,8 +11,8 @@ import pytest
 import qpsolvers
 
 import qpbench
-from qpbench import bench
-from qpbench.tolerances import solver_options
+from qpbench.experiments import bench
+from qpbench.backends.presets import solver_options
 
 QPSOLVERS_NAMES = {"qpsolvers:osqp": "osqp", "qpsolvers:proxqp": "proxqp", "qpsolvers:clarabel": "clarabel",
                    "qpsolvers:daqp": "daqp"}
@@ -24,7 +24,7 @@ def small_benchmark(tmp_path_factory):
     problem = qpbench.load_problem("sinusoid")
     states = bench.collect_states(problem, 20, seed=3, duration=1.0)
     test_set = bench.build_test_set(problem, states, qpbench.FORMULATIONS_OF_22)
-    backends = {name: qpbench.backends().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
+    backends = {name: qpbench.registry().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
     rows = bench.run_benchmark(test_set, backends, PRESETS, repeats=2)
     out = tmp_path_factory.mktemp("bench")
     bench.write_outputs(out, rows, test_set, {"problem": problem.name, "seed": 3, "repeats": 2})

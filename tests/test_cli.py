@@ -12,11 +12,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench import results
+from qpbench.common import files
+from qpbench.experiments import folders, runner
+from qpbench.model import initial
 from qpbench.cli import cli
-from qpbench.compare import RunTask, longest_first
-from qpbench.harness import METRIC_KEYS, TIMING_KEYS
-from qpbench.plots import FIGURES
+from qpbench.experiments.folders import record_path
+from qpbench.experiments.runner import Task, longest_first
+from qpbench.sim.harness import METRIC_KEYS, TIMING_KEYS
+from qpbench.report.figures import FIGURES
 
 SHORT = ["--duration", "0.2", "--no-mu-gain", "--jobs", "1"]
 
@@ -73,26 +76,26 @@ def test_compare_writes_tables_series_and_plots(compared):
     assert [s["backend"] for s in summaries] == ["proxsuite-native", "nullspace"]
     for summary in summaries:
         assert set(METRIC_KEYS) <= set(summary)
-        assert (out / "series" / f"{summary['backend']}.csv.gz").is_file()
+        assert folders.series_path(out, summary["backend"]).is_file()
     assert "proxsuite-native" in (out / "summary.md").read_text()
     assert "tip [mm]" in result.output and "RMS/max" in result.output
 
 
 def test_compare_resumes_without_redoing_finished_runs(compared):
     out, _ = compared
-    stamp = (out / "runs" / "nullspace.json").stat().st_mtime_ns
+    stamp = record_path(out, "nullspace").stat().st_mtime_ns
     result = invoke("compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(out), *SHORT)
     assert result.exit_code == 0
     assert result.output.count("finished earlier") == 2
-    assert (out / "runs" / "nullspace.json").stat().st_mtime_ns == stamp
+    assert record_path(out, "nullspace").stat().st_mtime_ns == stamp
 
 
 def test_compare_rerun_redoes_them(compared):
     out, _ = compared
-    stamp = (out / "runs" / "nullspace.json").stat().st_mtime_ns
+    stamp = record_path(out, "nullspace").stat().st_mtime_ns
     result = invoke("compare", "sinusoid", "--solvers", "nullspace", "--out", str(out), "--rerun", *SHORT)
     assert result.exit_code == 0
-    assert (out / "runs" / "nullspace.json").stat().st_mtime_ns != stamp
+    assert record_path(out, "nullspace").stat().st_mtime_ns != stamp
 
 
 def test_compare_refuses_a_folder_of_another_configuration(compared):
@@ -161,7 +164,7 @@ def crashing_for(name, real, message):
 
 
 def test_a_crashing_run_is_recorded_and_the_comparison_goes_on(tmp_path, monkeypatch):
-    from qpbench import harness
+    from qpbench.sim import harness
 
     real_run = harness.run
     monkeypatch.setattr(harness, "run", crashing_for("nullspace", real_run, "simulated crash"))
@@ -175,7 +178,7 @@ def test_a_crashing_run_is_recorded_and_the_comparison_goes_on(tmp_path, monkeyp
     monkeypatch.setattr(harness, "run", real_run)  # resuming retries the crashed run only
     result = invoke("compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT)
     assert result.output.count("finished earlier") == 1
-    assert "error" not in json.loads((out / "runs" / "nullspace.json").read_text())
+    assert "error" not in json.loads(record_path(out, "nullspace").read_text())
 
 
 def test_parallel_compare_gives_the_same_results(compared, tmp_path):
@@ -195,9 +198,9 @@ def test_parallel_compare_gives_the_same_results(compared, tmp_path):
 def test_series_round_trip_and_decimation(tmp_path):
 
     series = {"t": np.arange(10) * 1e-3, "q": np.arange(70.0).reshape(10, 7) / 7, "status": np.zeros(10, dtype=np.int8)}
-    results.write_series(tmp_path, "qpsolvers:daqp", results.decimate(series, 3))
-    back = results.read_series(results.series_path(tmp_path, "qpsolvers:daqp"))
-    assert results.series_path(tmp_path, "qpsolvers:daqp").name == "qpsolvers-daqp.csv.gz"
+    folders.write_series(tmp_path, "qpsolvers:daqp", folders.decimate(series, 3))
+    back = folders.read_series(folders.series_path(tmp_path, "qpsolvers:daqp"))
+    assert folders.series_path(tmp_path, "qpsolvers:daqp").parent.name == "qpsolvers-daqp"
     np.testing.assert_allclose(back["t"], series["t"][::3])
     np.testing.assert_allclose(back["q"], series["q"][::3], rtol=1e-9)
     assert back["q"].shape == (4, 7)
@@ -220,16 +223,17 @@ def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
     assert list(serial) == list(parallel) == names
     for name in names:
         expected = qpbench.run("sinusoid", name, duration=0.2, mu_baseline=True).summary
+        extras = {*initial.START_KEYS, *runner.TIMING_KEYS}  # a record also has the start and the run's time
         for summary in (serial[name], parallel[name]):
-            assert [k for k in summary if k != "order"] == list(expected)
-            assert {k: v for k, v in summary.items() if k not in TIMING_KEYS and k != "order"} == {
-                k: v for k, v in expected.items() if k not in TIMING_KEYS
+            assert [k for k in summary if k not in extras] == [k for k in expected if k not in extras]
+            assert {k: v for k, v in summary.items() if k not in extras} == {
+                k: v for k, v in expected.items() if k not in extras
             }
         assert serial[name]["mu_gain_pct"] > 0.0
 
 
 def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
-    from qpbench import harness
+    from qpbench.sim import harness
 
     real = harness.baseline_mu_mean
     monkeypatch.setattr(harness, "baseline_mu_mean", crashing_for("nullspace", real, "baseline crash"))
@@ -241,10 +245,10 @@ def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
     assert summaries["nullspace"]["error"] == "mu baseline: RuntimeError: baseline crash"
     assert summaries["proxsuite-native"]["mu_gain_pct"] > 0.0 and "error" not in summaries["proxsuite-native"]
     monkeypatch.setattr(harness, "baseline_mu_mean", real)
-    stamp = (out / "runs" / "proxsuite-native.json").stat().st_mtime_ns
+    stamp = record_path(out, "proxsuite-native").stat().st_mtime_ns
     result = invoke(*args, "--jobs", "1")
     assert result.output.count("finished earlier") == 1  # resume keeps the finished run, retries the crashed one
-    assert (out / "runs" / "proxsuite-native.json").stat().st_mtime_ns == stamp
+    assert record_path(out, "proxsuite-native").stat().st_mtime_ns == stamp
     assert _results(out)["nullspace"]["mu_gain_pct"] > 0.0
 
 
@@ -252,11 +256,11 @@ def test_longest_tasks_go_first(tmp_path):
     """Expected duration: ticks x tick_us_median of the previous run in --out; unknown runs first."""
 
     for name, tick_us in (("fast", 50.0), ("slow", 900.0), ("medium", 120.0)):
-        results.write_json(tmp_path / "runs" / f"{name}.json", {"backend": name, "ticks": 1000, "tick_us_median": tick_us})
-    results.write_json(tmp_path / "runs" / "crashed.json", {"backend": "crashed", "error": "boom", "failures": None})
+        files.write_json(record_path(tmp_path, name), {"backend": name, "ticks": 1000, "tick_us_median": tick_us})
+    files.write_json(record_path(tmp_path, "crashed"), {"backend": "crashed", "error": "boom", "failures": None})
     names = ["fast", "new", "slow", "crashed", "medium"]
-    tasks = [RunTask(order, name, baseline) for order, name in enumerate(names) for baseline in (False, True)]
-    ordered = [(task.name, task.baseline) for task in longest_first(tasks, tmp_path)]
+    tasks = [Task(name, 0, baseline) for name in names for baseline in (False, True)]
+    ordered = [(task.backend, task.baseline) for task in longest_first(tasks, tmp_path)]
     expected = ["new", "crashed", "slow", "medium", "fast"]
     assert ordered == [(name, baseline) for name in expected for baseline in (False, True)]
 
@@ -267,11 +271,11 @@ def test_series_csv_format_and_text_columns(tmp_path):
     numeric = {"t": np.array([0.1, np.nan, -0.0]), "q": np.array([[1 / 3, 2.0], [np.inf, 5.0], [7.0, 1e-12]]),
                "status": np.array([0, 2, 1], dtype=np.int8)}  # fmt: skip
     expected = "t,q_1,q_2,status\r\n0.1,0.3333333333,2,0\r\nnan,inf,5,2\r\n-0,7,1e-12,1\r\n"
-    assert results.series_to_csv(numeric) == expected
+    assert folders.series_to_csv(numeric) == expected
     mixed = {**numeric, "note": np.array(["a", "b,c", "d"], dtype=object)}
-    assert results.series_to_csv(mixed).splitlines()[2] == 'nan,inf,5,2,"b,c"'
-    results.write_series(tmp_path, "mixed", mixed)
-    back = results.read_series(results.series_path(tmp_path, "mixed"))
+    assert folders.series_to_csv(mixed).splitlines()[2] == 'nan,inf,5,2,"b,c"'
+    folders.write_series(tmp_path, "mixed", mixed)
+    back = folders.read_series(folders.series_path(tmp_path, "mixed"))
     assert list(back["note"]) == ["a", "b,c", "d"] and back["q"].shape == (3, 2)
     np.testing.assert_array_equal(back["t"], numeric["t"])
 
@@ -281,7 +285,7 @@ def test_write_atomic_keeps_the_old_file_when_interrupted(tmp_path, monkeypatch)
     import stat
 
     path = tmp_path / "summary.json"
-    results.write_atomic(path, "old")
+    files.write_atomic(path, "old")
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
 
     def interrupted(*args):
@@ -289,7 +293,7 @@ def test_write_atomic_keeps_the_old_file_when_interrupted(tmp_path, monkeypatch)
 
     monkeypatch.setattr(os, "replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        results.write_atomic(path, "new")
+        files.write_atomic(path, "new")
     assert path.read_text() == "old" and list(tmp_path.iterdir()) == [path]
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 
 import qpbench
-from qpbench.compare import render, run_file
+from qpbench.experiments.folders import record_path
+from qpbench.experiments.runner import TIMING_KEYS
+from qpbench.report.folder import render
 
 
 def test_compare_returns_the_records_it_writes_and_resumes(tmp_path):
@@ -16,7 +18,7 @@ def test_compare_returns_the_records_it_writes_and_resumes(tmp_path):
     assert outcome.ran == names and outcome.kept == []
     assert sorted(r["backend"] for r in outcome.records) == sorted(names)
     for record in outcome.records:
-        assert json.loads(run_file(tmp_path, record["backend"]).read_text()) == record
+        assert json.loads(record_path(tmp_path, record["backend"]).read_text()) == record
     assert {label for label, _, _ in seen} == set(names) and all(total == 2 for _, _, total in seen)
     again = qpbench.compare("sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic")
     assert again.kept == names and again.records == []
@@ -31,10 +33,8 @@ def test_compare_in_worker_processes_gives_the_same_summaries(tmp_path):
     kwargs = {"duration": 0.1, "mu_gain": True, "plant": "kinematic"}
     serial = qpbench.compare("sinusoid", names, tmp_path / "serial", jobs=1, **kwargs)
     pooled = qpbench.compare("sinusoid", names, tmp_path / "pooled", jobs=2, **kwargs)
-    timing = ("solve_us", "tick_us")
-
     def strip(records):
-        return {r["backend"]: {k: v for k, v in r.items() if not k.startswith(timing)} for r in records}
+        return {r["backend"]: {k: v for k, v in r.items() if k not in TIMING_KEYS} for r in records}
 
     assert strip(serial.records) == strip(pooled.records)
 
@@ -43,7 +43,7 @@ def test_a_worker_process_that_dies_is_a_crash_of_its_run_and_is_replaced(tmp_pa
     """A backend killing its process (a solver's segfault, say) is recorded; the other runs go on."""
     import os
 
-    from qpbench import harness
+    from qpbench.sim import harness
 
     real = harness.run
 

@@ -24,12 +24,14 @@ import pytest
 from click.testing import CliRunner
 
 import qpbench
-from qpbench import compiled_tick as ct
-from qpbench import harness, perf, solution
-from qpbench.backend import Backend, Status, StepResult, failed
+from qpbench.backends import compiled_tick as ct
+from qpbench.sim import harness
+from qpbench.experiments import perf
+from qpbench.backends import solution
+from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.cli import cli
-from qpbench.plant import make_plant
-from qpbench.problem import qp_data_layout
+from qpbench.sim.plant import make_plant
+from qpbench.model.problem import qp_data_layout
 
 FORMULATIONS = ("projected", "condensed")  # paper: casadi's DAQP cannot reduce its equalities (test below)
 STATUS = {Status.SOLVED: 0, Status.INACCURATE: 1, Status.FAILED: 2}

@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from qpbench import harness
+from qpbench.sim import harness
 from qpbench.cli import cli
-from qpbench.paths import problems_dir
+from qpbench.model.paths import problems_dir
 
 SINUSOID = (problems_dir() / "sinusoid.toml").read_text()
 SCRIPT = shutil.which("qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))

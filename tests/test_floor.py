@@ -1,4 +1,4 @@
-"""Plant floors (qpbench.floor): replays, the stiff plant, the verdicts, the suite."""
+"""Plant floors (qpbench.experiments.floor): replays, the stiff plant, the verdicts, the suite."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench import floor, harness
-from qpbench.backend import Backend, Status, StepResult
+from qpbench.experiments import floor
+from qpbench.sim import harness
+from qpbench.backends.base import Backend, Status, StepResult
 from qpbench.cli import cli
-from qpbench.plant import (
+from qpbench.sim.plant import (
     STIFF_KP,
     KinematicPlant,
     MujocoPlant,
@@ -21,9 +22,9 @@ from qpbench.plant import (
     inner_steps,
     joint_inertia,
 )
-from qpbench.paths import problems_dir
-from qpbench.problem import load_problem
-from qpbench.stress import folder
+from qpbench.model.paths import problems_dir
+from qpbench.model.problem import load_problem
+from qpbench.experiments.stress import folder
 
 SAFE = {
     "safe": True,

@@ -12,9 +12,9 @@ import pytest
 import qpsolvers
 
 import qpbench
-from qpbench.backend import Backend, Status, StepResult, failed
-from qpbench.timing import Timer
-from qpbench.harness import (
+from qpbench.backends.base import Backend, Status, StepResult, failed
+from qpbench.common.timing import Timer
+from qpbench.sim.harness import (
     COMMAND_LIMIT,
     ID_KEYS,
     METRIC_KEYS,
@@ -30,9 +30,9 @@ from qpbench.harness import (
     with_mu_gain,
     without_manipulability,
 )
-from qpbench.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
-from qpbench.problem import Problem, SingularConfiguration
-from qpbench.stress import STRESS_SCENARIOS
+from qpbench.sim.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
+from qpbench.model.problem import Problem, SingularConfiguration
+from qpbench.experiments.stress import STRESS_SCENARIOS
 
 SHORT = 0.5  # s, for runs that only need to complete
 
@@ -490,11 +490,11 @@ def test_bad_arguments_are_named(sinusoid):
 
 # --- every available backend, every formulation -------------------------------------
 
-BACKEND_NAMES = qpbench.backends().names()
+BACKEND_NAMES = qpbench.registry().names()
 
 
 def test_backends_are_available():
-    assert BACKEND_NAMES, f"no backend available: {qpbench.backends().unavailable}"
+    assert BACKEND_NAMES, f"no backend available: {qpbench.registry().unavailable}"
 
 
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)

@@ -1,4 +1,4 @@
-"""The strict hierarchy in one DAQP call (qpbench.hierarchy; daqp-hqp, daqp-hqp-compiled; issue 21).
+"""The strict hierarchy in one DAQP call (qpbench.backends.hierarchy; daqp-hqp, daqp-hqp-compiled; issue 21).
 
 - the rows of a level turned to equal norms keep its least squares (any x) and have equal norms;
 - the ``hierarchy`` formulation, solved as a QP, is ``condensed``'s optimum;
@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 
 import qpbench
-from qpbench import compiled_tick as ct
-from qpbench import hierarchy
-from qpbench.harness import simulate
-from qpbench.plant import make_plant
-from qpbench.qp import equal_norm_rows
+from qpbench.backends import compiled_tick as ct
+from qpbench.backends import hierarchy
+from qpbench.sim.harness import simulate
+from qpbench.sim.plant import make_plant
+from qpbench.model.qp import equal_norm_rows
 
 STRESS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "noise")
 
@@ -96,7 +96,7 @@ def closed_loops():
 
 def test_without_equal_norms_daqp_weighs_each_row(closed_loops):
     """The failing variant: DAQP's row normalization changes an infeasible level's least squares."""
-    from qpbench.lexicographic import tasks
+    from qpbench.backends.lexicographic import tasks
 
     problem, states = closed_loops["fast"]
     backend = qpbench.backend("daqp-hqp")
@@ -164,7 +164,7 @@ def test_compiled_solve_of_any_instance_and_statuses_agree(sinusoid):
 
 @pytest.mark.parametrize("name", ["daqp-hqp", "daqp-hqp-compiled"])
 def test_a_singular_or_invalid_state_fails_the_tick_with_a_reason(sinusoid, name):
-    from qpbench.harness import _solve  # the closed loop's own path, fused or not
+    from qpbench.sim.harness import _solve  # the closed loop's own path, fused or not
 
     backend = qpbench.backend(name)
     problem = sinusoid.with_formulation("hierarchy")

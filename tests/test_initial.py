@@ -1,4 +1,4 @@
-"""Seeded initial states of ``[initial]`` (qpbench.initial): geometry checked with Pinocchio, seeding, bad keys."""
+"""Seeded initial states of ``[initial]`` (qpbench.model.initial): geometry checked with Pinocchio, seeding, bad keys."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 import qpbench
-from qpbench import initial
-from qpbench.paths import problems_dir
-from qpbench.scenario import ScenarioError
+from qpbench.model import initial
+from qpbench.model.paths import problems_dir
+from qpbench.model.scenario import ScenarioError
 
 SEEDS = range(8)
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qpbench.harness import TIMING_KEYS
+from qpbench.experiments.runner import TIMING_KEYS
 
 SCRIPT = shutil.which("qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
 BACKENDS = "nullspace,daqp-native,proxsuite-native,rnn-shared,vprnn,clarabel-native,osqp-native"
@@ -56,7 +56,7 @@ def wait_for(condition, timeout: float = 120.0, what: str = "") -> None:
 
 
 def run_files(out: Path) -> list[Path]:
-    return sorted((out / "runs").glob("*.json")) if (out / "runs").is_dir() else []
+    return sorted(out.glob("runs/*/*.json"))
 
 
 def untimed_series(path: Path) -> list[list[str]]:
@@ -90,7 +90,7 @@ def test_ctrl_c_stops_within_2_s_keeps_finished_runs_and_resumes_to_the_same_fil
     for path in kept:  # every kept run is whole, with its configuration and its series
         record = json.loads(path.read_text())
         assert record["config"]["duration_s"] == 4.0 and "error" not in record
-        assert (out / "series" / path.name.replace(".json", ".csv.gz")).is_file()
+        assert (out / "series" / path.parent.name / path.name.replace(".json", ".csv.gz")).is_file()
     stamps = {path.name: path.stat().st_mtime_ns for path in kept}
 
     resumed = finish([*COMPARE, "--out", str(out)], tmp_path)
@@ -129,7 +129,7 @@ def test_rerun_with_another_configuration_never_mixes_two_in_a_summary(tmp_path)
     summary = json.loads((out / "summary.json").read_text())
     assert [(s["backend"], s["duration_s"]) for s in summary] == [("daqp-native", 0.2)]
     assert "left out of the summary" in rerun.stderr and "nullspace, proxsuite-native" in rerun.stderr
-    assert json.loads((out / "runs" / "nullspace.json").read_text())["config"]["duration_s"] == 0.3  # kept, not lost
+    assert json.loads((out / "runs" / "nullspace" / "0.json").read_text())["config"]["duration_s"] == 0.3  # kept, not lost
     again = finish([*base, "--duration", "0.2"], tmp_path)  # this configuration: the 0.3 s runs are redone
     assert again.returncode == 0, again.stderr
     assert again.stderr.count("finished earlier") == 1

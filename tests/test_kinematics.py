@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from qpbench.kinematics import joint_axes
+from qpbench.model.kinematics import joint_axes
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The strict-priority cascade ``lex:NAME`` (qpbench.lexicographic, solvers/lex.py; issue 12, part 2b).
+"""The strict-priority cascade ``lex:NAME`` (qpbench.backends.lexicographic, solvers/lex.py; issue 12, part 2b).
 
 - level 1 attains the least RCM residual inside the box, checked against an
   independent qpsolvers solve (quadprog) of the same task written without a
@@ -23,10 +23,10 @@ import qpsolvers
 from click.testing import CliRunner
 
 import qpbench
-from qpbench import lexicographic as lex
-from qpbench.backend import KINDS, Status
+from qpbench.backends import lexicographic as lex
+from qpbench.backends.base import KINDS, Status
 from qpbench.cli import cli, parse_solvers
-from qpbench.states import trocar_rollout
+from states import trocar_rollout
 
 FAST = Path(__file__).parent / "data" / "fast_sinusoid.toml"
 NATIVE = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
@@ -194,7 +194,7 @@ def test_where_both_tasks_hold_the_cascade_is_the_condensed_optimum(sinusoid, no
 
 # ------------------------------------------------------------------ names and settings
 def test_the_native_cascades_are_listed_and_any_qp_backend_resolves():
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     assert [n for n in registry.names() if n.startswith("lex:")] == [f"lex:{n}" for n in NATIVE]
     assert {f"lex:{n}" for n in NATIVE} <= set(parse_solvers("all"))
     assert registry.resolve("lex:osqp") == registry.resolve("lex:qpsolvers:osqp") == "lex:qpsolvers:osqp"
@@ -215,7 +215,7 @@ def test_the_native_cascades_are_listed_and_any_qp_backend_resolves():
 ])
 def test_a_name_that_is_no_cascade_is_a_one_line_error(name, message):
     with pytest.raises(ValueError) as error:
-        qpbench.backends().resolve(name)
+        qpbench.registry().resolve(name)
     assert message in str(error.value) and "\n" not in str(error.value)
     result = CliRunner().invoke(cli, ["run", "sinusoid", "--solver", name, "--duration", "0.01"])
     assert result.exit_code == 2 and message in result.output and len(result.output.strip().splitlines()) == 1, result.output

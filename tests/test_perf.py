@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 import qpbench
-from qpbench import perf
+from qpbench.experiments import perf
 from qpbench.cli import cli
 
 
@@ -63,4 +63,4 @@ def test_cli_perf_prints_the_table_and_refuses_condensed():
 
 
 def test_perf_backends_are_registered():
-    assert {"daqp-native", "proxsuite-native", "osqp-native", "clarabel-native"} <= set(qpbench.backends().names())
+    assert {"daqp-native", "proxsuite-native", "osqp-native", "clarabel-native"} <= set(qpbench.registry().names())

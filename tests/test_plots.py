@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from qpbench import plots
+from qpbench.report import figures as plots
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 

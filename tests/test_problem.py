@@ -9,7 +9,7 @@ import pytest
 import qpsolvers
 
 import qpbench
-from qpbench.solution import check_instance
+from qpbench.backends.solution import check_instance
 
 VEC_I = np.eye(3).ravel(order="F")  # vec(I_n), column-major
 

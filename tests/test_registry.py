@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -24,12 +25,13 @@ import pytest
 from click.testing import CliRunner
 
 import qpbench
-from qpbench.backend import KINDS, parse_settings
+from qpbench.backends.base import KINDS, parse_settings
 from qpbench.cli import cli, parse_solvers
-from qpbench.registry import RegistryError, declaration, discover_folder
+from qpbench.experiments.folders import record_path
+from qpbench.backends.registry import RegistryError, declaration, discover_folder
 
 GOOD = '''
-from qpbench.backend import Backend
+from qpbench.backends.base import Backend
 
 PROVIDES = ("{name}",)
 
@@ -44,12 +46,15 @@ BACKENDS = {{"{name}": Good}}
 
 
 def plugins(tmp_path, files: dict[str, str]):
-    """Discover a plugin folder of ``files`` under a package name of its own."""
-    folder = tmp_path / f"plugins_{uuid.uuid4().hex[:8]}"
+    """Discover a plugin folder of ``files``: an importable package of its own under ``tmp_path``."""
+    folder = tmp_path / f"qpbench_test_plugins_{uuid.uuid4().hex[:8]}"
     folder.mkdir()
+    (folder / "__init__.py").write_text("")
     for name, text in files.items():
         (folder / name).write_text(textwrap.dedent(text))
-    return discover_folder(folder, f"qpbench_test_{folder.name}")
+    if str(tmp_path) not in sys.path:
+        sys.path.insert(0, str(tmp_path))
+    return discover_folder(folder, folder.name)
 
 
 def test_a_missing_dependency_is_reported_under_the_backend_names(tmp_path):
@@ -97,7 +102,7 @@ def test_a_backend_defined_twice_is_an_error(tmp_path):
 
 
 MAKER = '''
-from qpbench.backend import Backend
+from qpbench.backends.base import Backend
 
 PROVIDES = ("twice:*",)
 
@@ -127,7 +132,7 @@ def test_a_module_can_make_backends_on_demand_from_the_others(tmp_path):
 
 
 def test_the_shipped_modules_declare_what_they_define():
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     assert registry.unavailable == {}, registry.unavailable
     assert {"rnn", "rnn-shared", "vprnn", "vprnn-paper", "nullspace", "osqp-native", "qpsolvers:osqp"} <= set(registry.names())
 
@@ -227,7 +232,7 @@ def test_preset_and_settings_reach_the_backend_and_are_recorded(tmp_path):
     assert result.exit_code == 0, result.output
     config = json.loads((out / "config.json").read_text())
     assert config["settings"] == {"beta": 100, "substeps": 20} and config["preset"] == "mid"
-    record = json.loads((out / "runs" / "rnn-shared.json").read_text())
+    record = json.loads(record_path(out, "rnn-shared").read_text())
     assert record["config"] == config and record["tip_rms_mm"] == summaries["slow"]["tip_rms_mm"]
 
 
@@ -244,7 +249,7 @@ def test_bad_settings_are_refused_up_front(tmp_path):
 
 # ------------------------------------------------------------------ names and kinds
 def test_every_qpsolvers_backend_is_named_qpsolvers_name_with_three_aliases():
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     import qpsolvers
 
     assert {f"qpsolvers:{s}" for s in qpsolvers.available_solvers} <= set(registry.names())
@@ -265,7 +270,7 @@ def test_list_groups_the_backends_by_kind():
     for title, name, also in rows:
         kind = title or kind
         kinds[name] = (kind, also)
-    registry = qpbench.backends()
+    registry = qpbench.registry()
     assert set(kinds) == set(registry.names())
     for name, factory in registry.available.items():
         assert kinds[name][0] == KINDS[factory.kind], name
@@ -274,16 +279,23 @@ def test_list_groups_the_backends_by_kind():
     assert kinds["qpsolvers:proxqp"] == (KINDS["qpsolvers"], "proxsuite")
 
 
-def test_sweep_takes_and_records_the_backend_settings():
-    import importlib
+def test_sweep_takes_and_records_the_backend_settings(tmp_path):
+    from qpbench.experiments import runner, sweep
 
-    sweep = importlib.import_module("qpbench.sweep")  # the module (qpbench.sweep is also the function)
-    scenario = sweep.make_scenario("sinusoid", None, "kinematic", 0.1, 0, "mid", {"options": {"max_iter": 5}})
-    assert scenario.config()["preset"] == "mid" and scenario.config()["settings"] == {"options": {"max_iter": 5}}
-    assert {"preset", "settings"} <= set(sweep.CONFIG_KEYS)  # a folder of other settings is refused
-    other = sweep.make_scenario("sinusoid", None, "kinematic", 0.1, 0)
-    assert sweep.task_key(scenario, "osqp-native", 1) != sweep.task_key(other, "osqp-native", 1)
+    setup = runner.make_setup("sinusoid", None, "kinematic", 0.1, 0, "mid", {"options": {"max_iter": 5}})
+    config = sweep.config_of(setup, "sinusoid")
+    assert config["preset"] == "mid" and config["settings"] == {"options": {"max_iter": 5}}
+    other = runner.make_setup("sinusoid", None, "kinematic", 0.1, 0)
+    task = runner.Task("osqp-native", 1)
+    run = functools.partial(runner.execute, setup)
+    assert runner.dask_key(run, task) != runner.dask_key(functools.partial(runner.execute, other), task)
+    assert runner.dask_key(run, task) == runner.dask_key(functools.partial(runner.execute, setup), task)
+    with runner.ResultFolder(tmp_path, config).open():
+        pass
+    with pytest.raises(ValueError, match="another configuration .preset: "):  # a folder of other settings
+        with runner.ResultFolder(tmp_path, sweep.config_of(other, "sinusoid")).open():
+            pass
     with pytest.raises(ValueError, match=r"unknown solver option\(s\) \['max_itr'\]"):
-        sweep.check_backends(["osqp-native"], "default", {"options": {"max_itr": 5}})
-    row = sweep.run_task(scenario, "osqp-native", 0)
-    assert row["error"] is None and row["backend"] == "osqp-native"
+        sweep.resolve_backends(["osqp-native"], "default", {"options": {"max_itr": 5}})
+    record = runner.execute(setup, runner.Task("osqp-native", 0)).record
+    assert "error" not in record and record["backend"] == "osqp-native"

@@ -20,9 +20,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from qpbench import html_report
+from qpbench.report import html as html_report
 from qpbench.cli import cli
-from qpbench.results import markdown_table
+from qpbench.report.tables import markdown_table
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 #: Flags of a headless Chromium that needs no display, no sandbox (root in a container) and no network.

@@ -28,8 +28,8 @@ import numpy as np
 import pytest
 
 import qpbench
-from qpbench.harness import TIMING_KEYS
-from qpbench.html_report import cpu_model
+from qpbench.sim.harness import TIMING_KEYS
+from qpbench.experiments.environment import cpu_model
 
 #: The CPU model whose runs the stored hashes and summaries are (the machine of commit 4bb7b8b).
 RECORDED_ON = "Intel(R) Xeon(R) Processor"

@@ -1,7 +1,7 @@
 """The shipped robots (LWR4+, iiwa 14, Panda) and the 6- and 8-joint test arms.
 
 Each URDF is checked against its generator, its cited numbers and two
-independent libraries: CasADi (qpbench.kinematics) = Pinocchio = MuJoCo for
+independent libraries: CasADi (qpbench.model.kinematics) = Pinocchio = MuJoCo for
 the tip, the wrist, J_T, J_rcm and the flange axes, MuJoCo's M(q) =
 Pinocchio's CRBA.  See ``docs/robots.md``.
 """
@@ -20,11 +20,11 @@ import pinocchio as pin
 import pytest
 
 import qpbench
-from qpbench.gains import impedance_gains, impedance_modes
-from qpbench.kinematics import Kinematics, build_kinematics
-from qpbench.paths import problems_dir
-from qpbench.plant import build_model, effort_limits
-from qpbench.urdf import (
+from qpbench.problems.robots.gains import impedance_gains, impedance_modes
+from qpbench.model.kinematics import Kinematics, build_kinematics
+from qpbench.model.paths import problems_dir
+from qpbench.sim.plant import build_model, effort_limits
+from qpbench.problems.robots.urdf import (
     Cylinder,
     Inertial,
     Joint,
@@ -321,7 +321,7 @@ def test_controller_gains_meet_the_design_rule(name):
     """At q0: natural frequencies of M^-1 K_N above the task gains, dt eig(M^-1 K_D) below 2 (docs/harness.md).
 
     The LWR4+'s Table I gains meet it as written (5.5 rad/s against k = 5 /s,
-    1.0 against 2); the other arms' gains are :func:`qpbench.gains.impedance_gains`
+    1.0 against 2); the other arms' gains are :func:`qpbench.problems.robots.gains.impedance_gains`
     at their scenario's q0, with twice the margin on both sides.
     """
     problem = qpbench.load_problem(SCENARIOS[name])
@@ -425,7 +425,7 @@ def test_writer_rejects_an_unphysical_inertia_and_a_broken_chain():
 @pytest.mark.parametrize("name", ["lwr4", "iiwa14"])
 def test_torque_derived_acceleration_limits_are_what_the_derivation_gives(name):
     """Robots without the maker's acceleration limits ship torque-derived ones, rounded down (docs/robots.md)."""
-    from qpbench.robots import resolve_robot, torque_acceleration_limit
+    from qpbench.model.robots import resolve_robot, torque_acceleration_limit
 
     robot = resolve_robot(name, problems_dir(), "test")
     derived = torque_acceleration_limit(robot.urdf, samples=500)

@@ -1,6 +1,6 @@
 """Safety metrics on hand-built series, and the warnings they raise.
 
-``qpbench.safety``; the keys are defined in ``docs/harness.md``, "Safety keys".
+``qpbench.sim.safety``; the keys are defined in ``docs/harness.md``, "Safety keys".
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qpbench.safety import (
+from qpbench.sim.safety import (
     COMMAND_TOLERANCE,
     SAFETY_KEYS,
     JointLimits,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import qpbench
-from qpbench.paths import problems_dir
+from qpbench.model.paths import problems_dir
 
 
 @pytest.fixture()

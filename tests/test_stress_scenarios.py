@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 
 import qpbench
-from qpbench.backend import Backend
-from qpbench.effects import Disturbance, Sensor
-from qpbench.harness import simulate
-from qpbench.paths import problems_dir
-from qpbench.plant import TIP_BODY, KinematicPlant, MujocoPlant, build_model
+from qpbench.backends.base import Backend
+from qpbench.model.effects import Disturbance, Sensor
+from qpbench.sim.harness import simulate
+from qpbench.model.paths import problems_dir
+from qpbench.sim.plant import TIP_BODY, KinematicPlant, MujocoPlant, build_model
 
 STRESS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "disturbance", "noise", "payload")
 SINUSOID = (problems_dir() / "sinusoid.toml").read_text()

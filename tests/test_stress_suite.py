@@ -1,4 +1,4 @@
-"""`qpbench stress`: the stress scenarios in each formulation, and the side-by-side report (qpbench.stress)."""
+"""`qpbench stress`: the stress scenarios in each formulation, and the side-by-side report (qpbench.experiments.stress)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import matplotlib.image
 from click.testing import CliRunner
 
-from qpbench import stress
+from qpbench.report import stress_report as stress
 from qpbench.cli import cli
 
 

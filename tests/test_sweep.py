@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import signal
@@ -16,13 +17,19 @@ import pytest
 from click.testing import CliRunner
 
 import qpbench
-from qpbench import initial
+from qpbench.model import initial
 from qpbench.cli import cli
-from qpbench.sweep import TASK_ONLY_KEYS, TIMING_KEYS, read_rows, task_path
-from qpbench.sweep_report import FIGURES
+from qpbench.experiments import runner
+from qpbench.experiments.folders import load_records, record_path
+from qpbench.experiments.sweep import TASK_ONLY_KEYS, TIMING_KEYS
+from qpbench.report.sweep_report import FIGURES
 
-SWEEP = sys.modules["qpbench.sweep"]  # the module (the package exports the function under the same name)
 BACKENDS = ("daqp-native", "nullspace")
+
+
+def read_rows(out: Path) -> list[dict]:
+    """The records of a sweep folder (one per run), by backend then seed."""
+    return sorted(({"error": None, **r} for r in load_records(out)), key=lambda row: (row["backend"], row["seed"]))
 PROBLEM, SEEDS, DURATION = "random_start", 3, 0.2
 
 
@@ -93,7 +100,7 @@ def test_the_reported_command_repeats_the_seed(local_sweep, tmp_path):
     result = CliRunner().invoke(cli, [*args, "--json", str(tmp_path / "run.json")])
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "run.json").read_text())
-    row = json.loads(task_path(local_sweep.out, summary["backend"], 1).read_text())
+    row = json.loads(record_path(local_sweep.out, summary["backend"], 1).read_text())
     shared = summary.keys() & row.keys()  # run --json adds its preset and settings
     assert {k: v for k, v in comparable(summary).items() if k in shared} == {k: v for k, v in comparable(row).items() if k in shared}
 
@@ -101,7 +108,7 @@ def test_the_reported_command_repeats_the_seed(local_sweep, tmp_path):
 def test_resume_runs_only_what_is_missing(local_sweep, serial, tmp_path):
     out = tmp_path / "resumed"
     first = qpbench.sweep(PROBLEM, BACKENDS[:1], 2, out, workers=1, duration=DURATION, report=False)
-    kept = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in (out / "tasks").rglob("*.json")}
+    kept = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in (out / "runs").rglob("*.json")}
     again = qpbench.sweep(PROBLEM, BACKENDS, SEEDS, out, workers=1, duration=DURATION)
     assert (first.ran, again.kept, again.ran) == (2, 2, len(serial) - 2)
     assert {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in kept} == kept  # nothing done twice
@@ -117,7 +124,7 @@ def test_a_worker_loads_the_scenario_once_for_all_its_tasks(tmp_path, serial):
             Client(cluster) as client:
         outcome = qpbench.sweep(PROBLEM, BACKENDS, SEEDS, tmp_path / "out", scheduler=cluster.scheduler_address,
                                 duration=DURATION, report=False)
-        (info,) = client.run(lambda: SWEEP.nominal_problem.cache_info()._asdict()).values()
+        (info,) = client.run(lambda: runner.nominal_problem.cache_info()._asdict()).values()
     assert (info["misses"], info["hits"]) == (1, len(serial) - 1)
     assert {(r["backend"], r["seed"]): comparable(r) for r in outcome.rows} == serial
 
@@ -135,7 +142,7 @@ def invoke(*args):
     (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"], "at least one control period"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_exit_2_and_no_work(args, message, tmp_path, monkeypatch):
-    monkeypatch.setattr(SWEEP, "CONNECT_TIMEOUT_S", 1)
+    monkeypatch.setattr(runner, "CONNECT_TIMEOUT_S", 1)
     out = tmp_path / "never"
     result = invoke(PROBLEM, *args, "--out", str(out))
     assert result.exit_code == 2, result.output
@@ -193,7 +200,8 @@ def test_a_worker_killed_mid_task_has_its_task_rerun_elsewhere(tmp_path):
         killer.join()
     assert killed and outcome.ran == seeds
     rows = {row["seed"]: row for row in read_rows(tmp_path / "out")}
-    rerun = [seed for seed in rows if SWEEP.task_key(_scenario(duration), "daqp-native", seed) in killed["keys"]]
+    run = functools.partial(runner.execute, _setup(duration))
+    rerun = [seed for seed in rows if runner.dask_key(run, runner.Task("daqp-native", seed)) in killed["keys"]]
     assert rerun, killed
     for seed in rerun:
         assert rows[seed]["worker"] != killed["address"] and rows[seed]["error"] is None
@@ -201,8 +209,8 @@ def test_a_worker_killed_mid_task_has_its_task_rerun_elsewhere(tmp_path):
     assert {seed: comparable(row) for seed, row in rows.items()} == {s: serial["daqp-native", s] for s in range(seeds)}
 
 
-def _scenario(duration: float):
-    return SWEEP.make_scenario("sinusoid_random", None, "dynamic", duration, 0)
+def _setup(duration: float) -> runner.Setup:
+    return runner.make_setup("sinusoid_random", None, "dynamic", duration, 0)
 
 
 def _start_cli(out: Path, *args: str) -> subprocess.Popen:
@@ -213,7 +221,7 @@ def _start_cli(out: Path, *args: str) -> subprocess.Popen:
 
 def _wait_for_tasks(process: subprocess.Popen, out: Path, count: int) -> None:
     deadline = time.monotonic() + 180
-    while len(list((out / "tasks").glob("*/*.json"))) < count:
+    while len(list((out / "runs").glob("*/*.json"))) < count:
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
         time.sleep(0.05)
 
@@ -226,13 +234,13 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
     os.killpg(process.pid, signal.SIGINT)  # Ctrl-C: the whole foreground group
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130 and "run the same command to continue" in " ".join(stderr.split()), stderr
-    interrupted = {p: p.read_bytes() for p in (out / "tasks").rglob("*.json")}
+    interrupted = {p: p.read_bytes() for p in (out / "runs").rglob("*.json")}
     assert 2 <= len(interrupted) < 8 and len(csv_rows(out)) == len(interrupted)
     process = _start_cli(out)
     _wait_for_tasks(process, out, len(interrupted) + 1)
     os.killpg(process.pid, signal.SIGKILL)  # the client and its local cluster, with no chance to clean up
     process.wait(timeout=30)
-    survived = {p: p.read_bytes() for p in (out / "tasks").rglob("*.json")}
+    survived = {p: p.read_bytes() for p in (out / "runs").rglob("*.json")}
     process = _start_cli(out)
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
@@ -244,7 +252,7 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
 
 
 def test_rcm_grew_compares_the_excursion_with_the_start():
-    from qpbench.sweep_report import backend_stats, rcm_grew
+    from qpbench.report.sweep_report import backend_stats, rcm_grew
 
     base = {"backend": "b", "seed": 0, "start_rcm_mm": 5.0, "rcm_safety_mm": 1.0, "convergence_time_s": 1.0}
     assert not rcm_grew({**base, "rcm_max_mm": 5.9})

@@ -1,4 +1,4 @@
-"""Trajectory types (qpbench.trajectories) and robots by name (qpbench.robots)."""
+"""Trajectory types (qpbench.model.trajectories) and robots by name (qpbench.model.robots)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 import qpbench
-from qpbench.paths import problems_dir
-from qpbench.trajectories import TRAJECTORIES, Context, make_trajectory
+from qpbench.model.paths import problems_dir
+from qpbench.model.trajectories import TRAJECTORIES, Context, make_trajectory
 
 TYPES = {"sinusoid": "sinusoid", "circle": "circle", "waypoints": "waypoints", "min_jerk": "min_jerk"}
 
@@ -88,7 +88,7 @@ def test_new_types_track_in_closed_loop(kind):
 
 def context(tmp_path: Path) -> Context:
     problem = qpbench.load_problem("waypoints")
-    from qpbench.problem import tip_motion_check
+    from qpbench.model.problem import tip_motion_check
 
     check = tip_motion_check(problem.kinematics, problem.q0, problem.rcm, problem.qd_max, None)
     return Context(problem.kinematics(problem.q0, problem.rcm)["tip"], tmp_path / "s.toml", check)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench import video
+from qpbench.report import video
 from qpbench.cli import cli
 
 FPS, DURATION, PANEL = 5, 2.0, (200, 150)

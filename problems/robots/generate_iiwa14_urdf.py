@@ -30,7 +30,7 @@ Sources, one per table below (nothing is downloaded at run time):
   check against a primary copy here.  Inertias are diagonal about the centre
   of mass in the link frames, so no frame conversion is needed.
 
-The tool is the benchmark's standard shaft (:data:`qpbench.urdf.SURGICAL_TOOL`)
+The tool is the benchmark's standard shaft (:data:`qpbench.problems.robots.urdf.SURGICAL_TOOL`)
 on the flange, along the flange z axis, which is joint 7's axis; the
 ``wrist`` frame is the origin of link 6, where the axes of joints 6 and 7
 meet, so wrist, flange and tool tip are collinear and joint 7 rolls about
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, save, write_arm_urdf
+from qpbench.problems.robots.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, save, write_arm_urdf
 
 PI = np.pi
 #: Joint origins (xyz m, rpy rad) of Drake's iiwa14_no_collision.urdf; every axis is the child frame's +z.

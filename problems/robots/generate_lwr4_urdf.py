@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, pose, save, standard_dh_frames, write_arm_urdf
+from qpbench.problems.robots.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, pose, save, standard_dh_frames, write_arm_urdf
 
 JOINT_OFFSETS_Z = [0.11, 0.2005, 0.20, 0.20, 0.20, 0.19, 0.078]
 JOINT_AXES = [(0, 0, 1), (0, -1, 0), (0, 0, 1), (0, 1, 0), (0, 0, 1), (0, -1, 0), (0, 0, 1)]

@@ -32,7 +32,7 @@ Sources, one per table below (nothing is downloaded at run time):
 URDF link i is the DH frame i (as in Franka's ``franka_description``):
 joint i's origin is ``Tx(a_{i-1}) Rx(alpha_{i-1}) Tz(d_i)`` and it turns
 about its own z axis, so Gaz's parameters need no frame conversion.  The
-tool is the benchmark's standard shaft (:data:`qpbench.urdf.SURGICAL_TOOL`)
+tool is the benchmark's standard shaft (:data:`qpbench.problems.robots.urdf.SURGICAL_TOOL`)
 on the flange, along the flange z axis, which is joint 7's axis.  Joints 6
 and 7 do not intersect (a_6 = 0.088 m); the ``wrist`` frame is the origin of
 joint 7 (the foot on axis 7 of their common normal), on link 6, so wrist,
@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.urdf import MASSLESS, Cylinder, Inertial, Joint, Limits, Link, Mount, modified_dh_origin, save, write_arm_urdf
+from qpbench.problems.robots.urdf import MASSLESS, Cylinder, Inertial, Joint, Limits, Link, Mount, modified_dh_origin, save, write_arm_urdf
 
 PI = np.pi
 #: Franka's modified DH table: a_{i-1} (m), alpha_{i-1} (rad), d_i (m) of joints 1-7, then the flange.

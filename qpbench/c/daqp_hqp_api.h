@@ -5,8 +5,8 @@
  * The daqp wheel on PyPI ships DAQP compiled into its Python extension module, which exports
  * daqp_quadprog and daqp_default_settings, but no headers; this file declares the three types of
  * that call.  qpbench builds the hierarchy tick only against the DAQP release these declarations
- * are written for (qpbench.compiled_tick.DAQP_HQP_VERSION), reads the documented defaults back
- * through them before use (qpbench.compiled_tick.check_daqp_abi), and tests the tick against
+ * are written for (qpbench.backends.compiled_tick.DAQP_HQP_VERSION), reads the documented defaults back
+ * through them before use (qpbench.backends.compiled_tick.check_daqp_abi), and tests the tick against
  * daqp.solve.  The padding leaves room for fields a later release might append.
  * Part of qpbench (BSD-3-Clause).
  */

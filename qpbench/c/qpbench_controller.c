@@ -2,7 +2,7 @@
  * qpbench_controller.c: the compiled control tick of qpbench (see qpbench_controller.h).
  *
  * Hand-written template, compiled with two generated files: qpbench_casadi.c
- * (CasADi's C code of the QP function of qpbench/qp.py and of qpsolvers'
+ * (CasADi's C code of the QP function of qpbench/model/qp.py and of qpsolvers'
  * residuals) and qpbench_model.h (sizes, names, the status table).  DAQP is
  * linked, not copied: casadi's wheel ships libdaqp.so and its headers, and a
  * DAQP built from github.com/darnstrom/daqp with the same API links as well.

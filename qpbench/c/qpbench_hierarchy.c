@@ -1,9 +1,9 @@
 /*
  * qpbench_hierarchy.c: the compiled tick of the strict hierarchy RCM > tip > manipulability
- * (qpbench.hierarchy; the backend daqp-hqp-compiled), with the API of qpbench_controller.h.
+ * (qpbench.backends.hierarchy; the backend daqp-hqp-compiled), with the API of qpbench_controller.h.
  *
  * Hand-written template, compiled with the generated qpbench_casadi.c (the QP function of
- * formulation "hierarchy" of qpbench/qp.py: H, f, the tip and RCM rows with each level's rows of
+ * formulation "hierarchy" of qpbench/model/qp.py: H, f, the tip and RCM rows with each level's rows of
  * equal norm, the joint box with the acceleration bounds) and qpbench_model.h.  One call of DAQP's
  * hierarchical QP a tick (daqp_quadprog with break_points: the box hard, then the RCM rows, then
  * the tip rows, then the objective), linked from the daqp package, whose API is declared in
@@ -12,7 +12,7 @@
  * same iterations); daqp_quadprog allocates its workspace in each call (docs/deploy.md).
  *
  * The checks and the status rule are those of qpbench's Python path (Problem.instance,
- * check_instance, qpbench.hierarchy.step_result), so that both give the same command.
+ * check_instance, qpbench.backends.hierarchy.step_result), so that both give the same command.
  */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 #include "daqp_hqp_api.h"
@@ -107,7 +107,7 @@ static void load(qpbench_controller *c) {
     memset(c->sense, 0, sizeof(c->sense));
 }
 
-/* |A_rows x - b| over DAQP's rows [from, to) (qpbench.hierarchy.task_residuals). */
+/* |A_rows x - b| over DAQP's rows [from, to) (qpbench.backends.hierarchy.task_residuals). */
 static double level_residual(const qpbench_controller *c, int from, int to) {
     double sum = 0.0, r;
     int i, j;
@@ -119,7 +119,7 @@ static double level_residual(const qpbench_controller *c, int from, int to) {
     return sqrt(sum);
 }
 
-/* The hard level's primal residual, max(0, max(lb - x), max(x - ub)) (qpbench.hierarchy.box_residual). */
+/* The hard level's primal residual, max(0, max(lb - x), max(x - ub)) (qpbench.backends.hierarchy.box_residual). */
 static double box_residual(const qpbench_controller *c) {
     double worst = 0.0;
     int i;
@@ -130,7 +130,7 @@ static double box_residual(const qpbench_controller *c) {
     return worst;
 }
 
-/* Load, solve, classify: daqp-hqp's solve and qpbench.hierarchy.step_result. */
+/* Load, solve, classify: daqp-hqp's solve and qpbench.backends.hierarchy.step_result. */
 static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info *info) {
     struct timespec t0, t1, t2;
     DAQPResult result;
@@ -178,7 +178,7 @@ static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info 
 void qpbench_controller_free(qpbench_controller *c) { free(c); }
 
 /* 0 if DAQP's defaults read through daqp_hqp_api.h are those DAQP 0.11 documents and fill no more
- * than the declared fields (qpbench.compiled_tick checks it before the first tick). */
+ * than the declared fields (qpbench.backends.compiled_tick checks it before the first tick). */
 int qpbench_daqp_abi(void) {
     DAQPSettings s;
     size_t i;

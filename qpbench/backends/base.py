@@ -1,0 +1,225 @@
+"""One interface for every backend: discrete QP solvers and neural dynamics.
+
+A backend is created with its settings, ``reset`` for a problem and an
+initial state, then ``step``-ped once per control tick::
+
+    b = qpbench.backend("osqp", preset="high")
+    b.reset(problem, q)
+    s = b.step(inst, dt)      # StepResult: qdot, status, solve_time_us, ...
+
+Backends live in ``solvers/``, one module per file (see :mod:`qpbench.backends.registry`).
+A module defines one or more :class:`Backend` subclasses and lists them in
+``BACKENDS``.  ``step`` never raises for a solver failure: it returns
+``Status.FAILED`` with a reason and ``qdot = 0`` (hold), so long runs go on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from qpbench.model.problem import Instance, Problem
+
+#: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
+PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
+#: Kinds of backend (``Backend.kind``), in the order and with the titles of ``qpbench list``; a kind not
+#: listed here is shown under its own name.
+KINDS: dict[str, str] = {
+    "qpsolvers": "QP solvers through qpsolvers",
+    "native": "native persistent QP solvers",
+    "compiled": "compiled control ticks",
+    "lexicographic": "strict priorities: QP cascades (lex:NAME), DAQP's hierarchical QP",
+    "neural": "neural dynamics",
+    "baseline": "baselines",
+}
+
+
+class Status(str, Enum):
+    """Outcome of one step."""
+
+    SOLVED = "solved"
+    INACCURATE = "inaccurate"
+    FAILED = "failed"
+
+
+@dataclass
+class StepResult:
+    """What a backend returns for one control tick.
+
+    Attributes
+    ----------
+    qdot : ndarray
+        Joint velocity command (nq), rad/s; zeros when ``status`` is failed.
+    status : Status
+    solve_time_us : float
+        Wall time of the backend's own work (``time.perf_counter_ns``), in µs.
+    iterations : int
+        Solver iterations or integrator steps; 0 where not defined.
+    primal_residual, dual_residual, duality_gap : float or None
+        qpsolvers' definitions, where the backend defines them.
+    reason : str
+        Why the step failed or is inaccurate; empty otherwise.
+    x : ndarray or None
+        The full primal vector (qdot, and psi where the formulation has it).
+    info : dict
+        Backend-specific extras (e.g. the KKT residual of a neural network).
+    """
+
+    qdot: np.ndarray
+    status: Status
+    solve_time_us: float
+    iterations: int = 0
+    primal_residual: float | None = None
+    dual_residual: float | None = None
+    duality_gap: float | None = None
+    reason: str = ""
+    x: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True unless the step failed."""
+        return self.status is not Status.FAILED
+
+
+def failed(reason: str, solve_time_us: float = 0.0, nq: int = 0) -> StepResult:
+    """A failed step: hold (qdot = 0, ``nq`` zeros; :meth:`Backend.step` sizes it) and say why."""
+    return StepResult(qdot=np.zeros(nq), status=Status.FAILED, solve_time_us=solve_time_us, reason=reason)
+
+
+class Backend:
+    """Base class of every backend.
+
+    Subclasses set ``name`` (and ``default_accuracy`` where the backend's
+    own default is not 1e-6), take their settings as keyword arguments
+    declared in ``defaults``, and implement :meth:`solve`.  :meth:`step`
+    wraps :meth:`solve` so that an exception or a non-finite answer becomes
+    a failed step.
+
+    ``accuracy`` is the absolute tolerance on the residuals in force (the
+    preset's, or ``default_accuracy`` for preset ``default``); ``tolerance``
+    is the infinity-norm distance to a high-accuracy reference qdot that the
+    tolerance tests allow, ``tolerance_factor * accuracy`` unless a subclass
+    sets it.  Both are documented per backend in ``docs/backends.md``.
+    """
+
+    name: ClassVar[str] = ""
+    #: Absolute accuracy of the residuals at preset ``default`` (the solver's own default).
+    default_accuracy: ClassVar[float] = 1e-6
+    #: qdot tolerance per unit of accuracy (conditioning of (22), see docs/backends.md).
+    tolerance_factor: ClassVar[float] = 100.0
+    #: Whether the backend solves a QP (so the instance benchmark applies).
+    is_qp: ClassVar[bool] = True
+    #: Its group in ``qpbench list`` (a key of :data:`KINDS`).
+    kind: ClassVar[str] = "other"
+    #: Settings and their defaults, for ``qpbench list`` and the docs.
+    defaults: ClassVar[dict[str, Any]] = {}
+    #: Whether the backend builds the instance itself: the harness then calls :meth:`tick` with the
+    #: state instead of ``problem.instance`` and :meth:`step` (a compiled tick, ``daqp-compiled``).
+    fused: ClassVar[bool] = False
+
+    def __init__(self, preset: str = "default", **settings: Any) -> None:
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        unknown = set(settings) - set(self.defaults)
+        if unknown:
+            known = ", ".join(sorted(self.defaults)) or "none"
+            raise ValueError(f"backend {self.name!r}: unknown settings {sorted(unknown)}; known: {known}")
+        self.preset = preset
+        self.settings = {**self.defaults, **settings}
+        self.problem: Problem | None = None
+
+    @property
+    def accuracy(self) -> float:
+        """Absolute tolerance on primal residual, dual residual and duality gap in force."""
+        eps = PRESETS[self.preset]
+        return self.default_accuracy if eps is None else eps
+
+    @property
+    def tolerance(self) -> float:
+        """Infinity-norm tolerance on qdot against a high-accuracy reference (rad/s)."""
+        return self.tolerance_factor * self.accuracy
+
+    def reset(self, problem: "Problem", q: np.ndarray) -> None:
+        """Prepare for a run of ``problem`` from joint angles ``q``; drop warm starts."""
+        self.problem = problem
+
+    def solve(self, inst: "Instance", dt: float) -> StepResult:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, inst: "Instance", dt: float) -> StepResult:
+        """One control tick: never raises, never returns NaN."""
+        nq = inst.q_state.shape[0]
+        try:
+            result = self.solve(inst, dt)
+        except Exception as exc:  # a solver failure is data, not a crash
+            return failed(f"{type(exc).__name__}: {exc}", nq=nq)
+        if result.ok and (result.qdot.shape != (nq,) or not math.isfinite(result.qdot.sum())):  # NaN or inf in it
+            return failed(f"{self.name}: non-finite or misshapen qdot {result.qdot!r}", result.solve_time_us, nq)
+        if not result.ok and result.qdot.shape != (nq,):
+            result.qdot = np.zeros(nq)
+        return result
+
+    def tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
+             qdot_prev: np.ndarray | None = None) -> tuple[StepResult, float | None]:
+        """One control tick from the state, for a :attr:`fused` backend: the step and mu (None without an instance).
+
+        Equivalent to ``inst = problem.instance(q, t, qdot_prev); step(inst, dt)``
+        (``qdot_prev`` None: zeros), an exception from either being a failed step.
+        """
+        raise NotImplementedError(f"backend {self.name!r} is not fused: use problem.instance and step")
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(preset={self.preset!r}, {self.settings})"
+
+
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def parse_settings(assignments: Iterable[str]) -> dict[str, Any]:
+    """Backend settings from ``KEY=VALUE`` texts (``qpbench run --set``): ``{KEY: VALUE}``.
+
+    VALUE is read as a TOML value (``5``, ``1e-6``, ``true``, ``"text"``,
+    ``[1, 2]``), else as JSON (``null``), else kept as the text itself
+    (``weights=table1``).  A dotted KEY sets an entry of a dict setting:
+    ``options.max_iter=50`` gives ``{"options": {"max_iter": 50}}``.
+    Raises ``ValueError`` naming the assignment for a malformed one or a key
+    given twice.
+    """
+    settings: dict[str, Any] = {}
+    for text in assignments:
+        key, sep, raw = text.partition("=")
+        key = key.strip()
+        if not sep or not _KEY.fullmatch(key):
+            raise ValueError(f"--set {text!r}: expected KEY=VALUE, KEY a setting name (options.NAME for a solver option)")
+        *parents, leaf = key.split(".")
+        target = settings
+        for part in parents:
+            target = target.setdefault(part, {})
+            if not isinstance(target, dict):
+                raise ValueError(f"--set {text!r}: {part!r} is already set to a value, not a table")
+        if leaf in target:
+            raise ValueError(f"--set {text!r}: {key} is given twice")
+        target[leaf] = _value(raw.strip())
+    return settings
+
+
+def _value(raw: str) -> Any:
+    """A TOML value, else a JSON value, else the text."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        pass
+    try:
+        return json.loads(raw)
+    except ValueError:
+        return raw

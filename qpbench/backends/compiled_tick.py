@@ -1,0 +1,501 @@
+"""The whole control tick in C: the generated QP of (22), a persistent DAQP workspace, residuals, status.
+
+One C function per problem and formulation, ``qpbench_controller_tick(q,
+qdot_prev, t) -> qdot, status, residuals, iterations, mu``: it evaluates the
+CasADi function of :mod:`qpbench.model.qp` (the problem's own, code-generated),
+loads the QP into a DAQP workspace kept in C between ticks (warm start: the
+working set of the last tick; set up from scratch again after a failed
+tick, as ``daqp-native`` does), solves it, computes qpsolvers' residuals
+(:func:`qpbench.backends.solution.packed_residual_function`, generated too)
+and applies the status rule of :func:`qpbench.backends.solution.step_result` (``docs/backends.md``).
+
+The sources are a hand-written template in ``qpbench/c/`` plus two
+generated files (:func:`generate`): ``qpbench_casadi.c``/``.h`` (CasADi's
+code of both functions) and ``qpbench_model.h`` (sizes, the inputs of the QP
+function by name, the DAQP exit flags that mean failure, and optionally the
+problem's constants).  :func:`build` compiles them into a shared library
+cached like :mod:`qpbench.model.codegen` (keyed by the sources' hash, written
+atomically), linked against the DAQP of the casadi wheel (:func:`daqp_location`)
+with an rpath, so that it loads without ``LD_LIBRARY_PATH``;
+:func:`export_controller` writes the same sources, the constants baked in,
+for a program without Python (``docs/deploy.md``).
+
+casadi's DAQP is an older release than the ``daqp`` package of
+``daqp-native`` (it has no ``eq_reduction``): :data:`DAQP_SETTINGS` aligns
+the settings they share, and the differences are in ``docs/backends.md``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.metadata
+import math
+import subprocess
+import sysconfig
+import tempfile
+import warnings
+from dataclasses import dataclass, replace
+from importlib.resources import files
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from qpbench.model.codegen import build_library, cache_dir, densified, find_compiler
+from qpbench.backends.daqp_flags import EXIT_FLAGS
+from qpbench.backends.hierarchy import DAQP_TUNED
+from qpbench.model.scenario import CONDENSED_FORMS
+from qpbench.model.problem import CONVEXITY_MARGIN, QP_FIELDS, SINGULAR_MU, Instance, qp_data_layout
+from qpbench.backends.solution import FAILURE_WORDS, packed_residual_function
+from qpbench.backends.presets import default_accuracy
+
+if TYPE_CHECKING:
+    from qpbench.model.problem import Problem
+
+#: The hand-written files every tick compiles with its template, and those that go with an export
+#: (package data of ``qpbench/c``).
+COMMON = ("qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h")
+EXPORT_EXTRAS = ("driver.c", "Makefile")
+#: Inputs of the QP function that the tick knows, by name; ``qdot_prev`` is optional.
+QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
+#: Outputs of the QP function that the tick reads.
+QP_READ = (*QP_FIELDS, "mu", "checksum", "convexity")
+#: DAQP settings of the ``daqp`` package (``daqp.Model().settings``) where casadi's DAQP defaults differ.
+DAQP_SETTINGS = {"pivot_tol": 1e-8, "iter_limit": 10000}
+#: Settings the C controller takes by name (``qpbench_controller_set``), besides ``accuracy``.
+SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
+            "fval_bound", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt")
+#: Those of the hierarchy's tick (DAQP 0.11's settings, ``qpbench_hierarchy.c``).
+HIERARCHY_SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
+                      "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "w_soft", "sing_tol",
+                      "refactor_tol")
+#: The DAQP release whose API ``qpbench/c/daqp_hqp_api.h`` declares (the hierarchy's tick links it).
+DAQP_HQP_VERSION = "0.11."
+
+#: Codes of ``qpbench_tick_info.status`` and ``.reason`` (qpbench_controller.h).
+SOLVED, INACCURATE, FAILED = 0, 1, 2
+OK, BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX = range(8)
+SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUALS, LEVEL_FAILED = range(8, 15)
+#: Reasons found before DAQP runs, on the state or the data (the warm start is kept).
+BEFORE_DAQP = (BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX)
+
+#: ``qpbench_tick_info`` as a numpy record (C layout: six ints, then doubles).
+INFO = np.dtype([("status", np.intc), ("reason", np.intc), ("index", np.intc), ("exitflag", np.intc),
+                 ("iterations", np.intc), ("setup", np.intc), ("primal_residual", float),
+                 ("dual_residual", float), ("duality_gap", float), ("tip_residual", float),
+                 ("rcm_residual", float), ("mu", float), ("model_us", float),
+                 ("solve_us", float), ("daqp_us", float)], align=True)
+
+
+class TickInfo(NamedTuple):
+    """What one compiled tick reports (``qpbench_tick_info``); times in µs, C clock."""
+
+    status: int
+    reason: int
+    index: int
+    exitflag: int
+    iterations: int
+    setup: int
+    primal_residual: float
+    dual_residual: float
+    duality_gap: float
+    tip_residual: float
+    rcm_residual: float
+    mu: float
+    model_us: float
+    solve_us: float
+    daqp_us: float
+
+
+@dataclass(frozen=True)
+class DaqpLocation:
+    """A DAQP to link: compiler flags (the rpath included) and what identifies it in the cache key."""
+
+    flags: tuple[str, ...]
+    identity: str
+    include: Path | None = None
+    lib: Path | None = None
+
+
+def daqp_location() -> DaqpLocation:
+    """casadi's DAQP: ``casadi/include/daqp`` and ``casadi/libdaqp.so``; FileNotFoundError if missing."""
+    root = Path(ca.__file__).resolve().parent
+    include = root / "include" / "daqp"
+    if not (include / "api.h").exists() or not (root / "libdaqp.so").exists():
+        raise FileNotFoundError(f"no DAQP in the casadi package at {root} (libdaqp.so and include/daqp/api.h)")
+    headers = "".join((include / name).read_text() for name in ("types.h", "api.h", "utils.h"))
+    flags = (f"-I{include}", f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}", "-lm")
+    return DaqpLocation(flags, headers, include, root)
+
+
+def daqp_module_location() -> DaqpLocation:
+    """The ``daqp`` package's DAQP, its Python extension module, which exports DAQP's C API.
+
+    ValueError if its release is not :data:`DAQP_HQP_VERSION` (the one whose
+    API ``daqp_hqp_api.h`` declares).  The module's own references to Python
+    resolve in the Python process that loads the tick; an exported
+    controller links libpython for them, or DAQP's sources (``docs/deploy.md``).
+    """
+    import daqp
+
+    version = importlib.metadata.version("daqp")
+    if not version.startswith(DAQP_HQP_VERSION):
+        raise ValueError(f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API")
+    module = Path(daqp.__file__).resolve()
+    flags = (str(module), f"-Wl,-rpath,{module.parent}", "-lm")
+    return DaqpLocation(flags, f"daqp {version} {module}", None, module.parent)
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """A kind of compiled tick: its template in ``qpbench/c``, the DAQP it links, the settings it takes."""
+
+    name: str
+    template: tuple[str, ...]
+    settable: tuple[str, ...]
+    locate: Callable[[], DaqpLocation]
+
+    def sources(self) -> dict[str, str]:
+        """The hand-written files of the tick."""
+        return template_sources(self.template + COMMON)
+
+
+#: One QP of any formulation by casadi's DAQP (``daqp-compiled``); the strict hierarchy by the
+#: ``daqp`` package's hierarchical QP, on the ``hierarchy`` formulation (``daqp-hqp-compiled``).
+QP_TICK = Flavour("qp", ("qpbench_controller.c",), SETTABLE, daqp_location)
+HIERARCHY_TICK = Flavour("hierarchy", ("qpbench_hierarchy.c", "daqp_hqp_api.h"), HIERARCHY_SETTABLE,
+                         daqp_module_location)
+
+
+def failure_flags() -> list[int]:
+    """DAQP exit flags whose status names a failure (:data:`qpbench.backends.solution.FAILURE_WORDS`): failed, not inaccurate."""
+    return [flag for flag, word in EXIT_FLAGS.items()
+            if flag <= 0 and any(w in word.lower() for w in FAILURE_WORDS)]
+
+
+def _inputs(function: ca.Function) -> dict[str, int]:
+    """Index of each input of the QP function by name; ValueError for one the tick does not know."""
+    names = function.name_in()
+    unknown = [n for n in names if n not in QP_INPUTS]
+    missing = [n for n in QP_INPUTS if n != "qdot_prev" and n not in names]
+    if unknown or missing:
+        raise ValueError(f"QP function {function.name()}: inputs {names}; the compiled tick takes {QP_INPUTS} "
+                         f"(unknown {unknown}, missing {missing})")
+    return {name: (names.index(name) if name in names else -1) for name in QP_INPUTS}
+
+
+def generate(problem: "Problem", bake: bool = False, accuracy: float | None = None) -> dict[str, str]:
+    """The generated sources of ``problem``'s tick, by file name.
+
+    ``qpbench_casadi.c``/``.h``: CasADi's code of the problem's QP function
+    (``problem.qp.function``) and of the residual function; ``qpbench_model.h``:
+    sizes and names.  With ``bake``, the problem's constants (``params``) and
+    ``accuracy`` are compiled in as defaults (an export); otherwise they are
+    set at run time and the sources depend on the formulation only.
+    """
+    qp = problem.qp.function
+    n, m = qp.size1_out(qp.index_out("P")), qp.size1_out(qp.index_out("A"))
+    residuals = densified(packed_residual_function(n, m))
+    generator = ca.CodeGenerator("qpbench_casadi.c", {"with_header": True})
+    generator.add(qp)
+    generator.add(residuals)
+    with tempfile.TemporaryDirectory() as tmp:
+        generator.generate(f"{tmp}/")
+        casadi_files = {name: (Path(tmp) / name).read_text() for name in ("qpbench_casadi.c", "qpbench_casadi.h")}
+    return {**casadi_files, "qpbench_model.h": model_header(problem, residuals, bake, accuracy)}
+
+
+
+def c_double(value: float) -> str:
+    """``value`` as a C double literal: ``INFINITY`` for an infinite one (an acceleration bound that is off)."""
+    value = float(value)
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "(-INFINITY)"
+    if math.isnan(value):
+        return "NAN"
+    return repr(value)
+
+def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accuracy: float | None) -> str:
+    """``qpbench_model.h``: sizes, the QP function's inputs and outputs by name, the status table."""
+    qp = problem.qp.function
+    n, m = qp.size1_out(qp.index_out("P")), qp.size1_out(qp.index_out("A"))
+    inputs = _inputs(qp)
+    failures = " || ".join(f"(flag) == {flag}" for flag in failure_flags()) or "0"
+    defines = {
+        "QPBENCH_PROBLEM": f'"{problem.name}"', "QPBENCH_FORMULATION": f'"{problem.formulation}"',
+        "QPBENCH_NQ": qp.nnz_in(inputs["q_state"]), "QPBENCH_NX": n, "QPBENCH_NEQ": m,
+        "QPBENCH_NDATA": sum(size for _, size in qp_data_layout(n, m).values()),
+        "QPBENCH_NPARAMS": qp.nnz_in(inputs["params"]),
+        "QPBENCH_MU_MIN": repr(SINGULAR_MU) if problem.formulation in CONDENSED_FORMS else "(-1.0)",
+        "QPBENCH_CONVEXITY_MARGIN": repr(CONVEXITY_MARGIN),
+        "QPB_QP": qp.name(), "QPB_RES": residuals.name(),
+        **{f"QPB_{f}_SZ_{k}": f"{fn.name()}_SZ_{k}" for f, fn in (("QP", qp), ("RES", residuals))
+           for k in ("ARG", "RES", "IW", "W")},
+        **{f"QPB_IN_{name.upper()}": index for name, index in inputs.items()},
+        **{f"QPB_OUT_{name.upper()}": qp.index_out(name) for name in QP_READ},
+        "QPB_FLAG_IS_FAILURE(flag)": f"({failures})",
+        "QPB_ACCURACY": repr(accuracy if accuracy is not None else default_accuracy("daqp")),
+        **{f"QPB_DAQP_{k.upper()}": repr(v) for k, v in {**DAQP_SETTINGS, **DAQP_TUNED}.items()},
+    }
+    if bake:
+        defines["QPB_PARAMS"] = "{" + ", ".join(c_double(v) for v in problem.params) + "}"
+    lines = [f"/* Generated by qpbench for problem {problem.name}, formulation {problem.formulation}: do not edit. */",
+             "#ifndef QPBENCH_MODEL_H", "#define QPBENCH_MODEL_H", "#include <math.h>", '#include "qpbench_casadi.h"',
+             *(f"#define {k} {v}" for k, v in defines.items()), "#endif", ""]
+    return "\n".join(lines)
+
+
+def template_sources(names: tuple[str, ...]) -> dict[str, str]:
+    """The hand-written files of ``qpbench/c`` by name."""
+    folder = files("qpbench") / "c"
+    return {name: (folder / name).read_text() for name in names}
+
+
+def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
+    """The compiled tick of ``problem``'s formulation: a cached shared library, None without a C compiler.
+
+    Keyed by the hash of every source and of the DAQP it links; compiled
+    atomically (:func:`qpbench.model.codegen.build_library`).  The path is kept on
+    the problem's QP evaluator (``problem.qp.tick_libraries``), so that later
+    backends of the same problem skip the code generation.  Without a
+    compiler, without the DAQP the flavour links, or if compiling fails, it
+    warns (as :mod:`qpbench.model.codegen` does) and returns None: the caller falls
+    back to the Python path.
+    """
+    known = getattr(problem.qp, "tick_libraries", {}).get(flavour.name)
+    if known is not None and known.exists():
+        return known
+    try:
+        daqp = flavour.locate()
+    except (FileNotFoundError, ValueError, ImportError) as exc:
+        warnings.warn(f"no compiled {flavour.name} tick ({exc}): running the Python path instead", stacklevel=2)
+        return None
+    sources = {**generate(problem), **flavour.sources()}
+    digest = hashlib.sha256(repr((sorted(sources.items()), daqp.flags, daqp.identity)).encode()).hexdigest()[:16]
+    library = cache_dir() / f"tick_{flavour.name}_{problem.qp.function.name()}_{digest}.so"
+    if not library.exists() and not _compiled(sources, library, daqp):
+        return None
+    if not hasattr(problem.qp, "tick_libraries"):
+        problem.qp.tick_libraries = {}
+    problem.qp.tick_libraries[flavour.name] = library
+    return library
+
+
+def _compiled(sources: dict[str, str], library: Path, daqp: DaqpLocation) -> bool:
+    """Compile ``sources`` into ``library`` against ``daqp``; False (with a warning) where it cannot."""
+    compiler = find_compiler()
+    if compiler is None:
+        warnings.warn("no C compiler found: the compiled tick runs its backend's Python path instead (slower)",
+                      stacklevel=3)
+        return False
+    try:
+        build_library(sources, library, compiler, daqp.flags)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = (getattr(exc, "stderr", b"") or b"").decode(errors="replace").strip()
+        warnings.warn(f"compiling the tick failed ({exc}{': ' + detail[:500] if detail else ''}); falling back to "
+                      "the backend's Python path", stacklevel=3)
+        return False
+    return True
+
+
+_p = ctypes.c_void_p
+
+
+class CompiledTick:
+    """The C controller of one problem's formulation, through ctypes.
+
+    ``tick(q, t, qdot_prev)`` runs ``qpbench_controller_tick`` on preallocated
+    buffers and returns the status code; :attr:`qdot`, :attr:`x` and
+    :meth:`info` read its results (overwritten by the next call).
+    """
+
+    def __init__(self, library: Path, problem: "Problem", flavour: Flavour = QP_TICK) -> None:
+        self.lib = ctypes.CDLL(str(library))
+        self.flavour = flavour
+        qp = problem.qp.function
+        self.nq, self.n, self.m = (qp.nnz_in(qp.index_in("q_state")), qp.size1_out(qp.index_out("P")),
+                                   qp.size1_out(qp.index_out("A")))
+        self.shape = (self.nq,)
+        for name, restype, argtypes in (
+            ("qpbench_controller_new", _p, []),
+            ("qpbench_controller_set", ctypes.c_int, [_p, ctypes.c_char_p, ctypes.c_double]),
+            ("qpbench_controller_set_params", None, [_p, _p]),
+            ("qpbench_controller_reset", None, [_p]),
+            ("qpbench_controller_tick", ctypes.c_int, None),  # called with ctypes objects: no conversions
+            ("qpbench_controller_solve", ctypes.c_int, [_p, _p, ctypes.c_int, _p]),
+            ("qpbench_controller_solution", ctypes.POINTER(ctypes.c_double), [_p]),
+            ("qpbench_controller_data", ctypes.POINTER(ctypes.c_double), [_p]),
+            ("qpbench_controller_free", None, [_p]),
+        ):
+            entry = getattr(self.lib, name)
+            entry.restype = restype
+            if argtypes is not None:
+                entry.argtypes = argtypes
+        self._handle = self.lib.qpbench_controller_new()
+        if not self._handle:
+            raise MemoryError("qpbench_controller_new failed")
+        self._free = self.lib.qpbench_controller_free
+        self.q, self.qdot_prev, self.qdot = np.zeros(self.nq), np.zeros(self.nq), np.zeros(self.nq)
+        self.record = np.zeros(1, INFO)
+        #: Views of the controller's own x and QP data (valid as long as this object lives).
+        self.x = np.ctypeslib.as_array(self.lib.qpbench_controller_solution(self._handle), (self.n,))
+        data_size = sum(size for _, size in qp_data_layout(self.n, self.m).values())
+        self.data = np.ctypeslib.as_array(self.lib.qpbench_controller_data(self._handle), (data_size,))
+        self._input = np.zeros(data_size)
+        self._tick = self.lib.qpbench_controller_tick
+        self._solve = self.lib.qpbench_controller_solve
+        self._args = (_p(self._handle), _p(self.q.ctypes.data))
+        self._out = (_p(self.qdot.ctypes.data), _p(self.record.ctypes.data))
+        self._prev = _p(self.qdot_prev.ctypes.data)
+        self._zeros = np.zeros(self.nq)
+        self._no_command = _p(self._zeros.ctypes.data)
+        self.set_params(problem.params)
+
+    def __del__(self) -> None:
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._free(handle)
+
+    def set(self, name: str, value: float) -> None:
+        """Set ``accuracy`` or a DAQP setting (``flavour.settable``); ValueError naming an unknown one."""
+        if self.lib.qpbench_controller_set(self._handle, name.encode(), float(value)) != 0:
+            known = ", ".join(self.flavour.settable)
+            raise ValueError(f"unknown setting {name!r} of the compiled DAQP tick; known: accuracy, {known}")
+
+    def set_params(self, params: np.ndarray) -> None:
+        """The problem's constants (``Problem.params``); drops the warm start."""
+        params = np.ascontiguousarray(params, dtype=float)
+        self.lib.qpbench_controller_set_params(self._handle, params.ctypes.data)
+
+    def reset(self) -> None:
+        """Drop the warm start and the previous command."""
+        self.lib.qpbench_controller_reset(self._handle)
+
+    def tick(self, q: np.ndarray, t: float, qdot_prev: np.ndarray | None = None) -> int:
+        """One tick at ``q``, ``t`` and previous command ``qdot_prev`` (None: zeros, as ``Problem.instance``)."""
+        self.q[:] = q
+        if qdot_prev is None:
+            return self._tick(*self._args, self._no_command, ctypes.c_double(t), *self._out)
+        self.qdot_prev[:] = qdot_prev
+        return self._tick(*self._args, self._prev, ctypes.c_double(t), *self._out)
+
+    def solve(self, data: np.ndarray, certified: bool) -> int:
+        """The same solve on given QP data ``[vec(P); q; vec(A); b; lb; ub]`` (:meth:`Instance.qp_data`)."""
+        self._input[:] = data
+        return self._solve(self._handle, self._input.ctypes.data, int(certified), self._out[1])
+
+    def instance(self) -> "Instance":
+        """The QP data of the last tick as an uncertified :class:`~qpbench.model.problem.Instance` (views, no copy).
+
+        What :func:`qpbench.backends.solution.check_instance` and ``step_result`` read
+        to word a tick that is not solved.
+        """
+        layout = qp_data_layout(self.n, self.m)
+        shapes = {"P": (self.n, self.n), "A": (self.m, self.n)}
+        spans = {name: (start, start + size, shapes.get(name)) for name, (start, size) in layout.items()}
+        return Instance.from_buffer(self.data, spans, self.data.size, q_state=self.q)
+
+    def info(self) -> TickInfo:
+        """The last tick's ``qpbench_tick_info``."""
+        return TickInfo(*self.record.item())
+
+
+def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CompiledTick | None:
+    """:func:`build` and load the tick of ``problem`` (constants set); None where it cannot be compiled.
+
+    The hierarchy's tick is refused (with a warning) unless the DAQP it links
+    reads back DAQP's documented defaults through the declared API
+    (``qpbench_daqp_abi`` of ``qpbench_hierarchy.c``).
+    """
+    library = build(problem, flavour)
+    if library is None:
+        return None
+    tick = CompiledTick(library, problem, flavour)
+    if flavour is HIERARCHY_TICK and tick.lib.qpbench_daqp_abi() != 0:
+        warnings.warn("the installed daqp does not match the C API the hierarchy's tick declares "
+                      "(qpbench/c/daqp_hqp_api.h): running the Python path instead", stacklevel=2)
+        return None
+    return tick
+
+
+#: The compiled tick of each exportable solver: ``--solver`` of ``qpbench export-controller``.
+EXPORTS = {"daqp": QP_TICK, "daqp-hqp": HIERARCHY_TICK}
+
+
+def export_controller(problem: "Problem", out: Path, solver: str = "daqp",
+                      accuracy: float | None = None) -> list[Path]:
+    """Write the standalone controller of ``problem`` into ``out``: sources, header, driver, Makefile.
+
+    ``solver`` is ``daqp`` (the QP of ``problem``'s formulation, casadi's
+    DAQP) or ``daqp-hqp`` (the strict hierarchy: the ``hierarchy`` formulation
+    of ``problem``, the ``daqp`` package's DAQP).  The problem's constants
+    are baked in (``qpbench_controller_new`` needs nothing else); the
+    Makefile's ``DAQP_INCLUDE`` and ``DAQP_LDLIBS`` default to the DAQP
+    that qpbench links (:func:`makefile`).  ValueError for another solver,
+    or for formulation ``paper`` with ``daqp``, whose rank-deficient
+    equalities casadi's DAQP cannot reduce (every tick would fail).
+    Returns the files.
+    """
+    from qpbench.common.files import write_atomic
+
+    if solver not in EXPORTS:
+        raise ValueError(f"no compiled controller for solver {solver!r}: choose {' or '.join(EXPORTS)} "
+                         "(docs/deploy.md)")
+    flavour = EXPORTS[solver]
+    if flavour is HIERARCHY_TICK:
+        problem = hierarchy_problem(problem)
+    elif problem.formulation == "paper":
+        raise ValueError("formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
+                         "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
+                         "or 'condensed' (docs/deploy.md)")
+    daqp = flavour.locate()
+    sources = {**generate(problem, bake=True, accuracy=accuracy), **flavour.sources(),
+               **template_sources(EXPORT_EXTRAS)}
+    sources["Makefile"] = makefile(sources["Makefile"], flavour, daqp)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in sources.items():
+        write_atomic(out / name, text)
+    return [out / name for name in sources]
+
+
+def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
+    """The export's Makefile: the flavour's template file and the DAQP it links by default.
+
+    casadi's DAQP links as ``-ldaqp`` with its headers; the ``daqp``
+    package's DAQP is its Python extension module, whose references to
+    Python are met by linking libpython (``docs/deploy.md``; ``make DAQP_SRC=``
+    compiles DAQP's own sources instead).
+    """
+    if flavour is QP_TICK:
+        include, lib, ldlibs = daqp.include, daqp.lib, "-L$(DAQP_LIB) -ldaqp -Wl,-rpath,$(DAQP_LIB)"
+        release, origin = "casadi's DAQP (0.5)", f"casadi's, {daqp.lib}"
+    else:
+        libdir = sysconfig.get_config_var("LIBDIR")
+        libpython = f"python{sysconfig.get_config_var('LDVERSION')}"
+        include, lib = ".", daqp.lib
+        ldlibs = f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} " \
+                 f"-Wl,-rpath,{libdir}"
+        release, origin = f"DAQP {DAQP_HQP_VERSION}x", daqp.identity
+    headers = " ".join(name for name in flavour.template if name.endswith(".h"))
+    values = {"CONTROLLER": flavour.template[0].removesuffix(".c"), "DAQP_INCLUDE": str(include),
+              "DAQP_LIB": str(lib), "DAQP_LDLIBS": ldlibs, "HEADERS": headers, "DAQP_RELEASE": release,
+              "DAQP_ORIGIN": origin}
+    for key, value in values.items():
+        template = template.replace(f"@{key}@", value)
+    return template
+
+
+def hierarchy_problem(problem: "Problem", acceleration_bounds: bool = True) -> "Problem":
+    """``problem`` in the ``hierarchy`` formulation, with the acceleration bounds where asked for.
+
+    The hierarchy's tick solves this problem whatever the scenario's
+    formulation, as ``daqp-hqp`` reads the tasks of any formulation
+    (:func:`qpbench.backends.lexicographic.task_box`: the bounds are on where the
+    setting or the formulation asks for them).
+    """
+    bounded = acceleration_bounds or problem.accelerations_bounded
+    if problem.formulation == "hierarchy" and problem.accelerations_bounded == bounded:
+        return problem
+    return replace(problem.with_formulation("hierarchy"), acceleration_bounds=bounded)

@@ -1,0 +1,119 @@
+"""QP backends that keep one solver object across control ticks."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from qpbench.backends.base import Backend, StepResult, failed
+from qpbench.backends.solution import Residuals, SolverOutput, check_instance, step_result
+from qpbench.common.timing import Timer
+from qpbench.backends.presets import solver_options
+
+if TYPE_CHECKING:
+    from qpbench.model.problem import Instance, Problem
+
+
+class PersistentBackend(Backend):
+    """A QP backend keeping one solver object across control ticks.
+
+    The object is created at the first step after :meth:`reset` (and again
+    whenever the instance's shape or the set of finite bounds changes, or
+    after a failed step), then updated in place each tick.  Subclasses set
+    ``solver`` (the :data:`TOLERANCES` key) and implement :meth:`_setup`,
+    :meth:`_update` and :meth:`_solve`; the solve time covers those three.
+    ``StepResult.info["setup"]`` says whether the tick (re)built the object,
+    ``info["internal_us"]`` is the solver's own timing (:class:`SolverOutput`).
+    """
+
+    solver: ClassVar[str] = ""
+    kind: ClassVar[str] = "native"
+    defaults: ClassVar[dict[str, Any]] = {"options": None}
+
+    def __init__(self, preset: str = "default", **settings: Any) -> None:
+        super().__init__(preset, **settings)
+        given = self.settings["options"] or {}
+        if not isinstance(given, Mapping):
+            raise ValueError(f"backend {self.name!r}: setting options must be a table of solver options, got {given!r}")
+        self.options = {**solver_options(self.solver, preset), **given}
+        check_options(self.name, self.options, self.solver_settings())
+        self._layout: tuple | None = None
+        self._residuals = Residuals()
+
+    @classmethod
+    def solver_settings(cls) -> Any:
+        """A fresh settings object of the solver (its attributes are the options), or a dict of its defaults.
+
+        :func:`check_options` validates ``options`` against it when the
+        backend is created, so that a misspelt option fails up front instead
+        of failing every tick.
+        """
+        raise NotImplementedError
+
+    def reset(self, problem: "Problem", q: np.ndarray) -> None:
+        """Drop the solver object: the next step creates it."""
+        super().reset(problem, q)
+        self._layout = None
+
+    def solve(self, inst: "Instance", dt: float) -> StepResult:
+        """Update (or create) the solver object, solve, and classify the answer."""
+        reason = check_instance(inst)
+        if reason:
+            return failed(f"{self.name}: {reason}")
+        layout = inst.layout()
+        fresh, self._layout = layout != self._layout, None  # stays None if this tick raises or fails
+        with Timer() as timer:
+            if fresh:
+                self._setup(inst)
+            else:
+                fresh = self._update(inst)
+            out = self._solve()
+        info = {"setup": fresh, "internal_us": out.internal_us}
+        result = step_result(inst, out, self.accuracy, timer.us, self.name, info, self._residuals)
+        if result.ok:
+            self._layout = layout
+        return result
+
+    def _setup(self, inst: "Instance") -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _update(self, inst: "Instance") -> bool:  # pragma: no cover - abstract
+        """Load the new data into the solver object; True if it had to be rebuilt instead."""
+        raise NotImplementedError
+
+    def _solve(self) -> SolverOutput:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def option_names(settings: Any) -> list[str]:
+    """The option names of a solver settings object (public non-callable attributes) or dict (its keys)."""
+    if isinstance(settings, Mapping):
+        return sorted(settings)
+    return sorted(a for a in dir(settings) if not a.startswith("_") and not callable(getattr(settings, a)))
+
+
+def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> None:
+    """Raise ``ValueError`` for an option that ``settings`` (:meth:`PersistentBackend.solver_settings`) does not take.
+
+    An unknown name is named with the known ones; a value is tried on the
+    settings object (``setattr``, which the solvers' bindings type-check),
+    or, for a dict of defaults, checked to be a number as its default is.
+    """
+    known = option_names(settings)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise ValueError(f"backend {backend!r}: unknown solver option(s) {unknown}; known: {', '.join(known)}")
+    for key, value in options.items():
+        if isinstance(settings, Mapping):
+            default = settings[key]
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or (isinstance(default, int) and not isinstance(value, int)):
+                raise ValueError(f"backend {backend!r}: option {key}={value!r}: expected {type(default).__name__}")
+            continue
+        expected = type(getattr(settings, key)).__name__
+        try:
+            setattr(settings, key, value)
+        except (TypeError, ValueError, AttributeError, OverflowError):
+            raise ValueError(f"backend {backend!r}: option {key}={value!r}: the solver takes a value of type {expected}") from None

@@ -1,0 +1,67 @@
+"""The stress suite: every stress scenario in every formulation, side by side.
+
+:func:`run_suite` runs a comparison (:func:`qpbench.experiments.compare.compare`)
+of the backends on each scenario of :data:`STRESS_SCENARIOS` (``problems/``)
+in each formulation, into ``OUT/<scenario>-<formulation>/``, on one executor
+for the whole suite (worker processes, or a Dask scheduler), then, unless
+told otherwise, the plant floors of its unsafe runs (:func:`compute_floors`,
+:mod:`qpbench.experiments.floor`).  The side-by-side report (``stress.md``,
+``stress.json``, the figures) is :mod:`qpbench.report.stress_report`'s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from qpbench.experiments import floor
+from qpbench.experiments.compare import Comparison, ProgressCallback, compare
+
+#: The stress scenarios of ``problems/``, in the order of ``docs/scenarios.md``.
+STRESS_SCENARIOS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "disturbance", "noise", "payload")
+#: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that degrades
+#: gracefully (the strict-priority backends read the tasks of either).
+STRESS_FORMULATIONS = ("projected", "soft")
+
+
+def scenario_name(scenario: str) -> str:
+    """A ``--scenarios`` entry as the suite names it: a scenario of ``problems/``, a TOML's stem."""
+    return Path(scenario).stem if scenario.endswith(".toml") else scenario
+
+
+def folder(out: Path, scenario: str, formulation: str) -> Path:
+    """The compare folder of ``scenario`` (:func:`scenario_name`) in ``formulation``."""
+    return Path(out) / f"{scenario_name(scenario)}-{formulation}"
+
+
+def run_suite(backends: Sequence[str], out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
+              formulations: Sequence[str] = STRESS_FORMULATIONS, *,
+              started: Callable[[str, str], None] | None = None,
+              progress: ProgressCallback | None = None, **options: Any) -> list[Comparison]:
+    """One comparison per scenario and formulation, into :func:`folder`; the comparisons.
+
+    ``options`` are :func:`~qpbench.experiments.compare.compare`'s (plant,
+    duration, jobs, scheduler, series_every, rerun, preset, settings);
+    ``started(scenario, formulation)`` is called before each.
+    """
+    done = []
+    for scenario in scenarios:
+        for formulation in formulations:
+            if started is not None:
+                started(scenario, formulation)
+            done.append(compare(scenario, backends, folder(out, scenario, formulation), formulation=formulation,
+                                mu_gain=False, progress=progress, **options))
+    return done
+
+
+def compute_floors(out: Path, scenarios: Sequence[str], formulations: Sequence[str],
+                   settings: floor.FloorSettings | None = None, jobs: int = 1,
+                   progress: floor.FloorProgress | None = None) -> list[dict[str, Any]]:
+    """:func:`qpbench.experiments.floor.compute` (default settings unless ``settings``) on the suite's folders.
+
+    Returns the records made now.
+    """
+    folders = [folder(out, s, f) for f in formulations for s in scenarios]
+    finished = [f for f in folders if (f / "config.json").exists()]
+    return floor.compute(finished, settings or floor.FloorSettings(), jobs, progress)

@@ -1,0 +1,9 @@
+"""What a user reads: tables, figures, report.html, the sweep and stress reports, videos.
+
+It reads result folders (:mod:`qpbench.experiments`) and renders them:
+:mod:`.results` (summary files and the table columns), :mod:`.html`
+(``report.html``), :mod:`.figures` (the paper's figures, latency, Pareto,
+stress), :mod:`.sweep_report`, :mod:`.video`.
+
+Layer: above :mod:`qpbench.experiments`; only :mod:`qpbench.cli` is above it.
+"""

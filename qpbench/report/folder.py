@@ -1,0 +1,69 @@
+"""A comparison's folder rendered: ``summary.{csv,json,md}``, the figures and ``report.html``.
+
+:func:`render` reads the records of the folder's configuration
+(:class:`qpbench.experiments.runner.ResultFolder`; records of another
+configuration are left out, and named), writes the summaries
+(:mod:`qpbench.report.tables`), the paper's figures from the stored series
+(:mod:`qpbench.report.figures`) and the page (:mod:`qpbench.report.html`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from qpbench.common.files import writable_folder
+from qpbench.experiments import folders
+from qpbench.experiments.runner import FolderLock
+from qpbench.report import html
+from qpbench.report.tables import write_summaries
+
+
+@dataclass(frozen=True)
+class Rendered:
+    """What :func:`render` wrote: the summaries (table order), the title, and the runs left out."""
+
+    summaries: list[dict[str, Any]]
+    title: str
+    left_out: list[str]
+
+
+def render(out: str | Path) -> Rendered:
+    """Write ``summary.{csv,json,md}``, the figures and ``report.html`` of a comparison's folder.
+
+    Only runs of the folder's configuration (``config.json``) are summarized;
+    the others are named in ``left_out``.  Takes the folder's lock.
+    """
+    out = Path(out)
+    if not (out / "runs").is_dir():
+        raise ValueError(f"{out} holds no finished runs (expected {out / 'runs'}/<backend>/<seed>.json)")
+    writable_folder(out)
+    with FolderLock(out):
+        return render_locked(out)
+
+
+def render_locked(out: Path) -> Rendered:
+    """:func:`render` under a lock already held."""
+    config = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
+    records = folders.load_records(out)
+    ours = [r for r in records if r.get("config") == config]
+    summaries = [{k: v for k, v in r.items() if k not in ("config", "order", "worker")} for r in ours]
+    left_out = [r.get("backend", "?") for r in records if r.get("config") != config]
+    if not summaries:
+        why = f" ({len(left_out)} of another configuration: {', '.join(left_out)})" if left_out else ""
+        raise ValueError(f"{out} holds no finished runs of its configuration{why}")
+    title = f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, {config.get('plant', '?')} plant)"
+    write_summaries(out, summaries, title)
+    series = {}
+    for summary in summaries:
+        path = folders.series_path(out, summary["backend"], summary.get("seed", 0))
+        if path.exists():
+            series[summary["backend"]] = folders.read_series(path)
+    if series:
+        from qpbench.report.figures import write_figures  # matplotlib only when there is something to draw
+
+        write_figures(out, series, summaries)
+    html.write_report(out)
+    return Rendered(summaries, title, left_out)

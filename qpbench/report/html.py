@@ -1,0 +1,521 @@
+"""``report.html``: one self-contained page for a result folder.
+
+The page (:func:`write_report`) holds, with no network access needed:
+
+- warnings for unsafe or failing runs (:func:`run_warnings`);
+- for a comparison, the paper's claims checked against the numbers, per
+  backend (:func:`check_claims`);
+- the summary table, sortable by clicking a header (units in the headers);
+- every PNG figure of the folder, embedded as a base64 data URI;
+- the configuration (``config.json``, ``test_set.json``) and the
+  environment (Python, package versions, CPU: :func:`environment`, recorded
+  in ``environment.json`` at run time by :func:`record_environment`).
+
+Folders it reads (:func:`read_folder`): a ``qpbench compare`` folder
+(``summary.json``, one row per backend), a ``qpbench bench`` folder
+(``aggregate.json``), or any folder with a ``summary.json`` (a list of flat
+objects) or ``summary.csv``, and PNG figures, such as a sweep's.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from qpbench.report.tables import TABLE_COLUMNS, flagged, format_cell, table_cell
+from qpbench.common.files import json_ready, write_atomic
+from qpbench.sim.safety import warning_label, warnings_of
+from qpbench.experiments.environment import cpu_model, environment  # noqa: F401 - re-exported for the page
+
+#: Safety keys of a run summary (shown, and warned about, where a summary has them).
+SAFETY_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("tip_breach_s", "tip breach [s]", "{:.3f}"),
+    ("held_ticks", "held ticks", "{}"),
+)
+#: Columns of an instance benchmark's ``aggregate.json``.
+BENCH_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("formulation", "formulation", "{}"),
+    ("backend", "backend", "{}"),
+    ("settings", "settings", "{}"),
+    ("mode", "mode", "{}"),
+    ("instances", "instances", "{}"),
+    ("success_rate", "success [%]", "{:.1f}"),
+    ("success_ref_rate", "success w/ ref. [%]", "{:.1f}"),
+    ("found_rate", "found [%]", "{:.1f}"),
+    ("runtime_median_us", "median [us]", "{:.1f}"),
+    ("runtime_p95_us", "p95 [us]", "{:.1f}"),
+    ("runtime_sgm_ratio", "SGM ratio", "{:.1f}"),
+    ("primal_residual_p50", "primal res. p50", "{:.1e}"),
+    ("primal_residual_p95", "primal res. p95", "{:.1e}"),
+    ("qdot_error_p95", "qdot err. p95 [rad/s]", "{:.1e}"),
+)
+#: Units of generic columns, by the key's suffix.
+UNIT_SUFFIXES = {"_mm": "mm", "_us": "us", "_s": "s", "_pct": "%", "_rate": "%", "_rad": "rad"}
+#: The paper's bounds (Sec. V): tip error within 5 mm (Fig. 5), RCM error within 15 mm (Fig. 6).
+TIP_BOUND_MM, RCM_BOUND_MM = 5.0, 15.0
+#: Relative difference under which two metrics are equal when checking "VPRNN is best".
+CLAIM_RTOL = 0.01
+#: Convergence times closer than this (s, one control period) are equal.
+CONVERGENCE_TOL_S = 1e-3
+#: Captions of the figures qpbench writes; other PNGs are shown under their file name.
+CAPTIONS = {
+    "fig4_trajectory.png": "Fig. 4: tool-tip position against the desired path (black dashes, on top).",
+    "fig5_tip_error.png": "Fig. 5: tip error |E_end| over time (the paper bounds it by 5 mm).",
+    "fig6_rcm_error.png": "Fig. 6: RCM error |E_rcm| over time (the paper bounds it by 15 mm).",
+    "fig7_manipulability.png": "Fig. 7: manipulability index mu over time.",
+    "fig8_joint_angles.png": "Fig. 8: joint angles.",
+    "latency.png": "Solve time per tick, fastest median on top; held or failed ticks left out and counted.",
+    "pareto.png": "Accuracy against median solve latency: lower left is better, the dashed line is the Pareto front.",
+    "stress.png": "Stress scenarios: RCM and tip maxima against the paper's bounds, and held ticks.",
+}
+
+
+@dataclass
+class Folder:
+    """What a report shows of a result folder (see :func:`read_folder`)."""
+
+    path: Path
+    kind: str  # "compare", "bench" or "table"
+    title: str
+    rows: list[dict[str, Any]]
+    columns: tuple[tuple[str, str, str], ...]
+    config: dict[str, Any] = field(default_factory=dict)
+    environment: dict[str, Any] | None = None
+    figures: list[Path] = field(default_factory=list)
+    floor: dict[str, Any] | None = None  # floor.json of a stress folder (qpbench.experiments.floor)
+
+
+# ---------------------------------------------------------------- environment
+
+
+# ---------------------------------------------------------------- reading a folder
+
+
+def read_folder(folder: Path) -> Folder:
+    """The table, configuration, environment and figures of a compare, bench or generic folder.
+
+    Raises ``ValueError`` if the folder has no table (``summary.json``,
+    ``aggregate.json`` or ``summary.csv``).
+    """
+    folder = Path(folder)
+    config = _json(folder / "config.json") or {}
+    if (folder / "aggregate.json").exists():
+        meta = _json(folder / "test_set.json") or {}
+        rows, kind, columns = _json(folder / "aggregate.json"), "bench", BENCH_COLUMNS
+        title = f"Instance benchmark: {meta.get('problem', folder.name)}"
+        config = {**config, **meta}
+    elif (folder / "summary.json").exists() or (folder / "summary.csv").exists():
+        rows = _json(folder / "summary.json") if (folder / "summary.json").exists() else _csv(folder / "summary.csv")
+        kind = "compare" if rows and all("backend" in r for r in rows) and any("tip_max_mm" in r for r in rows) else "table"
+        columns = compare_columns(rows) if kind == "compare" else generic_columns(rows)
+        title = _compare_title(config, folder) if kind == "compare" else config.get("title", folder.name)
+    else:
+        raise ValueError(f"{folder} holds no summary table (summary.json, summary.csv or aggregate.json)")
+    return Folder(folder, kind, title, list(rows), columns, config, _json(folder / "environment.json"),
+                  figure_files(folder), _json(folder / "floor.json"))
+
+
+def _json(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _csv(path: Path) -> list[dict[str, Any]]:
+    with open(path, newline="") as handle:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def _number(text: str) -> Any:
+    if text == "":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+
+
+def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
+    if not config:
+        return folder.name
+    return (f"{config.get('problem', folder.name)} ({config.get('formulation', '?')} formulation, "
+            f"{config.get('plant', '?')} plant, {config.get('duration_s', '?')} s)")
+
+
+def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
+    """:data:`~qpbench.report.tables.TABLE_COLUMNS`, plus the :data:`SAFETY_COLUMNS` some row has."""
+    return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if any(c[0] in r for r in rows))
+
+
+def generic_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
+    """Every key of ``rows`` with scalar values, in order, headed by :func:`header`."""
+    keys = list(dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, (dict, list))))
+    return tuple((k, header(k), "{:.4g}" if any(isinstance(r.get(k), float) for r in rows) else "{}") for k in keys)
+
+
+def header(key: str) -> str:
+    """A column header with its unit from the key's suffix: ``tip_rms_mm`` -> ``tip rms [mm]``."""
+    for suffix, unit in UNIT_SUFFIXES.items():
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)].replace('_', ' ')} [{unit}]"
+    return key.replace("_", " ")
+
+
+def figure_files(folder: Path) -> list[Path]:
+    """The folder's PNG figures: qpbench's own in :data:`CAPTIONS` order, then the others by name."""
+    order = {name: i for i, name in enumerate(CAPTIONS)}
+    return sorted(Path(folder).glob("*.png"), key=lambda p: (order.get(p.name, len(order)), p.name))
+
+
+# ---------------------------------------------------------------- warnings and claims
+
+
+def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """One line per problem of a run: a crash, failed (held) ticks, and the safety warnings of
+    :func:`qpbench.sim.safety.warnings_of` (``BACKEND UNSAFE: ...`` where they make the run unsafe)."""
+    lines = []
+    for r in rows:
+        name = r.get("backend", "?")
+        if r.get("error"):
+            lines.append(f"{name}: run crashed: {r['error']}")
+        if r.get("failures") and not r.get("held_ticks"):  # else warnings_of says it, with when
+            first = f" (first: {r['first_failure']})" if r.get("first_failure") else ""
+            lines.append(f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the robot{first}")
+        notices = warnings_of(dict(r))
+        lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
+        if r.get("safe") is False and not any(n.unsafe for n in notices):
+            lines.append(f"{name} UNSAFE: unsafe run (safe = false)")
+    return lines
+
+
+def bench_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """One line per backend of an instance benchmark that reported no success (found) on some instances."""
+    worst: dict[str, Mapping[str, Any]] = {}
+    for r in rows:
+        if r.get("found_rate", 100.0) < 100.0 and r["found_rate"] < worst.get(r["backend"], {}).get("found_rate", 101):
+            worst[r["backend"]] = r
+    return [f"{name}: no success reported on {100 - r['found_rate']:.1f}% of the {r['formulation']} instances "
+            f"({r['settings']}, {r['mode']}; its worst case)" for name, r in worst.items()]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A claim checked on one backend: ``agree`` or ``disagree``, a short reason and the numbers behind it."""
+
+    agree: bool
+    reason: str
+    detail: str
+
+
+def within(value: float | None, bound: float, what: str) -> Verdict:
+    """``value <= bound`` (mm); a missing value disagrees."""
+    if value is None:
+        return Verdict(False, f"no {what}", f"no {what}")
+    return Verdict(value <= bound, f"{value:.3g} mm", f"{what} {value:.4g} mm {'<=' if value <= bound else '>'} {bound:g} mm")
+
+
+def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: bool) -> str:
+    """``better``, ``equal`` (within :data:`CLAIM_RTOL`), ``worse`` or ``n/a`` for VPRNN's value against another's."""
+    if ours is None or theirs is None:
+        return "n/a"
+    if math.isclose(ours, theirs, rel_tol=CLAIM_RTOL, abs_tol=1e-12):
+        return "equal"
+    return "better" if (ours < theirs) == lower_is_better else "worse"
+
+
+def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
+    """"VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
+
+    Agree when VPRNN is better on at least one of tip RMS, RCM RMS (lower)
+    and mean mu (higher), and worse on none; equal counts as not better.
+    """
+    keys = (("tip_rms_mm", "tip RMS", True), ("rcm_rms_mm", "RCM RMS", True), ("mu_mean", "mean mu", False))
+    outcomes = {label: _compare_metric(vprnn.get(k), other.get(k), lower) for k, label, lower in keys}
+    agree = "better" in outcomes.values() and "worse" not in outcomes.values() and "n/a" not in outcomes.values()
+    reason = ", ".join(f"{label.split()[0 if 'RMS' in label else 1]} {outcome}" for label, outcome in outcomes.items())
+    detail = ", ".join(f"{label} {_fmt(vprnn.get(k))} vs {_fmt(other.get(k))}: {outcomes[label]}"
+                       for k, label, _ in keys)
+    return Verdict(agree, reason, detail)
+
+
+def convergence_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
+    """"VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``, None: never).
+
+    Agree when VPRNN converges and ``other`` converges later (by more than
+    :data:`CONVERGENCE_TOL_S`) or never.
+    """
+    ours, theirs = vprnn.get("convergence_time_s"), other.get("convergence_time_s")
+    detail = f"VPRNN {_fmt_time(ours)}, this backend {_fmt_time(theirs)}"
+    if ours is None:
+        return Verdict(False, "VPRNN never converges", detail)
+    if theirs is None:
+        return Verdict(True, "this one never converges", detail)
+    if abs(ours - theirs) <= CONVERGENCE_TOL_S:
+        return Verdict(False, "equal", detail)
+    return Verdict(ours < theirs, "faster" if ours < theirs else "slower", detail)
+
+
+def _fmt(value: Any) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _fmt_time(value: float | None) -> str:
+    return "never" if value is None else f"{value:.3f} s"
+
+
+def vprnn_row(rows: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | None:
+    """The summary of ``vprnn`` (else of the first backend named ``vprnn*``), or None."""
+    named = {r["backend"]: r for r in rows}
+    if "vprnn" in named:
+        return named["vprnn"]
+    return next((r for name, r in named.items() if name.startswith("vprnn")), None)
+
+
+def check_claims(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The paper's claims (Sec. V) per backend: ``backend, tip, rcm, best, convergence`` verdicts.
+
+    ``tip``: tip max within 5 mm; ``rcm``: RCM max within 15 mm; ``best`` and
+    ``convergence``: VPRNN (:func:`vprnn_row`) against this backend (None for
+    VPRNN itself or without a VPRNN run).
+    """
+    vprnn = vprnn_row(rows)
+    table = []
+    for r in rows:
+        other = vprnn is not None and r["backend"] != vprnn["backend"]
+        table.append({
+            "backend": r["backend"],
+            "tip": within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
+            "rcm": within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
+            "best": best_verdict(vprnn, r) if other else None,
+            "convergence": convergence_verdict(vprnn, r) if other else None,
+        })
+    return table
+
+
+# ---------------------------------------------------------------- the page
+
+
+STYLE = """
+body { font: 14px/1.45 system-ui, sans-serif; margin: 1.5em auto; max-width: 1400px; padding: 0 1em; color: #222; }
+h1 { font-size: 1.5em; margin-bottom: 0.2em; } h2 { margin-top: 1.6em; border-bottom: 1px solid #ddd; }
+.meta { color: #666; }
+.warnings { background: #fdecea; border-left: 4px solid #d62728; padding: 0.5em 1em; }
+.ok { background: #edf7ed; border-left: 4px solid #2ca02c; padding: 0.5em 1em; }
+table { border-collapse: collapse; font-size: 13px; }
+th, td { border: 1px solid #ddd; padding: 2px 6px; text-align: right; white-space: nowrap; }
+th { background: #f3f3f3; cursor: pointer; user-select: none; position: sticky; top: 0; white-space: normal;
+     vertical-align: bottom; min-width: 3.5em; }
+th[data-order="asc"]::after { content: " \\25B2"; } th[data-order="desc"]::after { content: " \\25BC"; }
+td:first-child, th:first-child { text-align: left; }
+tr.bad td { background: #fdecea; } td.flag { color: #b71c1c; font-weight: bold; }
+td.agree { color: #1b7a1b; text-align: left; } td.disagree { color: #b71c1c; text-align: left; }
+td small { color: #666; } .scroll { overflow-x: auto; }
+figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { color: #555; }
+pre { background: #f6f6f6; padding: 0.7em; overflow-x: auto; }
+"""
+
+#: Sorts a ``table.sortable`` by the clicked column: numbers as numbers, text as text, empty cells last.
+SCRIPT = """
+function qpbenchCompare(x, y, ascending) {
+  if (x === "" || y === "") { return (x === "") - (y === ""); }
+  const a = Number(x), b = Number(y);
+  const d = (isNaN(a) || isNaN(b)) ? x.localeCompare(y) : a - b;
+  return ascending ? d : -d;
+}
+document.querySelectorAll("table.sortable").forEach(function (table) {
+  const headers = table.tHead.rows[0].cells;
+  Array.from(headers).forEach(function (th, column) {
+    th.addEventListener("click", function () {
+      const ascending = th.dataset.order !== "asc";
+      Array.from(headers).forEach(function (h) { delete h.dataset.order; });
+      th.dataset.order = ascending ? "asc" : "desc";
+      const body = table.tBodies[0];
+      const rows = Array.from(body.rows);
+      rows.sort(function (r, s) {
+        return qpbenchCompare(r.cells[column].dataset.v, s.cells[column].dataset.v, ascending);
+      });
+      rows.forEach(function (r) { body.appendChild(r); });
+    });
+  });
+});
+"""
+
+
+def _esc(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _sort_value(value: Any) -> str:
+    """What a cell sorts by (``data-v``): the raw number, the text, or empty for a missing value."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    if isinstance(value, bool):
+        return str(int(value))
+    return repr(value) if isinstance(value, (int, float)) else str(value)
+
+
+def table_html(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str, str]], table_id: str) -> str:
+    """A sortable table; a row with a crash, failures or an unsafe flag is marked ``bad``, a
+    :data:`~qpbench.report.tables.FLAGGED` cell (``accel_max`` above the robot's limit) ``flag``."""
+    head = "".join(f"<th>{_esc(title)}</th>" for _, title, _ in columns)
+    body = []
+    for r in rows:
+        bad = r.get("error") or r.get("failures") or r.get("safe") is False or r.get("held_ticks")
+        cells = "".join(f'<td data-v="{_esc(_sort_value(r.get(k)))}"'
+                        f'{" class=flag" if flagged(r, k) else ""}>'
+                        f"{_esc(table_cell(r, k, fmt))}</td>" for k, _, fmt in columns)
+        body.append(f'<tr{" class=bad" if bad else ""}>{cells}</tr>')
+    return (f'<div class="scroll"><table class="sortable" id="{table_id}"><thead><tr>{head}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table></div>")
+
+
+def _verdict_cell(verdict: Verdict | None) -> str:
+    """``agree``/``disagree`` coloured, the short reason after it, the numbers as the cell's tooltip."""
+    if verdict is None:
+        return '<td data-v="">-</td>'
+    word = "agree" if verdict.agree else "disagree"
+    return (f'<td class="{word}" data-v="{word}" title="{_esc(verdict.detail)}">{word} '
+            f"<small>{_esc(verdict.reason)}</small></td>")
+
+
+def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The claims section: what the paper says, and one row of verdicts per backend."""
+    claims = check_claims(rows)
+    vprnn = vprnn_row(rows)
+    counts = []
+    for key, text in (("tip", "tip error within 5 mm"), ("rcm", "RCM error within 15 mm"),
+                      ("best", "VPRNN best"), ("convergence", "VPRNN fastest convergence")):
+        checked = [c[key] for c in claims if c[key] is not None]
+        counts.append(f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} backends</li>")
+    against = (f"VPRNN is <code>{_esc(vprnn['backend'])}</code>, compared with each other backend "
+               f"(metrics equal within {CLAIM_RTOL:.0%} count as not better)" if vprnn
+               else "no VPRNN run in this folder: the VPRNN claims are not checked")
+    head = ("<tr><th>backend</th><th>tip max &le; 5 mm</th><th>RCM max &le; 15 mm</th>"
+            "<th>VPRNN better (tip RMS, RCM RMS, mean mu)</th><th>VPRNN converges faster</th></tr>")
+    body = "".join(f"<tr><td data-v='{_esc(c['backend'])}'>{_esc(c['backend'])}</td>"
+                   + "".join(_verdict_cell(c[k]) for k in ("tip", "rcm", "best", "convergence")) + "</tr>"
+                   for c in claims)
+    return (
+        "<h2>The paper's claims against these numbers</h2>"
+        "<p>Hu et al., Sec. V: &ldquo;all the errors of the end-effector are constrained [...] within 5mm&rdquo;, "
+        "&ldquo;the RCM error is also [...] within 15mm&rdquo;, &ldquo;VPRNN has the best ability to guarantee task "
+        "tracking, RCM constraint, manipulability, and has the fastest convergence rate&rdquo;. Bounds are checked "
+        f"on the maxima over the run; {against}; convergence: both errors below 1 mm for good "
+        "(<code>convergence_time_s</code>).</p>"
+        f"<ul>{''.join(counts)}</ul>"
+        "<p class=meta>Hover a verdict for its numbers.</p>"
+        f'<div class="scroll"><table class="sortable" id="claims"><thead>{head}</thead><tbody>{body}</tbody></table></div>'
+    )
+
+
+#: Columns of the floor table of a stress folder (``floor.json``, :mod:`qpbench.experiments.floor`).
+FLOOR_COLUMNS = (("rcm_max_mm", "this plant"), ("kinematic", "kinematic"),
+                 ("dynamic_replay", "dynamic, open loop"), ("stiff_replay", "stiff, open loop"),
+                 ("stiff_closed_loop", "stiff, closed loop"))
+
+
+def floor_html(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
+    """The plant-or-controller section of a stress folder: the scenario's verdict, a row per run.
+
+    Rows whose run no longer matches what the floor was computed against
+    (another ``safe`` or RCM max in the summary table) are named as stale.
+    """
+    runs = summary.get("runs", {})
+    stale = [r["backend"] for r in rows if _floor_key(runs.get(r["backend"], {})) != _floor_key(r)]
+    head = ("<tr><th>backend</th><th>verdict</th>"
+            + "".join(f"<th>RCM max [mm]: {_esc(t)}</th>" for _, t in FLOOR_COLUMNS)
+            + "<th>why</th></tr>")
+    body = "".join(_floor_row(name, run) for name, run in runs.items())
+    note = (f"<p class=warnings>Stale for {_esc(', '.join(stale))}: the runs changed after the "
+            "floors were computed; rerun <code>qpbench stress</code>.</p>" if stale else "")
+    stiff = summary.get("stiff") or {}
+    kp = f"{max(stiff['kp']):g} Nm/rad" if stiff.get("kp") else "stiffer"
+    return (f"<h2 id=floor>Plant or controller: {_esc(summary.get('label', '?'))}</h2>"
+            f"<p>{_esc(summary.get('headline', ''))}</p>"
+            "<p class=meta>An unsafe run is the controller's when the controller is unsafe on "
+            "the kinematic plant too (perfect tracking of its own commands), the plant's when it "
+            "is safe there. Open loop: the kinematic run's commands replayed on the plant; stiff: "
+            f"{_esc(kp)} joints (docs/harness.md, <i>Plant floors</i>).</p>{note}"
+            f'<div class="scroll"><table class="sortable" id="floor-table"><thead>{head}</thead>'
+            f"<tbody>{body}</tbody></table></div>")
+
+
+def _floor_key(run: Mapping[str, Any]) -> tuple[Any, Any]:
+    """What a floor summary must agree on with the summary table: ``safe`` and the RCM max."""
+    return run.get("safe"), run.get("rcm_max_mm")
+
+
+def _floor_row(name: str, run: Mapping[str, Any]) -> str:
+    """A row of :func:`floor_html`: the verdict, the RCM maxima of :data:`FLOOR_COLUMNS`, why."""
+    verdict = run.get("verdict")
+    parts = [(run.get(key) or {}).get("rcm_max_mm") for key, _ in FLOOR_COLUMNS[1:]]
+    values = [run.get("rcm_max_mm"), *parts]
+    cells = "".join(f'<td data-v="{_esc(_sort_value(v))}">{_esc(format_cell(v, "{:.3g}"))}</td>'
+                    for v in values)
+    return (f"<tr{' class=bad' if verdict in ('controller', 'plant') else ''}>"
+            f"<td data-v='{_esc(name)}'>{_esc(name)}</td>"
+            f"<td data-v='{_esc(verdict or '')}'>{_esc(verdict or '-')}</td>{cells}"
+            f"<td style='text-align:left'>{_esc(run.get('reason', ''))}</td></tr>")
+
+
+def figures_html(figures: Sequence[Path]) -> str:
+    """Every figure as an ``<img>`` with a base64 PNG data URI and its caption."""
+    parts = []
+    for path in figures:
+        data = base64.b64encode(path.read_bytes()).decode("ascii")
+        caption = CAPTIONS.get(path.name, path.name)
+        parts.append(f'<figure id="{_esc(path.stem)}"><img alt="{_esc(path.name)}" src="data:image/png;base64,{data}">'
+                     f"<figcaption><code>{_esc(path.name)}</code>: {_esc(caption)}</figcaption></figure>")
+    return "".join(parts)
+
+
+def environment_html(recorded: Mapping[str, Any] | None) -> str:
+    """The environment of the runs (``environment.json``), else of the machine writing the page, said so."""
+    env = recorded or environment()
+    origin = ("recorded when the results were computed" if recorded else
+              "of the machine that wrote this page (the folder has no environment.json)")
+    packages = "".join(f"<tr><td>{_esc(name)}</td><td>{_esc(version or 'not installed')}</td></tr>"
+                       for name, version in env.get("packages", {}).items())
+    return (f"<h2>Environment</h2><p class=meta>{origin}, {_esc(env.get('recorded', ''))}</p>"
+            f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; CPU: {_esc(env.get('cpu'))}, "
+            f"{_esc(env.get('cpu_count'))} logical cores.</p>"
+            f"<table><thead><tr><th>package</th><th>version</th></tr></thead><tbody>{packages}</tbody></table>")
+
+
+def report_html(folder: Folder) -> str:
+    """The whole page for ``folder`` (of :func:`read_folder`), as a string."""
+    warnings = bench_warnings(folder.rows) if folder.kind == "bench" else run_warnings(folder.rows)
+    warning_box = (f'<div class="warnings" id="warnings"><b>Warnings</b><ul>'
+                   f"{''.join(f'<li>{_esc(w)}</li>' for w in warnings)}</ul></div>" if warnings else
+                   '<div class="ok" id="warnings">No failed ticks, crashes, limit violations, '
+                   'breaches or unsafe runs.</div>')
+    sections = [
+        f"<h1>{_esc(folder.title)}</h1>",
+        f"<p class=meta>qpbench report of <code>{_esc(folder.path)}</code>, written "
+        f"{_esc(time.strftime('%Y-%m-%d %H:%M'))}. Click a column header to sort.</p>",
+        warning_box,
+        f"<h2>Summary</h2>{table_html(folder.rows, folder.columns, 'summary')}",
+        claims_html(folder.rows) if folder.kind == "compare" else "",
+        floor_html(folder.floor, folder.rows) if folder.floor else "",
+        f"<h2>Figures</h2>{figures_html(folder.figures)}" if folder.figures else "",
+        f"<h2>Configuration</h2><pre>{_esc(json.dumps(json_ready(folder.config), indent=2))}</pre>",
+        environment_html(folder.environment),
+    ]
+    return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
+            f"<meta name=viewport content='width=device-width, initial-scale=1'><title>{_esc(folder.title)}</title>"
+            f"<style>{STYLE}</style></head><body>{''.join(sections)}<script>{SCRIPT}</script></body></html>\n")
+
+
+def write_report(folder: Path) -> Path:
+    """Write ``folder/report.html`` (atomically) from the folder's files; return its path."""
+    path = Path(folder) / "report.html"
+    write_atomic(path, report_html(read_folder(folder)))
+    return path

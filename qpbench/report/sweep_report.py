@@ -1,0 +1,256 @@
+"""The report of a sweep folder: ``report.md`` and figures, from the rows of ``sweep.csv``.
+
+Per backend: how many runs converged (tip and RCM errors below 1 mm to the
+end, ``docs/harness.md``) and, when the summaries carry the ``safe`` key,
+how many were safe; the distribution of the convergence time, of the tip
+and RCM maxima and of the steady errors; and the worst seeds, each with the
+``qpbench run`` command that repeats it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
+
+from qpbench.report.figures import save  # noqa: E402
+from qpbench.report import html as html_report  # noqa: E402
+from qpbench.report.tables import format_cell  # noqa: E402
+from qpbench.common.files import write_atomic, write_json  # noqa: E402
+
+Row = dict[str, Any]
+#: Worst seeds listed per backend.
+WORST = 5
+#: Error distributions shown: (row key, label).
+ERROR_KEYS = (
+    ("tip_max_mm", "tip error, maximum [mm]"), ("rcm_max_mm", "RCM error, maximum [mm]"),
+    ("tip_rms_steady_mm", "tip error, steady RMS [mm]"), ("rcm_rms_steady_mm", "RCM error, steady RMS [mm]"),
+)  # fmt: skip
+
+
+def by_backend(rows: list[Row]) -> dict[str, list[Row]]:
+    """The rows grouped by backend, backends in name order."""
+    groups: dict[str, list[Row]] = {}
+    for row in sorted(rows, key=lambda r: (r["backend"], r["seed"])):
+        groups.setdefault(row["backend"], []).append(row)
+    return groups
+
+
+def values(rows: list[Row], key: str) -> np.ndarray:
+    """The non-null values of ``key`` (float array)."""
+    return np.array([row[key] for row in rows if row.get(key) is not None], dtype=float)
+
+
+def converged(row: Row) -> bool:
+    """Whether the run finished within both thresholds (``convergence_time_s`` not null)."""
+    return not row.get("error") and row.get("convergence_time_s") is not None
+
+
+def rcm_grew(row: Row) -> bool:
+    """Whether the shaft went further from the trocar than it started, by more than the RCM threshold.
+
+    ``rcm_max_mm > start_rcm_mm + rcm_safety_mm``: a start off the trocar
+    breaches ``safe`` by itself (``docs/harness.md``); this asks whether the
+    approach made it worse (a velocity step the plant cannot follow, say).
+    """
+    start, peak = row.get("start_rcm_mm"), row.get("rcm_max_mm")
+    if row.get("error") or start is None or peak is None:
+        return False
+    return peak > start + (row.get("rcm_safety_mm") or 1.0)
+
+
+def backend_stats(rows: list[Row]) -> list[Row]:
+    """One line per backend: counts, rates (%) and percentiles of the key distributions."""
+    lines = []
+    for name, group in by_backend(rows).items():
+        n = len(group)
+        line: Row = {
+            "backend": name, "runs": n, "crashed": sum(bool(r.get("error")) for r in group),
+            "converged_pct": 100.0 * sum(map(converged, group)) / n,
+            "safe_pct": _rate(group, "safe"),
+            "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
+            "failed_tick_runs": sum((r.get("failures") or 0) > 0 for r in group),
+        }
+        if line["crashed"]:  # what report.html warns about
+            line["error"] = f"{line['crashed']} of {n} runs crashed (report.md lists them)"
+        for key, stat, q in (("convergence_time_s", "median", 50), ("convergence_time_s", "p90", 90),
+                             ("convergence_time_s", "max", 100), ("tip_max_mm", "median", 50),
+                             ("tip_max_mm", "max", 100), ("rcm_max_mm", "median", 50), ("rcm_max_mm", "max", 100),
+                             ("tip_rms_steady_mm", "p95", 95), ("rcm_rms_steady_mm", "p95", 95)):
+            data = values(group, key)
+            line[f"{key}_{stat}"] = float(np.percentile(data, q)) if data.size else None
+        lines.append(line)
+    return lines
+
+
+#: Columns of the per-backend table: (key of :func:`backend_stats`, header, format).
+STAT_COLUMNS = (
+    ("backend", "backend", "{}"), ("runs", "runs", "{}"), ("crashed", "crashed", "{}"),
+    ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
+    ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
+    ("failed_tick_runs", "runs w/ failed ticks", "{}"),
+    ("convergence_time_s_median", "conv. median [s]", "{:.3f}"), ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
+    ("convergence_time_s_max", "conv. max [s]", "{:.3f}"),
+    ("tip_max_mm_median", "tip max median [mm]", "{:.2f}"), ("tip_max_mm_max", "tip max max [mm]", "{:.2f}"),
+    ("rcm_max_mm_median", "RCM max median [mm]", "{:.2f}"), ("rcm_max_mm_max", "RCM max max [mm]", "{:.2f}"),
+    ("tip_rms_steady_mm_p95", "tip steady RMS p95 [mm]", "{:.4f}"),
+    ("rcm_rms_steady_mm_p95", "RCM steady RMS p95 [mm]", "{:.4f}"),
+)  # fmt: skip
+
+
+def badness(row: Row) -> tuple:
+    """Sort key, worst first when reversed: crashed, not converged, failed ticks, late, large RCM excursion."""
+    late = row.get("convergence_time_s")
+    return (bool(row.get("error")), late is None, row.get("failures") or 0, late or 0.0, row.get("rcm_max_mm") or 0.0)
+
+
+def worst(rows: list[Row], count: int = WORST) -> list[Row]:
+    """The ``count`` worst rows of each backend (:func:`badness`)."""
+    return [row for group in by_backend(rows).values() for row in sorted(group, key=badness, reverse=True)[:count]]
+
+
+def reproduce_command(config: Row, row: Row) -> str:
+    """The ``qpbench run`` command that repeats the run of ``row`` (same start, backend, plant, duration)."""
+    return (f"qpbench run {config['scenario']} --solver {row['backend']} --seed {row['seed']} "
+            f"--duration {config['duration_s']:g} --plant {config['plant']} --formulation {config['formulation']}")
+
+
+def markdown(lines: list[Row], columns: tuple[tuple[str, str, str], ...]) -> str:
+    """A GitHub Markdown table of ``lines`` (null cells as ``-``)."""
+    out = ["| " + " | ".join(h for _, h, _ in columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
+    out += ["| " + " | ".join(format_cell(line.get(k), f) for k, _, f in columns) + " |" for line in lines]
+    return "\n".join(out) + "\n"
+
+
+def report_text(rows: list[Row], config: Row) -> str:
+    """``report.md``: the configuration, the per-backend table, the figures and the worst seeds."""
+    seeds = sorted({row["seed"] for row in rows})
+    lines = [
+        f"# Sweep: {config['problem']} ({config['formulation']}, {config['plant']} plant, {config['duration_s']:g} s)",
+        "",
+        f"{len(rows)} runs: {len(by_backend(rows))} backends x {len(seeds)} seeds "
+        f"({seeds[0]} .. {seeds[-1]}), scenario `{config['scenario']}` (sha256 {config['scenario_sha256'][:12]}).",
+        "A run has converged when the tip and RCM errors stay below 1 mm from some tick to the end; "
+        "steady errors are over those ticks (`docs/harness.md`).",
+        "",
+        markdown(backend_stats(rows), STAT_COLUMNS),
+        "![success](sweep_success.png)\n![convergence](sweep_convergence_cdf.png)\n"
+        "![errors](sweep_errors.png)\n![start](sweep_start.png)\n",
+        f"## Worst seeds ({WORST} per backend)",
+        "",
+        "Crashed first, then not converged, most failed ticks, latest convergence, largest RCM maximum.",
+        "",
+    ]
+    for row in worst(rows):
+        outcome = row.get("error") or row.get("first_failure") or (
+            "not converged" if row.get("convergence_time_s") is None else f"converged at {row['convergence_time_s']:.3f} s")
+        lines.append(f"- {row['backend']}, seed {row['seed']}: start tip {format_cell(row.get('start_tip_mm'), '{:.1f}')} mm, "
+                     f"RCM {format_cell(row.get('start_rcm_mm'), '{:.1f}')} mm; {outcome}; "
+                     f"tip max {format_cell(row.get('tip_max_mm'), '{:.2f}')} mm, "
+                     f"RCM max {format_cell(row.get('rcm_max_mm'), '{:.2f}')} mm, "
+                     f"failed ticks {format_cell(row.get('failures'), '{}')}  \n"
+                     f"  `{reproduce_command(config, row)}`")
+    return "\n".join(lines) + "\n"
+
+
+def success_figure(rows: list[Row]) -> Figure:
+    """Bars per backend: converged, safe (if recorded), free of failed ticks, RCM not grown (:func:`rcm_grew`), in %."""
+    stats = backend_stats(rows)
+    bars = [("converged", [s["converged_pct"] for s in stats])]
+    if any(s["safe_pct"] is not None for s in stats):
+        bars.append(("safe", [s["safe_pct"] or 0.0 for s in stats]))
+    bars.append(("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats]))
+    bars.append(("RCM did not grow", [100.0 - s["rcm_grew_pct"] for s in stats]))
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
+    x, width = np.arange(len(stats)), 0.8 / len(bars)
+    for i, (label, heights) in enumerate(bars):
+        ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
+    ax.set_xticks(x, [f"{s['backend']}\n({s['runs']} starts)" for s in stats], rotation=20, ha="right")
+    ax.set(ylabel="% of runs", ylim=(0, 105), title="Success over each backend's starts")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    return fig
+
+
+def convergence_figure(rows: list[Row]) -> Figure:
+    """CDF of the convergence time over all runs of a backend (it ends at the converged fraction)."""
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    for name, group in by_backend(rows).items():
+        times = np.sort(values(group, "convergence_time_s"))
+        ax.step(np.concatenate([[0.0], times]), np.arange(times.size + 1) / len(group), where="post", label=name)
+    ax.set(xlabel="convergence time [s]", ylabel="fraction of runs converged", ylim=(0, 1.02),
+           title="Convergence time (CDF over all runs)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def errors_figure(rows: list[Row]) -> Figure:
+    """Empirical CDFs (log scale) of the tip and RCM maxima and steady RMS errors, per backend."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), layout="constrained")
+    for ax, (key, label) in zip(axes.flat, ERROR_KEYS):
+        for name, group in by_backend(rows).items():
+            data = np.sort(np.maximum(values(group, key), 1e-6))
+            if data.size:
+                ax.step(data, np.arange(1, data.size + 1) / len(group), where="post", label=name)
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # labelled minor ticks overlap within a decade
+        ax.set(xlabel=label, ylabel="fraction of runs", ylim=(0, 1.02))
+        ax.grid(True, which="both", alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle("Error distributions (steady: converged runs only)")
+    return fig
+
+
+def start_figure(rows: list[Row]) -> Figure:
+    """Convergence time against the initial tip error; runs that did not converge on the top line."""
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    top = max([r["duration_s"] for r in rows] + [1.0])
+    for i, (name, group) in enumerate(by_backend(rows).items()):
+        color = plt.get_cmap("tab10")(i % 10)
+        ok = [r for r in group if converged(r)]
+        bad = [r for r in group if not converged(r) and r.get("start_tip_mm") is not None]
+        ax.scatter(values(ok, "start_tip_mm"), values(ok, "convergence_time_s"), s=6, color=color, label=name)
+        ax.scatter(values(bad, "start_tip_mm"), np.full(len(bad), top), s=18, marker="x", color=color)
+    ax.axhline(top, color="grey", lw=0.5)
+    ax.set(xlabel="initial tip error [mm]", ylabel="convergence time [s]",
+           title=f"Start against convergence (x at {top:g} s: not converged)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, markerscale=2)
+    return fig
+
+
+FIGURES = {
+    "sweep_success.png": success_figure,
+    "sweep_convergence_cdf.png": convergence_figure,
+    "sweep_errors.png": errors_figure,
+    "sweep_start.png": start_figure,
+}
+
+
+def write_report(out: Path, rows: list[Row], config: Row) -> list[Path]:
+    """Write ``report.md``, :data:`FIGURES`, ``summary.json`` (:func:`backend_stats`) and ``report.html``.
+
+    Every file atomically; ``report.html`` is :func:`qpbench.report.html.write_report` of the folder
+    (its summary table is ``summary.json``).  Returns the paths.
+    """
+    write_atomic(out / "report.md", report_text(rows, config))
+    for filename, make in FIGURES.items():
+        save(make(rows), out / filename)
+    write_json(out / "summary.json", backend_stats(rows))
+    return [out / "report.md", *(out / filename for filename in FIGURES), out / "summary.json",
+            html_report.write_report(out)]
+
+
+def _rate(rows: list[Row], key: str) -> float | None:
+    """% of ``rows`` whose ``key`` is true; None if no row has the key."""
+    flags = [row[key] for row in rows if row.get(key) is not None]
+    return 100.0 * sum(map(bool, flags)) / len(rows) if flags else None
+

@@ -1,0 +1,500 @@
+"""Closed-loop runs: one scenario, one backend, one plant, and the paper's metrics.
+
+At every control tick ``k`` (``t = k dt``) the harness
+
+1. reads q and qdot from the plant (MuJoCo's state) into the record,
+2. builds ``inst = problem.instance(q, t)`` and steps the backend,
+   ``s = backend.step(inst, dt)`` (``tick_us`` times both); a *fused*
+   backend (``Backend.fused``, a compiled tick) does both in one
+   ``backend.tick(problem, q, t, dt)``,
+3. applies ``s.qdot`` to the plant for one period.
+
+The tool-tip and wrist positions of each tick are computed after the loop
+from the recorded q by MuJoCo's forward kinematics (the values the plant
+held at that tick, bit for bit), and X_d from the scenario's trajectory, so
+that a tick records only what it must (``plant_us`` times the rest of it).
+
+A failed step, an exception from ``problem.instance`` (e.g.
+:class:`~qpbench.model.problem.SingularConfiguration`), or a command that is not
+finite or exceeds :data:`COMMAND_LIMIT` times the velocity limit holds the
+robot (qdot = 0) and is counted; the run goes on, and NaN never reaches the
+plant.  Metrics are computed once, after the run, from the
+recorded series (``docs/harness.md`` defines every key).
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpbench.backends.base import Backend, Status, StepResult, failed
+from qpbench.model.kinematics import rcm_cross
+from qpbench.sim.plant import Plant, make_plant
+from qpbench.model.problem import Problem, load_problem
+from qpbench.backends.registry import backend as make_backend
+from qpbench.common.files import json_ready
+from qpbench.sim.safety import SAFETY_KEYS, JointLimits, safety_metrics
+from qpbench.common.timing import percentiles
+
+#: Codes of the ``status`` series.
+STATUS_NAMES = ("solved", "inaccurate", "failed")
+_STATUS_CODE = {Status.SOLVED: 0, Status.INACCURATE: 1, Status.FAILED: 2}
+#: Summary keys whose values are wall-clock timings (they differ between identical runs).
+TIMING_KEYS = ("solve_us_median", "solve_us_p95", "solve_us_p99", "solve_us_max", "tick_us_median", "tick_us_p99")
+#: The metric keys of ``RunResult.summary``, stable and documented in ``docs/harness.md``.
+METRIC_KEYS = (
+    "tip_rms_mm", "tip_max_mm", "tip_final_mm", "tip_rms_steady_mm", "tip_max_steady_mm",
+    "rcm_rms_mm", "rcm_max_mm", "rcm_rms_steady_mm", "rcm_max_steady_mm",
+    "mu_mean", "mu_min", "mu_gain_pct", "convergence_time_s",
+    *TIMING_KEYS,
+    "failures", "first_failure", *SAFETY_KEYS,
+)  # fmt: skip
+#: The keys that identify a run in ``RunResult.summary``.
+ID_KEYS = ("problem", "backend", "formulation", "plant", "duration_s", "seed", "ticks")
+#: A command beyond this multiple of a joint's velocity limit is refused (a failed step).
+COMMAND_LIMIT = 10.0
+#: Progress callbacks are called this many times per simulated run.
+_PROGRESS_CALLS = 100
+#: Keys of ``RunResult.series`` recorded by :func:`simulate`, in file order.
+#: Most memory the per-tick series of one run may take; a longer run is refused before it starts
+#: (about 3.8 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
+#: series need about as much again).
+MAX_SERIES_BYTES = 2**30
+SERIES_KEYS = ("t", "q", "qdot", "qdot_cmd", "tip", "wrist", "X_d", "mu", "solve_us", "tick_us", "plant_us", "status",
+               "torque_saturated")
+
+
+@dataclass
+class RunResult:
+    """Outcome of :func:`run`.
+
+    Attributes
+    ----------
+    summary : dict
+        The metrics of ``docs/harness.md`` and the run's identification,
+        plain JSON values (float, int, str or None).
+    series : dict of ndarray
+        One row per control tick (see :class:`_Series`).
+    failures : list of (float, str)
+        Time (s) and reason of every failed tick.
+    """
+
+    summary: dict[str, Any]
+    series: dict[str, np.ndarray]
+    failures: list[tuple[float, str]] = field(default_factory=list)
+
+
+class _Series:
+    """Preallocated per-tick records of a run of ``n`` ticks of ``dt`` seconds.
+
+    ``t`` (s, ``k dt``); ``q``, ``qdot`` measured (rad, rad/s; views of one
+    ``state`` row ``[q; qdot]`` per tick, filled by one plant call) and
+    ``qdot_cmd`` applied (rad/s); ``tip``, ``wrist`` measured and ``X_d``
+    desired (m, filled after the loop); ``mu``; ``solve_us`` (the backend's
+    own clock), ``tick_us`` (instance build + solve), ``plant_us`` (the rest
+    of the tick: state read, checks, plant step, recording); ``status``
+    (codes of :data:`STATUS_NAMES`); ``torque_saturated`` (bool: the plant
+    clipped some joint torque at its effort limit in the tick,
+    ``Plant.saturated``).  ``mu`` and ``solve_us`` are NaN where the
+    instance could not be built.
+    """
+
+    def __init__(self, n: int, nq: int, dt: float) -> None:
+        self.t = np.arange(n) * dt  # bit for bit k * dt
+        self.state = np.zeros((n, 2 * nq))
+        self.q, self.qdot, self.qdot_cmd = self.state[:, :nq], self.state[:, nq:], np.zeros((n, nq))
+        self.tip, self.wrist, self.X_d = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        self.mu, self.solve_us = np.full(n, np.nan), np.full(n, np.nan)
+        self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
+        self.status = np.zeros(n, dtype=np.int8)
+        self.torque_saturated = np.zeros(n, dtype=bool)
+
+    @staticmethod
+    def bytes_per_tick(nq: int) -> int:
+        """Bytes that one tick of a run of ``nq`` joints allocates in the series (views not counted)."""
+        one = _Series(1, nq, 1.0)
+        return sum(a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray) and a.base is None)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The series of :data:`SERIES_KEYS`, each a contiguous array."""
+        return {key: np.ascontiguousarray(getattr(self, key)) for key in SERIES_KEYS}
+
+
+def run(
+    problem: str | Path | Problem,
+    backend: str | Backend,
+    plant: str | Plant = "dynamic",
+    duration: float | None = None,
+    seed: int = 0,
+    formulation: str | None = None,
+    progress: Callable[[float], None] | None = None,
+    mu_baseline: bool = False,
+    tip_threshold_mm: float = 1.0,
+    rcm_threshold_mm: float = 1.0,
+) -> RunResult:
+    """Run ``backend`` in closed loop on ``problem`` and measure it.
+
+    Parameters
+    ----------
+    problem
+        A scenario name or path (loaded with ``formulation`` and ``seed``) or a
+        :class:`Problem` (``seed`` is then only recorded: its q0 is already drawn).
+    backend
+        A backend name (``qpbench.backend(name)``) or a :class:`Backend`; it is
+        ``reset`` at the start of the run.
+    plant
+        ``"dynamic"`` (MuJoCo, default), ``"kinematic"`` or ``"stiff"``
+        (:data:`qpbench.sim.plant.PLANTS`), or a :class:`Plant` built for the problem.
+    duration
+        Seconds to simulate; the scenario's duration by default.
+    formulation
+        Overrides the problem's formulation.
+    progress
+        Called with the fraction done (0 to 1) about a hundred times.
+    mu_baseline
+        Also run the same backend with h0 = 0 (:func:`baseline_mu_mean`) to
+        fill ``mu_gain_pct``.
+    tip_threshold_mm, rcm_threshold_mm
+        Error thresholds of ``convergence_time_s``.
+    """
+    problem = _resolve_problem(problem, formulation, seed)
+    backend = make_backend(backend) if isinstance(backend, str) else backend
+    n = run_ticks(problem, duration)
+    split = 0.5 if mu_baseline else 1.0
+    plant = _plant(plant, problem)
+    series, failures = simulate(problem, backend, plant, n, _scaled(progress, 0.0, split))
+    baseline = None
+    if mu_baseline:
+        baseline = baseline_mu_mean(problem, backend, plant, n * problem.dt, progress=_scaled(progress, 0.5, 0.5))
+    summary = {
+        "problem": problem.name,
+        "backend": getattr(backend, "name", "") or type(backend).__name__,
+        "formulation": problem.formulation,
+        "plant": plant.name,
+        "duration_s": n * problem.dt,
+        "seed": int(seed),
+        "ticks": n,
+        **metrics(series, problem, failures, tip_threshold_mm, rcm_threshold_mm, baseline),
+    }
+    return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
+
+
+def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str | Plant = "dynamic",
+                     duration: float | None = None,
+                     progress: Callable[[float], None] | None = None) -> float | None:
+    """Mean manipulability of ``backend`` on ``problem`` with h0 = 0: the reference of ``mu_gain_pct``.
+
+    The closed loop of :func:`run` on :func:`without_manipulability` of the
+    problem.  Combine it with the summary of the h0 > 0 run with
+    :func:`with_mu_gain` (what ``run(..., mu_baseline=True)`` does in one go).
+
+    Parameters
+    ----------
+    problem
+        A loaded :class:`Problem` (the h0 > 0 one).
+    backend, plant, duration, progress
+        As for :func:`run`.
+
+    Returns
+    -------
+    float or None
+        The mean of the run's finite ``mu``; None if no tick built an instance.
+    """
+    backend = make_backend(backend) if isinstance(backend, str) else backend
+    base, _ = simulate(without_manipulability(problem), backend, _plant(plant, problem),
+                       run_ticks(problem, duration), progress)  # fmt: skip
+    return _finite_mean(base.mu)
+
+
+def mu_gain_pct(mu_mean: float | None, baseline: float | None) -> float | None:
+    """``100 (mu_mean / baseline - 1)``: the manipulability gained by h0; None without both means."""
+    return 100.0 * (mu_mean / baseline - 1.0) if baseline and mu_mean is not None else None
+
+
+def with_mu_gain(summary: dict[str, Any], baseline: float | None) -> dict[str, Any]:
+    """``summary`` (of :func:`run`) with ``mu_gain_pct`` against :func:`baseline_mu_mean`'s ``baseline``."""
+    return {**summary, "mu_gain_pct": json_ready(mu_gain_pct(summary["mu_mean"], baseline))}
+
+
+def simulate(
+    problem: Problem,
+    backend: Backend,
+    plant: Plant,
+    n: int,
+    progress: Callable[[float], None] | None = None,
+) -> tuple[_Series, list[tuple[float, str]]]:
+    """The closed loop itself: ``n`` ticks from rest at ``problem.q0``.
+
+    A tick records q, qdot (one plant call: the true state), the command,
+    mu, the times and whether the torques saturated; the backend is given
+    ``plant.measure(q)`` (q itself unless the scenario has a ``[sensor]``);
+    ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
+    ``X_d`` (``problem.target``) are filled after the loop.
+    """
+    rec = _Series(n, problem.q0.size, problem.dt)
+    failures: list[tuple[float, str]] = []
+    plant.reset(problem.q0)
+    backend.reset(problem, problem.q0.copy())
+    dt, bound = problem.dt, COMMAND_LIMIT * problem.qd_max
+    limits = bound.tolist()
+    every = max(1, n // _PROGRESS_CALLS)
+    clock, read_state, apply, measure = time.perf_counter_ns, plant.read_state, plant.apply, plant.measure
+    saturated = rec.torque_saturated
+    previous = np.zeros(problem.q0.size)  # then the previous tick's row of qdot_cmd: the command applied last
+    t0 = clock()  # then the end of the previous tick: plant_us covers the loop's own work too
+    for k, (state, q, command) in enumerate(zip(rec.state, rec.q, rec.qdot_cmd)):
+        t = k * dt
+        read_state(state)  # q is a view of it: the instance may keep it, it never changes again
+        t1 = clock()
+        step, mu = _solve(problem, backend, measure(q), t, dt, previous)  # the controller reads the sensor's q
+        t2 = clock()
+        step = _checked(step, bound, limits)
+        if step.ok:
+            command[:] = step.qdot
+        else:
+            failures.append((t, step.reason))
+        apply(command)  # zeros (hold) unless the step succeeded
+        previous = command
+        saturated[k] = plant.saturated
+        rec.status[k] = _STATUS_CODE[step.status]
+        rec.tick_us[k] = (t2 - t1) * 1e-3
+        if mu is not None:
+            rec.mu[k] = mu
+            if step.ok:  # a held tick's time is no solve time (docs/harness.md)
+                rec.solve_us[k] = step.solve_time_us
+        if progress is not None and k % every == 0:
+            progress(k / n)
+        t3 = clock()
+        rec.plant_us[k] = (t3 - t2 + t1 - t0) * 1e-3
+        t0 = t3
+    _positions(rec, problem, plant)
+    if progress is not None:
+        progress(1.0)
+    return rec, failures
+
+
+def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
+    """The recorded ``commands`` (ticks x nq, rad/s) applied open loop to ``plant``, from q0.
+
+    The closed loop of :func:`simulate` with the controller taken out: tick
+    k reads the state into the record, then holds ``commands[k]`` for one
+    period, whatever the state.  On the plant a run was made on, the
+    recorded commands of that run give back its q bit for bit (the plants
+    are deterministic in their commands, the sensor only feeds the
+    controller).  The summary has :func:`metrics` of the replay (``mu``
+    and the times are NaN: no instance is built, nothing is solved) and
+    the identification keys, ``backend`` ``"replay"``.
+    """
+    commands = np.asarray(commands, dtype=float)
+    n = commands.shape[0]
+    rec = _Series(n, problem.q0.size, problem.dt)
+    rec.qdot_cmd[:] = commands
+    rec.tick_us[:] = np.nan  # no controller ran
+    plant.reset(problem.q0)
+    for k, (state, command) in enumerate(zip(rec.state, rec.qdot_cmd)):
+        plant.read_state(state)
+        plant.apply(command)
+        rec.torque_saturated[k] = plant.saturated
+    _positions(rec, problem, plant)
+    summary = {"problem": problem.name, "backend": "replay", "formulation": problem.formulation,
+               "plant": plant.name, "duration_s": n * problem.dt, "seed": None, "ticks": n,
+               **metrics(rec, problem, [])}
+    return RunResult(summary=summary, series=_series_dict(rec, problem))
+
+
+def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
+    """Fill ``tip``, ``wrist`` (the plant's bodies at the recorded q) and ``X_d`` of a record."""
+    rec.tip[:], rec.wrist[:] = plant.body_positions(rec.q)
+    rec.X_d[:] = problem.trajectory.sample(rec.t)
+
+
+def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float,
+           qdot_prev: np.ndarray) -> tuple[StepResult, float | None]:
+    """Build the instance and step the backend (or a fused backend's ``tick``): the step and mu.
+
+    ``qdot_prev`` is the command applied last period (the acceleration bounds
+    start from it).  An exception from either is a failed step; mu is None
+    where no instance was built.
+    """
+    if backend.fused:
+        try:
+            return backend.tick(problem, q, t, dt, qdot_prev)
+        except Exception as exc:  # noqa: BLE001 - tick() returns failures; this is a bug, recorded as data
+            return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
+    try:
+        inst = problem.instance(q, t, qdot_prev)
+    except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
+        return failed(f"instance: {type(exc).__name__}: {exc}", nq=q.size), None
+    try:
+        return backend.step(inst, dt), inst.mu
+    except Exception as exc:  # noqa: BLE001 - only a backend overriding step() can get here
+        return failed(f"step raised {type(exc).__name__}: {exc}", nq=q.size), inst.mu
+
+
+def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepResult:
+    """The step, or a failed one if its qdot must not reach the plant.
+
+    Refused: a wrong shape, a non-finite entry, or an entry beyond ``bound``
+    (:data:`COMMAND_LIMIT` times the velocity limit; ``limits`` is
+    ``bound.tolist()``), which no robot would execute and which would wreck
+    the simulation.  A good command is passed in Python floats (a third of
+    the numpy calls' cost on 7 entries); anything else gets :func:`_refusal`.
+    """
+    qdot = step.qdot
+    if not step.ok or (
+        type(qdot) is np.ndarray and qdot.shape == bound.shape
+        and all(map(operator.le, map(abs, qdot.tolist()), limits))  # False for NaN too
+    ):  # fmt: skip
+        return step
+    return _refusal(step, bound)
+
+
+def _refusal(step: StepResult, bound: np.ndarray) -> StepResult:
+    """:func:`_checked` in numpy, for any qdot: a failed step saying why, or ``step`` if it is fine."""
+    nq = bound.size
+    if np.shape(step.qdot) != (nq,):
+        return failed(f"qdot has shape {np.shape(step.qdot)}, expected ({nq},)", step.solve_time_us, nq)
+    if (np.abs(step.qdot) <= bound).all():  # False for NaN too
+        return step
+    if not np.isfinite(step.qdot).all():
+        return failed("non-finite qdot", step.solve_time_us, nq)
+    j = int(np.argmax(np.abs(step.qdot) / bound))
+    reason = f"qdot beyond {COMMAND_LIMIT:g}x the velocity limit (joint {j + 1}: {step.qdot[j]:.3g} rad/s)"
+    return failed(reason, step.solve_time_us, nq)
+
+
+def metrics(
+    rec: _Series,
+    problem: Problem,
+    failures: list[tuple[float, str]],
+    tip_threshold_mm: float = 1.0,
+    rcm_threshold_mm: float = 1.0,
+    mu_baseline: float | None = None,
+) -> dict[str, Any]:
+    """The summary metrics of a recorded run (definitions in ``docs/harness.md``)."""
+    tip_err, rcm_err = tip_error_mm(rec), rcm_error_mm(rec, problem)
+    start = convergence_index(tip_err < tip_threshold_mm, rcm_err < rcm_threshold_mm)
+    converged = start is not None
+    steady = slice(start, None)
+    mu = rec.mu[np.isfinite(rec.mu)]
+    mu_mean = _finite_mean(rec.mu)
+    thresholds = problem.settings.get("safety", {})
+    limits = JointLimits(problem.q_min, problem.q_max, problem.qd_max, problem.qdd_max)
+    held = rec.status == _STATUS_CODE[Status.FAILED]
+    safety = safety_metrics(tip_err, rcm_err, held, rec.torque_saturated, rec.q, rec.qdot,
+                            rec.qdot_cmd, limits, problem.dt, **thresholds)
+    out = {
+        "tip_rms_mm": _rms(tip_err),
+        "tip_max_mm": float(tip_err.max()),
+        "tip_final_mm": float(tip_err[-1]),
+        "tip_rms_steady_mm": _rms(tip_err[steady]) if converged else None,
+        "tip_max_steady_mm": float(tip_err[steady].max()) if converged else None,
+        "rcm_rms_mm": _rms(rcm_err),
+        "rcm_max_mm": float(rcm_err.max()),
+        "rcm_rms_steady_mm": _rms(rcm_err[steady]) if converged else None,
+        "rcm_max_steady_mm": float(rcm_err[steady].max()) if converged else None,
+        "mu_mean": mu_mean,
+        "mu_min": float(mu.min()) if mu.size else None,
+        "mu_gain_pct": mu_gain_pct(mu_mean, mu_baseline),
+        "convergence_time_s": float(rec.t[start]) if converged else None,
+        **_named("solve_us", ("median", "p95", "p99", "max"), percentiles(rec.solve_us, (50, 95, 99, 100))),
+        **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
+        "failures": len(failures),
+        "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
+        **safety,
+    }
+    return json_ready(out)
+
+
+def tip_error_mm(rec: _Series) -> np.ndarray:
+    """``|E_end| = |tip - X_d|`` per tick, in mm."""
+    return 1e3 * np.linalg.norm(rec.tip - rec.X_d, axis=1)
+
+
+def rcm_error_mm(rec: _Series, problem: Problem) -> np.ndarray:
+    """``|E_rcm|`` of (2) (:func:`qpbench.model.kinematics.rcm_cross` over d) at the measured wrist and tip, per tick, in mm."""
+    return 1e3 * np.linalg.norm(rcm_cross(problem.rcm, rec.wrist, rec.tip, xp=np), axis=1) / problem.kinematics.d
+
+
+def convergence_index(*within: np.ndarray) -> int | None:
+    """First tick after which every mask stays true; None if the last tick fails one."""
+    ok = np.logical_and.reduce(within)
+    bad = np.flatnonzero(~ok)
+    if bad.size == 0:
+        return 0
+    return None if bad[-1] == ok.size - 1 else int(bad[-1]) + 1
+
+
+def without_manipulability(problem: Problem) -> Problem:
+    """The same problem with h0 = 0 (no manipulability term), the baseline of ``mu_gain_pct``."""
+    return replace(problem, weights={**problem.weights, "h0": 0.0})
+
+
+def _plant(plant: str | Plant, problem: Problem) -> Plant:
+    """``plant`` itself, or the plant of that name for ``problem``."""
+    return plant if isinstance(plant, Plant) else make_plant(plant, problem)
+
+
+def _resolve_problem(problem: str | Path | Problem, formulation: str | None, seed: int) -> Problem:
+    if isinstance(problem, Problem):
+        return problem.with_formulation(formulation) if formulation else problem
+    return load_problem(problem, formulation=formulation, seed=seed)
+
+
+def run_ticks(problem: Problem, duration: float | None = None) -> int:
+    """Control ticks of a run of ``duration`` s (default: the scenario's), checked before anything is allocated.
+
+    Raises ``ValueError`` naming the duration (the scenario file's key when
+    it is the scenario's) if it is not a finite number of at least one
+    control period, or if the run's per-tick series would take more than
+    :data:`MAX_SERIES_BYTES` (``_Series.bytes_per_tick`` per tick).
+    """
+    where = f"{problem.source}: duration" if duration is None else "duration"
+    duration = problem.duration if duration is None else duration
+    if not (isinstance(duration, (int, float, np.floating)) and math.isfinite(duration)):
+        raise ValueError(f"{where}: expected a finite number of seconds, got {duration!r}")
+    n = round(float(duration) / problem.dt)
+    if n < 1:
+        raise ValueError(f"{where}: must be at least one control period ({problem.dt:g} s), got {duration!r}")
+    per_tick = _Series.bytes_per_tick(problem.q0.size)
+    if n * per_tick > MAX_SERIES_BYTES:
+        most = MAX_SERIES_BYTES // per_tick
+        raise ValueError(
+            f"{where}: {duration:g} s is {n:.3g} ticks of {problem.dt:g} s, whose series would take "
+            f"{n * per_tick / 2**30:.3g} GiB; the limit is {MAX_SERIES_BYTES / 2**30:g} GiB "
+            f"(qpbench.sim.harness.MAX_SERIES_BYTES), {most} ticks = {most * problem.dt:.0f} s here"
+        )
+    return n
+
+
+def _scaled(progress: Callable[[float], None] | None, start: float, span: float) -> Callable[[float], None] | None:
+    if progress is None:
+        return None
+    return lambda fraction: progress(start + span * fraction)
+
+
+def _series_dict(rec: _Series, problem: Problem) -> dict[str, np.ndarray]:
+    out = rec.arrays()
+    out["tip_error_mm"], out["rcm_error_mm"] = tip_error_mm(rec), rcm_error_mm(rec, problem)
+    return out
+
+
+def _finite_mean(x: np.ndarray) -> float | None:
+    """Mean of the finite entries of ``x`` (``mu_mean``); None if there are none."""
+    finite = x[np.isfinite(x)]
+    return float(finite.mean()) if finite.size else None
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _named(prefix: str, names: tuple[str, ...], values: list[float | None]) -> dict[str, float | None]:
+    return {f"{prefix}_{name}": value for name, value in zip(names, values)}

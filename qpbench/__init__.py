@@ -21,9 +21,9 @@ _PUBLIC = {
     "Backend": "qpbench.backends.base", "Status": "qpbench.backends.base", "StepResult": "qpbench.backends.base",
     "backend": "qpbench.backends.registry", "registry": "qpbench.backends.registry",
     "Controller": "qpbench.backends.controller", "controller": "qpbench.backends.controller",
-    "Instance": "qpbench.model.problem", "Problem": "qpbench.model.problem",
-    "SingularConfiguration": "qpbench.model.problem", "list_problems": "qpbench.model.problem",
-    "load_nominal": "qpbench.model.problem", "load_problem": "qpbench.model.problem",
+    "Instance": "qpbench.model.instance", "Problem": "qpbench.model.problem",
+    "SingularConfiguration": "qpbench.model.instance", "list_problems": "qpbench.model.loading",
+    "load_nominal": "qpbench.model.loading", "load_problem": "qpbench.model.loading",
     "FORMULATIONS": "qpbench.model.scenario", "FORMULATIONS_OF_22": "qpbench.model.scenario",
     "ScenarioError": "qpbench.model.scenario",
     "RunResult": "qpbench.sim.harness", "run": "qpbench.sim.harness",
@@ -78,8 +78,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from qpbench.backends.registry import backend, registry
     from qpbench.api import compare, stress, sweep
     from qpbench.experiments.compare import Comparison
-    from qpbench.model.problem import (Instance, Problem, SingularConfiguration, list_problems, load_nominal,
-                                       load_problem)
+    from qpbench.model.instance import Instance, SingularConfiguration
+    from qpbench.model.problem import Problem
+    from qpbench.model.loading import list_problems, load_nominal, load_problem
     from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
     from qpbench.report.folder import render
     from qpbench.sim.harness import RunResult, run

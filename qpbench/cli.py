@@ -177,7 +177,7 @@ def _list() -> None:
     for name in qpbench.list_problems():
         try:
             problem = qpbench.load_problem(name)
-            table.add_row(name, problem.settings[""].get("description", ""))
+            table.add_row(name, problem.sections.description)
         except ScenarioError as exc:
             table.add_row(name, f"[red]invalid: {exc}[/red]")
     out_console.print(table)
@@ -691,7 +691,7 @@ def sweep(problem: str, seeds: int, solvers: str, out: Path | None, workers: int
 def _sweep(problem: str, seeds: int, solvers: str, out: Path, workers: int | None, scheduler: str | None,
            duration: float | None, formulation: str | None, plant: str, preset: str = "default",
            assignments: tuple[str, ...] = ()) -> None:
-    from qpbench.experiments.runner import ClusterError
+    from qpbench.experiments.executors import ClusterError
     from qpbench.report.sweep_report import STAT_COLUMNS, backend_stats
 
     counts, bar, rows = {"crashed": 0, "failed": 0}, progress_bar(), []

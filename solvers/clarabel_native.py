@@ -7,7 +7,7 @@ is created at the first step after reset with the cones
 ``ZeroCone(m)`` for ``A x = b`` and ``NonnegativeCone`` for the finite
 bounds as rows ``x_i <= ub_i`` and ``-x_i <= -lb_i``; P (upper triangle)
 and the constraint matrix keep a fixed pattern, every entry that is not a
-structural zero of the problem (:meth:`~qpbench.model.problem.Instance.layout`), so each tick is
+structural zero of the problem (:meth:`~qpbench.model.instance.Instance.layout`), so each tick is
 ``DefaultSolver.update(P=..., q=..., A=..., b=...)`` then ``solve()``.
 In-place updates need ``presolve_enable = False`` (set here) and
 ``is_data_update_allowed()``; where Clarabel refuses them the solver is
@@ -35,7 +35,7 @@ from qpbench.backends.sparsity import CscPattern, RowStack, finite_bounds, gathe
 from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("clarabel-native",)

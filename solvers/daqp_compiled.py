@@ -33,7 +33,7 @@ from qpbench.backends.compiled import CompiledBackend
 from qpbench.backends.daqp_flags import failure_message, status_text
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-compiled",)

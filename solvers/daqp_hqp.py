@@ -42,7 +42,10 @@ from qpbench.common.timing import Timer
 from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp",)

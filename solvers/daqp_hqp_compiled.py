@@ -30,7 +30,10 @@ from qpbench.backends.daqp_flags import status_text
 from qpbench.backends.solution import check_instance
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp-compiled",)

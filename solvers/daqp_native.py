@@ -43,7 +43,7 @@ from qpbench.backends.sparsity import gather
 from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-native",)

@@ -32,7 +32,8 @@ from qpbench.backends.base import Backend, StepResult
 from qpbench.backends.lexicographic import DEFAULT_EPS, LEVELS, cascade, task_box
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+    from qpbench.model.problem import Problem
     from qpbench.backends.registry import Factory, Registry
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).

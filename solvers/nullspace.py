@@ -44,7 +44,7 @@ from qpbench.backends.solution import check_instance
 from qpbench.common.timing import Timer
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("nullspace",)

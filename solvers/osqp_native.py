@@ -4,7 +4,7 @@ OSQP takes ``l <= C x <= u``: here ``C = [A; S]`` with S the rows of the
 identity for the variables with a finite bound, ``l = [b; lb_S]`` and
 ``u = [b; ub_S]``.  P (upper triangle) and C are stored with a fixed
 pattern (:class:`CscPattern`): every entry that CasADi does not
-know to be structurally zero (:meth:`~qpbench.model.problem.Instance.layout`;
+know to be structurally zero (:meth:`~qpbench.model.instance.Instance.layout`;
 91 of P's 136 upper entries and 56 of A's 224 on ``projected``), so each
 tick is one ``update(Px=..., q=..., Ax=..., l=..., u=...)`` without a new
 symbolic factorization, then ``solve()``.  OSQP's ``warm_starting`` (on by default)
@@ -27,7 +27,7 @@ from qpbench.backends.sparsity import CscPattern, RowStack, gather
 from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("osqp-native",)

@@ -37,7 +37,7 @@ from qpbench.backends.solution import SolverOutput
 from qpbench.backends.presets import default_accuracy
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("proxsuite-native",)

@@ -48,7 +48,10 @@ from qpbench.backends import neural
 from qpbench.model.codegen import compile_function
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+
+#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("rnn", "rnn-shared")

@@ -43,7 +43,7 @@ from scipy.linalg.lapack import dgesv
 from qpbench.backends import neural
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("vprnn", "vprnn-paper")

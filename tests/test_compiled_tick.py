@@ -31,7 +31,7 @@ from qpbench.backends import solution
 from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.cli import cli
 from qpbench.sim.plant import make_plant
-from qpbench.model.problem import qp_data_layout
+from qpbench.model.instance import qp_data_layout
 
 FORMULATIONS = ("projected", "condensed")  # paper: casadi's DAQP cannot reduce its equalities (test below)
 STATUS = {Status.SOLVED: 0, Status.INACCURATE: 1, Status.FAILED: 2}

@@ -31,7 +31,8 @@ from qpbench.sim.harness import (
     without_manipulability,
 )
 from qpbench.sim.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
-from qpbench.model.problem import Problem, SingularConfiguration
+from qpbench.model.problem import Problem
+from qpbench.model.instance import SingularConfiguration
 from qpbench.experiments.stress import STRESS_SCENARIOS
 
 SHORT = 0.5  # s, for runs that only need to complete
@@ -246,9 +247,9 @@ def test_physics_step_must_divide_the_period():
 
 def test_plant_gains_come_from_the_scenario(sinusoid):
     plant = MujocoPlant(sinusoid)
-    np.testing.assert_array_equal(plant.kp, sinusoid.settings["controller"]["kp"])
-    np.testing.assert_array_equal(plant.kd, sinusoid.settings["controller"]["kd"])
-    assert plant.model.opt.timestep == sinusoid.settings["controller"]["physics_dt"]
+    np.testing.assert_array_equal(plant.kp, sinusoid.file_sections["controller"]["kp"])
+    np.testing.assert_array_equal(plant.kd, sinusoid.file_sections["controller"]["kd"])
+    assert plant.model.opt.timestep == sinusoid.file_sections["controller"]["physics_dt"]
     with pytest.raises(ValueError, match="kp"):
         MujocoPlant(sinusoid, kp=np.ones(6))
 
@@ -439,7 +440,7 @@ def test_the_dynamic_plants_overshoot_is_not_the_controllers(sinusoid):
 @pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("backend, reason", [(Raising(), "injected solver crash"), (NaNBackend(), "non-finite"),
                                              (NaNBypass(), "non-finite"), (Huge(), "10x the velocity limit"),
-                                             (StepRaises(), "step raised RuntimeError")])  # fmt: skip
+                                             (StepRaises(), "tick raised RuntimeError")])  # fmt: skip
 def test_failing_backend_holds_and_is_reported(sinusoid, plant, backend, reason):
     result = run(sinusoid, backend, plant=plant, duration=0.2)
     s = result.summary

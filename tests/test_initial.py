@@ -127,7 +127,7 @@ def test_each_draw_has_its_own_stream(tmp_path):
 
 def test_shipped_random_start_draws_every_kind_of_start():
     problem = qpbench.load_problem("random_start", seed=0)
-    spec = problem.settings["initial"]
+    spec = problem.file_sections["initial"]
     assert spec["random_pose"] and spec["random_tip_offset"] > 0 and spec["random_rcm_offset"] > 0
     offsets = initial.start_offsets(problem)
     assert offsets["start_rcm_mm"] == pytest.approx(1e3 * spec["random_rcm_offset"], abs=1e-6)

@@ -280,7 +280,7 @@ def test_list_groups_the_backends_by_kind():
 
 
 def test_sweep_takes_and_records_the_backend_settings(tmp_path):
-    from qpbench.experiments import runner, sweep
+    from qpbench.experiments import executors, folders, runner, sweep
 
     setup = runner.make_setup("sinusoid", None, "kinematic", 0.1, 0, "mid", {"options": {"max_iter": 5}})
     config = sweep.config_of(setup, "sinusoid")
@@ -288,12 +288,12 @@ def test_sweep_takes_and_records_the_backend_settings(tmp_path):
     other = runner.make_setup("sinusoid", None, "kinematic", 0.1, 0)
     task = runner.Task("osqp-native", 1)
     run = functools.partial(runner.execute, setup)
-    assert runner.dask_key(run, task) != runner.dask_key(functools.partial(runner.execute, other), task)
-    assert runner.dask_key(run, task) == runner.dask_key(functools.partial(runner.execute, setup), task)
-    with runner.ResultFolder(tmp_path, config).open():
+    assert executors.dask_key(run, task) != executors.dask_key(functools.partial(runner.execute, other), task)
+    assert executors.dask_key(run, task) == executors.dask_key(functools.partial(runner.execute, setup), task)
+    with folders.ResultFolder(tmp_path, config).open():
         pass
     with pytest.raises(ValueError, match="another configuration .preset: "):  # a folder of other settings
-        with runner.ResultFolder(tmp_path, sweep.config_of(other, "sinusoid")).open():
+        with folders.ResultFolder(tmp_path, sweep.config_of(other, "sinusoid")).open():
             pass
     with pytest.raises(ValueError, match=r"unknown solver option\(s\) \['max_itr'\]"):
         sweep.resolve_backends(["osqp-native"], "default", {"options": {"max_itr": 5}})

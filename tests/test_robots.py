@@ -306,7 +306,7 @@ def test_scenario_names_the_robot_and_gets_its_default_gains(name):
     problem = qpbench.load_problem(SCENARIOS[name])
     assert problem.robot.name == name and problem.robot_file == ARMS[name][0]
     for key in ("kp", "kd"):
-        assert problem.settings["controller"][key] == gains[key]
+        assert problem.file_sections["controller"][key] == gains[key]
     if name == "lwr4":
         assert gains == TABLE_I
 

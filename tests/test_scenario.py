@@ -111,7 +111,7 @@ def test_circle_passes_through_the_start_and_has_its_radius():
 def test_the_safety_thresholds_reach_the_summary(scenario_dir):
     """``[safety] measured_limit_pct`` (default 1 %) is the measured state's tolerance, recorded
     in the summary."""
-    assert qpbench.load_problem("sinusoid").settings["safety"]["measured_limit_pct"] == 1.0
+    assert qpbench.load_problem("sinusoid").file_sections["safety"]["measured_limit_pct"] == 1.0
     path = write_variant(scenario_dir, r"^\[weights\]",
                          "[safety]\nmeasured_limit_pct = 5\ntip_mm = 2.0\n\n[weights]")
     summary = qpbench.run(path, "nullspace", plant="kinematic", duration=0.01).summary

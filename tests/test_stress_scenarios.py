@@ -100,7 +100,7 @@ class Spy(Backend):
 
 
 def without(problem, section):
-    return replace(problem, settings={**problem.settings, section: {}})
+    return replace(problem, file_sections={**problem.file_sections, section: {}})
 
 
 # ---- [disturbance]
@@ -157,7 +157,7 @@ def test_the_sensor_quantizes_and_adds_noise_of_the_given_std():
 
 def test_the_controller_reads_the_encoders_and_the_record_keeps_the_true_q():
     problem = qpbench.load_problem("noise")
-    spec = problem.settings["sensor"]
+    spec = problem.file_sections["sensor"]
     runs = []
     for _ in range(2):
         spy = Spy()
@@ -182,7 +182,7 @@ def test_the_true_model_is_heavier_and_has_friction_while_the_feedforward_is_nom
     plant = MujocoPlant(problem)
     nominal = build_model(problem.robot_file, 5e-4)
     tip = mujoco.mj_name2id(nominal, mujoco.mjtObj.mjOBJ_BODY, TIP_BODY)
-    spec = problem.settings["model_error"]
+    spec = problem.file_sections["model_error"]
     assert plant.model.body_mass[tip] - nominal.body_mass[tip] == pytest.approx(spec["tool_mass"])
     assert np.all(plant.model.dof_frictionloss == spec["friction"]) and np.all(plant.model.dof_damping == spec["damping"])
     assert np.array_equal(plant._ff_model.body_mass, nominal.body_mass) and not nominal.dof_frictionloss.any()

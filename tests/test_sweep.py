@@ -19,7 +19,7 @@ from click.testing import CliRunner
 import qpbench
 from qpbench.model import initial
 from qpbench.cli import cli
-from qpbench.experiments import runner
+from qpbench.experiments import executors, runner
 from qpbench.experiments.folders import load_records, record_path
 from qpbench.experiments.sweep import TASK_ONLY_KEYS, TIMING_KEYS
 from qpbench.report.sweep_report import FIGURES
@@ -142,7 +142,7 @@ def invoke(*args):
     (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"], "at least one control period"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_exit_2_and_no_work(args, message, tmp_path, monkeypatch):
-    monkeypatch.setattr(runner, "CONNECT_TIMEOUT_S", 1)
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1)
     out = tmp_path / "never"
     result = invoke(PROBLEM, *args, "--out", str(out))
     assert result.exit_code == 2, result.output
@@ -201,7 +201,7 @@ def test_a_worker_killed_mid_task_has_its_task_rerun_elsewhere(tmp_path):
     assert killed and outcome.ran == seeds
     rows = {row["seed"]: row for row in read_rows(tmp_path / "out")}
     run = functools.partial(runner.execute, _setup(duration))
-    rerun = [seed for seed in rows if runner.dask_key(run, runner.Task("daqp-native", seed)) in killed["keys"]]
+    rerun = [seed for seed in rows if executors.dask_key(run, runner.Task("daqp-native", seed)) in killed["keys"]]
     assert rerun, killed
     for seed in rerun:
         assert rows[seed]["worker"] != killed["address"] and rows[seed]["error"] is None

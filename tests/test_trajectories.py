@@ -88,7 +88,7 @@ def test_new_types_track_in_closed_loop(kind):
 
 def context(tmp_path: Path) -> Context:
     problem = qpbench.load_problem("waypoints")
-    from qpbench.model.problem import tip_motion_check
+    from qpbench.model.loading import tip_motion_check
 
     check = tip_motion_check(problem.kinematics, problem.q0, problem.rcm, problem.qd_max, None)
     return Context(problem.kinematics(problem.q0, problem.rcm)["tip"], tmp_path / "s.toml", check)
@@ -133,7 +133,7 @@ def test_a_scenario_copied_anywhere_finds_its_robot_by_name(tmp_path):
     shutil.copy(problems_dir() / "sinusoid.toml", tmp_path / "mine.toml")
     problem = qpbench.load_problem(tmp_path / "mine.toml")
     assert problem.robot.name == "lwr4" and problem.robot_file.name == "lwr4_tool.urdf"
-    assert problem.settings["controller"]["kp"] == [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0]
+    assert problem.file_sections["controller"]["kp"] == [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0]
 
 
 def test_unknown_robot_name_lists_the_shipped_ones(tmp_path):

@@ -27,7 +27,10 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+
+#: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
+    from qpbench.model.problem import Problem
 
 #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
 PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
@@ -123,8 +126,8 @@ class Backend:
     kind: ClassVar[str] = "other"
     #: Settings and their defaults, for ``qpbench list`` and the docs.
     defaults: ClassVar[dict[str, Any]] = {}
-    #: Whether the backend builds the instance itself: the harness then calls :meth:`tick` with the
-    #: state instead of ``problem.instance`` and :meth:`step` (a compiled tick, ``daqp-compiled``).
+    #: Whether :meth:`tick` builds the instance itself, in one call with the solve (a compiled tick,
+    #: ``daqp-compiled``): it then solves only the instances of its own problem.
     fused: ClassVar[bool] = False
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
@@ -171,12 +174,18 @@ class Backend:
 
     def tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
              qdot_prev: np.ndarray | None = None) -> tuple[StepResult, float | None]:
-        """One control tick from the state, for a :attr:`fused` backend: the step and mu (None without an instance).
+        """One control tick from the state: the step and mu (None where no instance could be built).
 
-        Equivalent to ``inst = problem.instance(q, t, qdot_prev); step(inst, dt)``
-        (``qdot_prev`` None: zeros), an exception from either being a failed step.
+        ``inst = problem.instance(q, t, qdot_prev); step(inst, dt)`` (``qdot_prev``
+        None: zeros); a state the problem refuses (a singular configuration, a
+        non-finite q) is a failed step, never an exception.  A :attr:`fused`
+        backend (a compiled tick) overrides it to do both in one call.
         """
-        raise NotImplementedError(f"backend {self.name!r} is not fused: use problem.instance and step")
+        try:
+            inst = problem.instance(q, t, qdot_prev)
+        except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
+            return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
+        return self.step(inst, dt), inst.mu
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(preset={self.preset!r}, {self.settings})"

@@ -2,7 +2,7 @@
 
 A :class:`CompiledBackend` is *fused* (:attr:`qpbench.backends.base.Backend.fused`):
 the harness calls :meth:`CompiledBackend.tick` with the state, and one C call
-(:class:`qpbench.backends.compiled_tick.CompiledTick`) evaluates the generated QP
+(:class:`qpbench.backends.compiled_tick.CController`) evaluates the generated QP
 function of the tick's problem, solves it and classifies the answer.
 Without a C compiler (or the DAQP the tick links) it warns once and runs
 its :attr:`~CompiledBackend.fallback` backend's Python path instead: the
@@ -24,7 +24,8 @@ from qpbench.backends.registry import backend as make_backend
 from qpbench.backends.presets import default_accuracy, solver_options
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+    from qpbench.model.problem import Problem
 
 
 class CompiledBackend(Backend):
@@ -47,7 +48,7 @@ class CompiledBackend(Backend):
         if unknown:
             raise ValueError(f"backend {self.name!r}: DAQP settings {unknown} are not in the {self.flavour.name} "
                              f"tick's DAQP; known: {', '.join(self.flavour.settable)}")
-        self._tick: ct.CompiledTick | None = None
+        self._tick: ct.CController | None = None
         self._built_for: Any = None  # the problem's QP evaluator the tick was built for
         self._source: Problem | None = None
         self._target: Problem | None = None

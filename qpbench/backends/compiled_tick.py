@@ -47,7 +47,7 @@ from qpbench.model.codegen import build_library, cache_dir, densified, find_comp
 from qpbench.backends.daqp_flags import EXIT_FLAGS
 from qpbench.backends.hierarchy import DAQP_TUNED
 from qpbench.model.scenario import CONDENSED_FORMS
-from qpbench.model.problem import CONVEXITY_MARGIN, QP_FIELDS, SINGULAR_MU, Instance, qp_data_layout
+from qpbench.model.instance import CONVEXITY_MARGIN, QP_FIELDS, SINGULAR_MU, Instance, qp_data_layout
 from qpbench.backends.solution import FAILURE_WORDS, packed_residual_function
 from qpbench.backends.presets import default_accuracy
 
@@ -303,7 +303,7 @@ def _compiled(sources: dict[str, str], library: Path, daqp: DaqpLocation) -> boo
 _p = ctypes.c_void_p
 
 
-class CompiledTick:
+class CController:
     """The C controller of one problem's formulation, through ctypes.
 
     ``tick(q, t, qdot_prev)`` runs ``qpbench_controller_tick`` on preallocated
@@ -387,7 +387,7 @@ class CompiledTick:
         return self._solve(self._handle, self._input.ctypes.data, int(certified), self._out[1])
 
     def instance(self) -> "Instance":
-        """The QP data of the last tick as an uncertified :class:`~qpbench.model.problem.Instance` (views, no copy).
+        """The QP data of the last tick as an uncertified :class:`~qpbench.model.instance.Instance` (views, no copy).
 
         What :func:`qpbench.backends.solution.check_instance` and ``step_result`` read
         to word a tick that is not solved.
@@ -402,7 +402,7 @@ class CompiledTick:
         return TickInfo(*self.record.item())
 
 
-def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CompiledTick | None:
+def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CController | None:
     """:func:`build` and load the tick of ``problem`` (constants set); None where it cannot be compiled.
 
     The hierarchy's tick is refused (with a warning) unless the DAQP it links
@@ -412,7 +412,7 @@ def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CompiledTick | 
     library = build(problem, flavour)
     if library is None:
         return None
-    tick = CompiledTick(library, problem, flavour)
+    tick = CController(library, problem, flavour)
     if flavour is HIERARCHY_TICK and tick.lib.qpbench_daqp_abi() != 0:
         warnings.warn("the installed daqp does not match the C API the hierarchy's tick declares "
                       "(qpbench/c/daqp_hqp_api.h): running the Python path instead", stacklevel=2)

@@ -58,7 +58,7 @@ from qpbench.model.qp import HIERARCHY_EPS, N_RCM, N_TIP, hierarchy_rows
 from qpbench.backends.presets import solver_options
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: Regularization added to h1 in H, so that H is positive definite where h1 = 0 (the graph's).
 EPS = HIERARCHY_EPS

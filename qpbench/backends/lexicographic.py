@@ -24,7 +24,7 @@ to it) and a small regularization ``eps``:
    s.t. ``Jr qdot = vr + w1*``, ``J qdot = v_d + w2*``, box.
 
 Each level is a QP in qpsolvers' convention (:class:`LevelQP`, x = [qdot; w]
-with free slacks), handed as an :class:`~qpbench.model.problem.Instance` to a QP
+with free slacks), handed as an :class:`~qpbench.model.instance.Instance` to a QP
 backend of its own (:func:`cascade`).  A level's optimal residual is taken
 at its qdot clipped to the box (a solver may overstep a bound by its
 tolerance), ``x_k``: the next level's equalities are ``A x = A x_k``, so
@@ -43,7 +43,7 @@ import qpsolvers
 
 from qpbench.backends.base import Status, StepResult, failed
 from qpbench.model.kinematics import grad_log_manipulability
-from qpbench.model.problem import Instance
+from qpbench.model.instance import Instance
 from qpbench.model.qp import acceleration_box
 
 if TYPE_CHECKING:

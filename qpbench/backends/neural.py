@@ -31,7 +31,8 @@ from qpbench.backends.solution import check_instance
 from qpbench.common.timing import Timer
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+    from qpbench.model.problem import Problem
 
 GAINS = ("exp", "capped", "power", "constant")
 IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
@@ -372,12 +373,12 @@ class NeuralBackend(Backend):
         if bad:
             return failed(f"bad instance: {bad}")  # this tick only: the neural state is kept
         with Timer() as timer:
-            tick = self._tick(inst, float(dt))
-        result = failed(tick) if isinstance(tick, str) else self._result(inst, tick)
+            period = self._period(inst, float(dt))
+        result = failed(period) if isinstance(period, str) else self._result(inst, period)
         result.solve_time_us = timer.us
         return result
 
-    def _tick(self, inst: "Instance", dt: float) -> "Tick | str":
+    def _period(self, inst: "Instance", dt: float) -> "NetworkPeriod | str":
         """Advance the state one period; the new state, or why the step failed."""
         size = inst.n + inst.A.shape[0]
         if self.y is None or self.y.shape != (size,):
@@ -403,26 +404,26 @@ class NeuralBackend(Backend):
             res = float(np.abs(r).max())
         self.y, self._res = y, res
         self._convergence.update(self.t, res)
-        return Tick(x, r, res, run.steps, run.nfev, *outside)
+        return NetworkPeriod(x, r, res, run.steps, run.nfev, *outside)
 
-    def _result(self, inst: "Instance", tick: "Tick") -> StepResult:
+    def _result(self, inst: "Instance", period: "NetworkPeriod") -> StepResult:
         """The StepResult of a tick: status, residuals, info."""
-        x, n = tick.x, inst.n
-        status, reason = self._status(tick.res, tick.outside)
+        x, n = period.x, inst.n
+        status, reason = self._status(period.res, period.outside)
         primal = max(float(np.abs(inst.A @ x - inst.b).max()), box_outside(x, inst.lb, inst.ub)[1])
         info = {
-            "kkt_residual": tick.res,
-            "inner_steps": tick.steps,
-            "nfev": tick.nfev,
+            "kkt_residual": period.res,
+            "inner_steps": period.steps,
+            "nfev": period.nfev,
             "converged_at": self._convergence.at,
             "network_time": self.t,
             "gain": self.gain(self.t),
-            "box_violation": tick.outside,
-            "box_excess": tick.excess,
+            "box_violation": period.outside,
+            "box_excess": period.excess,
         }
         return StepResult(
-            qdot=x[: inst.nq].copy(), status=status, solve_time_us=0.0, iterations=tick.steps, primal_residual=primal,
-            dual_residual=float(np.abs(tick.r[:n]).max()), reason=reason, x=x.copy(), info=info,
+            qdot=x[: inst.nq].copy(), status=status, solve_time_us=0.0, iterations=period.steps, primal_residual=primal,
+            dual_residual=float(np.abs(period.r[:n]).max()), reason=reason, x=x.copy(), info=info,
         )
 
     def _status(self, res: float, outside: int) -> tuple[Status, str]:
@@ -436,7 +437,7 @@ class NeuralBackend(Backend):
 
 
 @dataclass
-class Tick:
+class NetworkPeriod:
     """What one period of the network produced: output x, residual vector and norm, work, box violation."""
 
     x: np.ndarray

@@ -13,7 +13,8 @@ from qpbench.common.timing import Timer
 from qpbench.backends.presets import solver_options
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance, Problem
+    from qpbench.model.instance import Instance
+    from qpbench.model.problem import Problem
 
 
 class PersistentBackend(Backend):

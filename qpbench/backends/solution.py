@@ -29,7 +29,7 @@ from qpbench.model.codegen import FlatEvaluator, compile_function
 from qpbench.model.qp import build_residual_function
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 #: Words of a solver status that mean there is no usable answer (matched case-insensitively).
 FAILURE_WORDS = ("infeas", "non convex", "non_cvx", "unsolved", "not_run", "error")
@@ -42,7 +42,7 @@ def check_instance(inst: "Instance", convex: bool = True) -> str:
     on), a non-finite entry of P, q, A or b, a NaN bound or one with
     ``lb > ub`` (a crossed box), or (with ``convex``) a P that is not
     positive semidefinite up to 1e-9 of its diagonal scale, all name the
-    bad input.  An instance that :meth:`~qpbench.model.problem.Instance.certified`
+    bad input.  An instance that :meth:`~qpbench.model.instance.Instance.certified`
     (checked by the compiled graph that built it) passes at once.
     """
     if inst.certified():

@@ -4,7 +4,7 @@
   that may be nonzero is stored, zero or not);
 - :class:`RowStack`: the constraint matrix ``[A; D]`` of a solver without a
   native box, D a signed selection of the bounded variables;
-- :func:`gather`: positions in :meth:`~qpbench.model.problem.Instance.qp_data` of
+- :func:`gather`: positions in :meth:`~qpbench.model.instance.Instance.qp_data` of
   a solver's right-hand side, taken in one call per tick;
 - :func:`finite_bounds`: the variables with a finite bound.
 """
@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from qpbench.model.problem import qp_data_layout
+from qpbench.model.instance import qp_data_layout
 
 if TYPE_CHECKING:
-    from qpbench.model.problem import Instance
+    from qpbench.model.instance import Instance
 
 
 class CscPattern:
@@ -47,7 +47,7 @@ class CscPattern:
         """The stored values of dense ``M``, in CSC order.
 
         One ``take`` from M's column-major vector, a view for the
-        column-major arrays of an :class:`~qpbench.model.problem.Instance`.
+        column-major arrays of an :class:`~qpbench.model.instance.Instance`.
         """
         return M.ravel(order="F").take(self.positions)
 
@@ -92,7 +92,7 @@ class RowStack:
 
 
 def gather(inst: "Instance", parts: list[tuple[str, np.ndarray | None]]) -> np.ndarray:
-    """Positions in :meth:`~qpbench.model.problem.Instance.qp_data` of the entries ``parts``, concatenated.
+    """Positions in :meth:`~qpbench.model.instance.Instance.qp_data` of the entries ``parts``, concatenated.
 
     ``parts`` is a list of ``(name, index)``, ``name`` one of P, q, A, b, lb,
     ub and ``index`` the entries of that array (None: all of them).  Taking

@@ -47,7 +47,8 @@ import scipy.sparse
 
 import qpbench
 from qpbench.backends.base import Status
-from qpbench.model.problem import Instance, Problem
+from qpbench.model.instance import Instance
+from qpbench.model.problem import Problem
 from qpbench.common.files import write_atomic, write_json
 
 #: Accuracy presets benchmarked (qpbenchmark's settings).

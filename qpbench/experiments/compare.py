@@ -28,7 +28,7 @@ from typing import Any
 
 from qpbench.backends.registry import backend as make_backend
 from qpbench.backends.registry import registry
-from qpbench.experiments import folders, runner
+from qpbench.experiments import executors, folders, runner
 from qpbench.experiments.environment import record_environment
 from qpbench.model.problem import Problem
 
@@ -128,7 +128,7 @@ def compare(
     ValueError
         Bad input (before any run), ``out`` holds results of another
         configuration and ``rerun`` is off, or
-        :class:`~qpbench.experiments.runner.FolderBusy`.
+        :class:`~qpbench.experiments.folders.FolderBusy`.
     KeyboardInterrupt
         Passed on once the workers are stopped; the runs recorded so far are kept.
     """
@@ -139,8 +139,8 @@ def compare(
     title = problem.name if isinstance(problem, Problem) else runner.nominal_problem(
         setup.scenario, setup.formulation, setup.sha256).name
     out = Path(out) if out is not None else Path("out") / f"{title}-{setup.formulation}"
-    folder = runner.ResultFolder(out, config_of(setup, title, seed, mu_gain))
-    with folder.open(rerun) as opened, runner.executor(jobs, scheduler, [opened.lock.fd]) as pool:
+    folder = folders.ResultFolder(out, config_of(setup, title, seed, mu_gain))
+    with folder.open(rerun) as opened, executors.executor(jobs, scheduler, [opened.lock.fd]) as pool:
         record_environment(out)
         outcome = Comparison(out=out, config=folder.config)
         for name in names:

@@ -57,10 +57,13 @@ from qpbench.sim import harness
 from qpbench.common import files
 from qpbench.experiments import folders as folders_
 from qpbench.backends.base import Backend
-from qpbench.experiments.runner import FolderLock, LocalPool, WorkerDied
+from qpbench.experiments.executors import LocalPool, WorkerDied
+from qpbench.experiments.folders import FolderLock
 from qpbench.model.effects import DYNAMIC_ONLY
+from qpbench.model.sections import without
 from qpbench.sim.plant import STIFF_DAMPING_RATIO, STIFF_KP, MujocoPlant, StiffPlant
-from qpbench.model.problem import Problem, load_problem
+from qpbench.model.problem import Problem
+from qpbench.model.loading import load_problem
 from qpbench.backends.registry import backend as make_backend
 
 #: What a floor keeps of each of its runs (summary keys of ``docs/harness.md``).
@@ -103,9 +106,7 @@ def perfect_tracking(problem: Problem) -> Problem:
 
     A robot that tracks perfectly is not deflected by a force or a model error; ``[sensor]`` stays.
     """
-    return replace(
-        problem, settings={k: v for k, v in problem.settings.items() if k not in DYNAMIC_ONLY}
-    )
+    return replace(problem, file_sections=without(problem.file_sections, DYNAMIC_ONLY))
 
 
 def floor(
@@ -431,8 +432,8 @@ def compute(
     """Record the missing floors of ``folders`` (:func:`pending`), then their summaries.
 
     Returns the records made now.  Each folder's lock
-    (:class:`qpbench.experiments.runner.FolderLock`) is held throughout; the
-    floors run on :class:`qpbench.experiments.runner.LocalPool` (``jobs``
+    (:class:`qpbench.experiments.folders.FolderLock`) is held throughout; the
+    floors run on :class:`qpbench.experiments.executors.LocalPool` (``jobs``
     worker processes, or here): an interrupt stops them, every record written
     before it is kept, and the same call resumes.
     """

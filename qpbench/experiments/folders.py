@@ -6,7 +6,7 @@ Every experiment of :mod:`qpbench.experiments.runner` writes the same layout::
     DIR/environment.json                 the machine (:mod:`qpbench.experiments.environment`)
     DIR/runs/<backend>/<seed>.json       one record per finished run, with its ``config`` (resume reads these)
     DIR/series/<backend>/<seed>.csv.gz   a run's time series (gzip CSV, fast level 1), one row per stored tick
-    DIR/.qpbench.lock                    the lock of the process writing the folder (``runner.FolderLock``)
+    DIR/.qpbench.lock                    the lock of the process writing the folder (:class:`FolderLock`)
 
 and the report adds ``summary.{csv,json,md}`` (a comparison), ``sweep.csv``
 and ``report.md`` (a sweep), the figures and ``report.html``.
@@ -15,15 +15,19 @@ and ``report.md`` (a sweep), the figures and ``report.html``.
 from __future__ import annotations
 
 import csv
+import fcntl
 import gzip
 import io
 import json
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from qpbench.common.files import file_stem, write_atomic
+from qpbench.common.files import file_stem, json_ready, writable_folder, write_atomic, write_json
 
 #: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
 SERIES_GZIP_LEVEL = 1
@@ -131,3 +135,118 @@ def load_records(out: Path) -> list[dict[str, Any]]:
     """Every record in ``out/runs`` (any configuration), by ``order`` then backend then seed."""
     records = [json.loads(p.read_text()) for p in sorted(Path(out).glob("runs/*/*.json"))]
     return sorted(records, key=lambda r: (r.get("order", 0), r.get("backend", ""), r.get("seed", 0)))
+
+
+#: The lock file of a result folder (:class:`FolderLock`).
+LOCK_FILE = ".qpbench.lock"
+
+
+class FolderBusy(ValueError):
+    """Another process holds the lock of a result folder."""
+
+
+class FolderLock:
+    """An exclusive lock on a result folder (``fcntl.flock`` on :data:`LOCK_FILE`), held by one process at a time.
+
+    Entering raises :class:`FolderBusy` at once, naming the holder's pid,
+    if another process holds it.  The kernel releases it when the holder
+    exits, however it exits; the lock file itself stays.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.path = Path(out) / LOCK_FILE
+        self.fd: int | None = None
+
+    def __enter__(self) -> "FolderLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise FolderBusy(f"{self.path.parent} is in use by another qpbench process (pid {holder}): "
+                             "wait for it to finish, or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # releases the lock
+            self.fd = None
+
+
+class ResultFolder:
+    """A result folder of one configuration: its records, the tasks it holds, the lock.
+
+    ``config`` is what the folder holds results of (``config.json``; every
+    record carries it too).  :meth:`open` checks the folder against it and
+    takes the lock; only the process that opened it writes records.
+    """
+
+    def __init__(self, out: str | Path, config: dict[str, Any]) -> None:
+        self.out = Path(out)
+        self.config = json.loads(json.dumps(json_ready(config)))  # as it reads back from the file
+        self.lock = FolderLock(self.out)
+
+    @contextmanager
+    def open(self, rerun: bool = False) -> Iterator["ResultFolder"]:
+        """Check, lock and write ``config.json``; a folder of another configuration is refused unless ``rerun``."""
+        writable_folder(self.out).mkdir(parents=True, exist_ok=True)
+        with self.lock:
+            if not rerun:
+                self.check()
+            write_json(self.out / "config.json", self.config)
+            yield self
+
+    #: Keys of a configuration that say where the scenario file is, not what it is (its digest does).
+    LOCATION_KEYS = ("scenario", "source")
+
+    def check(self) -> None:
+        """``ValueError`` naming the first key whose value differs from ``config.json``'s (reads, writes nothing).
+
+        :data:`LOCATION_KEYS` are not compared: a scenario given by name or by path is the same file.
+        """
+        path = self.out / "config.json"
+        if not path.exists():
+            if self.out.is_dir() and any(p.name != LOCK_FILE for p in self.out.iterdir()):
+                raise ValueError(f"{self.out} is not empty and holds no results (no config.json); use another --out")
+            return
+        try:
+            previous = json.loads(path.read_text())
+        except ValueError:
+            raise ValueError(f"{path}: not valid JSON; use another --out") from None
+        for key in dict.fromkeys([*self.config, *previous]):
+            if key not in self.LOCATION_KEYS and previous.get(key) != self.config.get(key):
+                raise ValueError(f"{self.out} holds results of another configuration ({key}: {previous.get(key)!r} "
+                                 f"there, {self.config.get(key)!r} now); pass --rerun or another --out")
+
+    def done(self, backend: str, seed: int = 0) -> bool:
+        """Whether the folder holds a finished (not crashed) run of ``backend`` from ``seed`` of its configuration."""
+        record = read_record(self.out, backend, seed)
+        return record is not None and not record.get("error") and self.same(record.get("config"))
+
+    def same(self, config: dict[str, Any] | None) -> bool:
+        """Whether ``config`` (a record's) is the folder's, :data:`LOCATION_KEYS` aside."""
+        if not isinstance(config, dict):
+            return False
+        keys = (set(config) | set(self.config)) - set(self.LOCATION_KEYS)
+        return all(config.get(k) == self.config.get(k) for k in keys)
+
+    def write(self, record: dict[str, Any], series: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Record a finished run (its series first), with the folder's configuration; the record."""
+        if series is not None:
+            write_series(self.out, record["backend"], series, record.get("seed", 0))
+        record = {**record, "config": self.config}
+        write_json(record_path(self.out, record["backend"], record.get("seed", 0)), record)
+        return json_ready(record)
+
+    def records(self) -> list[dict[str, Any]]:
+        """Every record of the folder's configuration, by backend then seed."""
+        return [r for r in load_records(self.out) if self.same(r.get("config"))]
+
+    def record_of(self, backend: str, seed: int = 0) -> dict[str, Any] | None:
+        """The record of ``backend``'s run from ``seed`` (after it is written), None before."""
+        return read_record(self.out, backend, seed)

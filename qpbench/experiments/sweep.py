@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from qpbench.common.files import csv_text, write_atomic
-from qpbench.experiments import runner
+from qpbench.experiments import executors, folders, runner
 from qpbench.experiments.compare import resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.model import initial
@@ -113,10 +113,10 @@ def sweep(
     """
     seeds = seed_list(seeds)
     names = resolve_backends(list(backends), preset, settings)
-    cluster = runner.DaskCluster(workers, scheduler)  # checks workers and scheduler together
+    cluster = executors.DaskCluster(workers, scheduler)  # checks workers and scheduler together
     setup = runner.make_setup(problem, formulation, plant, duration, seeds[0], preset, settings)
     name = runner.nominal_problem(setup.scenario, setup.formulation, setup.sha256).name
-    folder = runner.ResultFolder(out, config_of(setup, name))
+    folder = folders.ResultFolder(out, config_of(setup, name))
     folder.check()  # a folder of another configuration: refused before any work
     todo = [runner.Task(backend, seed) for seed in seeds for backend in names if not folder.done(backend, seed)]
     ran = 0
@@ -129,7 +129,7 @@ def sweep(
 
                 def advance(task: runner.Task, fraction: float, done: int, total: int) -> None:
                     if fraction >= 1.0 and progress is not None:
-                        progress(opened.records_of(task), done, total)
+                        progress(opened.record_of(task.backend, task.seed), done, total)
 
                 ran = len(runner.run(setup, todo, opened, cluster, advance))
     finally:
@@ -150,7 +150,7 @@ def seed_list(seeds: int | Iterable[int]) -> list[int]:
     return seeds
 
 
-def read_rows(folder: runner.ResultFolder) -> list[dict[str, Any]]:
+def read_rows(folder: folders.ResultFolder) -> list[dict[str, Any]]:
     """Every row of the sweep (its records of the folder's configuration), by backend then seed."""
     rows = [{"error": None, **{k: v for k, v in r.items() if k != "order"}} for r in folder.records()]
     return sorted(rows, key=lambda row: (row["backend"], row["seed"]))
@@ -164,7 +164,7 @@ def columns(rows: list[dict[str, Any]]) -> list[str]:
     return [k for k in first if k not in TIMING_KEYS] + list(dict.fromkeys(others)) + last
 
 
-def write_csv(folder: runner.ResultFolder) -> list[dict[str, Any]]:
+def write_csv(folder: folders.ResultFolder) -> list[dict[str, Any]]:
     """Rebuild ``sweep.csv`` (atomically) from the records; return the rows."""
     rows = read_rows(folder)
     keys = columns(rows)

@@ -18,8 +18,8 @@ nominal one and never sees them:
     plant's inverse-dynamics feedforward keeps the nominal model.
 
 :func:`check` validates what needs the robot (joint count, body names) when
-a scenario is loaded; :func:`check_plant` refuses a section the chosen
-plant cannot simulate.
+a scenario is loaded; :func:`qpbench.model.sections.check_plant` refuses a
+section the chosen plant cannot simulate.
 """
 
 from __future__ import annotations
@@ -158,19 +158,3 @@ def check(sections: dict[str, dict[str, Any]], nq: int, bodies: set[str], source
                                 f"(one per joint), got {value!r}")
     if TIP_BODY not in bodies and sections.get("model_error", {}).get("tool_mass"):
         raise ScenarioError(f"{source}: [model_error] tool_mass: the robot has no body {TIP_BODY!r}")
-
-
-def check_plant(settings: dict[str, dict[str, Any]], plant: str, source: str) -> None:
-    """Refuse ``[disturbance]`` or ``[model_error]`` on a plant not of :data:`MUJOCO_PLANTS`.
-
-    Raises ``ValueError`` naming the file, the section's first key and the plant.
-    """
-    if plant in MUJOCO_PLANTS:
-        return
-    for section in DYNAMIC_ONLY:
-        spec = settings.get(section, {})
-        if spec:
-            key = next(iter(spec))
-            raise ValueError(f"{source}: [{section}] {key}: only the dynamic and stiff (MuJoCo) "
-                             f"plants simulate it, not the {plant} plant; run with --plant "
-                             "dynamic or remove the section")

@@ -38,11 +38,12 @@ PROBLEM --seed S`` starts where seed S of a sweep does.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from qpbench.model.kinematics import Kinematics
+from qpbench.model.sections import InitialSection
 from qpbench.model.scenario import ScenarioError
 
 if TYPE_CHECKING:
@@ -66,7 +67,7 @@ def apply(nominal: Problem, seed: int | None) -> Problem:
     Parameters
     ----------
     nominal
-        The scenario as written (:func:`qpbench.model.problem.load_nominal`): q0,
+        The scenario as written (:func:`qpbench.model.loading.load_nominal`): q0,
         trocar and trajectory without any offset.
     seed
         Seed of the random draws (0 if None); ignored if the section draws nothing.
@@ -76,20 +77,21 @@ def apply(nominal: Problem, seed: int | None) -> Problem:
     ScenarioError
         Inconsistent keys, or no ``random_pose`` draw inside the limits.
     """
-    spec, where = nominal.settings["initial"], f"{nominal.source}: [initial]"
+    spec, where = nominal.sections.initial, f"{nominal.source}: [initial]"
     seed = 0 if seed is None else int(seed)
     _check(spec, nominal.kinematics, where)
     q0 = nominal.q0
-    if spec["random_q0"]:
-        q0 = joint_perturbation(q0, nominal.q_min, nominal.q_max, spec["random_q0_spread"], np.random.default_rng(seed))
-    if spec["random_pose"]:
+    if spec.random_q0:
+        q0 = joint_perturbation(q0, nominal.q_min, nominal.q_max, spec.random_q0_spread, np.random.default_rng(seed))
+    if spec.random_pose:
         q0 = trocar_pose(nominal, spec, _stream(seed, "pose"), f"{where} random_pose (seed {seed})")
-    tip_shift = spec["random_tip_offset"] * _unit(_stream(seed, "tip").standard_normal(3))
+    tip_shift = spec.random_tip_offset * _unit(_stream(seed, "tip").standard_normal(3))
     k = nominal.kinematics(q0, nominal.rcm)
     axis = (k["tip"] - k["wrist"]) / nominal.kinematics.d
-    rcm_shift = spec["random_rcm_offset"] * _unit(_normal_to(axis, _stream(seed, "rcm").standard_normal(3)))
-    trajectory = nominal.trajectory.shifted(np.array(spec["tip_offset"])).shifted(tip_shift)
-    return replace(nominal, q0=q0, rcm=nominal.rcm + np.array(spec["rcm_offset"]) + rcm_shift, trajectory=trajectory)
+    rcm_shift = spec.random_rcm_offset * _unit(_normal_to(axis, _stream(seed, "rcm").standard_normal(3)))
+    trajectory = nominal.trajectory.shifted(np.array(spec.tip_offset)).shifted(tip_shift)
+    return replace(nominal, q0=q0, rcm=nominal.rcm + np.array(spec.rcm_offset) + rcm_shift, trajectory=trajectory,
+                   seed=seed)
 
 
 def joint_perturbation(q0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, spread: float,
@@ -99,14 +101,15 @@ def joint_perturbation(q0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, spr
     return np.clip(q, q_min + RANDOM_Q0_MARGIN, q_max - RANDOM_Q0_MARGIN)
 
 
-def trocar_pose(nominal: Problem, spec: dict[str, Any], rng: np.random.Generator, where: str) -> np.ndarray:
+def trocar_pose(nominal: Problem, spec: InitialSection, rng: np.random.Generator, where: str) -> np.ndarray:
     """(a): a configuration with the shaft through the trocar, another elbow pose and depth (module docstring)."""
     kin, rcm, q = nominal.kinematics, nominal.rcm, nominal.q0
     along = kin(q, rcm)["tip"] - rcm
     depth0 = float(np.linalg.norm(along))
     axis = along / depth0
-    low, high = spec.get("insertion_min", depth0), spec.get("insertion_max", depth0)
-    margin, spread = spec["limit_margin"], spec["self_motion_spread"]
+    low = depth0 if spec.insertion_min is None else spec.insertion_min
+    high = depth0 if spec.insertion_max is None else spec.insertion_max
+    margin, spread = spec.limit_margin, spec.self_motion_spread
     for _ in range(MAX_DRAWS):
         delta = rng.uniform(-spread, spread, size=q.shape)
         depth = rng.uniform(low, high)
@@ -174,24 +177,24 @@ def start_offsets(problem: Problem) -> dict[str, float]:
         "start_tip_mm": 1e3 * float(np.linalg.norm(k["tip"] - problem.target(0.0)[0])),
         "start_rcm_mm": 1e3 * float(np.linalg.norm(k["E_rcm"])),
         "start_insertion_mm": 1e3 * float((k["tip"] - problem.rcm) @ axis),
-        "start_dq_rad": float(np.linalg.norm(problem.q0 - np.array(problem.settings[""]["q0"]))),
+        "start_dq_rad": float(np.linalg.norm(problem.q0 - np.array(problem.sections.q0))),
         "start_margin_rad": float(margin.min()),
         "start_mu": float(k["mu"]),
     }
 
 
-def _check(spec: dict[str, Any], kin: Kinematics, where: str) -> None:
+def _check(spec: InitialSection, kin: Kinematics, where: str) -> None:
     """Consistency of the keys of ``[initial]`` (each alone is checked by the schema)."""
-    if spec["random_pose"] and spec["random_q0"]:
+    if spec.random_pose and spec.random_q0:
         raise ScenarioError(f"{where} random_pose: cannot be combined with random_q0 (choose one start)")
-    given = [key for key in ("insertion_min", "insertion_max") if key in spec]
-    if given and not spec["random_pose"]:
+    given = [key for key in ("insertion_min", "insertion_max") if spec.given(key)]
+    if given and not spec.random_pose:
         raise ScenarioError(f"{where} {given[0]}: only used with random_pose = true")
     if len(given) == 1:
         raise ScenarioError(f"{where} {given[0]}: give both insertion_min and insertion_max")
-    if given and spec["insertion_min"] > spec["insertion_max"]:
+    if given and spec.insertion_min > spec.insertion_max:
         raise ScenarioError(f"{where} insertion_min: larger than insertion_max")
-    if given and spec["insertion_max"] >= kin.d:
+    if given and spec.insertion_max >= kin.d:
         raise ScenarioError(f"{where} insertion_max: must be shorter than the shaft ({kin.d:.3f} m)")
 
 

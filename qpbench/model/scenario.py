@@ -4,7 +4,7 @@ A scenario is a TOML file in ``problems/`` (see ``docs/scenarios.md``).  It
 is validated against :data:`SCHEMA` when loaded: an unknown key, a wrong
 type or a non-positive gain raises :class:`ScenarioError` naming the file
 and the key.  Geometric checks that need the robot (trocar between wrist and
-tip, q0 inside the limits) are made by :func:`qpbench.model.problem.load_problem`.
+tip, q0 inside the limits) are made by :func:`qpbench.model.loading.load_problem`.
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ class Context:
 
     ``start_tip``: the tip position at q0 (m); ``source``: the scenario file
     (named in errors); ``check_limits``: the robot's check of a sampled tip
-    motion against its joint limits (:func:`qpbench.model.problem.tip_motion_check`).
+    motion against its joint limits (:func:`qpbench.model.loading.tip_motion_check`).
     """
 
     start_tip: np.ndarray

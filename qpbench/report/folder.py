@@ -1,7 +1,7 @@
 """A comparison's folder rendered: ``summary.{csv,json,md}``, the figures and ``report.html``.
 
 :func:`render` reads the records of the folder's configuration
-(:class:`qpbench.experiments.runner.ResultFolder`; records of another
+(:class:`qpbench.experiments.folders.ResultFolder`; records of another
 configuration are left out, and named), writes the summaries
 (:mod:`qpbench.report.tables`), the paper's figures from the stored series
 (:mod:`qpbench.report.figures`) and the page (:mod:`qpbench.report.html`).
@@ -16,7 +16,7 @@ from typing import Any
 
 from qpbench.common.files import writable_folder
 from qpbench.experiments import folders
-from qpbench.experiments.runner import FolderLock
+from qpbench.experiments.folders import FolderLock
 from qpbench.report import html
 from qpbench.report.tables import write_summaries
 

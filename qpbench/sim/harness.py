@@ -3,10 +3,9 @@
 At every control tick ``k`` (``t = k dt``) the harness
 
 1. reads q and qdot from the plant (MuJoCo's state) into the record,
-2. builds ``inst = problem.instance(q, t)`` and steps the backend,
-   ``s = backend.step(inst, dt)`` (``tick_us`` times both); a *fused*
-   backend (``Backend.fused``, a compiled tick) does both in one
-   ``backend.tick(problem, q, t, dt)``,
+2. asks the backend for the tick's command, ``backend.tick(problem, q, t,
+   dt)``: ``inst = problem.instance(q, t)`` and ``s = backend.step(inst, dt)``
+   (a compiled tick does both in one C call; ``tick_us`` times it),
 3. applies ``s.qdot`` to the plant for one period.
 
 The tool-tip and wrist positions of each tick are computed after the loop
@@ -15,7 +14,7 @@ held at that tick, bit for bit), and X_d from the scenario's trajectory, so
 that a tick records only what it must (``plant_us`` times the rest of it).
 
 A failed step, an exception from ``problem.instance`` (e.g.
-:class:`~qpbench.model.problem.SingularConfiguration`), or a command that is not
+:class:`~qpbench.model.instance.SingularConfiguration`), or a command that is not
 finite or exceeds :data:`COMMAND_LIMIT` times the velocity limit holds the
 robot (qdot = 0) and is counted; the run goes on, and NaN never reaches the
 plant.  Metrics are computed once, after the run, from the
@@ -24,6 +23,7 @@ recorded series (``docs/harness.md`` defines every key).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import time
@@ -37,7 +37,8 @@ import numpy as np
 from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.model.kinematics import rcm_cross
 from qpbench.sim.plant import Plant, make_plant
-from qpbench.model.problem import Problem, load_problem
+from qpbench.model.problem import Problem
+from qpbench.model.loading import load_problem
 from qpbench.backends.registry import backend as make_backend
 from qpbench.common.files import json_ready
 from qpbench.sim.safety import SAFETY_KEYS, JointLimits, safety_metrics
@@ -317,25 +318,16 @@ def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
 
 def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float,
            qdot_prev: np.ndarray) -> tuple[StepResult, float | None]:
-    """Build the instance and step the backend (or a fused backend's ``tick``): the step and mu.
+    """The backend's tick at the state (:meth:`~qpbench.backends.base.Backend.tick`): the step and mu.
 
     ``qdot_prev`` is the command applied last period (the acceleration bounds
-    start from it).  An exception from either is a failed step; mu is None
-    where no instance was built.
+    start from it).  A tick returns its failures; an exception from one is a
+    bug of its backend, recorded as a failed step all the same.
     """
-    if backend.fused:
-        try:
-            return backend.tick(problem, q, t, dt, qdot_prev)
-        except Exception as exc:  # noqa: BLE001 - tick() returns failures; this is a bug, recorded as data
-            return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
     try:
-        inst = problem.instance(q, t, qdot_prev)
-    except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
-        return failed(f"instance: {type(exc).__name__}: {exc}", nq=q.size), None
-    try:
-        return backend.step(inst, dt), inst.mu
-    except Exception as exc:  # noqa: BLE001 - only a backend overriding step() can get here
-        return failed(f"step raised {type(exc).__name__}: {exc}", nq=q.size), inst.mu
+        return backend.tick(problem, q, t, dt, qdot_prev)
+    except Exception as exc:  # noqa: BLE001 - recorded as data, the run goes on
+        return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
 
 
 def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepResult:
@@ -385,7 +377,7 @@ def metrics(
     steady = slice(start, None)
     mu = rec.mu[np.isfinite(rec.mu)]
     mu_mean = _finite_mean(rec.mu)
-    thresholds = problem.settings.get("safety", {})
+    thresholds = dataclasses.asdict(problem.sections.safety)
     limits = JointLimits(problem.q_min, problem.q_max, problem.qd_max, problem.qdd_max)
     held = rec.status == _STATUS_CODE[Status.FAILED]
     safety = safety_metrics(tip_err, rcm_err, held, rec.torque_saturated, rec.q, rec.qdot,

@@ -41,8 +41,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from qpbench.model.effects import Disturbance, ModelError, Sensor, check_plant
-from qpbench.model.scenario import SCHEMA
+from qpbench.model.effects import ModelError
+from qpbench.model.sections import check_plant
 
 if TYPE_CHECKING:
     from qpbench.model.problem import Problem
@@ -127,7 +127,7 @@ class Plant:
     name = ""
 
     def __init__(self, problem: Problem, physics_dt: float, model_error: ModelError | None = None) -> None:
-        check_plant(problem.settings, self.name, str(problem.source))
+        check_plant(problem.sections, self.name, str(problem.source))
         self.dt = problem.dt
         self.model = build_model(problem.robot_file, physics_dt, model_error)
         self.data = mujoco.MjData(self.model)
@@ -135,7 +135,7 @@ class Plant:
         self.q, self.qdot = self.data.qpos, self.data.qvel
         self._bodies = (_body_id(self.model, TIP_BODY), _body_id(self.model, WRIST_BODY))
         self.tip, self.wrist = (self.data.xpos[body] for body in self._bodies)
-        self.sensor = Sensor.from_settings(problem.settings.get("sensor", {}))
+        self.sensor = None if problem.sections.sensor is None else problem.sections.sensor.sensor()
         self.saturated = False
 
     def reset(self, q0: np.ndarray) -> None:
@@ -249,15 +249,14 @@ class MujocoPlant(Plant):
         kd: np.ndarray | None = None,
         physics_dt: float | None = None,
     ) -> None:
-        ctrl = {name: key.default for name, key in SCHEMA["controller"].items()}
-        ctrl.update(problem.settings.get("controller", {}))
-        physics_dt = ctrl["physics_dt"] if physics_dt is None else physics_dt
+        ctrl = problem.sections.controller
+        physics_dt = ctrl.physics_dt if physics_dt is None else physics_dt
         self.substeps = physics_steps(problem.dt, physics_dt)
-        model_error = ModelError.from_settings(problem.settings.get("model_error", {}))
+        model_error = problem.sections.model_error
         super().__init__(problem, physics_dt, model_error)
         nq = self.model.nv
-        self.kp = _gains(ctrl["kp"] if kp is None else kp, nq, "kp")
-        self.kd = _gains(ctrl["kd"] if kd is None else kd, nq, "kd")
+        self.kp = _gains(ctrl.kp if kp is None else kp, nq, "kp")
+        self.kd = _gains(ctrl.kd if kd is None else kd, nq, "kd")
         self._ref = np.zeros(2 * nq)  # [q_ref; qd_ref], against the state [q; qd]
         self.q_ref, self.qd_ref, self.qdd_ref = self._ref[:nq], self._ref[nq:], np.zeros(nq)
         self._state, self._error = np.zeros(2 * nq), np.zeros(2 * nq)
@@ -273,7 +272,7 @@ class MujocoPlant(Plant):
             self._nominal = (nominal, mujoco.MjData(nominal))
         self._ff_model, self._ff_data = self._nominal or (self.model, self.data)
         self._bias = self._ff_data.qfrc_bias
-        self.disturbance = Disturbance.from_settings(problem.settings.get("disturbance", {}))
+        self.disturbance = problem.sections.disturbance
         self._tick = 0
         if self.disturbance is not None:
             self._force = self.data.xfrc_applied[_body_id(self.model, self.disturbance.body), :3]

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 import qpbench
-from qpbench.sim.harness import METRIC_KEYS
-from qpbench.sim.plant import PLANTS
+from qpbench.sim.metrics import METRIC_KEYS
+from qpbench.sim.plants import PLANTS
 from qpbench.experiments.folders import read_series, series_path
 
 

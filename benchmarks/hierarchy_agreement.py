@@ -25,7 +25,7 @@ import qpbench
 from qpbench.backends import hierarchy
 from qpbench.sim.harness import simulate
 from qpbench.experiments.environment import cpu_model
-from qpbench.sim.plant import make_plant
+from qpbench.sim.plants import make_plant
 
 RHO_SOFT = (1e-6, 1e-7, 1e-8, 1e-9)
 SCENARIOS = ("fast", "unreachable", "start_moving", "sinusoid", "near_limit", "singular", "noise",

@@ -45,7 +45,8 @@ from qpbench.report.folder import render as render_folder
 from qpbench.report.stress_report import write_stress_report
 from qpbench.experiments.floor import FloorSettings
 from qpbench.sim.harness import run_ticks
-from qpbench.sim.plant import PLANTS, STIFF_KP
+from qpbench.sim.plants import PLANTS
+from qpbench.sim.stiff_plant import STIFF_KP
 from qpbench.model.problem import check_formulation
 from qpbench.sim.safety import warning_label, warnings_of
 from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
@@ -656,10 +657,10 @@ def export_controller(problem: str, solver: str, out: Path, formulation: str | N
 
 @user_errors
 def _export_controller(problem_name: str, solver: str, out: Path, formulation: str | None) -> None:
-    from qpbench.backends import compiled_tick
+    from qpbench.backends import export
 
     problem = qpbench.load_problem(problem_name, formulation=formulation)
-    written = compiled_tick.export_controller(problem, files.writable_folder(out), solver)
+    written = export.export_controller(problem, files.writable_folder(out), solver)
     make = (out / "Makefile").read_text()
     form = "hierarchy" if solver == "daqp-hqp" else problem.formulation
     out_console.print(f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/")

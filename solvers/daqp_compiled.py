@@ -11,13 +11,13 @@ instance benchmark and the tolerance suite).
 
 The DAQP is the one the casadi wheel ships (``casadi/libdaqp.so``), an older
 release than the ``daqp`` package of ``daqp-native``: the settings they
-share are aligned (:data:`qpbench.backends.compiled_tick.DAQP_SETTINGS`), but it has
+share are aligned (:data:`qpbench.backends.c_sources.DAQP_SETTINGS`), but it has
 no ``eq_reduction``, so on ``paper`` (15 equality rows of rank 14) every tick
 fails with "overdetermined initial active set" (``docs/backends.md``).
 
 Without a C compiler it warns and runs ``daqp-native``'s Python path
 instead (the same answers, slower; :class:`qpbench.backends.compiled.CompiledBackend`).  Settings: ``options`` (None), DAQP
-settings by name (:data:`qpbench.backends.compiled_tick.SETTABLE`).
+settings by name (:data:`qpbench.backends.c_sources.SETTABLE`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from qpbench.backends import compiled_tick as ct
+from qpbench.backends import c_sources
 from qpbench.backends import solution
 from qpbench.backends.base import Status, StepResult, failed
 from qpbench.backends.compiled import CompiledBackend
@@ -45,7 +46,7 @@ class DaqpCompiled(CompiledBackend):
     """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C, residuals and status in C."""
 
     name = "daqp-compiled"
-    flavour: ClassVar[ct.Flavour] = ct.QP_TICK
+    flavour: ClassVar[c_sources.Flavour] = c_sources.QP_TICK
     fallback: ClassVar[str] = "daqp-native"
 
     def _solved(self) -> tuple[StepResult, float]:

@@ -14,7 +14,7 @@ tasks of any formulation: the two give the same commands.
 Without a C compiler, or with a ``daqp`` other than the release the tick
 declares, it warns and runs ``daqp-hqp``'s Python path.  Settings:
 ``options`` (None), DAQP settings by name
-(:data:`qpbench.backends.compiled_tick.HIERARCHY_SETTABLE`); ``acceleration_bounds``
+(:data:`qpbench.backends.c_sources.HIERARCHY_SETTABLE`); ``acceleration_bounds``
 (True), as for ``daqp-hqp``.
 """
 
@@ -23,6 +23,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from qpbench.backends import compiled_tick as ct
+from qpbench.backends import c_sources
 from qpbench.backends import hierarchy
 from qpbench.backends.base import Status, StepResult, failed
 from qpbench.backends.compiled import CompiledBackend
@@ -47,7 +48,7 @@ class DaqpHqpCompiled(CompiledBackend):
     name = "daqp-hqp-compiled"
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible (docs/backends.md).
     is_qp: ClassVar[bool] = False
-    flavour: ClassVar[ct.Flavour] = ct.HIERARCHY_TICK
+    flavour: ClassVar[c_sources.Flavour] = c_sources.HIERARCHY_TICK
     fallback: ClassVar[str] = "daqp-hqp"
     defaults: ClassVar[dict[str, Any]] = {"options": None, "acceleration_bounds": True}
 

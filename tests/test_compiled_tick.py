@@ -25,12 +25,14 @@ from click.testing import CliRunner
 
 import qpbench
 from qpbench.backends import compiled_tick as ct
+from qpbench.backends import export
+from qpbench.backends import c_sources
 from qpbench.sim import harness
 from qpbench.experiments import perf
 from qpbench.backends import solution
 from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.cli import cli
-from qpbench.sim.plant import make_plant
+from qpbench.sim.plants import make_plant
 from qpbench.model.instance import qp_data_layout
 
 FORMULATIONS = ("projected", "condensed")  # paper: casadi's DAQP cannot reduce its equalities (test below)
@@ -205,16 +207,16 @@ class _DaqpSettings(ctypes.Structure):
 
 def test_settings_are_those_of_the_daqp_package():
     """casadi's DAQP defaults, with DAQP_SETTINGS applied, equal daqp.Model()'s for every setting they share."""
-    library = ctypes.CDLL(str(ct.daqp_location().lib / "libdaqp.so"))
+    library = ctypes.CDLL(str(c_sources.daqp_location().lib / "libdaqp.so"))
     settings = _DaqpSettings()
     library.daqp_default_settings(ctypes.byref(settings))
-    ours = {name: getattr(settings, name) for name, _ in _DaqpSettings._fields_} | ct.DAQP_SETTINGS
+    ours = {name: getattr(settings, name) for name, _ in _DaqpSettings._fields_} | c_sources.DAQP_SETTINGS
     package = daqp.Model().settings
     shared = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
               "fval_bound", "rel_subopt", "abs_subopt")
     assert {k: ours[k] for k in shared} == {k: package[k] for k in shared}
     assert ours["eps_prox"] == 0  # the plain dual active set, no proximal iterations (H > 0)
-    assert set(ct.SETTABLE) <= set(ours)
+    assert set(c_sources.SETTABLE) <= set(ours)
 
 
 def test_failure_flags_follow_the_status_rule():
@@ -388,7 +390,7 @@ def _exported_statuses(problem: qpbench.Problem, series: dict[str, np.ndarray],
     failed the bad state; returns its statuses.
     """
     out = tmp_path / "controller"
-    ct.export_controller(problem, out)
+    export.export_controller(problem, out)
     build = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True,
                            env={**os.environ, "CFLAGS": "-O2"})
     assert build.returncode == 0, build.stderr
@@ -429,7 +431,7 @@ def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):
     runner = CliRunner()
     result = runner.invoke(cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "c")])
     assert result.exit_code == 0, result.output
-    daqp_dir = ct.daqp_location()
+    daqp_dir = c_sources.daqp_location()
     assert f"DAQP_INCLUDE={daqp_dir.include}" in result.output and f"DAQP_LIB={daqp_dir.lib}" in result.output
     names = {p.name for p in (tmp_path / "c").iterdir()}
     assert names == {"qpbench_casadi.c", "qpbench_casadi.h", "qpbench_model.h", "qpbench_controller.c",
@@ -473,10 +475,10 @@ int main(void) {
 @pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler")
 def test_the_exported_tick_allocates_nothing(sinusoid, tmp_path):
     """malloc, calloc and realloc wrapped at link time (DAQP linked statically): calls in new, none in 500 ticks."""
-    ct.export_controller(sinusoid, tmp_path)
+    export.export_controller(sinusoid, tmp_path)
     assert subprocess.run(["make", "-C", str(tmp_path), "libqpbench_controller.a"], capture_output=True).returncode == 0
     (tmp_path / "probe.c").write_text(ALLOCATION_PROBE.replace("@Q0@", ", ".join(map(repr, sinusoid.q0.tolist()))))
-    static_daqp = ct.daqp_location().lib / "libdaqpstat.a"
+    static_daqp = c_sources.daqp_location().lib / "libdaqpstat.a"
     build = subprocess.run(["cc", "-O2", "probe.c", "libqpbench_controller.a", str(static_daqp),
                             "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-lm", "-o", "probe"],
                            cwd=tmp_path, capture_output=True, text=True)

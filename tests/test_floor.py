@@ -12,16 +12,8 @@ from qpbench.experiments import floor
 from qpbench.sim import harness
 from qpbench.backends.base import Backend, Status, StepResult
 from qpbench.cli import cli
-from qpbench.sim.plant import (
-    STIFF_KP,
-    KinematicPlant,
-    MujocoPlant,
-    StiffPlant,
-    build_model,
-    damped_gains,
-    inner_steps,
-    joint_inertia,
-)
+from qpbench.sim.stiff_plant import STIFF_KP, StiffPlant, damped_gains, inner_steps, joint_inertia
+from qpbench.sim.plant import KinematicPlant, MujocoPlant, build_model
 from qpbench.model.paths import problems_dir
 from qpbench.model.loading import load_problem
 from qpbench.experiments.stress import folder

@@ -16,21 +16,17 @@ from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.common.timing import Timer
 from qpbench.sim.harness import (
     COMMAND_LIMIT,
-    ID_KEYS,
-    METRIC_KEYS,
     SERIES_KEYS,
-    TIMING_KEYS,
     _checked,
     _refusal,
     baseline_mu_mean,
-    convergence_index,
-    mu_gain_pct,
     run,
     simulate,
-    with_mu_gain,
     without_manipulability,
 )
-from qpbench.sim.plant import KinematicPlant, MujocoPlant, make_plant, physics_steps
+from qpbench.sim.metrics import ID_KEYS, METRIC_KEYS, TIMING_KEYS, convergence_index, mu_gain_pct, with_mu_gain
+from qpbench.sim.plant import KinematicPlant, MujocoPlant, physics_steps
+from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
 from qpbench.model.instance import SingularConfiguration
 from qpbench.experiments.stress import STRESS_SCENARIOS

@@ -23,9 +23,11 @@ import pytest
 
 import qpbench
 from qpbench.backends import compiled_tick as ct
+from qpbench.backends import export
+from qpbench.backends import c_sources
 from qpbench.backends import hierarchy
 from qpbench.sim.harness import simulate
-from qpbench.sim.plant import make_plant
+from qpbench.sim.plants import make_plant
 from qpbench.model.qp import equal_norm_rows
 
 STRESS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "noise")
@@ -186,7 +188,7 @@ def test_options_are_checked_up_front():
 
 
 def test_the_daqp_it_links_matches_the_declared_api(sinusoid):
-    tick = ct.load_tick(ct.hierarchy_problem(sinusoid), ct.HIERARCHY_TICK)
+    tick = ct.load_tick(ct.hierarchy_problem(sinusoid), c_sources.HIERARCHY_TICK)
     assert tick is not None and tick.lib.qpbench_daqp_abi() == 0
 
 
@@ -194,7 +196,7 @@ def test_the_daqp_it_links_matches_the_declared_api(sinusoid):
 def test_the_exported_hierarchy_builds_and_agrees_with_python(tmp_path):
     problem = qpbench.load_problem("fast")
     run = qpbench.run(problem, "daqp-hqp-compiled", duration=0.5)
-    ct.export_controller(problem, tmp_path, solver="daqp-hqp")
+    export.export_controller(problem, tmp_path, solver="daqp-hqp")
     build = subprocess.run(["make", "-C", str(tmp_path)], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     previous = np.vstack([np.zeros((1, 7)), run.series["qdot_cmd"][:-1]])

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 import qpbench
-from qpbench.sim.harness import TIMING_KEYS
+from qpbench.sim.metrics import TIMING_KEYS
 from qpbench.experiments.environment import cpu_model
 
 #: The CPU model whose runs the stored hashes and summaries are (the machine of commit 4bb7b8b).

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from qpbench.backends import compiled_tick as ct
+from qpbench.backends import c_sources
 from qpbench.backends.base import Backend, StepResult, failed
 from qpbench.backends.registry import backend as make_backend
 from qpbench.backends.presets import default_accuracy, solver_options
@@ -36,8 +37,8 @@ class CompiledBackend(Backend):
     fused: ClassVar[bool] = True
     default_accuracy = default_accuracy("daqp")
     defaults: ClassVar[dict[str, Any]] = {"options": None}
-    #: The compiled tick (:data:`qpbench.backends.compiled_tick.QP_TICK` or ``HIERARCHY_TICK``).
-    flavour: ClassVar[ct.Flavour] = ct.QP_TICK
+    #: The compiled tick (:data:`qpbench.backends.c_sources.QP_TICK` or ``HIERARCHY_TICK``).
+    flavour: ClassVar[c_sources.Flavour] = c_sources.QP_TICK
     #: The backend whose Python path runs where the tick cannot be compiled.
     fallback: ClassVar[str] = ""
 

@@ -29,21 +29,19 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import importlib.metadata
 import math
 import subprocess
-import sysconfig
 import tempfile
 import warnings
-from dataclasses import dataclass, replace
-from importlib.resources import files
+from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from qpbench.model.codegen import build_library, cache_dir, densified, find_compiler
+from qpbench.backends.c_sources import DAQP_SETTINGS, HIERARCHY_TICK, QP_TICK, DaqpLocation, Flavour
 from qpbench.backends.daqp_flags import EXIT_FLAGS
 from qpbench.backends.hierarchy import DAQP_TUNED
 from qpbench.model.scenario import CONDENSED_FORMS
@@ -54,25 +52,10 @@ from qpbench.backends.presets import default_accuracy
 if TYPE_CHECKING:
     from qpbench.model.problem import Problem
 
-#: The hand-written files every tick compiles with its template, and those that go with an export
-#: (package data of ``qpbench/c``).
-COMMON = ("qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h")
-EXPORT_EXTRAS = ("driver.c", "Makefile")
 #: Inputs of the QP function that the tick knows, by name; ``qdot_prev`` is optional.
 QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
 #: Outputs of the QP function that the tick reads.
 QP_READ = (*QP_FIELDS, "mu", "checksum", "convexity")
-#: DAQP settings of the ``daqp`` package (``daqp.Model().settings``) where casadi's DAQP defaults differ.
-DAQP_SETTINGS = {"pivot_tol": 1e-8, "iter_limit": 10000}
-#: Settings the C controller takes by name (``qpbench_controller_set``), besides ``accuracy``.
-SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
-            "fval_bound", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt")
-#: Those of the hierarchy's tick (DAQP 0.11's settings, ``qpbench_hierarchy.c``).
-HIERARCHY_SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
-                      "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "w_soft", "sing_tol",
-                      "refactor_tol")
-#: The DAQP release whose API ``qpbench/c/daqp_hqp_api.h`` declares (the hierarchy's tick links it).
-DAQP_HQP_VERSION = "0.11."
 
 #: Codes of ``qpbench_tick_info.status`` and ``.reason`` (qpbench_controller.h).
 SOLVED, INACCURATE, FAILED = 0, 1, 2
@@ -107,66 +90,6 @@ class TickInfo(NamedTuple):
     model_us: float
     solve_us: float
     daqp_us: float
-
-
-@dataclass(frozen=True)
-class DaqpLocation:
-    """A DAQP to link: compiler flags (the rpath included) and what identifies it in the cache key."""
-
-    flags: tuple[str, ...]
-    identity: str
-    include: Path | None = None
-    lib: Path | None = None
-
-
-def daqp_location() -> DaqpLocation:
-    """casadi's DAQP: ``casadi/include/daqp`` and ``casadi/libdaqp.so``; FileNotFoundError if missing."""
-    root = Path(ca.__file__).resolve().parent
-    include = root / "include" / "daqp"
-    if not (include / "api.h").exists() or not (root / "libdaqp.so").exists():
-        raise FileNotFoundError(f"no DAQP in the casadi package at {root} (libdaqp.so and include/daqp/api.h)")
-    headers = "".join((include / name).read_text() for name in ("types.h", "api.h", "utils.h"))
-    flags = (f"-I{include}", f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}", "-lm")
-    return DaqpLocation(flags, headers, include, root)
-
-
-def daqp_module_location() -> DaqpLocation:
-    """The ``daqp`` package's DAQP, its Python extension module, which exports DAQP's C API.
-
-    ValueError if its release is not :data:`DAQP_HQP_VERSION` (the one whose
-    API ``daqp_hqp_api.h`` declares).  The module's own references to Python
-    resolve in the Python process that loads the tick; an exported
-    controller links libpython for them, or DAQP's sources (``docs/deploy.md``).
-    """
-    import daqp
-
-    version = importlib.metadata.version("daqp")
-    if not version.startswith(DAQP_HQP_VERSION):
-        raise ValueError(f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API")
-    module = Path(daqp.__file__).resolve()
-    flags = (str(module), f"-Wl,-rpath,{module.parent}", "-lm")
-    return DaqpLocation(flags, f"daqp {version} {module}", None, module.parent)
-
-
-@dataclass(frozen=True)
-class Flavour:
-    """A kind of compiled tick: its template in ``qpbench/c``, the DAQP it links, the settings it takes."""
-
-    name: str
-    template: tuple[str, ...]
-    settable: tuple[str, ...]
-    locate: Callable[[], DaqpLocation]
-
-    def sources(self) -> dict[str, str]:
-        """The hand-written files of the tick."""
-        return template_sources(self.template + COMMON)
-
-
-#: One QP of any formulation by casadi's DAQP (``daqp-compiled``); the strict hierarchy by the
-#: ``daqp`` package's hierarchical QP, on the ``hierarchy`` formulation (``daqp-hqp-compiled``).
-QP_TICK = Flavour("qp", ("qpbench_controller.c",), SETTABLE, daqp_location)
-HIERARCHY_TICK = Flavour("hierarchy", ("qpbench_hierarchy.c", "daqp_hqp_api.h"), HIERARCHY_SETTABLE,
-                         daqp_module_location)
 
 
 def failure_flags() -> list[int]:
@@ -207,7 +130,6 @@ def generate(problem: "Problem", bake: bool = False, accuracy: float | None = No
     return {**casadi_files, "qpbench_model.h": model_header(problem, residuals, bake, accuracy)}
 
 
-
 def c_double(value: float) -> str:
     """``value`` as a C double literal: ``INFINITY`` for an infinite one (an acceleration bound that is off)."""
     value = float(value)
@@ -245,12 +167,6 @@ def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accurac
              "#ifndef QPBENCH_MODEL_H", "#define QPBENCH_MODEL_H", "#include <math.h>", '#include "qpbench_casadi.h"',
              *(f"#define {k} {v}" for k, v in defines.items()), "#endif", ""]
     return "\n".join(lines)
-
-
-def template_sources(names: tuple[str, ...]) -> dict[str, str]:
-    """The hand-written files of ``qpbench/c`` by name."""
-    folder = files("qpbench") / "c"
-    return {name: (folder / name).read_text() for name in names}
 
 
 def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
@@ -418,73 +334,6 @@ def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CController | N
                       "(qpbench/c/daqp_hqp_api.h): running the Python path instead", stacklevel=2)
         return None
     return tick
-
-
-#: The compiled tick of each exportable solver: ``--solver`` of ``qpbench export-controller``.
-EXPORTS = {"daqp": QP_TICK, "daqp-hqp": HIERARCHY_TICK}
-
-
-def export_controller(problem: "Problem", out: Path, solver: str = "daqp",
-                      accuracy: float | None = None) -> list[Path]:
-    """Write the standalone controller of ``problem`` into ``out``: sources, header, driver, Makefile.
-
-    ``solver`` is ``daqp`` (the QP of ``problem``'s formulation, casadi's
-    DAQP) or ``daqp-hqp`` (the strict hierarchy: the ``hierarchy`` formulation
-    of ``problem``, the ``daqp`` package's DAQP).  The problem's constants
-    are baked in (``qpbench_controller_new`` needs nothing else); the
-    Makefile's ``DAQP_INCLUDE`` and ``DAQP_LDLIBS`` default to the DAQP
-    that qpbench links (:func:`makefile`).  ValueError for another solver,
-    or for formulation ``paper`` with ``daqp``, whose rank-deficient
-    equalities casadi's DAQP cannot reduce (every tick would fail).
-    Returns the files.
-    """
-    from qpbench.common.files import write_atomic
-
-    if solver not in EXPORTS:
-        raise ValueError(f"no compiled controller for solver {solver!r}: choose {' or '.join(EXPORTS)} "
-                         "(docs/deploy.md)")
-    flavour = EXPORTS[solver]
-    if flavour is HIERARCHY_TICK:
-        problem = hierarchy_problem(problem)
-    elif problem.formulation == "paper":
-        raise ValueError("formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
-                         "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
-                         "or 'condensed' (docs/deploy.md)")
-    daqp = flavour.locate()
-    sources = {**generate(problem, bake=True, accuracy=accuracy), **flavour.sources(),
-               **template_sources(EXPORT_EXTRAS)}
-    sources["Makefile"] = makefile(sources["Makefile"], flavour, daqp)
-    out.mkdir(parents=True, exist_ok=True)
-    for name, text in sources.items():
-        write_atomic(out / name, text)
-    return [out / name for name in sources]
-
-
-def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
-    """The export's Makefile: the flavour's template file and the DAQP it links by default.
-
-    casadi's DAQP links as ``-ldaqp`` with its headers; the ``daqp``
-    package's DAQP is its Python extension module, whose references to
-    Python are met by linking libpython (``docs/deploy.md``; ``make DAQP_SRC=``
-    compiles DAQP's own sources instead).
-    """
-    if flavour is QP_TICK:
-        include, lib, ldlibs = daqp.include, daqp.lib, "-L$(DAQP_LIB) -ldaqp -Wl,-rpath,$(DAQP_LIB)"
-        release, origin = "casadi's DAQP (0.5)", f"casadi's, {daqp.lib}"
-    else:
-        libdir = sysconfig.get_config_var("LIBDIR")
-        libpython = f"python{sysconfig.get_config_var('LDVERSION')}"
-        include, lib = ".", daqp.lib
-        ldlibs = f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} " \
-                 f"-Wl,-rpath,{libdir}"
-        release, origin = f"DAQP {DAQP_HQP_VERSION}x", daqp.identity
-    headers = " ".join(name for name in flavour.template if name.endswith(".h"))
-    values = {"CONTROLLER": flavour.template[0].removesuffix(".c"), "DAQP_INCLUDE": str(include),
-              "DAQP_LIB": str(lib), "DAQP_LDLIBS": ldlibs, "HEADERS": headers, "DAQP_RELEASE": release,
-              "DAQP_ORIGIN": origin}
-    for key, value in values.items():
-        template = template.replace(f"@{key}@", value)
-    return template
 
 
 def hierarchy_problem(problem: "Problem", acceleration_bounds: bool = True) -> "Problem":

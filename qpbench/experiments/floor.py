@@ -18,7 +18,7 @@ counterfactual runs of the same backend on the same scenario:
     dynamic plant with the scenario's effects: how far the plant alone takes
     a command stream that keeps the trocar.
 ``stiff_replay``
-    The same commands on :class:`qpbench.sim.plant.StiffPlant` (5000 Nm/rad, the
+    The same commands on :class:`qpbench.sim.stiff_plant.StiffPlant` (5000 Nm/rad, the
     LWR4+'s stiffest joint impedance): how much of it stiffer joints recover.
 ``stiff_closed_loop`` (optional, ``FloorSettings.closed_loop``)
     The controller in closed loop on the stiff plant.
@@ -61,7 +61,8 @@ from qpbench.experiments.executors import LocalPool, WorkerDied
 from qpbench.experiments.folders import FolderLock
 from qpbench.model.effects import DYNAMIC_ONLY
 from qpbench.model.sections import without
-from qpbench.sim.plant import STIFF_DAMPING_RATIO, STIFF_KP, MujocoPlant, StiffPlant
+from qpbench.sim.stiff_plant import STIFF_DAMPING_RATIO, STIFF_KP, StiffPlant
+from qpbench.sim.plant import MujocoPlant
 from qpbench.model.problem import Problem
 from qpbench.model.loading import load_problem
 from qpbench.backends.registry import backend as make_backend

@@ -41,7 +41,7 @@ import qpsolvers
 
 import qpbench
 from qpbench.model.codegen import FlatEvaluator, compile_function
-from qpbench.sim.plant import make_plant
+from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
 from qpbench.model.qp import N_PSI, N_TASK
 from qpbench.common.timing import percentiles

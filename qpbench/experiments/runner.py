@@ -42,10 +42,11 @@ from qpbench.model.sections import check_plant
 from qpbench.model.problem import Problem
 from qpbench.model.loading import load_nominal, resolve_problem_path
 from qpbench.sim import harness
-from qpbench.sim.plant import PLANTS
+from qpbench.sim import metrics
+from qpbench.sim.plants import PLANTS
 
 #: Record keys that are wall-clock timings: they differ between identical runs.
-TIMING_KEYS = (*harness.TIMING_KEYS, "wall_s", "cpu_s")
+TIMING_KEYS = (*metrics.TIMING_KEYS, "wall_s", "cpu_s")
 
 
 # ------------------------------------------------------------------ tasks
@@ -259,4 +260,4 @@ def combined(record: dict[str, Any], baseline: Outcome | None) -> dict[str, Any]
         return record
     if baseline.record.get("error"):
         return {**record, "error": f"mu baseline: {baseline.record['error']}"}
-    return harness.with_mu_gain(record, baseline.record["mu_baseline"])
+    return metrics.with_mu_gain(record, baseline.record["mu_baseline"])

@@ -37,7 +37,7 @@ from qpbench.experiments import executors, folders, runner
 from qpbench.experiments.compare import resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.model import initial
-from qpbench.sim import harness
+from qpbench.sim import metrics
 
 #: Row keys that are wall-clock timings: they differ between identical sweeps.
 TIMING_KEYS = runner.TIMING_KEYS
@@ -158,7 +158,7 @@ def read_rows(folder: folders.ResultFolder) -> list[dict[str, Any]]:
 
 def columns(rows: list[dict[str, Any]]) -> list[str]:
     """Columns of ``sweep.csv``: identification, start offsets, metrics, other summary keys, error, timings."""
-    first = [*harness.ID_KEYS, *initial.START_KEYS, *harness.METRIC_KEYS]
+    first = [*metrics.ID_KEYS, *initial.START_KEYS, *metrics.METRIC_KEYS]
     last = ["error", *TIMING_KEYS]
     others = [k for row in rows for k in row if k not in first and k not in last and k not in TASK_ONLY_KEYS]
     return [k for k in first if k not in TIMING_KEYS] + list(dict.fromkeys(others)) + last

@@ -36,7 +36,7 @@ from qpbench.model.schema import ScenarioError
 TIP_BODY = "tool_tip"
 #: Sections that only the MuJoCo plants (``dynamic``, ``stiff``) can simulate.
 DYNAMIC_ONLY = ("disturbance", "model_error")
-#: The plants that simulate the dynamics (:data:`qpbench.sim.plant.PLANTS` but the kinematic one).
+#: The plants that simulate the dynamics (:data:`qpbench.sim.plants.PLANTS` but the kinematic one).
 MUJOCO_PLANTS = ("dynamic", "stiff")
 _ZERO3 = (0.0, 0.0, 0.0)
 

@@ -48,7 +48,7 @@ LOG_FLOOR_MM = 1e-6
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
            "#7f7f7f")
 LINESTYLES = ("-", "--", "-.", ":")
-#: Status code of a failed (held) tick in the ``status`` series (``qpbench.sim.harness.STATUS_NAMES``).
+#: Status code of a failed (held) tick in the ``status`` series (``qpbench.sim.metrics.STATUS_NAMES``).
 FAILED_STATUS = 2
 #: The paper's bounds (Sec. V, Figs. 5 and 6): tip error within 5 mm, RCM error within 15 mm.
 TIP_BOUND_MM, RCM_BOUND_MM = 5.0, 15.0

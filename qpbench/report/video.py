@@ -37,7 +37,7 @@ from qpbench.model.problem import Problem
 
 #: Output formats by suffix.
 SUFFIXES = (".mp4", ".gif")
-#: Status code of a failed (held) tick (``qpbench.sim.harness.STATUS_NAMES``).
+#: Status code of a failed (held) tick (``qpbench.sim.metrics.STATUS_NAMES``).
 FAILED_STATUS = 2
 #: Segments of the desired path and of the tip trace drawn, at most (the scene's extra geoms).
 MAX_SEGMENTS = 250

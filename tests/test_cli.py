@@ -312,7 +312,7 @@ def test_compare_table_is_readable_at_80_columns(compared):
     """Units in the headers, every cell whole, no line beyond 80 columns, worst cases included."""
     from rich.console import Console
 
-    from qpbench.cli import comparison_table
+    from qpbench.report.terminal import comparison_table
 
     out, _ = compared
     summaries = json.loads((out / "summary.json").read_text())

@@ -25,7 +25,8 @@ from click.testing import CliRunner
 import qpbench
 from qpbench.backends import lexicographic as lex
 from qpbench.backends.base import KINDS, Status
-from qpbench.cli import cli, parse_solvers
+from qpbench.cli import cli
+from qpbench.cli.options import parse_solvers
 from states import trocar_rollout
 
 FAST = Path(__file__).parent / "data" / "fast_sinusoid.toml"

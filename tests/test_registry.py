@@ -26,7 +26,8 @@ from click.testing import CliRunner
 
 import qpbench
 from qpbench.backends.base import KINDS, parse_settings
-from qpbench.cli import cli, parse_solvers
+from qpbench.cli import cli
+from qpbench.cli.options import parse_solvers
 from qpbench.experiments.folders import record_path
 from qpbench.backends.registry import RegistryError, declaration, discover_folder
 

@@ -1,0 +1,7 @@
+"""``python -m qpbench.cli``: the ``qpbench`` command."""
+
+import sys
+
+from qpbench.cli import main
+
+sys.exit(main())

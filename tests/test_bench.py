@@ -11,7 +11,8 @@ import pytest
 import qpsolvers
 
 import qpbench
-from qpbench.experiments import bench
+from qpbench.experiments import bench, bench_export
+from qpbench.report import bench_report
 from qpbench.backends.presets import solver_options
 
 QPSOLVERS_NAMES = {"qpsolvers:osqp": "osqp", "qpsolvers:proxqp": "proxqp", "qpsolvers:clarabel": "clarabel",
@@ -27,7 +28,7 @@ def small_benchmark(tmp_path_factory):
     backends = {name: qpbench.registry().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
     rows = bench.run_benchmark(test_set, backends, PRESETS, repeats=2)
     out = tmp_path_factory.mktemp("bench")
-    bench.write_outputs(out, rows, test_set, {"problem": problem.name, "seed": 3, "repeats": 2})
+    bench_report.write_outputs(out, rows, test_set, {"problem": problem.name, "seed": 3, "repeats": 2})
     return problem, states, test_set, rows, out
 
 
@@ -106,7 +107,7 @@ def test_cost_and_qdot_errors_against_the_reference(small_benchmark):
 
 def test_export_and_import_round_trip(small_benchmark):
     _, _, test_set, _, out = small_benchmark
-    loaded = bench.load_test_set(out / "instances")
+    loaded = bench_export.load_test_set(out / "instances")
     assert len(loaded) == len(test_set)
     for item in test_set[::7]:
         problem = loaded[item.name]

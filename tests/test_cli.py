@@ -19,7 +19,7 @@ from qpbench.cli import cli
 from qpbench.experiments.folders import record_path
 from qpbench.experiments.runner import Task, longest_first
 from qpbench.sim.metrics import METRIC_KEYS
-from qpbench.report.figures import FIGURES
+from qpbench.report.compare_figures import FIGURES
 
 SHORT = ["--duration", "0.2", "--no-mu-gain", "--jobs", "1"]
 

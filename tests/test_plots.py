@@ -9,7 +9,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from qpbench.report import compare_figures, stress_report
 from qpbench.report import figures as plots
+from qpbench.report import performance_figures as performance
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -100,7 +102,7 @@ def test_time_figures_draw_each_group_once_with_its_label():
 def test_measured_solve_times_leave_out_held_failed_and_missing_ticks():
     solve = [10.0, 20.0, np.nan, 0.0, 30.0, 40.0]
     status = [0, 1, 2, 2, 2, 0]
-    values, left_out = plots.measured_solve_times(series(n=6, solve=solve, status=status))
+    values, left_out = performance.measured_solve_times(series(n=6, solve=solve, status=status))
     assert values.tolist() == [10.0, 20.0, 40.0] and left_out == 3
 
 
@@ -112,8 +114,8 @@ def test_latency_is_sorted_by_median_with_all_held_backends_last_and_not_drawn()
         "fast": series(n, solve=np.linspace(10, 30, n)),
         "half": series(n, solve=np.r_[np.full(50, 50.0), np.zeros(50)], status=np.r_[np.zeros(50), np.full(50, 2)]),
     }
-    assert [row[0] for row in plots.latency_rows(runs)] == ["fast", "half", "slow", "held"]
-    fig = plots.latency_figure(runs)
+    assert [row[0] for row in performance.latency_rows(runs)] == ["fast", "half", "slow", "held"]
+    fig = performance.latency_figure(runs)
     ax = fig.axes[0]
     ticks = sorted(zip(ax.get_yticks(), (t.get_text() for t in ax.get_yticklabels())), reverse=True)
     assert [label for _, label in ticks] == ["fast", "half (50% of ticks held, left out)", "slow", "held (all ticks held)"]
@@ -124,11 +126,11 @@ def test_latency_is_sorted_by_median_with_all_held_backends_last_and_not_drawn()
 
 def test_pareto_front_and_labels_that_do_not_overlap():
     points = [(18.0, 0.003), (21.0, 0.003), (33.0, 0.003), (41.0, 0.0037), (66.0, 0.003), (66.7, 0.003), (120.0, 8.8)]
-    assert plots.pareto_front(points) == [0]
-    assert plots.pareto_front([(1, 5), (2, 3), (3, 4), (4, 1)]) == [0, 1, 3]
+    assert performance.pareto_front(points) == [0]
+    assert performance.pareto_front([(1, 5), (2, 3), (3, 4), (4, 1)]) == [0, 1, 3]
     summaries = [{"backend": f"backend-{i}", "tip_rms_mm": y, "rcm_rms_mm": y, "solve_us_median": x,
                   "failures": 9 if i == 3 else 0} for i, (x, y) in enumerate(points)]
-    fig = plots.pareto_figure(summaries)
+    fig = performance.pareto_figure(summaries)
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
@@ -141,10 +143,10 @@ def test_pareto_front_and_labels_that_do_not_overlap():
 
 def test_stress_figure_has_one_row_per_scenario_on_todays_folders(tmp_path):
     folders = [RESULTS / "sinusoid-projected", RESULTS / "sinusoid-paper"]
-    path = plots.write_stress_figure(tmp_path / "stress.png", folders)
+    path = stress_report.write_stress_figure(tmp_path / "stress.png", folders)
     assert path.stat().st_size > 10_000
-    scenarios = dict(plots.read_summaries(f) for f in folders)
-    fig = plots.stress_figure(scenarios)
+    scenarios = dict(stress_report.read_summaries(f) for f in folders)
+    fig = stress_report.stress_figure(scenarios)
     assert len(fig.axes) == 6
     held = fig.axes[5]  # sinusoid (paper): held ticks
     red = [line for line in held.lines if line.get_color() == "#d62728"]
@@ -155,16 +157,16 @@ def test_stress_figure_has_one_row_per_scenario_on_todays_folders(tmp_path):
 
 def test_bench_pareto_has_every_backend_and_formulation():
     aggregate = json.loads((RESULTS / "bench-sinusoid" / "aggregate.json").read_text())
-    fig = plots.bench_pareto_figure(aggregate)
+    fig = performance.bench_pareto_figure(aggregate)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert {r["backend"] for r in aggregate} <= set(labels)
     assert {ax.get_title() for ax in fig.axes} == {f"{f}, warm" for f in ("condensed", "paper", "projected")}
     plt.close(fig)
 
 
-@pytest.mark.parametrize("name", list(plots.FIGURES))
+@pytest.mark.parametrize("name", list(compare_figures.FIGURES))
 def test_every_figure_renders_from_synthetic_runs(name, tmp_path):
     runs = {"a": series(), "b": series(scale=2.0)}
-    fig = plots.FIGURES[name](runs, plots.make_groups(runs, {}))
+    fig = compare_figures.FIGURES[name](runs, plots.make_groups(runs, {}))
     plots.save(fig, tmp_path / name)
     assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -29,6 +29,7 @@ from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
 from qpbench.model.problem import check_formulation
 from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
+from qpbench.report import bench_report
 from qpbench.report import html as html_report
 from qpbench.report import tables
 from qpbench.report.folder import render as render_folder
@@ -245,7 +246,7 @@ def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repea
             progress=lambda label: bar.update(task, advance=1, description=label),
         )
     meta = {"problem": problem.name, "seed": seed, "repeats": repeats, "settings": chosen, "backends": names}
-    instance_bench.write_outputs(out, rows, test_set, meta)
+    bench_report.write_outputs(out, rows, test_set, meta)
     record_environment(out)
     out_console.print((out / "report.md").read_text())
     render_bench(out)
@@ -253,7 +254,7 @@ def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repea
 
 def render_bench(out: Path) -> None:
     """The Pareto figure and report.html of an instance-benchmark folder."""
-    from qpbench.report.figures import write_bench_figures
+    from qpbench.report.bench_report import write_bench_figures
 
     write_bench_figures(out)
     console.print(f"results in {out}/, report: {html_report.write_report(out)}")

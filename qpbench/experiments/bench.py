@@ -33,9 +33,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
-import math
-import textwrap
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -45,11 +42,10 @@ import numpy as np
 import qpsolvers
 import scipy.sparse
 
-import qpbench
 from qpbench.backends.base import Status
-from qpbench.model.instance import Instance
+from qpbench.backends.registry import registry
+from qpbench.model.instance import Instance, SingularConfiguration
 from qpbench.model.problem import Problem
-from qpbench.common.files import write_atomic, write_json
 
 #: Accuracy presets benchmarked (qpbenchmark's settings).
 SETTINGS = ("default", "low", "mid", "high")
@@ -205,7 +201,7 @@ def build_test_set(problem: Problem, states: list[State], formulations: Iterable
             at_state = state.apply(variant)
             try:
                 inst = at_state.instance(state.q, state.t)
-            except qpbench.SingularConfiguration:
+            except SingularConfiguration:
                 continue
             name = f"{problem.name}_{formulation}_{state.index:04d}_{state.tag}"
             test_set.append(TestInstance(name, state, at_state, inst, inst.diagnostics(), reference_solution(inst)))
@@ -291,7 +287,7 @@ def _row(item: TestInstance, step: Any, runtime_us: float, preset: str, mode: st
 
 def qp_backends() -> dict[str, Callable[..., Any]]:
     """Every available backend that solves the QP (``is_qp``), by name."""
-    return {name: f for name, f in qpbench.registry().available.items() if getattr(f, "is_qp", True)}
+    return {name: f for name, f in registry().available.items() if getattr(f, "is_qp", True)}
 
 
 def run_benchmark(test_set: list[TestInstance], backends: dict[str, Callable[..., Any]], presets: Iterable[str],
@@ -411,199 +407,3 @@ def qpbenchmark_view(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return view
 
 
-def _fmt(value: Any, spec: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    return format(value, spec)
-
-
-#: What the report says of its rules against qpbenchmark's (docs/bench.md).
-DIFFERENCES = (
-    "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual residual and "
-    "duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each strictly below the tolerance. Runtime score (SGM ratio) is "
-    f"qpbenchmark's: the shifted geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve "
-    f"without a solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
-    "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure outweighs "
-    "thousands of solves: read the medians and p95 for speed.",
-    "Where the per-formulation tables differ from qpbenchmark, by design: (1) the tolerance at preset `default` "
-    "is the solver's own default accuracy (docs/backends.md), qpbenchmark's is 1; (2) each table is one "
-    "formulation and mode, and the SGM ratio is among its backends, where qpbenchmark pools the whole test set; "
-    "(3) runtimes are the median of the repeats, qpbenchmark times one solve, and the warm mode has no "
-    "qpbenchmark counterpart; (4) no time limit is set, qpbenchmark sets 10 s where a solver takes one; "
-    "(5) success [%] counts every instance, success w/ ref. [%] those with a reference solution, the only ones "
-    "in qpbenchmark's test set `qpbench_PROBLEM.py`.",
-)
-
-
-def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]) -> str:
-    """The Markdown report: test set, qpbenchmark's view of it, then one table per formulation and mode."""
-    sets = test_set_summary.get("qpbenchmark", {})
-    lines = [
-        f"# Instance benchmark: {test_set_summary['problem']}", "",
-        f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), seed "
-        f"{test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times (median).", "",
-        *[f"{paragraph}\n" for paragraph in DIFFERENCES],
-        "Instance diagnostics per formulation (see `diagnostics.csv`): " + test_set_summary["diagnostics"], "",
-    ]
-    view = qpbenchmark_view(rows)
-    if view:
-        lines += [
-            "## qpbenchmark test set", "",
-            f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} instances with a "
-            f"reference solution; `{sets.get('no_reference', '?')}` holds the {sets.get('no_reference_count', '?')} "
-            "without). What `qpbenchmark` reports for it (cold solves through qpsolvers, its tolerances: 1 at "
-            "`default`), from the rows of this benchmark:", "",
-            "| solver | settings | problems | success [%] | SGM ratio |", "|---|---|---|---|---|",
-            *[f"| {v['solver']} | {v['settings']} | {v['problems']} | {_fmt(v['success_rate'], '.1f')} | "
-              f"{v['runtime_sgm_ratio']:.1f} |" for v in view],
-            "",
-        ]
-    header = ("| backend | settings | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
-              "primal res. p50 | p95 | qdot err. p95 |")
-    for formulation in sorted({r["formulation"] for r in rows}):
-        for mode in MODES:
-            lines += [f"## {formulation}, {mode}", "", header, "|" + "---|" * 11]
-            for a in aggregate([r for r in rows if r["formulation"] == formulation and r["mode"] == mode]):
-                lines.append(
-                    f"| {a['backend']} | {a['settings']} | {_fmt(a['success_rate'], '.1f')} | "
-                    f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
-                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | {a['runtime_sgm_ratio']:.1f} | "
-                    f"{_fmt(a['primal_residual_p50'], '.1e')} | {_fmt(a['primal_residual_p95'], '.1e')} | "
-                    f"{_fmt(a['qdot_error_p95'], '.1e')} |"
-                )
-            lines.append("")
-    return "\n".join(lines)
-
-
-def diagnostics_csv(test_set: list[TestInstance]) -> str:
-    """One row per instance: tag, formulation, mu, |E_rcm|, min eig P, rank A, cond W, consistency."""
-    buffer = io.StringIO()
-    fields = ["instance", "tag", "formulation", "mu", "rcm_error_mm", "min_eig_P", "rank_A", "rows_A", "cond_W",
-              "eq_residual", "consistent", "has_reference"]
-    writer = csv.DictWriter(buffer, fieldnames=fields)
-    writer.writeheader()
-    for t in test_set:
-        writer.writerow({"instance": t.name, "tag": t.state.tag, "formulation": t.instance.formulation,
-                         **t.diagnostics, "has_reference": t.reference is not None})
-    return buffer.getvalue()
-
-
-def export_test_set(test_set: list[TestInstance], folder: Path) -> None:
-    """Each instance as ``folder/<name>.npz`` (``qpsolvers.Problem.save``), plus ``diagnostics.csv``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    for item in test_set:
-        item.as_qpsolvers().save(str(folder / f"{item.name}.npz"))
-    write_atomic(folder / "diagnostics.csv", diagnostics_csv(test_set))
-
-
-#: A qpbenchmark test-set module (``qpbenchmark FILE.py run``), filled by :func:`write_qpbenchmark_modules`.
-TEST_SET_MODULE = '''"""qpbenchmark test set {title!r}, written by `qpbench bench` (docs/bench.md).
-
-{description}
-
-    pip install "qpbench[qpbenchmark]"
-    qpbenchmark {stem}.py --results-path results.csv run --solver daqp --settings default --author NAME
-
-The instances are qpsolvers Problem files in instances/ beside this file.
-"""
-
-from pathlib import Path
-from typing import Iterator
-
-import qpbenchmark
-
-#: The test set's instances, files instances/NAME.npz.
-INSTANCES = {names}
-
-
-class {class_name}(qpbenchmark.TestSet):
-    """{title}."""
-
-    @property
-    def description(self) -> str:
-        return {description_literal}
-
-    @property
-    def title(self) -> str:
-        return {title!r}
-
-    @property
-    def sparse_only(self) -> bool:
-        return False
-
-    def __iter__(self) -> Iterator[qpbenchmark.Problem]:
-        folder = Path(__file__).resolve().parent / "instances"
-        for name in INSTANCES:
-            yield qpbenchmark.Problem.load(str(folder / f"{{name}}.npz"))
-'''
-
-
-def qpbenchmark_class_name(stem: str) -> str:
-    """The class qpbenchmark looks for in ``STEM.py``: the stem in TitleCase (its ``load_test_set``)."""
-    return stem.title().replace("_", "")
-
-
-def write_qpbenchmark_modules(out: Path, problem: str, test_set: list[TestInstance]) -> dict[str, Any]:
-    """``out/qpbench_PROBLEM.py`` (instances with a reference solution) and ``out/qpbench_PROBLEM_no_reference.py``.
-
-    Each is a ``qpbenchmark.TestSet`` subclass loading ``out/instances/*.npz``.
-    Returns the module names and their instance counts (for the report).
-    """
-    base = "qpbench_" + "".join(c if c.isalnum() else "_" for c in problem.lower())
-    written: dict[str, Any] = {}
-    for key, stem, chosen, what in (
-        ("reference", base, [t for t in test_set if t.reference is not None], "with a reference solution"),
-        ("no_reference", f"{base}_no_reference", [t for t in test_set if t.reference is None],
-         "without a reference solution (mostly infeasible: the paper formulation off the trocar)"),
-    ):
-        title = f"qpbench {problem}, {what.split(' (')[0]}"
-        description = (f"Instances of the QP (22) of Hu et al. on the {problem} scenario, every formulation, {what}: "
-                       f"{len(chosen)} of {len(test_set)}.")
-        literal = "(\n" + "".join(f"            {chunk!r}\n" for chunk in textwrap.wrap(description, 70, drop_whitespace=False)) + "        )"
-        text = TEST_SET_MODULE.format(title=title, description=textwrap.fill(description, 79), description_literal=literal,
-                                      stem=stem, class_name=qpbenchmark_class_name(stem),
-                                      names="(\n" + "".join(f"    {t.name!r},\n" for t in chosen) + ")")
-        write_atomic(out / f"{stem}.py", text)
-        written[key], written[f"{key}_count"] = f"{stem}.py", len(chosen)
-    return written
-
-
-def load_test_set(folder: Path) -> dict[str, qpsolvers.Problem]:
-    """The exported instances of ``folder``, by name, as qpsolvers problems."""
-    return {p.stem: qpsolvers.Problem.load(str(p)) for p in sorted(Path(folder).glob("*.npz"))}
-
-
-def diagnostics_summary(test_set: list[TestInstance]) -> str:
-    """One line per formulation: consistent share, rank, cond W range, min eig P."""
-    parts = []
-    for formulation in sorted({t.instance.formulation for t in test_set}):
-        group = [t.diagnostics for t in test_set if t.instance.formulation == formulation]
-        consistent = 100 * np.mean([d["consistent"] for d in group])
-        cond = [d["cond_W"] for d in group]
-        parts.append(
-            f"{formulation}: {consistent:.0f}% consistent equalities, cond W {min(cond):.1e}-{max(cond):.1e}, "
-            f"min eig P >= {min(d['min_eig_P'] for d in group):.1e}"
-        )
-    return "; ".join(parts)
-
-
-def write_outputs(out: Path, rows: list[dict[str, Any]], test_set: list[TestInstance], meta: dict[str, Any]) -> None:
-    """``bench.csv``, ``aggregate.json``, ``report.md`` and the exported instances in ``out``."""
-    tags = {}
-    for t in test_set:
-        tags[t.state.tag] = tags.get(t.state.tag, 0) + 1
-    n_form = len({t.instance.formulation for t in test_set}) or 1
-    export_test_set(test_set, out / "instances")
-    summary = {**meta, "instances": len(test_set) // n_form,
-               "tags": ", ".join(f"{k} {v // n_form}" for k, v in tags.items()),
-               "diagnostics": diagnostics_summary(test_set),
-               "qpbenchmark": write_qpbenchmark_modules(out, meta["problem"], test_set)}
-    write_atomic(out / "bench.csv", rows_to_csv(rows))
-    write_json(out / "aggregate.json", aggregate(rows))
-    write_atomic(out / "report.md", report_markdown(rows, summary))
-    write_json(out / "test_set.json", summary)
-
-
-def summary_from_folder(out: Path) -> dict[str, Any]:
-    """The test-set summary written by :func:`write_outputs`."""
-    return json.loads((out / "test_set.json").read_text())

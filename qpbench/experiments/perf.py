@@ -39,7 +39,7 @@ from typing import Any, Callable
 import numpy as np
 import qpsolvers
 
-import qpbench
+from qpbench.backends.registry import backend as make_backend
 from qpbench.model.codegen import FlatEvaluator, compile_function
 from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
@@ -110,7 +110,7 @@ def measure_backend(problem: Problem, name: str, ticks: int, model: FlatEvaluato
     Also returns the states.  A failed step holds the robot (qdot = 0), as in the harness.
     """
     model = model or model_evaluator(problem)
-    backend, plant = qpbench.backend(name, preset=preset, **(settings or {})), make_plant("dynamic", problem)
+    backend, plant = make_backend(name, preset=preset, **(settings or {})), make_plant("dynamic", problem)
     plant.reset(problem.q0)
     backend.reset(problem, problem.q0.copy())
     clock, hold = time.perf_counter_ns, np.zeros(problem.q0.size)

@@ -62,7 +62,7 @@ def render_locked(out: Path) -> Rendered:
         if path.exists():
             series[summary["backend"]] = folders.read_series(path)
     if series:
-        from qpbench.report.figures import write_figures  # matplotlib only when there is something to draw
+        from qpbench.report.compare_figures import write_figures  # matplotlib only when there is something to draw
 
         write_figures(out, series, summaries)
     html.write_report(out)

@@ -17,15 +17,19 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import matplotlib.ticker
+from matplotlib.figure import Figure
 
 from qpbench.common.files import write_atomic, write_json
 from qpbench.experiments import floor
 from qpbench.experiments.stress import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder, scenario_name
-from qpbench.report.figures import write_stress_figure
+from qpbench.report.figures import LOG_FLOOR_MM, save, subplots
 from qpbench.report.tables import format_cell
+from qpbench.sim.safety import DEFAULT_RCM_MM, DEFAULT_TIP_MM
 
 
 def cell(summary: dict[str, Any] | None) -> str:
@@ -149,3 +153,68 @@ def write_stress_report(out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
         folders = [folder(out, scenario, formulation) for scenario in rows]
         paths.append(write_stress_figure(out / f"stress-{formulation}.png", folders))
     return paths
+
+
+def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figure:
+    """One row per scenario: RCM max and tip max (mm, log) and held ticks, one dot per backend.
+
+    ``scenarios`` maps a title to the summaries of a compare folder.  The
+    safety thresholds (``rcm_safety_mm``, ``tip_safety_mm`` of the summaries,
+    else the defaults of ``[safety]``) are dashed lines; a dot beyond its
+    threshold, or with held ticks (``held_ticks`` where the summary has it,
+    else ``failures``), is red.  Backends keep one row order in every panel.
+    """
+    names = list(dict.fromkeys(s["backend"] for rows in scenarios.values() for s in rows))
+    ypos = {name: len(names) - i for i, name in enumerate(names)}
+    first = next((s for rows in scenarios.values() for s in rows), {})
+    rcm_mm, tip_mm = first.get("rcm_safety_mm", DEFAULT_RCM_MM), first.get("tip_safety_mm", DEFAULT_TIP_MM)
+    metrics = (("rcm_max_mm", "RCM max [mm]", rcm_mm), ("tip_max_mm", "tip max [mm]", tip_mm),
+               ("held_ticks", "held ticks", None))
+    fig, axes = subplots(len(scenarios), 3, figsize=(13, 0.3 * len(names) * len(scenarios) + 1.5),
+                         layout="constrained", squeeze=False, sharey=True)
+    for row, (title, summaries) in enumerate(scenarios.items()):
+        for col, (key, label, bound) in enumerate(metrics):
+            ax = axes[row, col]
+            values = {s["backend"]: _stress_value(s, key) for s in summaries}
+            values = {name: v for name, v in values.items() if v is not None}
+            for name, value in values.items():
+                bad = value > bound if bound is not None else value > 0
+                ax.plot(value, ypos[name], "o", color="#d62728" if bad else "#2ca02c", ms=6)
+                if bound is None and value > 0:
+                    ax.annotate(f"{value:.0f}", (value, ypos[name]), xytext=(-6, 0), textcoords="offset points",
+                                ha="right", va="center", fontsize=7)
+            if bound is not None:
+                ax.axvline(bound, color="black", ls="--", lw=1)
+                span = [*values.values(), bound]
+                ax.set_xscale("log")
+                ax.set_xlim(min(span) / 3, max(span) * 3)
+                ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.set_title(f"{title}: {label}", fontsize=9)
+            ax.grid(True, which="both", axis="x", alpha=0.3)
+            ax.set_yticks(list(ypos.values()), list(ypos))
+    fig.suptitle(f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and {tip_mm:g} mm) "
+                 "and held ticks")
+    return fig
+
+
+def _stress_value(summary: Mapping[str, Any], key: str) -> float | None:
+    """A stress-figure value: ``held_ticks`` falls back on ``failures``; errors are floored for the log axis."""
+    if key == "held_ticks":
+        return summary.get("held_ticks", summary.get("failures"))
+    value = summary.get(key)
+    return None if value is None else max(value, LOG_FLOOR_MM)
+
+
+def read_summaries(folder: Path) -> tuple[str, list[dict[str, Any]]]:
+    """Title (problem and formulation from ``config.json``) and summaries of a compare folder."""
+    folder = Path(folder)
+    config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").exists() else {}
+    title = f"{config.get('problem', folder.name)} ({config.get('formulation', '?')})"
+    return title, json.loads((folder / "summary.json").read_text())
+
+
+def write_stress_figure(path: Path, folders: Sequence[Path]) -> Path:
+    """:func:`stress_figure` of several compare folders (one per scenario), saved to ``path``."""
+    scenarios = dict(read_summaries(folder) for folder in folders)
+    save(stress_figure(scenarios), Path(path))
+    return Path(path)

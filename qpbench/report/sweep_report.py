@@ -14,16 +14,14 @@ from typing import Any
 
 import matplotlib
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import NullFormatter  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
-from qpbench.report.figures import save  # noqa: E402
-from qpbench.report import html as html_report  # noqa: E402
-from qpbench.report.tables import format_cell  # noqa: E402
-from qpbench.common.files import write_atomic, write_json  # noqa: E402
+from qpbench.report.figures import save, subplots
+from qpbench.report import html as html_report
+from qpbench.report.tables import format_cell
+from qpbench.common.files import write_atomic, write_json
 
 Row = dict[str, Any]
 #: Worst seeds listed per backend.
@@ -168,7 +166,7 @@ def success_figure(rows: list[Row]) -> Figure:
         bars.append(("safe", [s["safe_pct"] or 0.0 for s in stats]))
     bars.append(("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats]))
     bars.append(("RCM did not grow", [100.0 - s["rcm_grew_pct"] for s in stats]))
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
+    fig, ax = subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
     x, width = np.arange(len(stats)), 0.8 / len(bars)
     for i, (label, heights) in enumerate(bars):
         ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
@@ -181,7 +179,7 @@ def success_figure(rows: list[Row]) -> Figure:
 
 def convergence_figure(rows: list[Row]) -> Figure:
     """CDF of the convergence time over all runs of a backend (it ends at the converged fraction)."""
-    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    fig, ax = subplots(figsize=(7, 4), layout="constrained")
     for name, group in by_backend(rows).items():
         times = np.sort(values(group, "convergence_time_s"))
         ax.step(np.concatenate([[0.0], times]), np.arange(times.size + 1) / len(group), where="post", label=name)
@@ -194,7 +192,7 @@ def convergence_figure(rows: list[Row]) -> Figure:
 
 def errors_figure(rows: list[Row]) -> Figure:
     """Empirical CDFs (log scale) of the tip and RCM maxima and steady RMS errors, per backend."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), layout="constrained")
+    fig, axes = subplots(2, 2, figsize=(10, 6.5), layout="constrained")
     for ax, (key, label) in zip(axes.flat, ERROR_KEYS):
         for name, group in by_backend(rows).items():
             data = np.sort(np.maximum(values(group, key), 1e-6))
@@ -211,10 +209,10 @@ def errors_figure(rows: list[Row]) -> Figure:
 
 def start_figure(rows: list[Row]) -> Figure:
     """Convergence time against the initial tip error; runs that did not converge on the top line."""
-    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    fig, ax = subplots(figsize=(7, 4), layout="constrained")
     top = max([r["duration_s"] for r in rows] + [1.0])
     for i, (name, group) in enumerate(by_backend(rows).items()):
-        color = plt.get_cmap("tab10")(i % 10)
+        color = matplotlib.colormaps["tab10"](i % 10)
         ok = [r for r in group if converged(r)]
         bad = [r for r in group if not converged(r) and r.get("start_tip_mm") is not None]
         ax.scatter(values(ok, "start_tip_mm"), values(ok, "convergence_time_s"), s=6, color=color, label=name)

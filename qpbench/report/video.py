@@ -32,8 +32,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-import qpbench
 from qpbench.model.problem import Problem
+from qpbench.sim import harness
 
 #: Output formats by suffix.
 SUFFIXES = (".mp4", ".gif")
@@ -390,7 +390,7 @@ def make_video(problem: Problem, backends: Sequence[str], out: Path, duration: f
     clips = []
     for name in backends:
         stage = (lambda f, name=name: progress(name, f)) if progress else None
-        result = qpbench.run(problem, name, plant=plant, duration=duration, progress=stage)
+        result = harness.run(problem, name, plant=plant, duration=duration, progress=stage)
         clips.append(Clip.of(name, result.series))
     frames = render_frames(problem, clips, fps, duration, width, height,
                            (lambda f: progress("rendering", f)) if progress else None)

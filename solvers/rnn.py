@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from qpbench.backends import neural
+from qpbench.backends import network, neural
 from qpbench.model.codegen import compile_function
 
 if TYPE_CHECKING:
@@ -104,7 +104,7 @@ class CompiledEuler:
 
     ``compile=False`` evaluates the same graph in CasADi's SX virtual machine
     (``QPBENCH_NO_CODEGEN``, as for problem (22)).  The iterates are the numpy
-    ``neural.integrate(rhs, ..., method="euler")`` ones up to the rounding of
+    ``network.integrate(rhs, ..., method="euler")`` ones up to the rounding of
     the product W y.
     """
 
@@ -145,7 +145,7 @@ class RNN(neural.NeuralBackend):
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        neural.check_choice("weights", self.settings["weights"], WEIGHTS)
+        network.check_choice("weights", self.settings["weights"], WEIGHTS)
         self._euler: CompiledEuler | None = None  # made at reset or first use, per shape; kept across resets
 
     def _clear(self) -> None:
@@ -188,7 +188,7 @@ class RNN(neural.NeuralBackend):
         """|W|_F bounds the spectral radius of the linear part (fastest rate / gamma)."""
         return float(np.linalg.norm(self._system(inst)[0]))
 
-    def _advance(self, inst: "Instance", dt: float, y: np.ndarray) -> neural.Integration:
+    def _advance(self, inst: "Instance", dt: float, y: np.ndarray) -> network.Integration:
         """One period: compiled forward Euler (:class:`CompiledEuler`), else the numpy right-hand side."""
         if self.settings["integrator"] != "euler":
             return self._integrate(inst, dt, y, *self._dynamics(*self._system(inst)))
@@ -197,7 +197,7 @@ class RNN(neural.NeuralBackend):
         h = dt / substeps
         euler = self._compiled_euler(inst.n, inst.A.shape[0])
         y = euler(y, W, l, lo[: inst.n], hi[: inst.n], h, self.gain.sampled(self.t, h, substeps))
-        return neural.Integration(y, substeps, substeps)
+        return network.Integration(y, substeps, substeps)
 
     def _compiled_euler(self, n: int, m: int) -> CompiledEuler:
         """The compiled Euler loop for n primal, m dual unknowns (SX evaluation if ``QPBENCH_NO_CODEGEN`` is set)."""
@@ -207,7 +207,7 @@ class RNN(neural.NeuralBackend):
 
     def _dynamics(
         self, W: np.ndarray, l: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[neural.Rhs, neural.Rhs]:
+    ) -> tuple[network.Rhs, network.Rhs]:
         """Right-hand side gamma(t) (-y + P(y - (W y - l))) and its Jacobian."""
         gain = self.gain
         eye = np.eye(W.shape[0])

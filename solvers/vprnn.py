@@ -18,7 +18,7 @@ instances -- and the exact derivatives of that path.  Integrators:
 
 ``exact`` (default)
     (27) is elementwise, so delta(t_k) follows from delta(t_{k-1}) in closed form
-    (``neural.saturation_flow``) whatever path W(t), l(t) takes between the two
+    (``network.saturation_flow``) whatever path W(t), l(t) takes between the two
     instances, and z(t_k) = W_k^-1 (l_k + delta(t_k)) by (26): the continuous
     network at the sample times, one linear solve per tick.
 ``euler``
@@ -40,7 +40,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgesv
 
-from qpbench.backends import neural
+from qpbench.backends import network, neural
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -72,7 +72,7 @@ class VPRNN(neural.NeuralBackend):
     """
 
     name: ClassVar[str] = "vprnn"
-    integrators: ClassVar[tuple[str, ...]] = ("exact", "euler", *neural.IVP_METHODS)
+    integrators: ClassVar[tuple[str, ...]] = ("exact", "euler", *network.IVP_METHODS)
     defaults: ClassVar[dict[str, Any]] = {
         **neural.NeuralBackend.defaults,
         "gain": "capped",
@@ -89,7 +89,7 @@ class VPRNN(neural.NeuralBackend):
         lo, hi = self.settings["delta_minus"], self.settings["delta_plus"]
         if not (lo < 0.0 < hi):
             raise ValueError(f"settings delta_minus={lo!r}, delta_plus={hi!r}: need delta_minus < 0 < delta_plus")
-        neural.check_choice("linear_solve", self.settings["linear_solve"], LINEAR_SOLVES)
+        network.check_choice("linear_solve", self.settings["linear_solve"], LINEAR_SOLVES)
 
     def _clear(self) -> None:
         super()._clear()
@@ -115,7 +115,7 @@ class VPRNN(neural.NeuralBackend):
         """
         return scipy.linalg.lstsq(W, r, cond=self.settings["rcond"], lapack_driver="gelsy", check_finite=False)[0]
 
-    def _advance(self, inst: "Instance", dt: float, z: np.ndarray) -> neural.Integration:
+    def _advance(self, inst: "Instance", dt: float, z: np.ndarray) -> network.Integration:
         W, l = inst.W, inst.l
         prev = self._previous
         W0, l0 = prev if prev is not None and prev[0].shape == W.shape else (W, l)
@@ -125,14 +125,14 @@ class VPRNN(neural.NeuralBackend):
         t0 = self.t
         if s["integrator"] == "exact":
             G = self.gain.integral(t0, t0 + dt)
-            delta = neural.saturation_flow(W0 @ z - l0, G, s["delta_minus"], s["delta_plus"])
-            return neural.Integration(solve(W, l + delta), 1, 0)
+            delta = network.saturation_flow(W0 @ z - l0, G, s["delta_minus"], s["delta_plus"])
+            return network.Integration(solve(W, l + delta), 1, 0)
         self.W_dot, self.l_dot = (W - W0) / dt, (l - l0) / dt
         return self._integrate(inst, dt, z, *self._dynamics(W0, l0, t0, solve))
 
     def _dynamics(
         self, W0: np.ndarray, l0: np.ndarray, t0: float, solve: LinearSolve
-    ) -> tuple[neural.Rhs, neural.Rhs]:
+    ) -> tuple[network.Rhs, network.Rhs]:
         """Right-hand side zdot of (29) along W(t) = W0 + (t - t0) Wdot, and its Jacobian."""
         W_dot, l_dot, gain = self.W_dot, self.l_dot, self.gain
         lo, hi = self.settings["delta_minus"], self.settings["delta_plus"]
@@ -140,7 +140,7 @@ class VPRNN(neural.NeuralBackend):
         def rhs(t: float, z: np.ndarray) -> np.ndarray:
             W = W0 + (t - t0) * W_dot
             delta = W @ z - (l0 + (t - t0) * l_dot)
-            return solve(W, l_dot - W_dot @ z - gain(t) * neural.saturate(delta, lo, hi))
+            return solve(W, l_dot - W_dot @ z - gain(t) * network.saturate(delta, lo, hi))
 
         def jac(t: float, z: np.ndarray) -> np.ndarray:
             W = W0 + (t - t0) * W_dot

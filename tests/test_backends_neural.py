@@ -16,9 +16,9 @@ import qpsolvers
 from scipy.integrate import quad, solve_ivp
 
 import qpbench
+from qpbench.backends import network
 from qpbench.backends.base import Status
 from qpbench.model.codegen import CompiledFunction, SXFunction
-from qpbench.backends import neural
 from qpbench.solvers.rnn import CHUNK, RNN, RNN_WEIGHTS, CompiledEuler
 
 DT = 1e-3
@@ -99,9 +99,9 @@ def test_rnn_rejects_unknown_weights():
         qpbench.backend("rnn", weights="paper")
 
 
-@pytest.mark.parametrize("kind", neural.GAINS)
+@pytest.mark.parametrize("kind", network.GAINS)
 def test_gain_schedule_and_its_integral(kind):
-    gain = neural.Gain(kind, beta=7.0, cap=3.0, power=0.5)
+    gain = network.Gain(kind, beta=7.0, cap=3.0, power=0.5)
     expected = {
         "exp": lambda t: 7.0 * math.exp(t),
         "capped": lambda t: 7.0 * min(math.exp(t), 3.0),
@@ -118,9 +118,9 @@ def test_gain_schedule_and_its_integral(kind):
 @pytest.mark.parametrize("kind", ["exp", "power"])
 def test_saturation_flow_solves_27_28(delta0, kind):
     """The closed-form flow of d(delta)/dt = -gamma(t) phi(delta) against scipy's integrator."""
-    gain, lo, hi = neural.Gain(kind, beta=3.0, power=2.0), -2.0, 4.0
+    gain, lo, hi = network.Gain(kind, beta=3.0, power=2.0), -2.0, 4.0
     ode = solve_ivp(lambda t, d: -gain(t) * np.clip(d, lo, hi), (0.2, 1.1), [delta0], rtol=1e-11, atol=1e-13)
-    exact = neural.saturation_flow(np.array([delta0]), gain.integral(0.2, 1.1), lo, hi)
+    exact = network.saturation_flow(np.array([delta0]), gain.integral(0.2, 1.1), lo, hi)
     assert exact[0] == pytest.approx(ode.y[0, -1], rel=1e-7, abs=1e-11)
 
 
@@ -370,10 +370,10 @@ def random_network(n, m, seed):
 
 
 def numpy_euler(backend, W, l, lb, ub, y0, t0, dt, substeps):
-    """The RNN's numpy right-hand side integrated by ``neural.integrate`` (forward Euler)."""
+    """The RNN's numpy right-hand side integrated by ``network.integrate`` (forward Euler)."""
     free = np.full(W.shape[0] - lb.size, np.inf)
     rhs, _ = backend._dynamics(W, l, np.concatenate([lb, -free]), np.concatenate([ub, free]))
-    return neural.integrate(rhs, y0, t0, dt, "euler", substeps, 1e-6, 1e-9).y
+    return network.integrate(rhs, y0, t0, dt, "euler", substeps, 1e-6, 1e-9).y
 
 
 @pytest.mark.parametrize("compile", [True, False])

@@ -11,7 +11,8 @@ import pytest
 import qpsolvers
 
 import qpbench
-from qpbench.experiments import bench, bench_export
+from qpbench.experiments import bench, bench_export, bench_stats
+from qpbench.experiments.test_set import build_test_set, collect_states
 from qpbench.report import bench_report
 from qpbench.backends.presets import solver_options
 
@@ -23,8 +24,8 @@ PRESETS = ("default", "mid", "high")
 @pytest.fixture(scope="module")
 def small_benchmark(tmp_path_factory):
     problem = qpbench.load_problem("sinusoid")
-    states = bench.collect_states(problem, 20, seed=3, duration=1.0)
-    test_set = bench.build_test_set(problem, states, qpbench.FORMULATIONS_OF_22)
+    states = collect_states(problem, 20, seed=3, duration=1.0)
+    test_set = build_test_set(problem, states, qpbench.FORMULATIONS_OF_22)
     backends = {name: qpbench.registry().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
     rows = bench.run_benchmark(test_set, backends, PRESETS, repeats=2)
     out = tmp_path_factory.mktemp("bench")
@@ -67,7 +68,7 @@ def test_metrics_equal_qpsolvers_own(small_benchmark):
             continue
         solver = QPSOLVERS_NAMES[row["backend"]]
         solution = qpsolvers.solve_problem(by_name[row["instance"]].as_qpsolvers(), solver=solver,
-                                           **solver_options(solver, row["settings"]))
+                                           **solver_options(solver, row["preset"]))
         if not solution.found:  # qpsolvers leaves the residuals undefined (inf)
             continue
         for key, value in (("primal_residual", solution.primal_residual()), ("dual_residual", solution.dual_residual()),
@@ -90,7 +91,7 @@ def test_success_follows_the_qpbenchmark_rule(small_benchmark):
         if row["backend"] in QPSOLVERS_NAMES and row["mode"] == "cold":
             solver = QPSOLVERS_NAMES[row["backend"]]
             solution = qpsolvers.solve_problem(by_name[row["instance"]].as_qpsolvers(), solver=solver,
-                                               **solver_options(solver, row["settings"]))
+                                               **solver_options(solver, row["preset"]))
             assert row["found"] == bool(solution.found), row
     assert bench.succeeded(True, [1e-6, 0.0, 0.0], 1e-6) is False  # strictly below, as qpbenchmark
 
@@ -100,7 +101,7 @@ def test_cost_and_qdot_errors_against_the_reference(small_benchmark):
     by_name = {i.name: i for i in test_set}
     for row in rows:
         item = by_name[row["instance"]]
-        if row["success"] and row["settings"] == "mid" and item.reference is not None:
+        if row["success"] and row["preset"] == "mid" and item.reference is not None:
             assert row["qdot_error"] < 1e-2
             assert row["cost_error"] > -1e-4  # nobody beats the reference by more than its accuracy
 
@@ -121,7 +122,7 @@ def test_export_and_import_round_trip(small_benchmark):
 
 def test_report_success_rates_match_the_csv(small_benchmark):
     _, _, _, _, out = small_benchmark
-    rows = bench.read_rows(out / "bench.csv")
+    rows = bench_stats.read_rows(out / "bench.csv")
     report = (out / "report.md").read_text()
     section = None
     seen = 0
@@ -133,7 +134,7 @@ def test_report_success_rates_match_the_csv(small_benchmark):
         cells = [c.strip() for c in line.strip("|").split("|")]
         if section and len(cells) == 11 and cells[0] not in ("backend", "---"):
             group = [r for r in rows if (r["formulation"], r["mode"]) == section
-                     and r["backend"] == cells[0] and r["settings"] == cells[1]]
+                     and r["backend"] == cells[0] and r["preset"] == cells[1]]
             assert float(cells[2]) == pytest.approx(100 * np.mean([r["success"] for r in group]), abs=0.05)
             with_reference = [r["success"] for r in group if r["has_reference"]]
             assert cells[3] == (f"{100 * np.mean(with_reference):.1f}" if with_reference else "-")
@@ -145,13 +146,13 @@ def test_shifted_geometric_mean_is_qpbenchmarks():
     from qpbenchmark.shgeom import shgeom
 
     values = np.array([1.0, 100.0, 2e-5, 0.0])
-    assert bench.shifted_geometric_mean(values) == pytest.approx(shgeom(values, 10.0), rel=1e-12)
-    assert bench.shifted_geometric_mean(np.array([1.0, 100.0]), shift=10) == pytest.approx(np.sqrt(11 * 110) - 10)
+    assert bench_stats.shifted_geometric_mean(values) == pytest.approx(shgeom(values, 10.0), rel=1e-12)
+    assert bench_stats.shifted_geometric_mean(np.array([1.0, 100.0]), shift=10) == pytest.approx(np.sqrt(11 * 110) - 10)
     rows = [{"backend": "a", "runtime_us": 20.0, "found": True}, {"backend": "a", "runtime_us": 30.0, "found": False},
             {"backend": "b", "runtime_us": 10.0, "found": True}, {"backend": "b", "runtime_us": 10.0, "found": True}]
-    ratios = bench.sgm_ratios(rows)  # a failure counts as the 10 s time limit; normalized by the best backend
+    ratios = bench_stats.sgm_ratios(rows)  # a failure counts as the 10 s time limit; normalized by the best backend
     best = shgeom(np.array([10e-6, 10e-6]), 10.0)
-    assert ratios == {"a": pytest.approx(shgeom(np.array([20e-6, bench.TIME_LIMIT_S]), 10.0) / best), "b": 1.0}
+    assert ratios == {"a": pytest.approx(shgeom(np.array([20e-6, bench_stats.TIME_LIMIT_S]), 10.0) / best), "b": 1.0}
 
 
 QPBENCHMARK_RUN = """

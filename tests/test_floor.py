@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench.experiments import floor
+from qpbench.experiments import blame, floor
 from qpbench.sim import harness
 from qpbench.backends.base import Backend, Status, StepResult
 from qpbench.cli import cli
@@ -187,8 +187,8 @@ def test_a_plant_limited_run_keeps_the_trocar_on_the_kinematic_plant(tmp_path):
     )  # open loop: no correction at all
     assert record["stiff_replay"]["safe"] and record["stiff_closed_loop"]["safe"]
     assert record["stiff"]["kp"] == [STIFF_KP] * 7 and record["stiff"]["inner_steps"] > 1
-    assert floor.verdict(run, record) == "plant"
-    assert "safe on the kinematic plant" in floor.reason(run, record)
+    assert blame.verdict(run, record) == "plant"
+    assert "safe on the kinematic plant" in blame.reason(run, record)
 
 
 def test_a_drifting_controller_is_the_controllers_fault():
@@ -200,25 +200,25 @@ def test_a_drifting_controller_is_the_controllers_fault():
         and not record["kinematic"]["safe"]
         and record["kinematic"]["rcm_breach_s"] > 0.0
     )
-    assert floor.verdict(run, record) == "controller"
-    assert floor.reason(run, record).startswith("unsafe on the kinematic plant too: RCM max")
+    assert blame.verdict(run, record) == "controller"
+    assert blame.reason(run, record).startswith("unsafe on the kinematic plant too: RCM max")
 
 
 def test_the_verdict_rule_on_hand_built_summaries():
     plant_floor = {"kinematic": SAFE, "dynamic_replay": UNSAFE, "stiff_replay": SAFE}
-    assert floor.verdict(SAFE, None) == "safe"
-    assert floor.verdict(UNSAFE, plant_floor) == "plant"
-    assert floor.verdict(UNSAFE, {"kinematic": UNSAFE}) == "controller"
-    assert floor.verdict(HELD, {"kinematic": HELD}) == "controller"  # holds on a perfect robot too
+    assert blame.verdict(SAFE, None) == "safe"
+    assert blame.verdict(UNSAFE, plant_floor) == "plant"
+    assert blame.verdict(UNSAFE, {"kinematic": UNSAFE}) == "controller"
+    assert blame.verdict(HELD, {"kinematic": HELD}) == "controller"  # holds on a perfect robot too
     assert (
-        floor.verdict(HELD, plant_floor) == "plant"
+        blame.verdict(HELD, plant_floor) == "plant"
     )  # holds only where the plant took it off the trocar
-    assert floor.verdict(UNSAFE, None) is None and floor.verdict(UNSAFE, {"error": "boom"}) is None
+    assert blame.verdict(UNSAFE, None) is None and blame.verdict(UNSAFE, {"error": "boom"}) is None
     assert (
-        floor.verdict({"error": "crash"}, plant_floor) is None
-        and floor.verdict(None, plant_floor) is None
+        blame.verdict({"error": "crash"}, plant_floor) is None
+        and blame.verdict(None, plant_floor) is None
     )
-    assert "3147 held ticks" in floor.reason(HELD, {"kinematic": HELD})
+    assert "3147 held ticks" in blame.reason(HELD, {"kinematic": HELD})
 
 
 @pytest.mark.parametrize(
@@ -242,7 +242,7 @@ def test_the_verdict_rule_on_hand_built_summaries():
     ],
 )
 def test_scenario_labels(verdicts, unsafe, label):
-    assert floor.scenario_label(verdicts, unsafe) == label
+    assert blame.scenario_label(verdicts, unsafe) == label
 
 
 def test_scenario_summary_floors_are_the_best_plant_limited_run():
@@ -265,7 +265,7 @@ def test_scenario_summary_floors_are_the_best_plant_limited_run():
         },
         "c": {"kinematic": HELD, "dynamic_replay": UNSAFE, "stiff_replay": UNSAFE},
     }
-    summary = floor.scenario_summary(runs, records)
+    summary = blame.scenario_summary(runs, records)
     assert summary["label"] == "plant-limited" and summary["counts"] == {
         "safe": 0,
         "controller": 1,

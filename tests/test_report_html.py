@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from qpbench.report import claims
 from qpbench.report import html as html_report
 from qpbench.cli import cli
 from qpbench.report.tables import markdown_table
@@ -54,20 +55,20 @@ def test_claims_agree_and_disagree_with_the_numbers():
     rows = [summary("daqp-native"), summary("vprnn", tip_rms_mm=0.002, convergence_time_s=0.3),
             summary("rnn", tip_max_mm=13.9, rcm_max_mm=16.8, tip_rms_mm=8.8, convergence_time_s=None),
             summary("slow", convergence_time_s=0.5, tip_rms_mm=0.001)]
-    claims = {c["backend"]: c for c in html_report.check_claims(rows)}
-    assert claims["daqp-native"]["tip"].agree and claims["daqp-native"]["rcm"].agree
-    assert not claims["rnn"]["tip"].agree and not claims["rnn"]["rcm"].agree
-    assert claims["vprnn"]["best"] is None and claims["vprnn"]["convergence"] is None
+    graded = {c["backend"]: c for c in claims.check_claims(rows)}
+    assert graded["daqp-native"]["tip"].agree and graded["daqp-native"]["rcm"].agree
+    assert not graded["rnn"]["tip"].agree and not graded["rnn"]["rcm"].agree
+    assert graded["vprnn"]["best"] is None and graded["vprnn"]["convergence"] is None
     # vprnn better on tip RMS, equal on the rest: agree; worse on tip RMS than "slow": disagree.
-    assert claims["daqp-native"]["best"].agree and "better" in claims["daqp-native"]["best"].detail
-    assert not claims["slow"]["best"].agree and "worse" in claims["slow"]["best"].detail
+    assert graded["daqp-native"]["best"].agree and "better" in graded["daqp-native"]["best"].detail
+    assert not graded["slow"]["best"].agree and "worse" in graded["slow"]["best"].detail
     # 0.3 s against 0.0 s: slower; against never: agree; against 0.5 s: faster.
-    assert not claims["daqp-native"]["convergence"].agree
-    assert claims["rnn"]["convergence"].agree and claims["slow"]["convergence"].agree
+    assert not graded["daqp-native"]["convergence"].agree
+    assert graded["rnn"]["convergence"].agree and graded["slow"]["convergence"].agree
 
 
 def test_equal_metrics_are_not_better():
-    verdict = html_report.best_verdict(summary("vprnn", tip_rms_mm=0.003 * 1.005), summary("daqp-native"))
+    verdict = claims.best_verdict(summary("vprnn", tip_rms_mm=0.003 * 1.005), summary("daqp-native"))
     assert not verdict.agree and verdict.detail.count("equal") == 3
 
 

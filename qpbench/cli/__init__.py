@@ -151,8 +151,8 @@ def video(problem: str, solver: str | None, solvers: str | None, out: Path | Non
 @click.option("--instances", "n_instances", type=click.IntRange(min=3), default=200, show_default=True,
               help="States collected (each becomes one instance per formulation).")
 @click.option("--solvers", default="all", show_default=True, help="Comma-separated QP backends, or all.")
-@click.option("--settings", "presets", default="default,low,mid,high", show_default=True,
-              help="Accuracy presets, comma-separated.")
+@click.option("--presets", "--settings", "presets", default="default,low,mid,high", show_default=True,
+              help="Accuracy presets, comma-separated (--settings: the name before 0.9).")
 @click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True, help="Solves per timing (median).")
 @seed_option
 @click.option("--out", type=click.Path(path_type=Path), default=None,

@@ -223,6 +223,7 @@ def video(problem_name: str, solver: str | None, solvers: str | None, out: Path 
 def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repeats: int, seed: int,
            out: Path | None) -> None:
     from qpbench.experiments import bench as instance_bench
+    from qpbench.experiments import test_set as test_set_
 
     available = instance_bench.qp_backends()
     names = list(available) if solvers == "all" else parse_solvers(solvers)
@@ -230,22 +231,22 @@ def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repea
     if not_qp:
         raise ValueError(f"not QP backends (the instance benchmark needs one): {', '.join(not_qp)}")
     chosen = [p.strip() for p in presets.split(",") if p.strip()]
-    unknown = [p for p in chosen if p not in instance_bench.SETTINGS]
+    unknown = [p for p in chosen if p not in instance_bench.PRESETS]
     if unknown or not chosen:
-        raise ValueError(f"unknown settings {unknown}; choose from {', '.join(instance_bench.SETTINGS)}")
+        raise ValueError(f"--presets: unknown {unknown}; choose from {', '.join(instance_bench.PRESETS)}")
     problem = qpbench.load_problem(problem_name, seed=seed)
     run_ticks(problem)
     out = files.writable_folder(out or Path("out") / f"bench-{problem.name}")
     console.print(f"collecting {n_instances} states along a closed-loop run of {problem.name} ...")
-    states = instance_bench.collect_states(problem, n_instances, seed)
-    test_set = instance_bench.build_test_set(problem, states, FORMULATIONS_OF_22)
+    states = test_set_.collect_states(problem, n_instances, seed)
+    test_set = test_set_.build_test_set(problem, states, FORMULATIONS_OF_22)
     with progress_bar() as bar:
         task = bar.add_task("solving", total=len(names) * len(chosen) * len(instance_bench.MODES))
         rows = instance_bench.run_benchmark(
             test_set, {n: available[n] for n in names}, chosen, repeats,
             progress=lambda label: bar.update(task, advance=1, description=label),
         )
-    meta = {"problem": problem.name, "seed": seed, "repeats": repeats, "settings": chosen, "backends": names}
+    meta = {"problem": problem.name, "seed": seed, "repeats": repeats, "presets": chosen, "backends": names}
     bench_report.write_outputs(out, rows, test_set, meta)
     record_environment(out)
     out_console.print((out / "report.md").read_text())

@@ -17,7 +17,7 @@ import numpy as np
 import qpsolvers
 
 from qpbench.common.files import write_atomic
-from qpbench.experiments.bench import TestInstance
+from qpbench.experiments.test_set import TestInstance
 
 
 def diagnostics_csv(test_set: list[TestInstance]) -> str:

@@ -8,8 +8,10 @@ from pathlib import Path
 from typing import Any
 
 from qpbench.common.files import write_atomic, write_json
-from qpbench.experiments.bench import (GEOMETRIC_SHIFT_S, MODES, TIME_LIMIT_S, TestInstance, aggregate,
-                                       qpbenchmark_view, rows_to_csv)
+from qpbench.experiments.bench import MODES
+from qpbench.experiments.bench_stats import (GEOMETRIC_SHIFT_S, TIME_LIMIT_S, aggregate, qpbenchmark_view,
+                                             rows_to_csv)
+from qpbench.experiments.test_set import TestInstance
 from qpbench.experiments.bench_export import diagnostics_summary, export_test_set, write_qpbenchmark_modules
 
 
@@ -60,14 +62,14 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
               f"{v['runtime_sgm_ratio']:.1f} |" for v in view],
             "",
         ]
-    header = ("| backend | settings | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
+    header = ("| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
               "primal res. p50 | p95 | qdot err. p95 |")
     for formulation in sorted({r["formulation"] for r in rows}):
         for mode in MODES:
             lines += [f"## {formulation}, {mode}", "", header, "|" + "---|" * 11]
             for a in aggregate([r for r in rows if r["formulation"] == formulation and r["mode"] == mode]):
                 lines.append(
-                    f"| {a['backend']} | {a['settings']} | {_fmt(a['success_rate'], '.1f')} | "
+                    f"| {a['backend']} | {a['preset']} | {_fmt(a['success_rate'], '.1f')} | "
                     f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
                     f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | {a['runtime_sgm_ratio']:.1f} | "
                     f"{_fmt(a['primal_residual_p50'], '.1e')} | {_fmt(a['primal_residual_p95'], '.1e')} | "

@@ -203,7 +203,7 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
     rows = [r for r in aggregate if r["mode"] == mode]
     formulations = sorted({r["formulation"] for r in rows})
     backends = list(dict.fromkeys(r["backend"] for r in rows))
-    markers = dict(zip(dict.fromkeys(r["settings"] for r in rows), "osD^vP*"))
+    markers = dict(zip(dict.fromkeys(r["preset"] for r in rows), "osD^vP*"))
     metrics = (("primal_residual_p95", "primal residual p95"), ("qdot_error_p95", "qdot error p95 [rad/s]"))
     fig, axes = subplots(2, len(formulations), figsize=(5 * len(formulations) + 3, 8), layout="constrained",
                              squeeze=False, sharey="row")
@@ -212,7 +212,7 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
             ax = axes[row, col]
             for i, backend in enumerate(backends):
                 style = line_style(i)
-                points = {r["settings"]: (r["runtime_median_us"], float(np.clip(r[key], *BENCH_ACCURACY_RANGE)))
+                points = {r["preset"]: (r["runtime_median_us"], float(np.clip(r[key], *BENCH_ACCURACY_RANGE)))
                           for r in rows if r["formulation"] == formulation and r["backend"] == backend
                           and r.get(key) is not None}
                 joined = [points[p] for p in ("low", "mid", "high") if p in points]

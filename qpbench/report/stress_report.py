@@ -6,9 +6,9 @@
 - ``stress.md``: one table per formulation, a row per backend and a column per
   scenario, each cell ``RCM max [mm] / held ticks`` and ``UNSAFE`` where the
   run was (``docs/harness.md``, "Safety keys"), with whose fault it is
-  (``plant`` or ``controller``, :func:`qpbench.experiments.floor.verdict`) where the
+  (``plant`` or ``controller``, :func:`qpbench.experiments.blame.verdict`) where the
   floors were computed; then, per formulation, what limits each scenario and
-  its floors (:func:`qpbench.experiments.floor.scenario_summary`);
+  its floors (:func:`qpbench.experiments.blame.scenario_summary`);
 - ``stress.json``: the same numbers (each summary with its ``verdict``);
 - ``floor.json``: ``formulation -> scenario ->`` the floor summary of the folder;
 - ``stress-<formulation>.png``: :func:`qpbench.report.figures.stress_figure`.

@@ -1,0 +1,116 @@
+"""The paper's claims (Sec. V) checked against a comparison's numbers, per backend.
+
+:func:`check_claims` grades four claims of Hu et al.: the tip error stays
+within 5 mm (Fig. 5), the RCM error within 15 mm (Fig. 6), VPRNN tracks best
+and converges fastest.  Each grade is a :class:`Verdict`: agree or disagree,
+a short reason and the numbers behind it.  The page shows them
+(:func:`qpbench.report.html.claims_html`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+#: The paper's bounds (Sec. V): tip error within 5 mm (Fig. 5), RCM error within 15 mm (Fig. 6).
+TIP_BOUND_MM, RCM_BOUND_MM = 5.0, 15.0
+#: Relative difference under which two metrics are equal when checking "VPRNN is best".
+CLAIM_RTOL = 0.01
+#: Convergence times closer than this (s, one control period) are equal.
+CONVERGENCE_TOL_S = 1e-3
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A claim checked on one backend: ``agree`` or ``disagree``, a short reason and the numbers behind it."""
+
+    agree: bool
+    reason: str
+    detail: str
+
+
+def within(value: float | None, bound: float, what: str) -> Verdict:
+    """``value <= bound`` (mm); a missing value disagrees."""
+    if value is None:
+        return Verdict(False, f"no {what}", f"no {what}")
+    return Verdict(value <= bound, f"{value:.3g} mm", f"{what} {value:.4g} mm {'<=' if value <= bound else '>'} {bound:g} mm")
+
+
+def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: bool) -> str:
+    """``better``, ``equal`` (within :data:`CLAIM_RTOL`), ``worse`` or ``n/a`` for VPRNN's value against another's."""
+    if ours is None or theirs is None:
+        return "n/a"
+    if math.isclose(ours, theirs, rel_tol=CLAIM_RTOL, abs_tol=1e-12):
+        return "equal"
+    return "better" if (ours < theirs) == lower_is_better else "worse"
+
+
+def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
+    """"VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
+
+    Agree when VPRNN is better on at least one of tip RMS, RCM RMS (lower)
+    and mean mu (higher), and worse on none; equal counts as not better.
+    """
+    keys = (("tip_rms_mm", "tip RMS", True), ("rcm_rms_mm", "RCM RMS", True), ("mu_mean", "mean mu", False))
+    outcomes = {label: _compare_metric(vprnn.get(k), other.get(k), lower) for k, label, lower in keys}
+    agree = "better" in outcomes.values() and "worse" not in outcomes.values() and "n/a" not in outcomes.values()
+    reason = ", ".join(f"{label.split()[0 if 'RMS' in label else 1]} {outcome}" for label, outcome in outcomes.items())
+    detail = ", ".join(f"{label} {_fmt(vprnn.get(k))} vs {_fmt(other.get(k))}: {outcomes[label]}"
+                       for k, label, _ in keys)
+    return Verdict(agree, reason, detail)
+
+
+def convergence_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
+    """"VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``, None: never).
+
+    Agree when VPRNN converges and ``other`` converges later (by more than
+    :data:`CONVERGENCE_TOL_S`) or never.
+    """
+    ours, theirs = vprnn.get("convergence_time_s"), other.get("convergence_time_s")
+    detail = f"VPRNN {_fmt_time(ours)}, this backend {_fmt_time(theirs)}"
+    if ours is None:
+        return Verdict(False, "VPRNN never converges", detail)
+    if theirs is None:
+        return Verdict(True, "this one never converges", detail)
+    if abs(ours - theirs) <= CONVERGENCE_TOL_S:
+        return Verdict(False, "equal", detail)
+    return Verdict(ours < theirs, "faster" if ours < theirs else "slower", detail)
+
+
+def _fmt(value: Any) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _fmt_time(value: float | None) -> str:
+    return "never" if value is None else f"{value:.3f} s"
+
+
+def vprnn_row(rows: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | None:
+    """The summary of ``vprnn`` (else of the first backend named ``vprnn*``), or None."""
+    named = {r["backend"]: r for r in rows}
+    if "vprnn" in named:
+        return named["vprnn"]
+    return next((r for name, r in named.items() if name.startswith("vprnn")), None)
+
+
+def check_claims(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The paper's claims (Sec. V) per backend: ``backend, tip, rcm, best, convergence`` verdicts.
+
+    ``tip``: tip max within 5 mm; ``rcm``: RCM max within 15 mm; ``best`` and
+    ``convergence``: VPRNN (:func:`vprnn_row`) against this backend (None for
+    VPRNN itself or without a VPRNN run).
+    """
+    vprnn = vprnn_row(rows)
+    table = []
+    for r in rows:
+        other = vprnn is not None and r["backend"] != vprnn["backend"]
+        table.append({
+            "backend": r["backend"],
+            "tip": within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
+            "rcm": within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
+            "best": best_verdict(vprnn, r) if other else None,
+            "convergence": convergence_verdict(vprnn, r) if other else None,
+        })
+    return table

@@ -21,17 +21,20 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 import warnings
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import qpsolvers
 
 import qpbench
-from qpbench.backends.base import Timer
+from qpbench.common.timing import Timer
 
-from states import trocar_rollout
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' state helpers
+from states import trocar_rollout  # noqa: E402
 
 
 def parse_args() -> argparse.Namespace:

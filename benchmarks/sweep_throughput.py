@@ -8,7 +8,7 @@ On the same (backend, seed) tasks, in one process and one sitting::
    process (the baseline: what a user would write without Dask; it loads
    the scenario for every run);
 2. a loop of the sweep's own task function in this process
-   (``run_task``: the scenario loaded once, the seed applied per run, the
+   (``qpbench.experiments.runner.execute``: the scenario loaded once, the seed applied per run, the
    start offsets; no Dask);
 3. ``qpbench.sweep`` on a local cluster of 1 worker, then of 2 workers
    (the task phase is timed from the first to the last finished task, the
@@ -70,12 +70,12 @@ def plain_loop(args: argparse.Namespace) -> float:
 
 def task_loop(args: argparse.Namespace) -> float:
     """Seconds for the tasks as a loop of the sweep's task function in this process (no Dask)."""
-    from qpbench.experiments.sweep import make_scenario, run_task
+    from qpbench.experiments import runner
 
-    scenario = make_scenario(args.problem, None, "dynamic", args.duration, 0)
+    setup = runner.make_setup(args.problem, None, "dynamic", args.duration, 0)
     start = time.perf_counter()
     for seed in range(args.seeds):
-        run_task(scenario, args.backend, seed)
+        runner.execute(setup, runner.Task(args.backend, seed))
     return time.perf_counter() - start
 
 
@@ -103,9 +103,10 @@ def round_trip_ms(count: int = 1000) -> float:
     """Milliseconds per task of ``count`` no-op tasks through a 1-worker local cluster: Dask's own cost."""
     from distributed import as_completed
 
-    from qpbench.experiments.sweep import dask_client
+    from qpbench.experiments.executors import DaskCluster
 
-    with dask_client(1, None) as client:
+    with DaskCluster(1) as cluster:
+        client = cluster.client
         client.submit(abs, -1, pure=False).result()  # the worker is up
         start = time.perf_counter()
         for _ in as_completed(client.map(abs, range(-count, 0), pure=False)):

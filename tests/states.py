@@ -11,21 +11,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from qpbench.model.initial import solve_onto
+
 if TYPE_CHECKING:
     from qpbench.model.problem import Problem
 
 
 def project_to_trocar(problem: "Problem", q: np.ndarray, tol: float = 1e-13, max_iter: int = 30) -> np.ndarray:
-    """Joint angles near ``q`` with E_rcm(q) = 0 (2): Gauss-Newton with minimum-norm steps.
+    """Joint angles near ``q`` with E_rcm(q) = 0 (2) (:func:`qpbench.model.initial.solve_onto`, tip free).
 
     Raises ``RuntimeError`` if ``|E_rcm|`` does not fall below ``tol`` (m).
     """
-    for _ in range(max_iter):
-        kin = problem.kinematics(q, problem.rcm)
-        if np.linalg.norm(kin["E_rcm"]) < tol:
-            return q
-        q = q - np.linalg.lstsq(kin["J_rcm"], kin["E_rcm"], rcond=1e-10)[0]
-    raise RuntimeError(f"could not bring q = {q} onto the trocar (|E_rcm| = {np.linalg.norm(kin['E_rcm']):.2e} m)")
+    projected = solve_onto(problem.kinematics, q, problem.rcm, None, tol, max_iter)
+    if projected is None:
+        raise RuntimeError(f"could not bring q = {q} onto the trocar in {max_iter} Gauss-Newton steps")
+    return projected
 
 
 def trocar_rollout(problem: "Problem", ticks: int, period: float) -> list[tuple[np.ndarray, float]]:

@@ -144,20 +144,25 @@ def null_space(J: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
     return Vt[rank:].T
 
 
-def solve_onto(kin: Kinematics, q: np.ndarray, rcm: np.ndarray, tip: np.ndarray, tol: float = 1e-12,
+def solve_onto(kin: Kinematics, q: np.ndarray, rcm: np.ndarray, tip: np.ndarray | None, tol: float = 1e-12,
                max_iter: int = 50) -> np.ndarray | None:
     """Joint angles near ``q`` with the tip at ``tip`` and E_rcm = 0 (2): Gauss-Newton, minimum-norm steps.
 
     The residual is ``[tip(q) - tip; E_rcm(q)]`` with Jacobian ``[J_T; J_rcm]``
-    (4), rank 5 (``docs/problem.md``); None if its norm (m) does not fall
-    below ``tol`` in ``max_iter`` steps.
+    (4), rank 5 (``docs/problem.md``); with ``tip=None`` only ``E_rcm(q)``
+    with ``J_rcm`` (the shaft onto the trocar, the tip free).  None if its
+    norm (m) does not fall below ``tol`` in ``max_iter`` steps.
     """
     for _ in range(max_iter):
         k = kin(q, rcm)
-        residual = np.concatenate([k["tip"] - tip, k["E_rcm"]])
+        if tip is None:
+            residual, jacobian = k["E_rcm"], k["J_rcm"]
+        else:
+            residual = np.concatenate([k["tip"] - tip, k["E_rcm"]])
+            jacobian = np.vstack([k["J_T"], k["J_rcm"]])
         if np.linalg.norm(residual) < tol:
             return q
-        q = q - np.linalg.lstsq(np.vstack([k["J_T"], k["J_rcm"]]), residual, rcond=1e-10)[0]
+        q = q - np.linalg.lstsq(jacobian, residual, rcond=1e-10)[0]
     return None
 
 

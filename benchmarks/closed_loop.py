@@ -29,13 +29,23 @@ from qpbench.experiments.folders import read_series, series_path
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--problem", default="sinusoid", help="scenario name or TOML path (default: sinusoid)")
-    parser.add_argument("--backend", action="append", help="backend name, repeatable (default: osqp)")
-    parser.add_argument("--plant", action="append", choices=list(PLANTS), help="repeatable (default: both)")
-    parser.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    parser.add_argument(
+        "--problem", default="sinusoid", help="scenario name or TOML path (default: sinusoid)"
+    )
+    parser.add_argument(
+        "--backend", action="append", help="backend name, repeatable (default: osqp)"
+    )
+    parser.add_argument(
+        "--plant", action="append", choices=list(PLANTS), help="repeatable (default: both)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="seconds (default: the scenario's)"
+    )
     parser.add_argument("--formulation", default=None, help="override the scenario's formulation")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--mu-gain", action="store_true", help="also run with h0 = 0 to fill mu_gain_pct")
+    parser.add_argument(
+        "--mu-gain", action="store_true", help="also run with h0 = 0 to fill mu_gain_pct"
+    )
     parser.add_argument("--json", default=None, help="write the summaries to this file")
     parser.add_argument("--out", default=None, help="keep the result folders here (one per plant)")
     return parser.parse_args(argv)
@@ -68,14 +78,26 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as scratch:
         root = Path(args.out or scratch)
         for plant in args.plant or list(PLANTS):
-            outcome = qpbench.compare(problem, backends, root / plant, plant=plant, duration=args.duration,
-                                      seed=args.seed, mu_gain=args.mu_gain, rerun=True)
+            outcome = qpbench.compare(
+                problem,
+                backends,
+                root / plant,
+                plant=plant,
+                duration=args.duration,
+                seed=args.seed,
+                mu_gain=args.mu_gain,
+                rerun=True,
+            )
             for record in sorted(outcome.records, key=lambda r: r["order"]):
                 name = f"{record['backend']} / {plant}"
                 summaries[name] = record
-                plant_us[name] = float(np.median(read_series(series_path(outcome.out, record["backend"]))["plant_us"]))
+                plant_us[name] = float(
+                    np.median(read_series(series_path(outcome.out, record["backend"]))["plant_us"])
+                )
     first = next(iter(summaries.values()))
-    print(f"{first['problem']}, {first['formulation']}, {first['duration_s']:g} s, seed {first['seed']}\n")
+    print(
+        f"{first['problem']}, {first['formulation']}, {first['duration_s']:g} s, seed {first['seed']}\n"
+    )
     print(table(summaries, plant_us))
     if args.json:
         with open(args.json, "w") as handle:

@@ -28,8 +28,18 @@ from qpbench.experiments.environment import cpu_model
 from qpbench.sim.plants import make_plant
 
 RHO_SOFT = (1e-6, 1e-7, 1e-8, 1e-9)
-SCENARIOS = ("fast", "unreachable", "start_moving", "sinusoid", "near_limit", "singular", "noise",
-             "random_start:1", "random_start:2", "random_start:3")
+SCENARIOS = (
+    "fast",
+    "unreachable",
+    "start_moving",
+    "sinusoid",
+    "near_limit",
+    "singular",
+    "noise",
+    "random_start:1",
+    "random_start:2",
+    "random_start:3",
+)
 
 
 def reference_states(spec: str, ticks: int) -> tuple[qpbench.Problem, list]:
@@ -57,13 +67,16 @@ def agreement(problem: qpbench.Problem, states: list, rho: float) -> str:
     for inst, reference in states:
         H, f, A, b, lo, hi = backend.levels(inst)
         data = hierarchy.daqp_data(H, f, A, b, lo, hi)
-        x, _, flag, _ = daqp.solve(*data[:5], np.zeros(data.bupper.size, dtype=np.intc), data.break_points,
-                                   rho_soft=rho)
+        x, _, flag, _ = daqp.solve(
+            *data[:5], np.zeros(data.bupper.size, dtype=np.intc), data.break_points, rho_soft=rho
+        )
         flags[flag] = flags.get(flag, 0) + 1
         diffs.append(float(np.abs(x - reference.qdot).max()))
         worse += hierarchy.task_residuals(A, b, x)[0] > reference.info["tip_residual"] + 1e-6
-    return (f"rho_soft {rho:g}: |dqdot| median {np.median(diffs):.1e} max {max(diffs):.1e}; "
-            f"exit flags {dict(sorted(flags.items()))}; worse tip {worse}")
+    return (
+        f"rho_soft {rho:g}: |dqdot| median {np.median(diffs):.1e} max {max(diffs):.1e}; "
+        f"exit flags {dict(sorted(flags.items()))}; worse tip {worse}"
+    )
 
 
 def warm_start(name: str, ticks: int) -> str:

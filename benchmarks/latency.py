@@ -40,21 +40,34 @@ from states import trocar_rollout  # noqa: E402
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--problem", default="sinusoid", help="scenario name or TOML path")
-    parser.add_argument("--formulation", default=None, help="paper, projected or condensed (scenario's default)")
+    parser.add_argument(
+        "--formulation", default=None, help="paper, projected or condensed (scenario's default)"
+    )
     parser.add_argument("--preset", default="default", help="accuracy preset of every backend")
-    parser.add_argument("--ticks", type=int, default=100, help="consecutive control ticks of the run")
+    parser.add_argument(
+        "--ticks", type=int, default=100, help="consecutive control ticks of the run"
+    )
     parser.add_argument("--repeats", type=int, default=10, help="passes over the run per backend")
-    parser.add_argument("--backends", default="all", help="comma-separated backend names, or all (QP + nullspace)")
+    parser.add_argument(
+        "--backends", default="all", help="comma-separated backend names, or all (QP + nullspace)"
+    )
     return parser.parse_args()
 
 
 def percentiles(samples: list[float]) -> tuple[float, float, float, float]:
     """Median, p95, p99 and max of ``samples``."""
     a = np.asarray(samples)
-    return float(np.median(a)), float(np.percentile(a, 95)), float(np.percentile(a, 99)), float(a.max())
+    return (
+        float(np.median(a)),
+        float(np.percentile(a, 95)),
+        float(np.percentile(a, 99)),
+        float(a.max()),
+    )
 
 
-def time_backend(name: str, preset: str, problem: qpbench.Problem, instances: list, repeats: int) -> dict:
+def time_backend(
+    name: str, preset: str, problem: qpbench.Problem, instances: list, repeats: int
+) -> dict:
     """Solve times (µs), whole-step times, iterations and statuses of ``name`` over the run."""
     backend = qpbench.backend(name, preset=preset)
     solve, step, iterations, statuses = [], [], [], Counter()
@@ -67,7 +80,12 @@ def time_backend(name: str, preset: str, problem: qpbench.Problem, instances: li
             solve.append(s.solve_time_us)
             iterations.append(s.iterations)
             statuses[s.status.value] += 1
-    return {"solve": solve, "step": step, "iterations": float(np.mean(iterations)), "statuses": statuses}
+    return {
+        "solve": solve,
+        "step": step,
+        "iterations": float(np.mean(iterations)),
+        "statuses": statuses,
+    }
 
 
 def time_naive(solver: str, instances: list, repeats: int) -> dict:
@@ -88,8 +106,10 @@ def row(label: str, result: dict) -> str:
     med, p95, p99, worst = percentiles(result["solve"])
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(result["statuses"].items())) or "-"
     its = "-" if np.isnan(result["iterations"]) else f"{result['iterations']:.1f}"
-    return (f"| {label} | {med:.1f} | {p95:.1f} | {p99:.1f} | {worst:.0f} | {np.median(result['step']):.1f} "
-            f"| {its} | {statuses} |")
+    return (
+        f"| {label} | {med:.1f} | {p95:.1f} | {p99:.1f} | {worst:.0f} | {np.median(result['step']):.1f} "
+        f"| {its} | {statuses} |"
+    )
 
 
 def main() -> None:
@@ -100,15 +120,24 @@ def main() -> None:
     registry = qpbench.registry()
     qp = [n for n, f in registry.available.items() if f.is_qp] + ["nullspace"]
     names = qp if args.backends == "all" else args.backends.split(",")
-    print(f"problem {problem.name}, formulation {problem.formulation}, preset {args.preset}, "
-          f"{args.ticks} consecutive ticks x {args.repeats} repeats; Python {platform.python_version()}, "
-          f"{platform.machine()}, qpsolvers {qpsolvers.__version__}\n")
-    print("| backend | median µs | p95 µs | p99 µs | max µs | step median µs | iterations | statuses |")
+    print(
+        f"problem {problem.name}, formulation {problem.formulation}, preset {args.preset}, "
+        f"{args.ticks} consecutive ticks x {args.repeats} repeats; Python {platform.python_version()}, "
+        f"{platform.machine()}, qpsolvers {qpsolvers.__version__}\n"
+    )
+    print(
+        "| backend | median µs | p95 µs | p99 µs | max µs | step median µs | iterations | statuses |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for name in sorted(names, key=lambda n: (n.replace("-native", ""), n)):
-        print(row(name, time_backend(name, args.preset, problem, instances, args.repeats)), flush=True)
+        print(
+            row(name, time_backend(name, args.preset, problem, instances, args.repeats)), flush=True
+        )
     for solver in sorted(qpsolvers.available_solvers):
-        print(row(f"naive solve_qp({solver})", time_naive(solver, instances, args.repeats)), flush=True)
+        print(
+            row(f"naive solve_qp({solver})", time_naive(solver, instances, args.repeats)),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

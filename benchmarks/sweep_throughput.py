@@ -2,7 +2,8 @@
 
 On the same (backend, seed) tasks, in one process and one sitting::
 
-    python benchmarks/sweep_throughput.py --problem sinusoid_random --backend daqp-native --seeds 60 --duration 5
+    python benchmarks/sweep_throughput.py --problem sinusoid_random --backend daqp-native --seeds 60
+    --duration 5
 
 1. a plain loop of ``qpbench.run(problem, backend, duration, seed)``, one
    process (the baseline: what a user would write without Dask; it loads
@@ -51,8 +52,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seeds", type=int, default=60, help="tasks per measurement")
     parser.add_argument("--duration", type=float, default=5.0, help="seconds simulated per run")
     parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--backend-duration", type=float, default=2.0,
-                        help="seconds simulated when timing each backend for the projection")
+    parser.add_argument(
+        "--backend-duration",
+        type=float,
+        default=2.0,
+        help="seconds simulated when timing each backend for the projection",
+    )
     parser.add_argument("--project-starts", type=int, default=10_000)
     parser.add_argument("--project-backends", type=int, default=12)
     parser.add_argument("--project-cores", type=int, default=100)
@@ -93,10 +98,22 @@ def dask_sweep(args: argparse.Namespace, workers: int) -> tuple[float, float, fl
 
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        outcome = qpbench.sweep(args.problem, [args.backend], args.seeds, Path(out) / "sweep", workers=workers,
-                                duration=args.duration, progress=progress, report=False)
+        outcome = qpbench.sweep(
+            args.problem,
+            [args.backend],
+            args.seeds,
+            Path(out) / "sweep",
+            workers=workers,
+            duration=args.duration,
+            progress=progress,
+            report=False,
+        )
     phase = marks["last"] - marks["first"]
-    return marks["first"] - start, phase, sum(row["cpu_s"] for row in outcome.rows) / (workers * phase)
+    return (
+        marks["first"] - start,
+        phase,
+        sum(row["cpu_s"] for row in outcome.rows) / (workers * phase),
+    )
 
 
 def round_trip_ms(count: int = 1000) -> float:
@@ -132,7 +149,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     load = [os.getloadavg()[0]]
     steps = [("loop", None), ("task_loop", None), ("1", 1), ("2", 2)]
     for repeat in range(args.repeats):
-        for name, workers in steps[repeat % 4:] + steps[: repeat % 4]:
+        for name, workers in steps[repeat % 4 :] + steps[: repeat % 4]:
             if workers is None:
                 times[name].append(plain_loop(args) if name == "loop" else task_loop(args))
             else:
@@ -153,13 +170,27 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     efficiency = scaling / 2.0
     projected_s = runs * (mean_run_s / efficiency + max(overhead_s, 0.0)) / args.project_cores
     return {
-        "problem": args.problem, "backend": args.backend, "tasks": n, "duration_s": args.duration,
-        "repeats": args.repeats, "seconds": med, "load_average_1min": load, "runs_per_minute": rate, "scaling_ratio": scaling,
-        "dask_cost_per_task_ms": 1e3 * overhead_s, "noop_round_trip_ms": round_trip,
+        "problem": args.problem,
+        "backend": args.backend,
+        "tasks": n,
+        "duration_s": args.duration,
+        "repeats": args.repeats,
+        "seconds": med,
+        "load_average_1min": load,
+        "runs_per_minute": rate,
+        "scaling_ratio": scaling,
+        "dask_cost_per_task_ms": 1e3 * overhead_s,
+        "noop_round_trip_ms": round_trip,
         "reload_per_task_ms": 1e3 * (med["loop"] - med["task_loop"]) / n,
-        "backend_run_s": per_backend, "mean_run_s": mean_run_s,
-        "projection": {"starts": args.project_starts, "backends": args.project_backends, "cores": args.project_cores,
-                       "per_core_efficiency": efficiency, "wall_h": projected_s / 3600.0},
+        "backend_run_s": per_backend,
+        "mean_run_s": mean_run_s,
+        "projection": {
+            "starts": args.project_starts,
+            "backends": args.project_backends,
+            "cores": args.project_cores,
+            "per_core_efficiency": efficiency,
+            "wall_h": projected_s / 3600.0,
+        },
     }
 
 
@@ -187,7 +218,10 @@ def markdown(figures: dict[str, Any]) -> str:
         "",
         "| backend | s per run of the scenario's duration |",
         "|---|---|",
-        *[f"| {name} | {sec:.2f} |" for name, sec in sorted(figures["backend_run_s"].items(), key=lambda kv: kv[1])],
+        *[
+            f"| {name} | {sec:.2f} |"
+            for name, sec in sorted(figures["backend_run_s"].items(), key=lambda kv: kv[1])
+        ],
         "",
         f"projection: {p['starts']} starts x {p['backends']} backends on {p['cores']} cores, "
         f"mean run {figures['mean_run_s']:.2f} s, per-core efficiency {p['per_core_efficiency']:.2f}: "

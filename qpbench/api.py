@@ -25,8 +25,14 @@ from qpbench.report.stress_report import write_stress_report
 from qpbench.report.sweep_report import write_report as write_sweep_report
 
 
-def compare(problem: str | Path | Problem, backends: Sequence[str], out: str | Path | None = None, *,
-            render_folder: bool = True, **options: Any) -> Comparison:
+def compare(
+    problem: str | Path | Problem,
+    backends: Sequence[str],
+    out: str | Path | None = None,
+    *,
+    render_folder: bool = True,
+    **options: Any,
+) -> Comparison:
     """:func:`qpbench.experiments.compare.compare`, then (``render_folder``) :func:`qpbench.report.folder.render`.
 
     The returned comparison then has the folder's ``summaries``, ``title``
@@ -35,12 +41,23 @@ def compare(problem: str | Path | Problem, backends: Sequence[str], out: str | P
     outcome = run_comparison(problem, backends, out, **options)
     if render_folder:
         rendered = render(outcome.out)
-        outcome.summaries, outcome.title, outcome.left_out = rendered.summaries, rendered.title, rendered.left_out
+        outcome.summaries, outcome.title, outcome.left_out = (
+            rendered.summaries,
+            rendered.title,
+            rendered.left_out,
+        )
     return outcome
 
 
-def sweep(problem: str | Path, backends: Iterable[str], seeds: int | Iterable[int], out: str | Path, *,
-          report: bool = True, **options: Any) -> SweepResult:
+def sweep(
+    problem: str | Path,
+    backends: Iterable[str],
+    seeds: int | Iterable[int],
+    out: str | Path,
+    *,
+    report: bool = True,
+    **options: Any,
+) -> SweepResult:
     """:func:`qpbench.experiments.sweep.sweep`, then (``report``) its report (``report.md``, figures, page)."""
     result = run_sweep(problem, backends, seeds, out, **options)
     if report and result.rows:
@@ -48,10 +65,17 @@ def sweep(problem: str | Path, backends: Iterable[str], seeds: int | Iterable[in
     return result
 
 
-def stress(backends: Sequence[str], out: str | Path, scenarios: Sequence[str] = suite.STRESS_SCENARIOS,
-           formulations: Sequence[str] = suite.STRESS_FORMULATIONS, *,
-           floors: floor.FloorSettings | None = floor.DEFAULT_SETTINGS, jobs: int = 1,
-           floor_progress: floor.FloorProgress | None = None, **options: Any) -> list[Path]:
+def stress(
+    backends: Sequence[str],
+    out: str | Path,
+    scenarios: Sequence[str] = suite.STRESS_SCENARIOS,
+    formulations: Sequence[str] = suite.STRESS_FORMULATIONS,
+    *,
+    floors: floor.FloorSettings | None = floor.DEFAULT_SETTINGS,
+    jobs: int = 1,
+    floor_progress: floor.FloorProgress | None = None,
+    **options: Any,
+) -> list[Path]:
     """The stress suite: its comparisons rendered, the floors (unless ``floors`` is None), the report.
 
     ``options`` go to :func:`qpbench.experiments.stress.run_suite`.  Returns

@@ -41,7 +41,6 @@ if TYPE_CHECKING:
 PROVIDES = ("clarabel-native",)
 
 
-
 def _guarded(call: Callable[[], Any], what: str) -> Any:
     """Run a Clarabel call, turning a Rust panic (a BaseException) into a RuntimeError."""
     try:
@@ -63,6 +62,7 @@ class ClarabelNative(PersistentBackend):
     def solver_settings(cls) -> Any:
         """``clarabel.DefaultSettings()``."""
         return clarabel.DefaultSettings()
+
     defaults: ClassVar[dict[str, Any]] = {**PersistentBackend.defaults, "update_in_place": True}
 
     def _setup(self, inst: "Instance") -> None:
@@ -82,8 +82,14 @@ class ClarabelNative(PersistentBackend):
             setattr(settings, key, value)
         cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(len(index))]
         self._solver = _guarded(
-            lambda: clarabel.DefaultSolver(self._P.matrix(inst.P), inst.q, self._rows.matrix(inst.A), self._rhs(inst),
-                                           cones, settings),
+            lambda: clarabel.DefaultSolver(
+                self._P.matrix(inst.P),
+                inst.q,
+                self._rows.matrix(inst.A),
+                self._rhs(inst),
+                cones,
+                settings,
+            ),
             "setup",
         )
         self._in_place = self.settings["update_in_place"] and self._solver.is_data_update_allowed()
@@ -105,9 +111,12 @@ class ClarabelNative(PersistentBackend):
         m = self._rows.m
         z = np.array(res.z)
         found = res.status == clarabel.SolverStatus.Solved
-        # Clarabel's own res.solve_time is not used: it exceeds the wall time of update + solve here.
+        # Clarabel's own res.solve_time is not used: it exceeds the wall time of update + solve
+        # here.
         z_box = self._rows.box_duals(z[m:])
-        return SolverOutput(np.array(res.x), z[:m], z_box, found, str(res.status), int(res.iterations))
+        return SolverOutput(
+            np.array(res.x), z[:m], z_box, found, str(res.status), int(res.iterations)
+        )
 
 
 BACKENDS = {ClarabelNative.name: ClarabelNative}

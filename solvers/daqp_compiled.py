@@ -16,7 +16,8 @@ no ``eq_reduction``, so on ``paper`` (15 equality rows of rank 14) every tick
 fails with "overdetermined initial active set" (``docs/backends.md``).
 
 Without a C compiler it warns and runs ``daqp-native``'s Python path
-instead (the same answers, slower; :class:`qpbench.backends.compiled.CompiledBackend`).  Settings: ``options`` (None), DAQP
+instead (the same answers, slower; :class:`qpbench.backends.compiled.CompiledBackend`).  Settings:
+``options`` (None), DAQP
 settings by name (:data:`qpbench.backends.c_sources.SETTABLE`).
 """
 
@@ -54,10 +55,25 @@ class DaqpCompiled(CompiledBackend):
         tick = self._tick
         info = tick.info()
         x = tick.x.copy()
-        extras: dict[str, Any] = {"setup": bool(info.setup), "internal_us": info.daqp_us, "model_us": info.model_us,
-                                  "mu": info.mu, "found": True}  # solved in C: DAQP reported success
-        step = StepResult(x[: tick.nq], Status.SOLVED, info.solve_us, info.iterations, info.primal_residual,
-                          info.dual_residual, info.duality_gap, "", x, extras)
+        extras: dict[str, Any] = {
+            "setup": bool(info.setup),
+            "internal_us": info.daqp_us,
+            "model_us": info.model_us,
+            "mu": info.mu,
+            "found": True,
+        }  # solved in C: DAQP reported success
+        step = StepResult(
+            x[: tick.nq],
+            Status.SOLVED,
+            info.solve_us,
+            info.iterations,
+            info.primal_residual,
+            info.dual_residual,
+            info.duality_gap,
+            "",
+            x,
+            extras,
+        )
         return step, info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
@@ -65,21 +81,45 @@ class DaqpCompiled(CompiledBackend):
         tick = self._tick
         n, m = tick.n, tick.m
         if info.reason in ct.BEFORE_DAQP:
-            reason = solution.check_instance(tick.instance()) or f"data refused (reason {info.reason})"
+            reason = (
+                solution.check_instance(tick.instance()) or f"data refused (reason {info.reason})"
+            )
             return failed(f"{self.name}: {reason}", nq=tick.nq)
         if info.reason in (ct.SETUP_FAILED, ct.UPDATE_FAILED):
             stage = "setup" if info.reason == ct.SETUP_FAILED else "update"
             return failed(f"RuntimeError: {failure_message(stage, info.exitflag)}", nq=tick.nq)
         x = tick.x.copy()
-        lam = np.full(n + m, np.nan)  # the residuals are the C code's: the multipliers are not needed again
-        out = solution.SolverOutput(x, lam[n:], lam[:n], info.exitflag > 0, status_text(info.exitflag),
-                                   info.iterations, info.daqp_us)
+        lam = np.full(
+            n + m, np.nan
+        )  # the residuals are the C code's: the multipliers are not needed again
+        out = solution.SolverOutput(
+            x,
+            lam[n:],
+            lam[:n],
+            info.exitflag > 0,
+            status_text(info.exitflag),
+            info.iterations,
+            info.daqp_us,
+        )
         residuals = (info.primal_residual, info.dual_residual, info.duality_gap)
-        step = solution.step_result(tick.instance(), out, self.accuracy, info.solve_us, self.name,
-                                   {"setup": bool(info.setup), "internal_us": info.daqp_us, "model_us": info.model_us,
-                                    "mu": info.mu}, lambda *_: residuals)
+        step = solution.step_result(
+            tick.instance(),
+            out,
+            self.accuracy,
+            info.solve_us,
+            self.name,
+            {
+                "setup": bool(info.setup),
+                "internal_us": info.daqp_us,
+                "model_us": info.model_us,
+                "mu": info.mu,
+            },
+            lambda *_: residuals,
+        )
         if _STATUS.index(step.status) != info.status:  # the two status rules must agree
-            raise RuntimeError(f"compiled status {info.status} but Python's rule says {step.status.value}")
+            raise RuntimeError(
+                f"compiled status {info.status} but Python's rule says {step.status.value}"
+            )
         if not step.ok:
             step.qdot = np.zeros(tick.nq)  # the hold
         return step
@@ -92,12 +132,12 @@ class DaqpCompiled(CompiledBackend):
         if reason:
             return failed(f"{self.name}: {reason}")
         if inst.P.shape[0] != self._tick.n or inst.qp_data().size != self._tick.data.size:
-            return failed(f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} rows, "
-                          f"not those of the compiled {self.problem.formulation} tick")
+            return failed(
+                f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} rows, "
+                f"not those of the compiled {self.problem.formulation} tick"
+            )
         status = self._tick.solve(inst.qp_data(), certified=True)
         return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())
-
-
 
 
 BACKENDS = {DaqpCompiled.name: DaqpCompiled}

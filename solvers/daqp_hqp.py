@@ -44,7 +44,8 @@ from qpbench.backends.presets import default_accuracy
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    #: The backends of this module, read by discovery without importing it
+    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
@@ -56,7 +57,8 @@ class DaqpHqp(Backend):
 
     name = "daqp-hqp"
     kind = "lexicographic"
-    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible (docs/backends.md).
+    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
+    #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
     default_accuracy = default_accuracy("daqp")
     defaults: ClassVar[dict[str, Any]] = {"acceleration_bounds": True, "options": None}
@@ -74,7 +76,9 @@ class DaqpHqp(Backend):
         """``H, f, A, b, lo, hi`` of the hierarchy at ``inst`` (rows in the instance's order, tip first)."""
         problem = self.problem
         if problem is None:
-            raise RuntimeError(f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)")
+            raise RuntimeError(
+                f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)"
+            )
         box = task_box(inst, problem, self.settings["acceleration_bounds"])
         nq = inst.nq
         lo, hi = (inst.lb[:nq], inst.ub[:nq]) if box is None else box
@@ -87,14 +91,27 @@ class DaqpHqp(Backend):
         with Timer() as timer:
             H, f, A, b, lo, hi = self.levels(inst)
             data = hierarchy.daqp_data(H, f, A, b, lo, hi)
-            if not (np.isfinite(data.A).all() and np.isfinite(data.bupper).all() and (lo <= hi).all()):
-                return failed(f"{self.name}: the levels have non-finite rows or a crossed box", nq=inst.nq)
+            if not (
+                np.isfinite(data.A).all() and np.isfinite(data.bupper).all() and (lo <= hi).all()
+            ):
+                return failed(
+                    f"{self.name}: the levels have non-finite rows or a crossed box", nq=inst.nq
+                )
             sense = np.zeros(data.bupper.size, dtype=np.intc)
-            x, _, flag, info = daqp.solve(data.H, data.f, data.A, data.bupper, data.blower, sense,
-                                          data.break_points, **self.options)
+            x, _, flag, info = daqp.solve(
+                data.H,
+                data.f,
+                data.A,
+                data.bupper,
+                data.blower,
+                sense,
+                data.break_points,
+                **self.options,
+            )
         extras = {"internal_us": 1e6 * (info["setup_time"] + info["solve_time"]), "setup": True}
-        step = hierarchy.step_result(x, flag, status_text(flag), self.accuracy, timer.us, self.name,
-                                     (A, b, lo, hi), extras)
+        step = hierarchy.step_result(
+            x, flag, status_text(flag), self.accuracy, timer.us, self.name, (A, b, lo, hi), extras
+        )
         step.iterations = int(info["iterations"])
         return step
 

@@ -33,7 +33,8 @@ from qpbench.backends.solution import check_instance
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    #: The backends of this module, read by discovery without importing it
+    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
@@ -46,7 +47,8 @@ class DaqpHqpCompiled(CompiledBackend):
     """RCM > tip > manipulability by the compiled tick: generated levels, DAQP's hierarchical QP in C."""
 
     name = "daqp-hqp-compiled"
-    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible (docs/backends.md).
+    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
+    #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
     flavour: ClassVar[c_sources.Flavour] = c_sources.HIERARCHY_TICK
     fallback: ClassVar[str] = "daqp-hqp"
@@ -54,7 +56,9 @@ class DaqpHqpCompiled(CompiledBackend):
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        hierarchy.daqp_options(self.name, preset, self.settings)  # checks the settings as daqp-hqp does
+        hierarchy.daqp_options(
+            self.name, preset, self.settings
+        )  # checks the settings as daqp-hqp does
         self.options = {**hierarchy.DAQP_TUNED, **self.options}
 
     def tick_problem(self, problem: "Problem") -> "Problem":
@@ -63,17 +67,37 @@ class DaqpHqpCompiled(CompiledBackend):
 
     def fallback_settings(self) -> dict[str, Any]:
         """``daqp-hqp``'s settings: the options and ``acceleration_bounds``."""
-        return {**super().fallback_settings(), "acceleration_bounds": self.settings["acceleration_bounds"]}
+        return {
+            **super().fallback_settings(),
+            "acceleration_bounds": self.settings["acceleration_bounds"],
+        }
 
     def _solved(self) -> tuple[StepResult, float]:
         """The StepResult of a solved tick, read from the controller's buffers (C's rule), and mu."""
         tick = self._tick
         info = tick.info()
         x = tick.x.copy()
-        extras = {"setup": True, "internal_us": info.daqp_us, "model_us": info.model_us, "mu": info.mu,
-                  "exitflag": info.exitflag, "tip_residual": info.tip_residual, "rcm_residual": info.rcm_residual}
-        return StepResult(x, Status.SOLVED, info.solve_us, info.iterations, info.primal_residual, None, None, "",
-                          x.copy(), extras), info.mu
+        extras = {
+            "setup": True,
+            "internal_us": info.daqp_us,
+            "model_us": info.model_us,
+            "mu": info.mu,
+            "exitflag": info.exitflag,
+            "tip_residual": info.tip_residual,
+            "rcm_residual": info.rcm_residual,
+        }
+        return StepResult(
+            x,
+            Status.SOLVED,
+            info.solve_us,
+            info.iterations,
+            info.primal_residual,
+            None,
+            None,
+            "",
+            x.copy(),
+            extras,
+        ), info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
         """A tick C did not solve, classified again by :func:`qpbench.backends.hierarchy.step_result` (they must agree)."""
@@ -82,13 +106,28 @@ class DaqpHqpCompiled(CompiledBackend):
         if info.reason in ct.BEFORE_DAQP:
             reason = check_instance(inst) or f"data refused (reason {info.reason})"
             return failed(f"{self.name}: {reason}", nq=tick.nq)
-        extras = {"setup": True, "internal_us": info.daqp_us, "model_us": info.model_us, "mu": info.mu}
+        extras = {
+            "setup": True,
+            "internal_us": info.daqp_us,
+            "model_us": info.model_us,
+            "mu": info.mu,
+        }
         x = None if info.reason in (ct.SOLVER_FAILED, ct.NO_SOLUTION) else tick.x.copy()
-        step = hierarchy.step_result(x, info.exitflag, status_text(info.exitflag), self.accuracy, info.solve_us,
-                                     self.name, (inst.A, inst.b, inst.lb, inst.ub), extras)
+        step = hierarchy.step_result(
+            x,
+            info.exitflag,
+            status_text(info.exitflag),
+            self.accuracy,
+            info.solve_us,
+            self.name,
+            (inst.A, inst.b, inst.lb, inst.ub),
+            extras,
+        )
         step.iterations = info.iterations
         if _STATUS.index(step.status) != info.status:  # the two status rules must agree
-            raise RuntimeError(f"compiled status {info.status} but Python's rule says {step.status.value}")
+            raise RuntimeError(
+                f"compiled status {info.status} but Python's rule says {step.status.value}"
+            )
         return step
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
@@ -101,7 +140,6 @@ class DaqpHqpCompiled(CompiledBackend):
         if reason:
             return failed(f"{self.name}: {reason}")
         return self._compiled_solve(inst)
-
 
 
 BACKENDS = {DaqpHqpCompiled.name: DaqpHqpCompiled}

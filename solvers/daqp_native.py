@@ -50,6 +50,8 @@ PROVIDES = ("daqp-native",)
 
 #: DAQP settings that differ from DAQP's defaults here (see the module docstring).
 TUNED: Mapping[str, Any] = MappingProxyType({"eq_reduction": 1})
+
+
 class DaqpNative(PersistentBackend):
     """Problem (22) by a persistent ``daqp.Model`` (dual active set, warm-started)."""
 
@@ -77,7 +79,13 @@ class DaqpNative(PersistentBackend):
     def _data(self, inst: "Instance") -> tuple[np.ndarray, ...]:
         """``H, f, A, bupper = [ub; b], blower = [lb; b]`` in DAQP's form."""
         data = inst.qp_data()
-        return inst.P.T, inst.q, np.ascontiguousarray(inst.A), data.take(self._upper_at), data.take(self._lower_at)
+        return (
+            inst.P.T,
+            inst.q,
+            np.ascontiguousarray(inst.A),
+            data.take(self._upper_at),
+            data.take(self._lower_at),
+        )
 
     def _update(self, inst: "Instance") -> bool:
         H, f, A, upper, lower = self._data(inst)
@@ -91,7 +99,9 @@ class DaqpNative(PersistentBackend):
         lam, n = info["lam"], len(x)
         status = status_text(flag)
         internal_us = 1e6 * (info["setup_time"] + info["solve_time"])
-        return SolverOutput(x, lam[n:], lam[:n], flag > 0, status, int(info["iterations"]), internal_us)
+        return SolverOutput(
+            x, lam[n:], lam[:n], flag > 0, status, int(info["iterations"]), internal_us
+        )
 
 
 BACKENDS = {DaqpNative.name: DaqpNative}

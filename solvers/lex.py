@@ -48,19 +48,29 @@ class Lexicographic(Backend):
     """The cascade of :mod:`qpbench.backends.lexicographic`, one instance of the QP backend :attr:`inner` per level."""
 
     kind: ClassVar[str] = "lexicographic"
-    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible (docs/backends.md).
+    #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
+    #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
-    #: The factory of the QP backend solving each level (a staticmethod, so that a function works too).
+    #: The factory of the QP backend solving each level (a staticmethod, so that a function works
+    #: too).
     inner: ClassVar[Any] = None
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
         eps = self.settings["eps"]
-        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not (math.isfinite(eps) and eps > 0):
-            raise ValueError(f"backend {self.name!r}: setting eps must be a positive number, got {eps!r}")
+        if (
+            isinstance(eps, bool)
+            or not isinstance(eps, (int, float))
+            or not (math.isfinite(eps) and eps > 0)
+        ):
+            raise ValueError(
+                f"backend {self.name!r}: setting eps must be a positive number, got {eps!r}"
+            )
         if not isinstance(self.settings["acceleration_bounds"], bool):
-            raise ValueError(f"backend {self.name!r}: setting acceleration_bounds must be true or false, "
-                             f"got {self.settings['acceleration_bounds']!r}")
+            raise ValueError(
+                f"backend {self.name!r}: setting acceleration_bounds must be true or false, "
+                f"got {self.settings['acceleration_bounds']!r}"
+            )
         passed = {key: value for key, value in settings.items() if key not in OWN}
         self.levels = tuple(self.inner(preset=preset, **passed) for _ in LEVELS)
 
@@ -73,24 +83,36 @@ class Lexicographic(Backend):
     def solve(self, inst: "Instance", dt: float) -> StepResult:
         """The three levels in turn (:func:`qpbench.backends.lexicographic.cascade`)."""
         if self.problem is None:
-            raise RuntimeError(f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)")
+            raise RuntimeError(
+                f"{self.name}: reset(problem, q) before step (the weights h0, h1 are the problem's)"
+            )
         box = task_box(inst, self.problem, self.settings["acceleration_bounds"])
-        return cascade(inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name, box)
+        return cascade(
+            inst, self.levels, self.problem.weights, float(self.settings["eps"]), dt, self.name, box
+        )
 
 
 def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:
     """The backend class ``lex:inner_name`` over the QP backend factory ``inner``; ``ValueError`` if it cannot be one."""
     name = f"lex:{inner_name}"
     if not getattr(inner, "is_qp", True):
-        raise ValueError(f"backend {name!r}: {inner_name!r} is not a QP backend, so it cannot solve the cascade's levels")
+        raise ValueError(
+            f"backend {name!r}: {inner_name!r} is not a QP backend, so it cannot solve the cascade's levels"
+        )
     if getattr(inner, "fused", False):
-        raise ValueError(f"backend {name!r}: {inner_name!r} is a compiled tick of (22) and solves only (22)'s instances")
+        raise ValueError(
+            f"backend {name!r}: {inner_name!r} is a compiled tick of (22) and solves only (22)'s instances"
+        )
     inner_defaults = getattr(inner, "defaults", {})
     clash = sorted(set(OWN) & set(inner_defaults))
     if clash:
-        raise ValueError(f"backend {name!r}: {inner_name!r} has a setting {clash[0]!r} of the cascade's own")
+        raise ValueError(
+            f"backend {name!r}: {inner_name!r} has a setting {clash[0]!r} of the cascade's own"
+        )
     attributes = {
-        "name": name, "inner": staticmethod(inner), "defaults": {**OWN, **inner_defaults},
+        "name": name,
+        "inner": staticmethod(inner),
+        "defaults": {**OWN, **inner_defaults},
         "default_accuracy": getattr(inner, "default_accuracy", Backend.default_accuracy),
         "__doc__": f"RCM > tip > manipulability, each level solved by {inner_name!r} (qpbench.backends.lexicographic).",
     }

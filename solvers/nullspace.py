@@ -68,7 +68,12 @@ def damped_pinv(M: np.ndarray, damping: float, rcond: float = RCOND) -> np.ndarr
 
 
 def task_priority(
-    J: np.ndarray, v_d: np.ndarray, J_r: np.ndarray, v_r: np.ndarray, secondary: np.ndarray, damping: float
+    J: np.ndarray,
+    v_d: np.ndarray,
+    J_r: np.ndarray,
+    v_r: np.ndarray,
+    secondary: np.ndarray,
+    damping: float,
 ) -> np.ndarray:
     """qdot of the three-level task priority: tip, RCM in its null space, ``secondary`` in both."""
     eye = np.eye(J.shape[1])
@@ -104,15 +109,22 @@ class Nullspace(Backend):
             qdot = np.clip(free, lb, ub)
         residual = max(np.abs(inst.J @ qdot - inst.v_d).max(), np.abs(J_r @ qdot - v_r).max())
         clipped = int(np.count_nonzero(qdot != free))
-        return StepResult(qdot=qdot, status=Status.SOLVED, solve_time_us=timer.us, primal_residual=float(residual),
-                          info={"clipped": clipped, "unclipped": free})
+        return StepResult(
+            qdot=qdot,
+            status=Status.SOLVED,
+            solve_time_us=timer.us,
+            primal_residual=float(residual),
+            info={"clipped": clipped, "unclipped": free},
+        )
 
     def _gain(self) -> float:
         gain = self.settings["manipulability_gain"]
         if gain is not None:
             return float(gain)
         if self.problem is None:
-            raise RuntimeError("nullspace: reset(problem, q) before step, or give manipulability_gain")
+            raise RuntimeError(
+                "nullspace: reset(problem, q) before step, or give manipulability_gain"
+            )
         return self.problem.weights["h0"] / self.problem.weights["h1"]
 
 

@@ -33,7 +33,6 @@ if TYPE_CHECKING:
 PROVIDES = ("osqp-native",)
 
 
-
 class OsqpNative(PersistentBackend):
     """Problem (22) by a persistent ``osqp.OSQP`` object (ADMM, warm-started)."""
 
@@ -55,8 +54,15 @@ class OsqpNative(PersistentBackend):
         self._u_at = gather(inst, [("b", None), ("ub", self._box)])
         self._osqp = osqp.OSQP()
         l, u = self._bounds(inst)
-        self._osqp.setup(P=self._P.matrix(inst.P), q=inst.q, A=self._C.matrix(inst.A), l=l, u=u, verbose=False,
-                         **self.options)
+        self._osqp.setup(
+            P=self._P.matrix(inst.P),
+            q=inst.q,
+            A=self._C.matrix(inst.A),
+            l=l,
+            u=u,
+            verbose=False,
+            **self.options,
+        )
 
     def _bounds(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray]:
         """``l = [b; lb_S]`` and ``u = [b; ub_S]``."""
@@ -74,7 +80,9 @@ class OsqpNative(PersistentBackend):
         z_box = self._C.box_duals(res.y[m:])
         found = res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         internal_us = 1e6 * (res.info.update_time + res.info.solve_time)
-        return SolverOutput(res.x, res.y[:m], z_box, found, res.info.status, int(res.info.iter), internal_us)
+        return SolverOutput(
+            res.x, res.y[:m], z_box, found, res.info.status, int(res.info.iter), internal_us
+        )
 
 
 BACKENDS = {OsqpNative.name: OsqpNative}

@@ -58,24 +58,46 @@ class ProxsuiteNative(PersistentBackend):
     def solver_settings(cls) -> Any:
         """ProxQP's ``qp.settings`` (a ``proxqp.Settings``)."""
         return proxqp.dense.QP(1, 0, 0).settings
+
     defaults: ClassVar[dict[str, Any]] = {
-        **PersistentBackend.defaults, "warm_start": True, "update_preconditioner": False,
+        **PersistentBackend.defaults,
+        "warm_start": True,
+        "update_preconditioner": False,
     }
 
     def _setup(self, inst: "Instance") -> None:
         n, m = inst.P.shape[0], inst.A.shape[0]
         self._qp = proxqp.dense.QP(n, m, 0, box_constraints=True)
         self._qp.settings.verbose = False
-        self._qp.settings.compute_timings = True  # ProxQP's own clock, for the internal time of `qpbench perf`
+        self._qp.settings.compute_timings = (
+            True  # ProxQP's own clock, for the internal time of `qpbench perf`
+        )
         for key, value in {**TUNED, **self.options}.items():
             setattr(self._qp.settings, key, value)
-        self._qp.init(H=inst.P, g=inst.q, A=inst.A, b=inst.b, C=None, l=None, u=None, l_box=inst.lb, u_box=inst.ub)
+        self._qp.init(
+            H=inst.P,
+            g=inst.q,
+            A=inst.A,
+            b=inst.b,
+            C=None,
+            l=None,
+            u=None,
+            l_box=inst.lb,
+            u_box=inst.ub,
+        )
 
     def _update(self, inst: "Instance") -> bool:
         if self.settings["warm_start"]:  # the first solve after setup keeps ProxQP's default guess
             self._qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self._qp.update(H=inst.P, g=inst.q, A=inst.A, b=inst.b, l_box=inst.lb, u_box=inst.ub,
-                        update_preconditioner=self.settings["update_preconditioner"])
+        self._qp.update(
+            H=inst.P,
+            g=inst.q,
+            A=inst.A,
+            b=inst.b,
+            l_box=inst.lb,
+            u_box=inst.ub,
+            update_preconditioner=self.settings["update_preconditioner"],
+        )
         return False
 
     def _solve(self) -> SolverOutput:
@@ -83,7 +105,9 @@ class ProxsuiteNative(PersistentBackend):
         r = self._qp.results
         found = r.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
         # views of ProxQP's results, valid until the next solve: step_result copies what it keeps
-        return SolverOutput(r.x, r.y, r.z, found, str(r.info.status), int(r.info.iter), r.info.run_time)
+        return SolverOutput(
+            r.x, r.y, r.z, found, str(r.info.status), int(r.info.iter), r.info.run_time
+        )
 
 
 BACKENDS = {ProxsuiteNative.name: ProxsuiteNative}

@@ -30,22 +30,32 @@ import numpy as np
 import qpsolvers
 
 from qpbench.backends.base import Backend, StepResult, failed
-from qpbench.backends.solution import Residuals, SolverOutput, check_instance, qp_problem, step_result
+from qpbench.backends.solution import (
+    Residuals,
+    SolverOutput,
+    check_instance,
+    qp_problem,
+    step_result,
+)
 from qpbench.common.timing import Timer
 from qpbench.backends.presets import default_accuracy, solver_options
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-
-#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    #: The backends of this module, read by discovery without importing it
+    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("qpsolvers:*",)
 #: Short names of three of them.
-ALIASES = {"osqp": "qpsolvers:osqp", "proxsuite": "qpsolvers:proxqp", "clarabel": "qpsolvers:clarabel"}
+ALIASES = {
+    "osqp": "qpsolvers:osqp",
+    "proxsuite": "qpsolvers:proxqp",
+    "clarabel": "qpsolvers:clarabel",
+}
 
 
 class QpsolversBackend(Backend):
@@ -76,12 +86,18 @@ class QpsolversBackend(Backend):
         if warm is not None and warm.shape != inst.q.shape:
             warm = None
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # qpsolvers warns on every unsuccessful solve: the status says it
+            warnings.simplefilter(
+                "ignore"
+            )  # qpsolvers warns on every unsuccessful solve: the status says it
             with Timer() as timer:
                 sol = qpsolvers.solve_problem(problem, self.solver, initvals=warm, **self.options)
         extras = sol.extras
-        out = SolverOutput(sol.x, sol.y, sol.z_box, bool(sol.found), _status(extras), _iterations(extras))
-        result = step_result(inst, out, self.accuracy, timer.us, self.name, residuals=self._residuals)
+        out = SolverOutput(
+            sol.x, sol.y, sol.z_box, bool(sol.found), _status(extras), _iterations(extras)
+        )
+        result = step_result(
+            inst, out, self.accuracy, timer.us, self.name, residuals=self._residuals
+        )
         self._x = result.x if result.ok else None
         return result
 
@@ -102,13 +118,23 @@ def _iterations(extras: dict[str, Any]) -> int:
 def _backend_class(name: str, solver: str) -> type[QpsolversBackend]:
     """The backend class named ``name`` for qpsolvers solver ``solver`` (no code per solver)."""
     doc = f"Problem (22) through qpsolvers with solver {solver!r}, the box as given."
-    attributes = {"name": name, "solver": solver, "default_accuracy": default_accuracy(solver), "__doc__": doc}
+    attributes = {
+        "name": name,
+        "solver": solver,
+        "default_accuracy": default_accuracy(solver),
+        "__doc__": doc,
+    }
     return type(f"Qpsolvers_{solver}", (QpsolversBackend,), attributes)
 
 
-BACKENDS = {f"qpsolvers:{solver}": _backend_class(f"qpsolvers:{solver}", solver) for solver in qpsolvers.available_solvers}
-#: Why an alias's solver is missing here (qpbench.backends.registry reports it under the backend name).
+BACKENDS = {
+    f"qpsolvers:{solver}": _backend_class(f"qpsolvers:{solver}", solver)
+    for solver in qpsolvers.available_solvers
+}
+#: Why an alias's solver is missing here (qpbench.backends.registry reports it under the backend
+#: name).
 MISSING = {
     target: f"qpsolvers finds no solver {target.partition(':')[2]!r} here (is its package installed?)"
-    for target in ALIASES.values() if target not in BACKENDS
+    for target in ALIASES.values()
+    if target not in BACKENDS
 }

@@ -50,16 +50,19 @@ from qpbench.model.codegen import compile_function
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-#: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
+    #: The backends of this module, read by discovery without importing it
+    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("rnn", "rnn-shared")
 
-#: Table I, RNN column: h0, h1, h2, h4, k1, and lambda = 0.5 as the box gain alpha (the module docstring).
+#: Table I, RNN column: h0, h1, h2, h4, k1, and lambda = 0.5 as the box gain alpha (the module
+#: docstring).
 RNN_WEIGHTS = {"h0": 0.01, "h1": 0.01, "h2": 1.0, "h4": 1.0, "k1": 5.0, "alpha": 0.5}
 WEIGHTS = ("instance", "table1")
-#: Forward-Euler substeps per call of the compiled network (a period takes ceil(substeps / CHUNK) calls).
+#: Forward-Euler substeps per call of the compiled network (a period takes ceil(substeps / CHUNK)
+#: calls).
 CHUNK = 64
 
 
@@ -85,8 +88,14 @@ def euler_step(n: int, m: int) -> ca.Function:
     u = y - (Wy - l)
     projected = ca.vertcat(ca.fmin(ca.fmax(u[:n], lb), ub), u[n:])
     y_next = ca.if_else(gamma > 0, y + h * (gamma * (projected - y)), y)
-    return ca.Function(f"rnn_euler_step_{n}_{m}", [y, w, l, lb, ub, h, gamma], [y_next],
-                       ["y", "W", "l", "lb", "ub", "h", "gamma"], ["y_next"], {"never_inline": True})
+    return ca.Function(
+        f"rnn_euler_step_{n}_{m}",
+        [y, w, l, lb, ub, h, gamma],
+        [y_next],
+        ["y", "W", "l", "lb", "ub", "h", "gamma"],
+        ["y_next"],
+        {"never_inline": True},
+    )
 
 
 def euler_function(n: int, m: int, chunk: int) -> ca.Function:
@@ -96,7 +105,9 @@ def euler_function(n: int, m: int, chunk: int) -> ca.Function:
     y = inputs[0]
     for k in range(chunk):
         y = step(y, *inputs[1:6], inputs[6][k])
-    return ca.Function(f"rnn_euler_{n}_{m}_{chunk}", inputs, [y], [*step.name_in()[:6], "gamma"], ["y_end"])
+    return ca.Function(
+        f"rnn_euler_{n}_{m}_{chunk}", inputs, [y], [*step.name_in()[:6], "gamma"], ["y_end"]
+    )
 
 
 class CompiledEuler:
@@ -112,11 +123,21 @@ class CompiledEuler:
         self.shape, self.chunk = (n, m), chunk
         self.function = compile_function(euler_function(n, m, chunk), compile=compile)
 
-    def __call__(self, y: np.ndarray, W: np.ndarray, l: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-                 h: float, gamma: np.ndarray) -> np.ndarray:
+    def __call__(
+        self,
+        y: np.ndarray,
+        W: np.ndarray,
+        l: np.ndarray,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        h: float,
+        gamma: np.ndarray,
+    ) -> np.ndarray:
         """The state after ``len(gamma)`` steps of length ``h`` from ``y``, step k with gain ``gamma[k]``."""
         K = self.chunk
-        padded = np.zeros(-(-gamma.size // K) * K)  # zero gains: the last call's steps past the period
+        padded = np.zeros(
+            -(-gamma.size // K) * K
+        )  # zero gains: the last call's steps past the period
         padded[: gamma.size] = gamma
         w = W.ravel()
         for start in range(0, padded.size, K):
@@ -146,7 +167,9 @@ class RNN(neural.NeuralBackend):
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
         network.check_choice("weights", self.settings["weights"], WEIGHTS)
-        self._euler: CompiledEuler | None = None  # made at reset or first use, per shape; kept across resets
+        self._euler: CompiledEuler | None = (
+            None  # made at reset or first use, per shape; kept across resets
+        )
 
     def _clear(self) -> None:
         super()._clear()
@@ -172,7 +195,9 @@ class RNN(neural.NeuralBackend):
             solved = inst
             if self.settings["weights"] == "table1":
                 if self._table1 is None:
-                    raise ValueError("weights='table1' needs reset(problem, q) before the first step")
+                    raise ValueError(
+                        "weights='table1' needs reset(problem, q) before the first step"
+                    )
                 solved = self._table1.instance(inst.q_state, inst.t)
             free = np.full(inst.A.shape[0], np.inf)
             lo, hi = np.concatenate([solved.lb, -free]), np.concatenate([solved.ub, free])
@@ -217,7 +242,9 @@ class RNN(neural.NeuralBackend):
 
         def jac(t: float, y: np.ndarray) -> np.ndarray:
             u = y - (W @ y - l)
-            free = (u > lo) & (u < hi)  # the projection's derivative: 1 inside the box, 0 on a bound
+            free = (u > lo) & (
+                u < hi
+            )  # the projection's derivative: 1 inside the box, 0 on a bound
             return gain(t) * ((eye - W) * free[:, None] - eye)
 
         return rhs, jac

@@ -56,7 +56,9 @@ def lu_solve(W: np.ndarray, r: np.ndarray) -> np.ndarray:
     """W x = r by LU with partial pivoting (LAPACK ``gesv``); a singular W raises ``LinAlgError``."""
     x, info = dgesv(W, r)[2:]
     if info > 0:
-        raise np.linalg.LinAlgError(f"W is exactly singular (zero pivot {info}); use linear_solve='lstsq'")
+        raise np.linalg.LinAlgError(
+            f"W is exactly singular (zero pivot {info}); use linear_solve='lstsq'"
+        )
     return x
 
 
@@ -88,7 +90,9 @@ class VPRNN(neural.NeuralBackend):
         super().__init__(preset, **settings)
         lo, hi = self.settings["delta_minus"], self.settings["delta_plus"]
         if not (lo < 0.0 < hi):
-            raise ValueError(f"settings delta_minus={lo!r}, delta_plus={hi!r}: need delta_minus < 0 < delta_plus")
+            raise ValueError(
+                f"settings delta_minus={lo!r}, delta_plus={hi!r}: need delta_minus < 0 < delta_plus"
+            )
         network.check_choice("linear_solve", self.settings["linear_solve"], LINEAR_SOLVES)
 
     def _clear(self) -> None:
@@ -113,7 +117,9 @@ class VPRNN(neural.NeuralBackend):
         LAPACK ``gelsy`` (complete orthogonal factorization); singular values
         below ``rcond`` times the largest count as zero.
         """
-        return scipy.linalg.lstsq(W, r, cond=self.settings["rcond"], lapack_driver="gelsy", check_finite=False)[0]
+        return scipy.linalg.lstsq(
+            W, r, cond=self.settings["rcond"], lapack_driver="gelsy", check_finite=False
+        )[0]
 
     def _advance(self, inst: "Instance", dt: float, z: np.ndarray) -> network.Integration:
         W, l = inst.W, inst.l
@@ -162,7 +168,12 @@ class VPRNNPaper(VPRNN):
     """
 
     name: ClassVar[str] = "vprnn-paper"
-    defaults: ClassVar[dict[str, Any]] = {**VPRNN.defaults, "gain": "exp", "integrator": "euler", "projection": "off"}
+    defaults: ClassVar[dict[str, Any]] = {
+        **VPRNN.defaults,
+        "gain": "exp",
+        "integrator": "euler",
+        "projection": "off",
+    }
 
 
 BACKENDS = {"vprnn": VPRNN, "vprnn-paper": VPRNNPaper}

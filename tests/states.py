@@ -17,14 +17,18 @@ if TYPE_CHECKING:
     from qpbench.model.problem import Problem
 
 
-def project_to_trocar(problem: "Problem", q: np.ndarray, tol: float = 1e-13, max_iter: int = 30) -> np.ndarray:
+def project_to_trocar(
+    problem: "Problem", q: np.ndarray, tol: float = 1e-13, max_iter: int = 30
+) -> np.ndarray:
     """Joint angles near ``q`` with E_rcm(q) = 0 (2) (:func:`qpbench.model.initial.solve_onto`, tip free).
 
     Raises ``RuntimeError`` if ``|E_rcm|`` does not fall below ``tol`` (m).
     """
     projected = solve_onto(problem.kinematics, q, problem.rcm, None, tol, max_iter)
     if projected is None:
-        raise RuntimeError(f"could not bring q = {q} onto the trocar in {max_iter} Gauss-Newton steps")
+        raise RuntimeError(
+            f"could not bring q = {q} onto the trocar in {max_iter} Gauss-Newton steps"
+        )
     return projected
 
 

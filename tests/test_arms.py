@@ -16,7 +16,10 @@ from qpbench.model.paths import problems_dir
 
 DATA = Path(__file__).parent / "data"
 Q0 = [0.3, -0.25, -0.3, 1.45, 0.2, -1.3, 0.0]
-GAINS = {"kp": [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0], "kd": [6.0, 10.0, 5.0, 3.0, 2.0, 1.0, 1.0]}
+GAINS = {
+    "kp": [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0],
+    "kd": [6.0, 10.0, 5.0, 3.0, 2.0, 1.0, 1.0],
+}
 ARMS = {
     6: ("lwr4_6dof_tool.urdf", Q0[:6], {k: v[:6] for k, v in GAINS.items()}),
     8: ("lwr4_8dof_tool.urdf", [0.0, *Q0], {k: [v[0], *v] for k, v in GAINS.items()}),
@@ -58,7 +61,10 @@ def test_arm_tracks_in_closed_loop(tmp_path, nq, plant):
 def test_q0_of_the_wrong_length_names_the_joint_count(tmp_path):
     path = scenario(tmp_path, 6)
     path.write_text(path.read_text().replace(f"q0 = {Q0[:6]}", f"q0 = {Q0}"))
-    with pytest.raises(qpbench.ScenarioError, match=r"q0: expected a list of 6 numbers \(one per joint of lwr4_6dof_tool\)"):
+    with pytest.raises(
+        qpbench.ScenarioError,
+        match=r"q0: expected a list of 6 numbers \(one per joint of lwr4_6dof_tool\)",
+    ):
         qpbench.load_problem(path)
 
 
@@ -72,5 +78,8 @@ def test_nullspace_and_neural_backends_run_on_six_joints(tmp_path):
 def test_frames_of_the_scenario_override_the_robot_data(tmp_path):
     path = scenario(tmp_path, 8)
     path.write_text(path.read_text() + '\n[frames]\ntip = "no_such_frame"\n')
-    with pytest.raises(qpbench.ScenarioError, match=r"\[frames\] tip: lwr4_8dof_tool.urdf has no frame 'no_such_frame'"):
+    with pytest.raises(
+        qpbench.ScenarioError,
+        match=r"\[frames\] tip: lwr4_8dof_tool.urdf has no frame 'no_such_frame'",
+    ):
         qpbench.load_problem(path)

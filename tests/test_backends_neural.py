@@ -111,7 +111,9 @@ def test_gain_schedule_and_its_integral(kind):
     for t in (0.0, 0.3, 1.0, 2.5):
         assert gain(t) == pytest.approx(expected(t), rel=1e-14)
     for t0, t1 in ((0.0, 0.4), (0.5, 1.7), (1.2, 3.0)):
-        assert gain.integral(t0, t1) == pytest.approx(quad(expected, t0, t1, points=[math.log(3.0)])[0], rel=1e-10)
+        assert gain.integral(t0, t1) == pytest.approx(
+            quad(expected, t0, t1, points=[math.log(3.0)])[0], rel=1e-10
+        )
 
 
 @pytest.mark.parametrize("delta0", [0.3, -0.7, 5.0, -12.0, 40.0])
@@ -119,7 +121,9 @@ def test_gain_schedule_and_its_integral(kind):
 def test_saturation_flow_solves_27_28(delta0, kind):
     """The closed-form flow of d(delta)/dt = -gamma(t) phi(delta) against scipy's integrator."""
     gain, lo, hi = network.Gain(kind, beta=3.0, power=2.0), -2.0, 4.0
-    ode = solve_ivp(lambda t, d: -gain(t) * np.clip(d, lo, hi), (0.2, 1.1), [delta0], rtol=1e-11, atol=1e-13)
+    ode = solve_ivp(
+        lambda t, d: -gain(t) * np.clip(d, lo, hi), (0.2, 1.1), [delta0], rtol=1e-11, atol=1e-13
+    )
     exact = network.saturation_flow(np.array([delta0]), gain.integral(0.2, 1.1), lo, hi)
     assert exact[0] == pytest.approx(ode.y[0, -1], rel=1e-7, abs=1e-11)
 
@@ -133,7 +137,9 @@ def check_matches(step, ref, backend):
 
 @pytest.mark.parametrize("integrator", ["exact", "euler", "RK45"])
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
-def test_vprnn_matches_reference_on_a_frozen_instance(problems_by_formulation, formulation, integrator):
+def test_vprnn_matches_reference_on_a_frozen_instance(
+    problems_by_formulation, formulation, integrator
+):
     problem = problems_by_formulation[formulation]
     inst = problem.instance(problem.q0, 0.3)  # on the trocar
     b = make("vprnn", problem, integrator=integrator)
@@ -153,10 +159,14 @@ def test_vprnn_paper_off_the_trocar_is_never_solved(problems_by_formulation, off
     inst = paper.instance(off_trocar["projected"].q_state, 0.3)
     steps = run(make("vprnn", paper), [inst] * 40)
     assert all(s.status is Status.INACCURATE and "not converged" in s.reason for s in steps)
-    assert steps[-1].info["kkt_residual"] == pytest.approx(inst.diagnostics()["eq_residual"], rel=0.5)
+    assert steps[-1].info["kkt_residual"] == pytest.approx(
+        inst.diagnostics()["eq_residual"], rel=0.5
+    )
 
 
-@pytest.mark.parametrize("settings", [{"integrator": "exact"}, {"integrator": "RK45", "rtol": 1e-9, "atol": 1e-12}])
+@pytest.mark.parametrize(
+    "settings", [{"integrator": "exact"}, {"integrator": "RK45", "rtol": 1e-9, "atol": 1e-12}]
+)
 def test_vprnn_tracks_a_moving_instance(problems_by_formulation, settings):
     """Once converged, qdot follows the reference tick by tick (RK45's residual floor is set by its rtol)."""
     problem = problems_by_formulation["projected"]
@@ -177,7 +187,9 @@ def test_ode_of_29_reproduces_the_exact_flow(problems_by_formulation):
     instances = path(problem, 25)
     common = dict(init="random", seed=4, delta_minus=-np.inf, delta_plus=np.inf)
     exact = run(make("vprnn", problem, integrator="exact", **common), instances)
-    ode = run(make("vprnn", problem, integrator="RK45", rtol=1e-11, atol=1e-12, **common), instances)
+    ode = run(
+        make("vprnn", problem, integrator="RK45", rtol=1e-11, atol=1e-12, **common), instances
+    )
     for a, b in zip(exact, ode):
         assert np.abs(a.x - b.x).max() < 1e-7
         assert a.info["kkt_residual"] == pytest.approx(b.info["kkt_residual"], rel=1e-4, abs=1e-10)
@@ -190,7 +202,10 @@ def test_finite_difference_derivatives_match_central_differences(problems_by_for
     qdot = reference(problem.instance(q, t))
     b = make("vprnn", problem, integrator="euler")
     run(b, [problem.instance(q - dt * qdot, t - dt), problem.instance(q, t)], dt)
-    ahead, behind = problem.instance(q + eps * qdot, t + eps), problem.instance(q - eps * qdot, t - eps)
+    ahead, behind = (
+        problem.instance(q + eps * qdot, t + eps),
+        problem.instance(q - eps * qdot, t - eps),
+    )
     W_dot, l_dot = (ahead.W - behind.W) / (2 * eps), (ahead.l - behind.l) / (2 * eps)
     assert np.abs(W_dot).max() > 1e-2 and np.abs(l_dot).max() > 1e-2  # the instance does move
     assert np.abs(b.W_dot - W_dot).max() < 1e-3 * np.abs(W_dot).max()
@@ -243,8 +258,13 @@ def test_fixed_step_exp_schedule_divergence_is_a_failed_step(problems_by_formula
         assert s.reason.startswith("neural state diverged") and not s.qdot.any()
     assert all(s.ok for s in steps[:first])
     stable = int(math.log(2.0) / DT) - 1  # ticks with tau beta exp(t) < 2
-    assert max(s.info["kkt_residual"] for s in steps[30:stable]) < 1e-4 * np.abs(instances[0].l).max()
-    capped = run(make("vprnn", problem, integrator="euler", gain="capped", delta_minus=lo, delta_plus=hi), instances)
+    assert (
+        max(s.info["kkt_residual"] for s in steps[30:stable]) < 1e-4 * np.abs(instances[0].l).max()
+    )
+    capped = run(
+        make("vprnn", problem, integrator="euler", gain="capped", delta_minus=lo, delta_plus=hi),
+        instances,
+    )
     assert all(s.ok for s in capped)
     b.reset(problem, problem.q0)
     assert b.step(instances[0], DT).ok
@@ -282,7 +302,9 @@ def test_projection_keeps_qdot_in_the_box(problems_by_formulation):
         assert step.qdot[0] == lb[0]
     output = run(make("vprnn", problem, projection="output"), [inst] * 40)[-1]
     assert "clipped" in output.reason
-    assert np.abs(output.qdot - np.clip(x_eq, lb, ub)).max() < 1e-9  # (29) ignores the box: clip of its answer
+    assert (
+        np.abs(output.qdot - np.clip(x_eq, lb, ub)).max() < 1e-9
+    )  # (29) ignores the box: clip of its answer
 
 
 def test_projection_off_counts_violations(problems_by_formulation):
@@ -321,23 +343,45 @@ def test_rnn_solves_the_box_constrained_qp(problems_by_formulation, formulation)
 
 def test_rnn_table1_weights_solve_the_reweighted_problem(problems_by_formulation):
     problem = problems_by_formulation["projected"]
-    inst = problem.instance(problem.q0, 0.0)  # on the path (at t = 0.3 s, 6 mm behind it, Table I's box is infeasible)
-    reweighted = replace(problem, weights={**problem.weights, **RNN_WEIGHTS}).instance(problem.q0, 0.0)
+    inst = problem.instance(
+        problem.q0, 0.0
+    )  # on the path (at t = 0.3 s, 6 mm behind it, Table I's box is infeasible)
+    reweighted = replace(problem, weights={**problem.weights, **RNN_WEIGHTS}).instance(
+        problem.q0, 0.0
+    )
     assert not np.allclose(reweighted.P, inst.P)
     b, step = converged_rnn(problem, inst, name="rnn")  # Table I's RNN column is rnn's default
     check_matches(step, reference(reweighted), b)
-    assert b.settings["weights"] == "table1" and qpbench.backend("rnn-shared").settings["weights"] == "instance"
-    assert b.converged_at <= 5.0  # within the first 5 s period (rnn-shared needs more than 10 s: above)
+    assert (
+        b.settings["weights"] == "table1"
+        and qpbench.backend("rnn-shared").settings["weights"] == "instance"
+    )
+    assert (
+        b.converged_at <= 5.0
+    )  # within the first 5 s period (rnn-shared needs more than 10 s: above)
 
 
-def test_rnn_table1_weights_are_table_1s_rnn_column_and_keep_the_h0_0_baseline(problems_by_formulation):
+def test_rnn_table1_weights_are_table_1s_rnn_column_and_keep_the_h0_0_baseline(
+    problems_by_formulation,
+):
     """h0 = 0.01, h1 = 0.01, h2 = 1, h4 = 1, k1 = 5, lambda = 0.5 (as alpha); h3, k2 the scenario's; h0 = 0 stays 0."""
     from qpbench.sim.harness import without_manipulability
     from qpbench.solvers.rnn import table1_weights
 
     weights = problems_by_formulation["projected"].weights
-    assert table1_weights(weights) == {**weights, "h0": 0.01, "h1": 0.01, "h2": 1.0, "h4": 1.0, "k1": 5.0, "alpha": 0.5}
-    assert table1_weights(without_manipulability(problems_by_formulation["projected"]).weights)["h0"] == 0.0
+    assert table1_weights(weights) == {
+        **weights,
+        "h0": 0.01,
+        "h1": 0.01,
+        "h2": 1.0,
+        "h4": 1.0,
+        "k1": 5.0,
+        "alpha": 0.5,
+    }
+    assert (
+        table1_weights(without_manipulability(problems_by_formulation["projected"]).weights)["h0"]
+        == 0.0
+    )
 
 
 def test_rnn_default_euler_is_the_same_network_as_lsoda(problems_by_formulation):
@@ -350,7 +394,9 @@ def test_rnn_default_euler_is_the_same_network_as_lsoda(problems_by_formulation)
     run(lsoda, [inst] * 20)
     assert a.iterations == math.ceil(DT * 1e3 * np.linalg.norm(inst.W))
     assert np.abs(euler.y - lsoda.y).max() < 1e-3 * np.abs(lsoda.y).max()
-    assert a.status is Status.INACCURATE and a.info["kkt_residual"] > 1e-3  # 20 ms is far from converged
+    assert (
+        a.status is Status.INACCURATE and a.info["kkt_residual"] > 1e-3
+    )  # 20 ms is far from converged
 
 
 def random_network(n, m, seed):
@@ -421,8 +467,11 @@ def test_rnn_ticks_are_the_numpy_euler_network(problems_by_formulation, monkeypa
     problem = problems_by_formulation["projected"]
     inst = problem.instance(problem.q0, 0.3)
     tight = np.full(7, 0.2)  # |qdot| <= 0.2 rad/s: the projection clips from the first substep
-    inst = replace(inst, lb=np.r_[np.maximum(inst.lb[:7], -tight), inst.lb[7:]],
-                   ub=np.r_[np.minimum(inst.ub[:7], tight), inst.ub[7:]])
+    inst = replace(
+        inst,
+        lb=np.r_[np.maximum(inst.lb[:7], -tight), inst.lb[7:]],
+        ub=np.r_[np.minimum(inst.ub[:7], tight), inst.ub[7:]],
+    )
     assert (np.abs(inst.l[:7]) > tight).sum() >= 3
     b = make("rnn-shared", problem)
     W, l, unbounded = inst.W, inst.l, np.full(inst.n, np.inf)
@@ -465,7 +514,10 @@ def test_bad_instance_fails_one_tick_and_keeps_the_state(problems_by_formulation
     clean, dirty = make(name, problem), make(name, problem)
     expected = run(clean, [inst] * 4)[-1]
     run(dirty, [inst] * 2)
-    for bad, word in ((replace(inst, P=P), "P has non-finite"), (replace(inst, lb=lb), r"lb > ub at x\[2\]")):
+    for bad, word in (
+        (replace(inst, P=P), "P has non-finite"),
+        (replace(inst, lb=lb), r"lb > ub at x\[2\]"),
+    ):
         step = dirty.step(bad, DT)
         assert step.status is Status.FAILED and not step.qdot.any()
         assert step.reason.startswith("bad instance") and re.search(word, step.reason)

@@ -35,8 +35,18 @@ from qpbench.solvers import nullspace
 
 REGISTRY = qpbench.registry()
 QP_BACKENDS = sorted(name for name, factory in REGISTRY.available.items() if factory.is_qp)
-EXPECTED = {"qpsolvers:osqp", "qpsolvers:proxqp", "qpsolvers:clarabel", "osqp-native", "proxsuite-native",
-            "clarabel-native", "daqp-native", "daqp-compiled", "nullspace", "qpsolvers:daqp"}
+EXPECTED = {
+    "qpsolvers:osqp",
+    "qpsolvers:proxqp",
+    "qpsolvers:clarabel",
+    "osqp-native",
+    "proxsuite-native",
+    "clarabel-native",
+    "daqp-native",
+    "daqp-compiled",
+    "nullspace",
+    "qpsolvers:daqp",
+}
 SEED = 2024
 N_ON, N_OFF, N_LIMIT, N_FAST = 120, 30, 30, 15
 SOLVED_FACTOR = 10  # qdot tolerance of a solved step, per unit of accuracy (docs/backends.md)
@@ -45,15 +55,18 @@ FAR = 0.3  # m from the tip to its target in the 'fast' cases: |v_d| = k1 FAR = 
 #: Where a backend may fail on instances that have a solution: why, and on at most which fraction of
 #: the steps (measured: 28 of 150 and 1 of 150; docs/backends.md).
 KNOWN_FAILURES = {
-    # Goldfarb-Idnani needs linearly independent active constraints; paper's A has rank 14 of 15 rows.
+    # Goldfarb-Idnani needs linearly independent active constraints; paper's A has rank 14 of 15
+    # rows.
     ("qpsolvers:quadprog", "paper"): ("rank-deficient equality constraints", 0.25),
     # ProxQP's infeasibility test (eps_primal_inf = 1e-4, not settable through qpsolvers) fires at
     # iteration 0 on a paper instance with an active bound; proxsuite-native sets it to 1e-8.
     ("qpsolvers:proxqp", "paper"): ("false primal infeasibility", 0.02),
-    # casadi's DAQP (the compiled tick's) has no eq_reduction: every setup on paper's rank-14 equalities fails.
+    # casadi's DAQP (the compiled tick's) has no eq_reduction: every setup on paper's rank-14
+    # equalities fails.
     ("daqp-compiled", "paper"): ("overdetermined initial active set", 1.0),
 }
-#: Outcomes on ``paper`` instances off the trocar (inconsistent equalities), per backend (docs/backends.md).
+#: Outcomes on ``paper`` instances off the trocar (inconsistent equalities), per backend
+#: (docs/backends.md).
 PAPER_OFF = {
     "qpsolvers:clarabel": {Status.FAILED},
     "clarabel-native": {Status.FAILED},
@@ -85,8 +98,13 @@ def reference(inst: qpbench.Instance) -> tuple[np.ndarray, int] | None:
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # sparse conversion, and the status of infeasible instances
-        sol = qpsolvers.solve_problem(solution.qp_problem(inst), "clarabel", tol_feas=1e-10, tol_gap_abs=1e-10,
-                                      tol_gap_rel=1e-10)
+        sol = qpsolvers.solve_problem(
+            solution.qp_problem(inst),
+            "clarabel",
+            tol_feas=1e-10,
+            tol_gap_abs=1e-10,
+            tol_gap_rel=1e-10,
+        )
     if not sol.found:
         return None
     P, q, A, b, lb, ub = inst.P, inst.q, inst.A, inst.b, inst.lb, inst.ub
@@ -94,12 +112,16 @@ def reference(inst: qpbench.Instance) -> tuple[np.ndarray, int] | None:
     lower, upper = np.abs(sol.x - lb) < 1e-7, np.abs(sol.x - ub) < 1e-7
     active = lower | upper
     E = np.eye(n)[active]
-    K = np.block([[P, A.T, E.T], [A, np.zeros((m, m + len(E)))], [E, np.zeros((len(E), m + len(E)))]])
+    K = np.block(
+        [[P, A.T, E.T], [A, np.zeros((m, m + len(E)))], [E, np.zeros((len(E), m + len(E)))]]
+    )
     z = np.linalg.lstsq(K, np.concatenate([-q, b, np.where(lower, lb, ub)[active]]), rcond=1e-13)[0]
     x, z_active = z[:n], z[n + m :]
     assert np.abs(A @ x - b).max() < 1e-10, "reference infeasible"
     assert np.all(x >= lb - 1e-10) and np.all(x <= ub + 1e-10), "reference outside the box"
-    assert np.all(np.where(lower[active], z_active, -z_active) <= 1e-9), "active bound with the wrong multiplier sign"
+    assert np.all(np.where(lower[active], z_active, -z_active) <= 1e-9), (
+        "active bound with the wrong multiplier sign"
+    )
     assert np.abs(x - sol.x).max() < 1e-6, "polished reference far from Clarabel's"
     return np.clip(x, lb, ub), int(active.sum())
 
@@ -115,7 +137,9 @@ def inconsistency(inst: qpbench.Instance) -> float:
     return max(bounds, default=0.0)
 
 
-def off_trocar(problem: qpbench.Problem, q: np.ndarray, mm: float, rng: np.random.Generator) -> np.ndarray:
+def off_trocar(
+    problem: qpbench.Problem, q: np.ndarray, mm: float, rng: np.random.Generator
+) -> np.ndarray:
     """q moved about ``mm`` millimetres off the trocar, normal to the shaft."""
     kin = problem.kinematics(q, problem.rcm)
     axis = (kin["tip"] - kin["wrist"]) / np.linalg.norm(kin["tip"] - kin["wrist"])
@@ -136,7 +160,9 @@ def limit_ahead(problem: qpbench.Problem, q: np.ndarray, free: np.ndarray) -> qp
     return replace(problem, **{"q_max" if free[j] > 0 else "q_min": limits})
 
 
-def far_target(problem: qpbench.Problem, rng: np.random.Generator, distance: float) -> qpbench.Problem:
+def far_target(
+    problem: qpbench.Problem, rng: np.random.Generator, distance: float
+) -> qpbench.Problem:
     """``problem`` with the tip trajectory moved ``distance`` m away, so that v_d (20) is large."""
     d = rng.standard_normal(3)
     center = problem.trajectory.center + distance * d / np.linalg.norm(d)
@@ -149,12 +175,16 @@ def limit_cases(base: qpbench.Problem, states: list, count: int) -> list[tuple]:
     found = []
     for q, t in states:
         problem = limit_ahead(base, q, reference(condensed.instance(q, t))[0])
-        solved = reference(replace(problem, formulation="condensed", qp=condensed.qp).instance(q, t))
+        solved = reference(
+            replace(problem, formulation="condensed", qp=condensed.qp).instance(q, t)
+        )
         if solved is not None and solved[1] > 0:
             found.append(("limit", problem, q, t))
         if len(found) == count:
             return found
-    raise AssertionError(f"only {len(found)} limit cases with an active bound among {len(states)} states")
+    raise AssertionError(
+        f"only {len(found)} limit cases with an active bound among {len(states)} states"
+    )
 
 
 @lru_cache(maxsize=1)
@@ -163,8 +193,12 @@ def build_cases() -> dict[str, list[Case]]:
     base = qpbench.load_problem("sinusoid")
     rng = np.random.default_rng(SEED)
     states = trocar_states(base, N_ON, seed=SEED)
-    variants: list[tuple[str, qpbench.Problem, np.ndarray, float]] = [("on", base, q, t) for q, t in states]
-    variants += [("off", base, off_trocar(base, q, rng.uniform(2, 5), rng), t) for q, t in states[:N_OFF]]
+    variants: list[tuple[str, qpbench.Problem, np.ndarray, float]] = [
+        ("on", base, q, t) for q, t in states
+    ]
+    variants += [
+        ("off", base, off_trocar(base, q, rng.uniform(2, 5), rng), t) for q, t in states[:N_OFF]
+    ]
     variants += limit_cases(base, states[N_OFF:], N_LIMIT)
     variants += [("fast", far_target(base, rng, FAR), q, t) for q, t in states[:N_FAST]]
     cases: dict[str, list[Case]] = {}
@@ -202,7 +236,9 @@ def fresh(name: str, case: Case, **settings) -> qpbench.Backend:
 # ----------------------------------------------------------------- discovery
 def test_expected_backends_are_available():
     names = set(REGISTRY.names())
-    assert EXPECTED <= names, f"missing {sorted(EXPECTED - names)}; unavailable: {REGISTRY.unavailable}"
+    assert EXPECTED <= names, (
+        f"missing {sorted(EXPECTED - names)}; unavailable: {REGISTRY.unavailable}"
+    )
     assert {f"qpsolvers:{s}" for s in qpsolvers.available_solvers} <= names
     assert EXPECTED - {"nullspace"} <= set(QP_BACKENDS) and "nullspace" not in QP_BACKENDS
     assert not EXPECTED & set(REGISTRY.unavailable), REGISTRY.unavailable
@@ -220,20 +256,29 @@ def test_unknown_names_settings_and_presets_are_clear_errors():
 # ------------------------------------------------------- the instances themselves
 def test_instances_cover_what_the_suite_claims(cases):
     for formulation, group in cases.items():
-        by = {label: [c for c in group if c.label == label] for label in ("on", "off", "limit", "fast")}
+        by = {
+            label: [c for c in group if c.label == label]
+            for label in ("on", "off", "limit", "fast")
+        }
         assert len(by["on"]) >= 100
-        assert all(np.linalg.norm(c.inst.rcm_error) < 1e-12 for c in by["on"] + by["limit"] + by["fast"])
+        assert all(
+            np.linalg.norm(c.inst.rcm_error) < 1e-12 for c in by["on"] + by["limit"] + by["fast"]
+        )
         assert all(1e-3 < np.linalg.norm(c.inst.rcm_error) < 8e-3 for c in by["off"])
         assert all(c.ref is not None for c in by["on"] + by["limit"])
         assert all(c.active >= 1 for c in by["limit"])
-        if formulation == "paper":  # inconsistent off the trocar, well above the mid and high accuracies
+        if (
+            formulation == "paper"
+        ):  # inconsistent off the trocar, well above the mid and high accuracies
             assert all(c.ref is None and c.inconsistency > 1e-5 for c in by["off"])
             assert max(c.inconsistency for c in by["off"]) > 1e-3
         else:
             assert all(c.ref is not None and c.inconsistency == 0 for c in by["off"])
         for c in by["fast"]:  # no x at all satisfies A x = b inside the box: HiGHS, independently
             i = c.inst
-            lp = scipy.optimize.linprog(np.zeros(i.n), A_eq=i.A, b_eq=i.b, bounds=list(zip(i.lb, i.ub)))
+            lp = scipy.optimize.linprog(
+                np.zeros(i.n), A_eq=i.A, b_eq=i.b, bounds=list(zip(i.lb, i.ub))
+            )
             assert lp.status == 2, f"{formulation} fast case is feasible: {lp.message}"
 
 
@@ -246,7 +291,9 @@ def test_reference_solves_the_kkt_system_25(cases):
                 z = np.linalg.lstsq(c.inst.W, c.inst.l, rcond=None)[0]
                 assert np.abs(z[: c.inst.n] - c.ref).max() < 1e-8
                 checked += 1
-    assert checked >= 3 * (N_ON + N_OFF) - N_OFF  # every on- and off-trocar case that has a solution
+    assert (
+        checked >= 3 * (N_ON + N_OFF) - N_OFF
+    )  # every on- and off-trocar case that has a solution
 
 
 # ------------------------------------------------------------ tolerance suite
@@ -278,13 +325,23 @@ def test_qdot_and_residual_within_tolerance(cases, name, formulation, preset):
                     problems.append(f"{where}, {s.reason}")
                 continue
             error = np.abs(s.qdot - c.ref[:7]).max()
-            tol = SOLVED_FACTOR * backend.accuracy if s.status is Status.SOLVED else backend.tolerance
+            tol = (
+                SOLVED_FACTOR * backend.accuracy if s.status is Status.SOLVED else backend.tolerance
+            )
             if error > tol or s.primal_residual > backend.accuracy:
-                problems.append(f"{where}, |qdot - ref| = {error:.1e} (tol {tol:.0e}), "
-                                f"primal residual {s.primal_residual:.1e} (accuracy {backend.accuracy:.0e})")
+                problems.append(
+                    f"{where}, |qdot - ref| = {error:.1e} (tol {tol:.0e}), "
+                    f"primal residual {s.primal_residual:.1e} (accuracy {backend.accuracy:.0e})"
+                )
             assert s.status is Status.SOLVED or s.reason
-            assert s.dual_residual is not None and s.duality_gap is not None and s.x.shape == (c.inst.n,)
-    assert not problems, f"{name} {formulation} {preset}: {len(problems)} bad steps:\n" + "\n".join(problems[:10])
+            assert (
+                s.dual_residual is not None
+                and s.duality_gap is not None
+                and s.x.shape == (c.inst.n,)
+            )
+    assert not problems, f"{name} {formulation} {preset}: {len(problems)} bad steps:\n" + "\n".join(
+        problems[:10]
+    )
     _, rate = KNOWN_FAILURES.get((name, formulation), ("", 0.0))
     solvable = sum(c.ref is not None for c in cases[formulation])
     assert failures <= rate * solvable * steps, f"{failures} failures of {solvable * steps} steps"
@@ -307,8 +364,12 @@ def test_instances_without_solution_are_never_solved(cases, name, preset):
                 assert not s.qdot.any(), where
             if c.label == "fast":
                 assert s.status is Status.FAILED, f"{where}: {s.status.value} {s.reason}"
-            elif c.inconsistency > backend.accuracy:  # no x has a primal residual below the accuracy
-                assert s.status in PAPER_OFF.get(name, PAPER_OFF_DEFAULT), f"{where}: {s.status.value} {s.reason}"
+            elif (
+                c.inconsistency > backend.accuracy
+            ):  # no x has a primal residual below the accuracy
+                assert s.status in PAPER_OFF.get(name, PAPER_OFF_DEFAULT), (
+                    f"{where}: {s.status.value} {s.reason}"
+                )
             else:  # inconsistent by less than the accuracy: "solved" must mean solved to that accuracy
                 assert s.status is not Status.SOLVED or s.primal_residual <= backend.accuracy, where
 
@@ -339,12 +400,22 @@ def inject(inst: qpbench.Instance, kind: str) -> qpbench.Instance:
     raise ValueError(kind)
 
 
-#: Injected defect -> what the reason must say ("" where it is the solver's or numpy's own exception).
-EXPECTED_REASON = {"nan_P": "P has non-finite", "nan_b": "non-finite", "nan_lb": r"NaN at x\[4\]",
-                   "crossed_box": r"lb > ub at x\[2\]",
-                   "nonconvex_P": "non-convex", "mismatched_b": r"b has shape \(13,\)", "mismatched_J": ""}
-INJECTIONS = [(name, kind) for name in QP_BACKENDS for kind in ("nan_P", "nan_lb", "crossed_box", "nonconvex_P",
-                                                               "mismatched_b")]
+#: Injected defect -> what the reason must say ("" where it is the solver's or numpy's own
+#: exception).
+EXPECTED_REASON = {
+    "nan_P": "P has non-finite",
+    "nan_b": "non-finite",
+    "nan_lb": r"NaN at x\[4\]",
+    "crossed_box": r"lb > ub at x\[2\]",
+    "nonconvex_P": "non-convex",
+    "mismatched_b": r"b has shape \(13,\)",
+    "mismatched_J": "",
+}
+INJECTIONS = [
+    (name, kind)
+    for name in QP_BACKENDS
+    for kind in ("nan_P", "nan_lb", "crossed_box", "nonconvex_P", "mismatched_b")
+]
 INJECTIONS += [("nullspace", kind) for kind in ("nan_b", "crossed_box", "mismatched_J")]
 
 
@@ -376,7 +447,11 @@ def test_a_solver_exception_is_a_failed_step(cases, name, monkeypatch):
     else:
         monkeypatch.setattr(qpsolvers, "solve_problem", boom)
     s = backend.step(c.inst, DT)
-    assert s.status is Status.FAILED and not s.qdot.any() and "RuntimeError: solver exploded" in s.reason
+    assert (
+        s.status is Status.FAILED
+        and not s.qdot.any()
+        and "RuntimeError: solver exploded" in s.reason
+    )
     monkeypatch.undo()
     assert backend.step(c.inst, DT).ok  # a persistent solver is rebuilt after the failure
 
@@ -392,7 +467,10 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
     q is integrated with the reference qdot and put back on the trocar each tick,
     so consecutive instances differ as they do in a real run.
     """
-    on, limit = build_cases()["condensed"][0], next(c for c in build_cases()["condensed"] if c.label == "limit")
+    on, limit = (
+        build_cases()["condensed"][0],
+        next(c for c in build_cases()["condensed"] if c.label == "limit"),
+    )
     runs: dict[str, list[list[Case]]] = {f: [] for f in qpbench.FORMULATIONS_OF_22}
     for start in (on, limit):
         q, t = start.inst.q_state, start.inst.t
@@ -423,7 +501,9 @@ def test_persistent_solvers_along_a_run(name, formulation, preset):
         for k, (s, c) in enumerate(zip(steps, run)):
             assert s.ok, f"tick {k}: {s.reason}"
             error = np.abs(s.qdot - c.ref[:7]).max()
-            assert error <= backend.tolerance and s.primal_residual <= backend.accuracy, f"tick {k}: {error:.1e}"
+            assert error <= backend.tolerance and s.primal_residual <= backend.accuracy, (
+                f"tick {k}: {error:.1e}"
+            )
         if run[0].label == "limit":
             assert all(c.active for c in run)  # the limit binds during the whole run
 
@@ -445,9 +525,13 @@ def test_warm_start_and_reset(cases, name):
     backend = fresh(name, c, preset="high")
     first, second = backend.step(c.inst, DT), backend.step(c.inst, DT)
     assert first.info["setup"] and not second.info["setup"]
-    if name == "clarabel-native":  # no warm start in Clarabel: the same iterations, data updated in place
+    if (
+        name == "clarabel-native"
+    ):  # no warm start in Clarabel: the same iterations, data updated in place
         assert second.iterations == first.iterations and backend._in_place
-    elif name == "daqp-native":  # active set: one iteration confirms the previous, optimal, working set
+    elif (
+        name == "daqp-native"
+    ):  # active set: one iteration confirms the previous, optimal, working set
         assert second.iterations == 1 < first.iterations
     else:
         assert second.iterations < first.iterations / 5
@@ -485,7 +569,9 @@ def test_manipulability_gradient_is_the_derivative_of_log_mu_17(cases):
     for c in cases["projected"][:10]:
         p, q = c.problem, c.inst.q_state
         grad = nullspace.grad_log_manipulability(c.inst.J, c.inst.JdH)
-        numeric = np.array([(log_mu(p, q + h * e) - log_mu(p, q - h * e)) / (2 * h) for e in np.eye(7)])
+        numeric = np.array(
+            [(log_mu(p, q + h * e) - log_mu(p, q - h * e)) / (2 * h) for e in np.eye(7)]
+        )
         assert np.abs(grad - numeric).max() < 1e-7
 
 
@@ -528,7 +614,9 @@ def test_nullspace_keeps_the_tip_task_when_the_rcm_rows_are_inconsistent(cases):
         Z = scipy.linalg.null_space(i.J)  # the best the RCM rows can do without disturbing the tip
         x0 = np.linalg.lstsq(i.J, i.v_d, rcond=None)[0]
         best = np.linalg.lstsq(J_r @ Z, v_r - J_r @ x0, rcond=None)[0]
-        assert np.linalg.norm(J_r @ s.qdot - v_r) <= np.linalg.norm(J_r @ (x0 + Z @ best) - v_r) + 1e-9
+        assert (
+            np.linalg.norm(J_r @ s.qdot - v_r) <= np.linalg.norm(J_r @ (x0 + Z @ best) - v_r) + 1e-9
+        )
 
 
 def test_nullspace_clips_to_the_joint_box(cases):
@@ -555,11 +643,23 @@ def test_residuals_match_qpsolvers_solution(problems_by_formulation):
     for formulation, problem in problems_by_formulation.items():
         inst = problem.instance(problem.q0 + 0.01, 0.2)
         for _ in range(5):
-            x, y, z_box = rng.normal(size=inst.n), rng.normal(size=inst.A.shape[0]), rng.normal(size=inst.n)
+            x, y, z_box = (
+                rng.normal(size=inst.n),
+                rng.normal(size=inst.A.shape[0]),
+                rng.normal(size=inst.n),
+            )
             z_box[7:] = 0.0  # no dual on the free psi entries
-            reference = qpsolvers.Solution(solution.qp_problem(inst), found=True, x=x, y=y, z=np.empty(0), z_box=z_box)
-            expected = (reference.primal_residual(), reference.dual_residual(), reference.duality_gap())
-            np.testing.assert_allclose(solution.residuals(inst, x, y, z_box), expected, rtol=1e-12, err_msg=formulation)
+            reference = qpsolvers.Solution(
+                solution.qp_problem(inst), found=True, x=x, y=y, z=np.empty(0), z_box=z_box
+            )
+            expected = (
+                reference.primal_residual(),
+                reference.dual_residual(),
+                reference.duality_gap(),
+            )
+            np.testing.assert_allclose(
+                solution.residuals(inst, x, y, z_box), expected, rtol=1e-12, err_msg=formulation
+            )
 
 
 def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_formulation):
@@ -567,8 +667,12 @@ def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_for
     paper = problems_by_formulation["paper"]
     tuned = qpbench.run(paper, "daqp-native", plant="dynamic", duration=0.05).summary
     assert tuned["failures"] == 0 and tuned["tip_max_mm"] < 0.1
-    automatic = qpbench.run(paper, qpbench.backend("daqp-native", options={"eq_reduction": 0}), plant="dynamic",
-                            duration=0.05).summary
+    automatic = qpbench.run(
+        paper,
+        qpbench.backend("daqp-native", options={"eq_reduction": 0}),
+        plant="dynamic",
+        duration=0.05,
+    ).summary
     assert automatic["failures"] > 0 and "overdetermined" in automatic["first_failure"]
 
 
@@ -584,8 +688,12 @@ def test_fixed_patterns_gather_the_right_values(sinusoid):
     D = np.zeros((len(index), inst.n))
     D[np.arange(len(index)), index] = sign
     np.testing.assert_array_equal(rows.matrix(inst.A).toarray(), np.vstack([inst.A, D]))
-    np.testing.assert_array_equal(rows.values(np.ascontiguousarray(inst.A)), rows.matrix(inst.A).data)
+    np.testing.assert_array_equal(
+        rows.values(np.ascontiguousarray(inst.A)), rows.matrix(inst.A).data
+    )
     z = np.random.default_rng(5).normal(size=len(index))
     np.testing.assert_allclose(rows.box_duals(z), D.T @ z, atol=1e-15)
     at = sparsity.gather(inst, [("b", None), ("ub", high), ("lb", lower)])
-    np.testing.assert_array_equal(inst.qp_data().take(at), np.concatenate([inst.b, inst.ub[high], inst.lb[lower]]))
+    np.testing.assert_array_equal(
+        inst.qp_data().take(at), np.concatenate([inst.b, inst.ub[high], inst.lb[lower]])
+    )

@@ -16,8 +16,12 @@ from qpbench.experiments.test_set import build_test_set, collect_states
 from qpbench.report import bench_report
 from qpbench.backends.presets import solver_options
 
-QPSOLVERS_NAMES = {"qpsolvers:osqp": "osqp", "qpsolvers:proxqp": "proxqp", "qpsolvers:clarabel": "clarabel",
-                   "qpsolvers:daqp": "daqp"}
+QPSOLVERS_NAMES = {
+    "qpsolvers:osqp": "osqp",
+    "qpsolvers:proxqp": "proxqp",
+    "qpsolvers:clarabel": "clarabel",
+    "qpsolvers:daqp": "daqp",
+}
 PRESETS = ("default", "mid", "high")
 
 
@@ -26,18 +30,30 @@ def small_benchmark(tmp_path_factory):
     problem = qpbench.load_problem("sinusoid")
     states = collect_states(problem, 20, seed=3, duration=1.0)
     test_set = build_test_set(problem, states, qpbench.FORMULATIONS_OF_22)
-    backends = {name: qpbench.registry().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")}
+    backends = {
+        name: qpbench.registry().available[name] for name in (*QPSOLVERS_NAMES, "proxsuite-native")
+    }
     rows = bench.run_benchmark(test_set, backends, PRESETS, repeats=2)
     out = tmp_path_factory.mktemp("bench")
-    bench_report.write_outputs(out, rows, test_set, {"problem": problem.name, "seed": 3, "repeats": 2})
+    bench_report.write_outputs(
+        out, rows, test_set, {"problem": problem.name, "seed": 3, "repeats": 2}
+    )
     return problem, states, test_set, rows, out
 
 
 def test_states_cover_every_kind(small_benchmark):
     problem, states, test_set, _, _ = small_benchmark
     tags = [s.tag for s in states]
-    assert {t: tags.count(t) for t in set(tags)} == {"loop": 14, "off_trocar": 2, "near_singular": 2, "bound_active": 2}
-    by_tag = {t: [i for i in test_set if i.state.tag == t and i.instance.formulation == "condensed"] for t in set(tags)}
+    assert {t: tags.count(t) for t in set(tags)} == {
+        "loop": 14,
+        "off_trocar": 2,
+        "near_singular": 2,
+        "bound_active": 2,
+    }
+    by_tag = {
+        t: [i for i in test_set if i.state.tag == t and i.instance.formulation == "condensed"]
+        for t in set(tags)
+    }
     loop_mu = min(i.instance.mu for i in by_tag["loop"])
     assert all(i.instance.mu < loop_mu for i in by_tag["near_singular"])
     for item in by_tag["bound_active"]:
@@ -67,13 +83,23 @@ def test_metrics_equal_qpsolvers_own(small_benchmark):
         if row["backend"] not in QPSOLVERS_NAMES or not row["found"] or row["mode"] != "cold":
             continue
         solver = QPSOLVERS_NAMES[row["backend"]]
-        solution = qpsolvers.solve_problem(by_name[row["instance"]].as_qpsolvers(), solver=solver,
-                                           **solver_options(solver, row["preset"]))
+        solution = qpsolvers.solve_problem(
+            by_name[row["instance"]].as_qpsolvers(),
+            solver=solver,
+            **solver_options(solver, row["preset"]),
+        )
         if not solution.found:  # qpsolvers leaves the residuals undefined (inf)
             continue
-        for key, value in (("primal_residual", solution.primal_residual()), ("dual_residual", solution.dual_residual()),
-                           ("duality_gap", solution.duality_gap())):
-            assert row[key] == pytest.approx(value, rel=1e-6, abs=1e-15), (row["instance"], row["backend"], key)
+        for key, value in (
+            ("primal_residual", solution.primal_residual()),
+            ("dual_residual", solution.dual_residual()),
+            ("duality_gap", solution.duality_gap()),
+        ):
+            assert row[key] == pytest.approx(value, rel=1e-6, abs=1e-15), (
+                row["instance"],
+                row["backend"],
+                key,
+            )
         checked += 1
         if checked >= 40:
             break
@@ -85,13 +111,19 @@ def test_success_follows_the_qpbenchmark_rule(small_benchmark):
     _, _, test_set, rows, _ = small_benchmark
     by_name = {i.name: i for i in test_set}
     for row in rows:
-        below = all(row[k] is not None and row[k] < row["accuracy"] for k in ("primal_residual", "dual_residual", "duality_gap"))
+        below = all(
+            row[k] is not None and row[k] < row["accuracy"]
+            for k in ("primal_residual", "dual_residual", "duality_gap")
+        )
         assert row["success"] == (row["found"] and below)
     for row in rows[:: max(1, len(rows) // 60)]:
         if row["backend"] in QPSOLVERS_NAMES and row["mode"] == "cold":
             solver = QPSOLVERS_NAMES[row["backend"]]
-            solution = qpsolvers.solve_problem(by_name[row["instance"]].as_qpsolvers(), solver=solver,
-                                               **solver_options(solver, row["preset"]))
+            solution = qpsolvers.solve_problem(
+                by_name[row["instance"]].as_qpsolvers(),
+                solver=solver,
+                **solver_options(solver, row["preset"]),
+            )
             assert row["found"] == bool(solution.found), row
     assert bench.succeeded(True, [1e-6, 0.0, 0.0], 1e-6) is False  # strictly below, as qpbenchmark
 
@@ -117,7 +149,10 @@ def test_export_and_import_round_trip(small_benchmark):
             np.testing.assert_array_equal(getattr(problem, name), getattr(item.instance, name))
             np.testing.assert_array_equal(getattr(direct, name), getattr(item.instance, name))
     diagnostics = (out / "instances" / "diagnostics.csv").read_text().splitlines()
-    assert diagnostics[0].startswith("instance,tag,formulation,mu") and len(diagnostics) == len(test_set) + 1
+    assert (
+        diagnostics[0].startswith("instance,tag,formulation,mu")
+        and len(diagnostics) == len(test_set) + 1
+    )
 
 
 def test_report_success_rates_match_the_csv(small_benchmark):
@@ -133,9 +168,16 @@ def test_report_success_rates_match_the_csv(small_benchmark):
             continue
         cells = [c.strip() for c in line.strip("|").split("|")]
         if section and len(cells) == 11 and cells[0] not in ("backend", "---"):
-            group = [r for r in rows if (r["formulation"], r["mode"]) == section
-                     and r["backend"] == cells[0] and r["preset"] == cells[1]]
-            assert float(cells[2]) == pytest.approx(100 * np.mean([r["success"] for r in group]), abs=0.05)
+            group = [
+                r
+                for r in rows
+                if (r["formulation"], r["mode"]) == section
+                and r["backend"] == cells[0]
+                and r["preset"] == cells[1]
+            ]
+            assert float(cells[2]) == pytest.approx(
+                100 * np.mean([r["success"] for r in group]), abs=0.05
+            )
             with_reference = [r["success"] for r in group if r["has_reference"]]
             assert cells[3] == (f"{100 * np.mean(with_reference):.1f}" if with_reference else "-")
             seen += 1
@@ -146,13 +188,26 @@ def test_shifted_geometric_mean_is_qpbenchmarks():
     from qpbenchmark.shgeom import shgeom
 
     values = np.array([1.0, 100.0, 2e-5, 0.0])
-    assert bench_stats.shifted_geometric_mean(values) == pytest.approx(shgeom(values, 10.0), rel=1e-12)
-    assert bench_stats.shifted_geometric_mean(np.array([1.0, 100.0]), shift=10) == pytest.approx(np.sqrt(11 * 110) - 10)
-    rows = [{"backend": "a", "runtime_us": 20.0, "found": True}, {"backend": "a", "runtime_us": 30.0, "found": False},
-            {"backend": "b", "runtime_us": 10.0, "found": True}, {"backend": "b", "runtime_us": 10.0, "found": True}]
-    ratios = bench_stats.sgm_ratios(rows)  # a failure counts as the 10 s time limit; normalized by the best backend
+    assert bench_stats.shifted_geometric_mean(values) == pytest.approx(
+        shgeom(values, 10.0), rel=1e-12
+    )
+    assert bench_stats.shifted_geometric_mean(np.array([1.0, 100.0]), shift=10) == pytest.approx(
+        np.sqrt(11 * 110) - 10
+    )
+    rows = [
+        {"backend": "a", "runtime_us": 20.0, "found": True},
+        {"backend": "a", "runtime_us": 30.0, "found": False},
+        {"backend": "b", "runtime_us": 10.0, "found": True},
+        {"backend": "b", "runtime_us": 10.0, "found": True},
+    ]
+    ratios = bench_stats.sgm_ratios(
+        rows
+    )  # a failure counts as the 10 s time limit; normalized by the best backend
     best = shgeom(np.array([10e-6, 10e-6]), 10.0)
-    assert ratios == {"a": pytest.approx(shgeom(np.array([20e-6, bench_stats.TIME_LIMIT_S]), 10.0) / best), "b": 1.0}
+    assert ratios == {
+        "a": pytest.approx(shgeom(np.array([20e-6, bench_stats.TIME_LIMIT_S]), 10.0) / best),
+        "b": 1.0,
+    }
 
 
 QPBENCHMARK_RUN = """
@@ -165,7 +220,9 @@ main()
 
 def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark, tmp_path):
     """qpbenchmark 2.7 itself (a subprocess, offline) on the exported test set: its success rates are report.md's."""
-    pytest.importorskip("qpbenchmark", reason="qpbenchmark is an extra: pip install 'qpbench[qpbenchmark]'")
+    pytest.importorskip(
+        "qpbenchmark", reason="qpbenchmark is an extra: pip install 'qpbench[qpbenchmark]'"
+    )
     from qpbenchmark import Results
     from qpbenchmark.benchmark import load_test_set
 
@@ -173,8 +230,13 @@ def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark,
     module = out / "qpbench_sinusoid.py"
     assert (out / "qpbench_sinusoid_no_reference.py").is_file()
     csv_path = tmp_path / "results.csv"
-    done = subprocess.run([sys.executable, "-c", QPBENCHMARK_RUN, str(module), str(csv_path)], capture_output=True,
-                          text=True, timeout=600, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-c", QPBENCHMARK_RUN, str(module), str(csv_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     qpbenchmark_set = load_test_set(str(module))
     assert type(qpbenchmark_set).__name__ == "QpbenchSinusoid"
@@ -182,7 +244,10 @@ def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark,
     assert names == {t.name for t in test_set if t.reference is not None}
     tol = qpbenchmark_set.tolerances
     theirs = Results(str(csv_path), qpbenchmark_set).build_success_rate_df(
-        {s: t.primal for s, t in tol.items()}, {s: t.dual for s, t in tol.items()}, {s: t.gap for s, t in tol.items()})
+        {s: t.primal for s, t in tol.items()},
+        {s: t.dual for s, t in tol.items()},
+        {s: t.gap for s, t in tol.items()},
+    )
     report = (out / "report.md").read_text().split("## qpbenchmark test set")[1].split("\n## ")[0]
     compared = 0
     for line in report.splitlines():
@@ -190,7 +255,10 @@ def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark,
         if len(cells) == 5 and cells[0] in theirs.index:
             solver, settings, problems, success = cells[0], cells[1], int(cells[2]), float(cells[3])
             assert problems == len(names)
-            assert success == pytest.approx(theirs.loc[solver, settings], abs=0.05), (solver, settings)
+            assert success == pytest.approx(theirs.loc[solver, settings], abs=0.05), (
+                solver,
+                settings,
+            )
             compared += 1
     assert compared == len(QPSOLVERS_NAMES) * len(PRESETS)
     assert (tmp_path / "qpbench_sinusoid.md").is_file()  # qpbenchmark's own report

@@ -32,13 +32,17 @@ def invoke(*args):
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("compare") / "sinusoid"
-    result = invoke("compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(out), *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(out), *SHORT
+    )
     assert result.exit_code == 0, result.output
     return out, result
 
 
 def test_console_script_is_installed():
-    script = shutil.which("qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    script = shutil.which(
+        "qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+    )
     assert script is not None
     done = subprocess.run([script, "--version"], capture_output=True, text=True, check=True)
     assert "qpbench" in done.stdout
@@ -59,8 +63,18 @@ def test_show_prints_the_diagnostics():
 
 def test_run_writes_the_summary_json(tmp_path):
     path = tmp_path / "run.json"
-    result = invoke("run", "sinusoid", "--solver", "proxsuite-native", "--plant", "kinematic", "--duration", "0.2",
-                    "--json", str(path))
+    result = invoke(
+        "run",
+        "sinusoid",
+        "--solver",
+        "proxsuite-native",
+        "--plant",
+        "kinematic",
+        "--duration",
+        "0.2",
+        "--json",
+        str(path),
+    )
     assert result.exit_code == 0, result.output
     summary = json.loads(path.read_text())
     assert set(METRIC_KEYS) <= set(summary)
@@ -84,7 +98,9 @@ def test_compare_writes_tables_series_and_plots(compared):
 def test_compare_resumes_without_redoing_finished_runs(compared):
     out, _ = compared
     stamp = record_path(out, "nullspace").stat().st_mtime_ns
-    result = invoke("compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(out), *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(out), *SHORT
+    )
     assert result.exit_code == 0
     assert result.output.count("finished earlier") == 2
     assert record_path(out, "nullspace").stat().st_mtime_ns == stamp
@@ -93,15 +109,29 @@ def test_compare_resumes_without_redoing_finished_runs(compared):
 def test_compare_rerun_redoes_them(compared):
     out, _ = compared
     stamp = record_path(out, "nullspace").stat().st_mtime_ns
-    result = invoke("compare", "sinusoid", "--solvers", "nullspace", "--out", str(out), "--rerun", *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", "nullspace", "--out", str(out), "--rerun", *SHORT
+    )
     assert result.exit_code == 0
     assert record_path(out, "nullspace").stat().st_mtime_ns != stamp
 
 
 def test_compare_refuses_a_folder_of_another_configuration(compared):
     out, _ = compared
-    result = CliRunner().invoke(cli, ["compare", "sinusoid", "--solvers", "nullspace", "--out", str(out),
-                                      "--duration", "0.3", "--no-mu-gain"])
+    result = CliRunner().invoke(
+        cli,
+        [
+            "compare",
+            "sinusoid",
+            "--solvers",
+            "nullspace",
+            "--out",
+            str(out),
+            "--duration",
+            "0.3",
+            "--no-mu-gain",
+        ],
+    )
     assert result.exit_code == 2
     assert "another configuration" in result.output
 
@@ -125,11 +155,17 @@ BAD_ARGUMENTS = [
     (["compare", "sinusoid", "--solvers", "osqp,magic"], "unknown backend 'magic'"),
     (["compare", "sinusoid", "--solvers", ","], "--solvers is empty"),
     (["run", "sinusoid", "--solver", "osqp", "--plant", "wooden"], "Invalid value for '--plant'"),
-    (["run", "sinusoid", "--solver", "osqp", "--formulation", "x"], "Invalid value for '--formulation'"),
+    (
+        ["run", "sinusoid", "--solver", "osqp", "--formulation", "x"],
+        "Invalid value for '--formulation'",
+    ),
     (["run", "sinusoid", "--solver", "osqp", "--duration", "-1"], "Invalid value for '--duration'"),
     (["run", "/no/such/file.toml", "--solver", "osqp"], "no such scenario file"),
     (["report", "/no/such/dir"], "holds no finished runs"),
-    (["run", "sinusoid", "--solver", "osqp-native", "--set", "options.max_itr=5"], "unknown solver option(s) ['max_itr']"),
+    (
+        ["run", "sinusoid", "--solver", "osqp-native", "--set", "options.max_itr=5"],
+        "unknown solver option(s) ['max_itr']",
+    ),
     (["bench", "sinusoid", "--solvers", "vprnn"], "not QP backends"),
     (["bench", "sinusoid", "--settings", "ultra"], "unknown settings"),
 ]
@@ -169,14 +205,18 @@ def test_a_crashing_run_is_recorded_and_the_comparison_goes_on(tmp_path, monkeyp
     real_run = harness.run
     monkeypatch.setattr(harness, "run", crashing_for("nullspace", real_run, "simulated crash"))
     out = tmp_path / "flaky"
-    result = invoke("compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT
+    )
     assert result.exit_code == 0
     summaries = {s["backend"]: s for s in json.loads((out / "summary.json").read_text())}
     assert summaries["nullspace"]["error"] == "RuntimeError: simulated crash"
     assert summaries["proxsuite-native"]["failures"] == 0
     assert "run crashed" in result.output
     monkeypatch.setattr(harness, "run", real_run)  # resuming retries the crashed run only
-    result = invoke("compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--out", str(out), *SHORT
+    )
     assert result.output.count("finished earlier") == 1
     assert "error" not in json.loads(record_path(out, "nullspace").read_text())
 
@@ -185,7 +225,15 @@ def test_parallel_compare_gives_the_same_results(compared, tmp_path):
     out, _ = compared
     parallel = tmp_path / "parallel"
     args = ["--duration", "0.2", "--no-mu-gain", "--jobs", "2"]
-    result = invoke("compare", "sinusoid", "--solvers", "proxsuite-native,nullspace", "--out", str(parallel), *args)
+    result = invoke(
+        "compare",
+        "sinusoid",
+        "--solvers",
+        "proxsuite-native,nullspace",
+        "--out",
+        str(parallel),
+        *args,
+    )
     assert result.exit_code == 0, result.output
     serial = {s["backend"]: s for s in json.loads((out / "summary.json").read_text())}
     both = json.loads((parallel / "summary.json").read_text())
@@ -197,7 +245,11 @@ def test_parallel_compare_gives_the_same_results(compared, tmp_path):
 
 def test_series_round_trip_and_decimation(tmp_path):
 
-    series = {"t": np.arange(10) * 1e-3, "q": np.arange(70.0).reshape(10, 7) / 7, "status": np.zeros(10, dtype=np.int8)}
+    series = {
+        "t": np.arange(10) * 1e-3,
+        "q": np.arange(70.0).reshape(10, 7) / 7,
+        "status": np.zeros(10, dtype=np.int8),
+    }
     folders.write_series(tmp_path, "qpsolvers:daqp", folders.decimate(series, 3))
     back = folders.read_series(folders.series_path(tmp_path, "qpsolvers:daqp"))
     assert folders.series_path(tmp_path, "qpsolvers:daqp").parent.name == "qpsolvers-daqp"
@@ -223,9 +275,14 @@ def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
     assert list(serial) == list(parallel) == names
     for name in names:
         expected = qpbench.run("sinusoid", name, duration=0.2, mu_baseline=True).summary
-        extras = {*initial.START_KEYS, *runner.TIMING_KEYS}  # a record also has the start and the run's time
+        extras = {
+            *initial.START_KEYS,
+            *runner.TIMING_KEYS,
+        }  # a record also has the start and the run's time
         for summary in (serial[name], parallel[name]):
-            assert [k for k in summary if k not in extras] == [k for k in expected if k not in extras]
+            assert [k for k in summary if k not in extras] == [
+                k for k in expected if k not in extras
+            ]
             assert {k: v for k, v in summary.items() if k not in extras} == {
                 k: v for k, v in expected.items() if k not in extras
             }
@@ -236,18 +293,34 @@ def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
     from qpbench.sim import harness
 
     real = harness.baseline_mu_mean
-    monkeypatch.setattr(harness, "baseline_mu_mean", crashing_for("nullspace", real, "baseline crash"))
+    monkeypatch.setattr(
+        harness, "baseline_mu_mean", crashing_for("nullspace", real, "baseline crash")
+    )
     out = tmp_path / "flaky"
-    args = ["compare", "sinusoid", "--solvers", "nullspace,proxsuite-native", "--duration", "0.2", "--out", str(out)]
+    args = [
+        "compare",
+        "sinusoid",
+        "--solvers",
+        "nullspace,proxsuite-native",
+        "--duration",
+        "0.2",
+        "--out",
+        str(out),
+    ]
     result = invoke(*args, "--jobs", "2")
     assert result.exit_code == 0, result.output
     summaries = _results(out)
     assert summaries["nullspace"]["error"] == "mu baseline: RuntimeError: baseline crash"
-    assert summaries["proxsuite-native"]["mu_gain_pct"] > 0.0 and "error" not in summaries["proxsuite-native"]
+    assert (
+        summaries["proxsuite-native"]["mu_gain_pct"] > 0.0
+        and "error" not in summaries["proxsuite-native"]
+    )
     monkeypatch.setattr(harness, "baseline_mu_mean", real)
     stamp = record_path(out, "proxsuite-native").stat().st_mtime_ns
     result = invoke(*args, "--jobs", "1")
-    assert result.output.count("finished earlier") == 1  # resume keeps the finished run, retries the crashed one
+    assert (
+        result.output.count("finished earlier") == 1
+    )  # resume keeps the finished run, retries the crashed one
     assert record_path(out, "proxsuite-native").stat().st_mtime_ns == stamp
     assert _results(out)["nullspace"]["mu_gain_pct"] > 0.0
 
@@ -256,8 +329,12 @@ def test_longest_tasks_go_first(tmp_path):
     """Expected duration: ticks x tick_us_median of the previous run in --out; unknown runs first."""
 
     for name, tick_us in (("fast", 50.0), ("slow", 900.0), ("medium", 120.0)):
-        files.write_json(record_path(tmp_path, name), {"backend": name, "ticks": 1000, "tick_us_median": tick_us})
-    files.write_json(record_path(tmp_path, "crashed"), {"backend": "crashed", "error": "boom", "failures": None})
+        files.write_json(
+            record_path(tmp_path, name), {"backend": name, "ticks": 1000, "tick_us_median": tick_us}
+        )
+    files.write_json(
+        record_path(tmp_path, "crashed"), {"backend": "crashed", "error": "boom", "failures": None}
+    )
     names = ["fast", "new", "slow", "crashed", "medium"]
     tasks = [Task(name, 0, baseline) for name in names for baseline in (False, True)]
     ordered = [(task.backend, task.baseline) for task in longest_first(tasks, tmp_path)]
@@ -303,7 +380,9 @@ def test_redoing_one_run_keeps_its_row(compared, tmp_path):
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     before = [s["backend"] for s in json.loads((copy / "summary.json").read_text())]
-    result = invoke("compare", "sinusoid", "--solvers", before[-1], "--out", str(copy), "--rerun", *SHORT)
+    result = invoke(
+        "compare", "sinusoid", "--solvers", before[-1], "--out", str(copy), "--rerun", *SHORT
+    )
     assert result.exit_code == 0, result.output
     assert [s["backend"] for s in json.loads((copy / "summary.json").read_text())] == before
 
@@ -316,34 +395,77 @@ def test_compare_table_is_readable_at_80_columns(compared):
 
     out, _ = compared
     summaries = json.loads((out / "summary.json").read_text())
-    worst = {**summaries[0], "backend": "qpsolvers:quadprog", "tip_rms_mm": 31.3, "tip_max_mm": 54.4, "rcm_rms_mm": 123.4,
-             "rcm_max_mm": 1234.5, "mu_gain_pct": -12.34, "solve_us_median": 1011.0, "solve_us_p99": 39190.0, "failures": 9150,
-             "accel_violations": 10000}
+    worst = {
+        **summaries[0],
+        "backend": "qpsolvers:quadprog",
+        "tip_rms_mm": 31.3,
+        "tip_max_mm": 54.4,
+        "rcm_rms_mm": 123.4,
+        "rcm_max_mm": 1234.5,
+        "mu_gain_pct": -12.34,
+        "solve_us_median": 1011.0,
+        "solve_us_p99": 39190.0,
+        "failures": 9150,
+        "accel_violations": 10000,
+    }
     longest = {**worst, "backend": "lex:proxsuite-native"}  # the longest shipped backend name
     crashed = {"backend": "vprnn-paper", "error": "RuntimeError: boom", "failures": None}
     console = Console(width=80, record=True, color_system=None)
-    console.print(comparison_table([*summaries, worst, longest, crashed], "sinusoid (projected, dynamic plant)"))
+    console.print(
+        comparison_table(
+            [*summaries, worst, longest, crashed], "sinusoid (projected, dynamic plant)"
+        )
+    )
     text = console.export_text()
     lines = text.splitlines()
     assert max(len(line) for line in lines) <= 80 and "…" not in text
     for unit in ("tip [mm]", "RCM [mm]", "solve [µs]", "[%]", "*: commanded acceleration above"):
         assert unit in text
-    for row in ("qpsolvers:quadprog   31.3/54.4   123.4/1234", "1011/39190  9150/ok*", "vprnn-paper",
-                "lex:proxsuite-native"):
+    for row in (
+        "qpsolvers:quadprog   31.3/54.4   123.4/1234",
+        "1011/39190  9150/ok*",
+        "vprnn-paper",
+        "lex:proxsuite-native",
+    ):
         assert row.split()[0] in text and all(part in text for part in row.split())
 
 
 def test_a_failing_backend_is_data_exit_0(tmp_path):
     """vprnn-paper diverges at t ~ 0.85 s and holds the robot: recorded, exit status 0, for run and compare."""
     path = tmp_path / "run.json"
-    result = invoke("run", "sinusoid", "--solver", "vprnn-paper", "--plant", "kinematic", "--duration", "1.0",
-                    "--json", str(path))
+    result = invoke(
+        "run",
+        "sinusoid",
+        "--solver",
+        "vprnn-paper",
+        "--plant",
+        "kinematic",
+        "--duration",
+        "1.0",
+        "--json",
+        str(path),
+    )
     assert result.exit_code == 0, result.output
     assert json.loads(path.read_text())["failures"] > 0
-    result = invoke("compare", "sinusoid", "--solvers", "vprnn-paper,daqp-native", "--plant", "kinematic",
-                    "--duration", "1.0", "--no-mu-gain", "--jobs", "1", "--out", str(tmp_path / "out"))
+    result = invoke(
+        "compare",
+        "sinusoid",
+        "--solvers",
+        "vprnn-paper,daqp-native",
+        "--plant",
+        "kinematic",
+        "--duration",
+        "1.0",
+        "--no-mu-gain",
+        "--jobs",
+        "1",
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert result.exit_code == 0, result.output
-    summaries = {s["backend"]: s for s in json.loads((tmp_path / "out" / "summary.json").read_text())}
+    summaries = {
+        s["backend"]: s for s in json.loads((tmp_path / "out" / "summary.json").read_text())
+    }
     assert summaries["vprnn-paper"]["failures"] > 0 and summaries["daqp-native"]["failures"] == 0
 
 
@@ -351,10 +473,24 @@ def test_an_unsafe_run_is_reported_on_screen_and_exits_0(tmp_path):
     """`projected` on `fast`: (22) infeasible from t = 0, held ticks, a red warning per breach; the table says so."""
     result = invoke("run", "fast", "--solver", "daqp-native", "--duration", "0.3")
     assert result.exit_code == 0
-    assert "warning: daqp-native UNSAFE:" in result.output and "ticks held (backend failed) from t = 0.000 s" in result.output
+    assert (
+        "warning: daqp-native UNSAFE:" in result.output
+        and "ticks held (backend failed) from t = 0.000 s" in result.output
+    )
     out = tmp_path / "fast"
-    result = invoke("compare", "fast", "--solvers", "daqp-native", "--formulation", "soft", "--duration", "0.3",
-                    "--no-mu-gain", "--out", str(out))
+    result = invoke(
+        "compare",
+        "fast",
+        "--solvers",
+        "daqp-native",
+        "--formulation",
+        "soft",
+        "--duration",
+        "0.3",
+        "--no-mu-gain",
+        "--out",
+        str(out),
+    )
     assert result.exit_code == 0 and "UNSAFE" not in result.output
     header, _, row = (out / "summary.md").read_text().splitlines()[2:5]
     assert header.rstrip(" |").endswith("safe") and row.rstrip(" |").endswith("True")
@@ -363,10 +499,13 @@ def test_an_unsafe_run_is_reported_on_screen_and_exits_0(tmp_path):
 def test_a_lagging_tip_is_warned_on_screen_but_not_unsafe():
     """`soft` on `fast`: the tip lags the target by up to 65 mm, the shaft stays in the trocar:
     warned, still safe."""
-    result = invoke("run", "fast", "--formulation", "soft", "--solver", "daqp-native",
-                    "--duration", "1")
+    result = invoke(
+        "run", "fast", "--formulation", "soft", "--solver", "daqp-native", "--duration", "1"
+    )
     assert result.exit_code == 0, result.output
     text = result.output  # warnings are lines of their own, never wrapped (soft_wrap)
-    assert ("warning: daqp-native: tip error above 5 mm for 0.989 s from t = 0.011 s "
-            "(max 65.3 mm): the tip lags, the run is not unsafe for it") in text
+    assert (
+        "warning: daqp-native: tip error above 5 mm for 0.989 s from t = 0.011 s "
+        "(max 65.3 mm): the tip lags, the run is not unsafe for it"
+    ) in text
     assert "UNSAFE" not in text and '"safe": true' in text

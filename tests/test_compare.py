@@ -13,14 +13,23 @@ from qpbench.report.folder import render
 def test_compare_returns_the_records_it_writes_and_resumes(tmp_path):
     names = ["daqp-native", "nullspace"]
     seen = []
-    outcome = qpbench.compare("sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic",
-                              progress=lambda label, fraction, done, total: seen.append((label, done, total)))
+    outcome = qpbench.compare(
+        "sinusoid",
+        names,
+        tmp_path,
+        duration=0.1,
+        mu_gain=False,
+        plant="kinematic",
+        progress=lambda label, fraction, done, total: seen.append((label, done, total)),
+    )
     assert outcome.ran == names and outcome.kept == []
     assert sorted(r["backend"] for r in outcome.records) == sorted(names)
     for record in outcome.records:
         assert json.loads(record_path(tmp_path, record["backend"]).read_text()) == record
     assert {label for label, _, _ in seen} == set(names) and all(total == 2 for _, _, total in seen)
-    again = qpbench.compare("sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic")
+    again = qpbench.compare(
+        "sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic"
+    )
     assert again.kept == names and again.records == []
     rendered = render(tmp_path)
     assert [s["backend"] for s in rendered.summaries] == names and "sinusoid" in rendered.title
@@ -33,6 +42,7 @@ def test_compare_in_worker_processes_gives_the_same_summaries(tmp_path):
     kwargs = {"duration": 0.1, "mu_gain": True, "plant": "kinematic"}
     serial = qpbench.compare("sinusoid", names, tmp_path / "serial", jobs=1, **kwargs)
     pooled = qpbench.compare("sinusoid", names, tmp_path / "pooled", jobs=2, **kwargs)
+
     def strip(records):
         return {r["backend"]: {k: v for k, v in r.items() if k not in TIMING_KEYS} for r in records}
 
@@ -52,9 +62,13 @@ def test_a_worker_process_that_dies_is_a_crash_of_its_run_and_is_replaced(tmp_pa
             os._exit(3)
         return real(problem, backend, **kwargs)
 
-    monkeypatch.setattr(harness, "run", dying)  # the workers are forked from this process: they see it
+    monkeypatch.setattr(
+        harness, "run", dying
+    )  # the workers are forked from this process: they see it
     names = ["nullspace", "daqp-native", "proxsuite-native"]
-    outcome = qpbench.compare("sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic", jobs=2)
+    outcome = qpbench.compare(
+        "sinusoid", names, tmp_path, duration=0.1, mu_gain=False, plant="kinematic", jobs=2
+    )
     records = {r["backend"]: r for r in outcome.records}
     assert records["nullspace"]["error"] == "worker process died (exit code 3)"
     assert records["daqp-native"]["failures"] == 0 and records["proxsuite-native"]["failures"] == 0

@@ -35,7 +35,10 @@ from qpbench.cli import cli
 from qpbench.sim.plants import make_plant
 from qpbench.model.instance import qp_data_layout
 
-FORMULATIONS = ("projected", "condensed")  # paper: casadi's DAQP cannot reduce its equalities (test below)
+FORMULATIONS = (
+    "projected",
+    "condensed",
+)  # paper: casadi's DAQP cannot reduce its equalities (test below)
 STATUS = {Status.SOLVED: 0, Status.INACCURATE: 1, Status.FAILED: 2}
 
 
@@ -49,11 +52,18 @@ def stress(base: qpbench.Problem, formulation: str) -> qpbench.Problem:
     tick (joint 7 rolls about the shaft: the tasks do not see it).
     """
     amplitude = np.array([0.03, 0.02, 0.0])
-    trajectory = replace(base.trajectory, amplitude=amplitude, frequency=0.3, phase=np.array([np.pi / 2, np.pi / 2, 0.0]),
-                         center=base.trajectory.center - amplitude)
+    trajectory = replace(
+        base.trajectory,
+        amplitude=amplitude,
+        frequency=0.3,
+        phase=np.array([np.pi / 2, np.pi / 2, 0.0]),
+        center=base.trajectory.center - amplitude,
+    )
     q0 = base.q0.copy()
     q0[6] = base.q_max[6] + 0.05
-    return replace(base.with_formulation(formulation), q0=q0, qd_max=0.25 * base.qd_max, trajectory=trajectory)
+    return replace(
+        base.with_formulation(formulation), q0=q0, qd_max=0.25 * base.qd_max, trajectory=trajectory
+    )
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +77,9 @@ def bound_active(problem: qpbench.Problem, series: dict[str, np.ndarray]) -> int
     for q, t, qdot, status in zip(series["q"], series["t"], series["qdot_cmd"], series["status"]):
         if status == 0:
             inst = problem.instance(q, t)
-            count += bool(np.min(np.minimum(np.abs(qdot - inst.lb[:7]), np.abs(qdot - inst.ub[:7]))) < 1e-9)
+            count += bool(
+                np.min(np.minimum(np.abs(qdot - inst.lb[:7]), np.abs(qdot - inst.ub[:7]))) < 1e-9
+            )
     return count
 
 
@@ -81,7 +93,9 @@ def test_compiled_tick_equals_daqp_native_along_a_closed_loop(stressed, plant, f
     assert qpbench.backend("daqp-compiled").fused
     status = compiled.series["status"]
     np.testing.assert_array_equal(status, native.series["status"])
-    np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9
+    )
     np.testing.assert_allclose(compiled.series["mu"], native.series["mu"], rtol=1e-12)
     failed_ticks = np.flatnonzero(status == 2)
     assert len(failed_ticks) > 1000 and failed_ticks[-1] < len(status) - 500  # fails, then recovers
@@ -93,7 +107,9 @@ def test_nominal_sinusoid_matches_and_never_fails(sinusoid):
     compiled = qpbench.run(sinusoid, "daqp-compiled", plant="dynamic", duration=1.0)
     native = qpbench.run(sinusoid, "daqp-native", plant="dynamic", duration=1.0)
     assert compiled.summary["failures"] == 0
-    np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9
+    )
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +129,9 @@ def test_soft_off_the_trocar_equals_daqp_native(off_trocar_soft, plant):
     """
     compiled = qpbench.run(off_trocar_soft, "daqp-compiled", plant=plant, duration=1.0)
     native = qpbench.run(off_trocar_soft, "daqp-native", plant=plant, duration=1.0)
-    np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9
+    )
     np.testing.assert_allclose(compiled.series["mu"], native.series["mu"], rtol=1e-12)
     pairs = set(zip(compiled.series["status"].tolist(), native.series["status"].tolist()))
     assert pairs <= {(0, 0), (1, 1), (1, 0)} and (0, 0) in pairs
@@ -149,10 +166,16 @@ def test_other_arms_give_the_same_commands(tmp_path, nq):
 
     problem = qpbench.load_problem(scenario(tmp_path, nq))
     for formulation in FORMULATIONS:
-        compiled = qpbench.run(problem.with_formulation(formulation), "daqp-compiled", plant="dynamic", duration=0.3)
-        native = qpbench.run(problem.with_formulation(formulation), "daqp-native", plant="dynamic", duration=0.3)
+        compiled = qpbench.run(
+            problem.with_formulation(formulation), "daqp-compiled", plant="dynamic", duration=0.3
+        )
+        native = qpbench.run(
+            problem.with_formulation(formulation), "daqp-native", plant="dynamic", duration=0.3
+        )
         assert compiled.summary["failures"] == 0 and compiled.series["qdot_cmd"].shape[1] == nq
-        np.testing.assert_allclose(compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9
+        )
 
 
 def test_the_warm_start_is_kept_and_dropped_after_a_failure(stressed):
@@ -171,13 +194,18 @@ def test_the_warm_start_is_kept_and_dropped_after_a_failure(stressed):
                 warm_iterations.append(s.iterations)
         previous_failed = s.status is Status.FAILED
         plant.apply(s.qdot)
-    assert setups == 2 and len(warm_iterations) > 900  # the first tick and the first after the failures
+    assert (
+        setups == 2 and len(warm_iterations) > 900
+    )  # the first tick and the first after the failures
     assert np.median(warm_iterations) == 1  # the last working set is optimal again
 
 
 def test_instances_give_the_same_answers_as_daqp_native(sinusoid):
     """``step(inst)`` (the instance benchmark's path) solves a given instance with the compiled code."""
-    compiled, native = qpbench.backend("daqp-compiled", preset="high"), qpbench.backend("daqp-native", preset="high")
+    compiled, native = (
+        qpbench.backend("daqp-compiled", preset="high"),
+        qpbench.backend("daqp-native", preset="high"),
+    )
     compiled.reset(sinusoid, sinusoid.q0)
     native.reset(sinusoid, sinusoid.q0)
     rng = np.random.default_rng(3)
@@ -190,7 +218,9 @@ def test_instances_give_the_same_answers_as_daqp_native(sinusoid):
 
 def test_paper_fails_every_tick_with_the_reason(problems_by_formulation):
     """casadi's DAQP has no eq_reduction: paper's 15 equality rows of rank 14 are refused at every setup."""
-    result = qpbench.run(problems_by_formulation["paper"], "daqp-compiled", plant="dynamic", duration=0.02)
+    result = qpbench.run(
+        problems_by_formulation["paper"], "daqp-compiled", plant="dynamic", duration=0.02
+    )
     assert result.summary["failures"] == result.summary["ticks"]
     assert all("overdetermined initial active set" in reason for _, reason in result.failures)
 
@@ -199,10 +229,15 @@ def test_paper_fails_every_tick_with_the_reason(problems_by_formulation):
 class _DaqpSettings(ctypes.Structure):
     """``DAQPSettings`` of casadi's ``include/daqp/types.h``."""
 
-    _fields_ = [(name, ctypes.c_double) for name in ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol")]
+    _fields_ = [
+        (name, ctypes.c_double)
+        for name in ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol")
+    ]
     _fields_ += [("cycle_tol", ctypes.c_int), ("iter_limit", ctypes.c_int)]
-    _fields_ += [(name, ctypes.c_double) for name in ("fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt",
-                                                      "abs_subopt")]
+    _fields_ += [
+        (name, ctypes.c_double)
+        for name in ("fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt")
+    ]
 
 
 def test_settings_are_those_of_the_daqp_package():
@@ -210,37 +245,66 @@ def test_settings_are_those_of_the_daqp_package():
     library = ctypes.CDLL(str(c_sources.daqp_location().lib / "libdaqp.so"))
     settings = _DaqpSettings()
     library.daqp_default_settings(ctypes.byref(settings))
-    ours = {name: getattr(settings, name) for name, _ in _DaqpSettings._fields_} | c_sources.DAQP_SETTINGS
+    ours = {
+        name: getattr(settings, name) for name, _ in _DaqpSettings._fields_
+    } | c_sources.DAQP_SETTINGS
     package = daqp.Model().settings
-    shared = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
-              "fval_bound", "rel_subopt", "abs_subopt")
+    shared = (
+        "primal_tol",
+        "dual_tol",
+        "zero_tol",
+        "pivot_tol",
+        "progress_tol",
+        "cycle_tol",
+        "iter_limit",
+        "fval_bound",
+        "rel_subopt",
+        "abs_subopt",
+    )
     assert {k: ours[k] for k in shared} == {k: package[k] for k in shared}
     assert ours["eps_prox"] == 0  # the plain dual active set, no proximal iterations (H > 0)
     assert set(c_sources.SETTABLE) <= set(ours)
 
 
 def test_failure_flags_follow_the_status_rule():
-    assert ct.failure_flags() == [-1, -5, -6, -8]  # infeasible, non convex, overdetermined, unsupported
+    assert ct.failure_flags() == [
+        -1,
+        -5,
+        -6,
+        -8,
+    ]  # infeasible, non convex, overdetermined, unsupported
 
 
 def test_the_c_checks_and_status_rule_are_the_python_ones(sinusoid):
     """Uncertified data: the C checks refuse what check_instance refuses; inaccurate answers are worded alike."""
     tick = ct.load_tick(sinusoid)
     data = sinusoid.instance(sinusoid.q0, 0.0).qp_data()
-    lb = qp_data_layout(tick.n, tick.m)["lb"][0]  # where lb starts in [vec(P); q; vec(A); b; lb; ub]
-    defects = {"P has non-finite": (1, np.nan, ct.NONFINITE_DATA, 0), "NaN at x[4]": (lb + 4, np.nan, ct.NAN_BOUND, 4),
-               "lb > ub at x[2]": (lb + 2, 1e3, ct.CROSSED_BOX, 2), "non-convex": (0, -10.0, ct.NOT_CONVEX, -1)}
+    lb = qp_data_layout(tick.n, tick.m)["lb"][
+        0
+    ]  # where lb starts in [vec(P); q; vec(A); b; lb; ub]
+    defects = {
+        "P has non-finite": (1, np.nan, ct.NONFINITE_DATA, 0),
+        "NaN at x[4]": (lb + 4, np.nan, ct.NAN_BOUND, 4),
+        "lb > ub at x[2]": (lb + 2, 1e3, ct.CROSSED_BOX, 2),
+        "non-convex": (0, -10.0, ct.NOT_CONVEX, -1),
+    }
     for words, (at, value, reason, index) in defects.items():
         bad = data.copy()
         bad[at] = value
         assert tick.solve(bad, certified=False) == ct.FAILED
         info = tick.info()
-        assert (info.reason, info.index) == (reason, index) and words in solution.check_instance(tick.instance())
+        assert (info.reason, info.index) == (reason, index) and words in solution.check_instance(
+            tick.instance()
+        )
     assert tick.solve(data, certified=False) == ct.SOLVED  # the same data, checked in C: fine
-    backend = qpbench.backend("daqp-compiled", options={"iter_limit": 1})  # DAQP stops before its first iteration
+    backend = qpbench.backend(
+        "daqp-compiled", options={"iter_limit": 1}
+    )  # DAQP stops before its first iteration
     backend.reset(sinusoid, sinusoid.q0)
     inst = sinusoid.instance(sinusoid.q0, 0.0)
-    for _ in range(3):  # cold, then warm: the same answer, DAQP's starting point -P^-1 q as the primal x
+    for _ in range(
+        3
+    ):  # cold, then warm: the same answer, DAQP's starting point -P^-1 q as the primal x
         step, _ = backend.tick(sinusoid, sinusoid.q0, 0.0, sinusoid.dt)
         assert step.status is Status.INACCURATE and "iteration limit" in step.reason
         np.testing.assert_allclose(step.x, np.linalg.solve(inst.P, -inst.q), rtol=0, atol=1e-12)
@@ -258,17 +322,32 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
     assert ct._inputs(f) == {"q_state": 0, "qdot_prev": 1, "t": 2, "params": 3}
     q, qdot_prev, t, params = f.sx_in()
     outputs = f.call([q, qdot_prev, t, params])
-    reordered = ca.Function("qp_reordered", [params, t, q, qdot_prev], outputs,
-                            ["params", "t", "q_state", "qdot_prev"], f.name_out())
-    without = ca.Function("qp_without_qdot_prev", [q, t, params], f.call([q, ca.DM.zeros(sinusoid.nq), t, params]),
-                          ["q_state", "t", "params"], f.name_out())
+    reordered = ca.Function(
+        "qp_reordered",
+        [params, t, q, qdot_prev],
+        outputs,
+        ["params", "t", "q_state", "qdot_prev"],
+        f.name_out(),
+    )
+    without = ca.Function(
+        "qp_without_qdot_prev",
+        [q, t, params],
+        f.call([q, ca.DM.zeros(sinusoid.nq), t, params]),
+        ["q_state", "t", "params"],
+        f.name_out(),
+    )
     assert ct._inputs(reordered) == {"q_state": 2, "qdot_prev": 3, "t": 1, "params": 0}
     assert ct._inputs(without)["qdot_prev"] == -1
     plain = ct.load_tick(sinusoid)
     ticks = {}
     for function in (reordered, without):
-        stub = SimpleNamespace(qp=SimpleNamespace(function=function), name="stub", formulation="projected",
-                               q0=sinusoid.q0, params=sinusoid.params)
+        stub = SimpleNamespace(
+            qp=SimpleNamespace(function=function),
+            name="stub",
+            formulation="projected",
+            q0=sinusoid.q0,
+            params=sinusoid.params,
+        )
         ticks[function.name()] = ct.load_tick(stub)
     for k in range(20):
         qk = sinusoid.q0 + 1e-3 * k
@@ -276,8 +355,13 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
         for other in ticks.values():
             assert other.tick(qk, k * 1e-3) == ct.SOLVED
             np.testing.assert_array_equal(other.qdot, plain.qdot)
-    renamed = ca.Function("qp_bad", [q, qdot_prev, t, params], outputs, ["joints", "qdot_prev", "t", "params"],
-                          f.name_out())
+    renamed = ca.Function(
+        "qp_bad",
+        [q, qdot_prev, t, params],
+        outputs,
+        ["joints", "qdot_prev", "t", "params"],
+        f.name_out(),
+    )
     with pytest.raises(ValueError, match="unknown \\['joints'\\]"):
         ct._inputs(renamed)
 
@@ -289,19 +373,28 @@ def test_bad_input_is_a_failed_tick_and_the_next_one_is_fine(sinusoid):
     assert first.status is Status.SOLVED and first.info["setup"]
     q_nan = sinusoid.q0.copy()
     q_nan[2] = np.nan
-    for q, t, words in ((q_nan, 0.001, "q must be 7 finite"), (sinusoid.q0, float("inf"), "t must be a finite"),
-                        (sinusoid.q0[:6], 0.001, "q must be 7 finite")):
+    for q, t, words in (
+        (q_nan, 0.001, "q must be 7 finite"),
+        (sinusoid.q0, float("inf"), "t must be a finite"),
+        (sinusoid.q0[:6], 0.001, "q must be 7 finite"),
+    ):
         s = ctrl(q, t)
-        assert s.status is Status.FAILED and not s.qdot.any() and words in s.reason and ctrl.mu is None, s.reason
+        assert (
+            s.status is Status.FAILED and not s.qdot.any() and words in s.reason and ctrl.mu is None
+        ), s.reason
     after = ctrl(sinusoid.q0, 0.001)
-    assert after.status is Status.SOLVED and not after.info["setup"]  # bad input leaves the warm start alone
+    assert (
+        after.status is Status.SOLVED and not after.info["setup"]
+    )  # bad input leaves the warm start alone
 
 
 def test_a_singular_state_fails_like_problem_instance(problems_by_formulation):
     condensed = qpbench.backend("daqp-compiled")
     problem = problems_by_formulation["condensed"]
     condensed.reset(problem, problem.q0)
-    step, mu = condensed.tick(problem, np.zeros(problem.nq), 0.0, problem.dt)  # arm stretched: J_T J_T^T singular
+    step, mu = condensed.tick(
+        problem, np.zeros(problem.nq), 0.0, problem.dt
+    )  # arm stretched: J_T J_T^T singular
     assert step.status is Status.FAILED and mu is None and "SingularConfiguration" in step.reason
 
 
@@ -348,7 +441,11 @@ class _Fused(Backend):
 
     def tick(self, problem, q, t, dt, qdot_prev=None) -> tuple[StepResult, float | None]:
         self.calls.append((problem, q.copy(), t, dt))
-        return (failed("probe"), None) if len(self.calls) % 2 else (StepResult(np.zeros(problem.nq), Status.SOLVED, 1.0), 0.5)
+        return (
+            (failed("probe"), None)
+            if len(self.calls) % 2
+            else (StepResult(np.zeros(problem.nq), Status.SOLVED, 1.0), 0.5)
+        )
 
     def solve(self, inst, dt):  # pragma: no cover - must not be called
         raise AssertionError("the harness built an instance for a fused backend")
@@ -357,7 +454,9 @@ class _Fused(Backend):
 def test_the_harness_calls_a_fused_backend_with_the_state(sinusoid):
     probe = _Fused()
     result = harness.run(sinusoid, probe, plant="kinematic", duration=0.01)
-    assert len(probe.calls) == 10 and all(c[0] is sinusoid and c[3] == sinusoid.dt for c in probe.calls)
+    assert len(probe.calls) == 10 and all(
+        c[0] is sinusoid and c[3] == sinusoid.dt for c in probe.calls
+    )
     assert [c[2] for c in probe.calls] == pytest.approx(list(np.arange(10) * sinusoid.dt))
     np.testing.assert_array_equal(result.series["mu"], [np.nan, 0.5] * 5)
     assert result.summary["failures"] == 5
@@ -367,7 +466,10 @@ def test_perf_times_the_fused_tick_as_one_call(sinusoid):
     rows, _ = perf.run_perf(sinusoid, ["daqp-compiled"], ticks=30)
     row = next(r for r in rows if r["backend"] == "daqp-compiled")
     assert np.isnan(row["instance_median_us"]) and row["tick_median_us"] == row["step_median_us"]
-    assert 0 < row["c_model_median_us"] < row["tick_median_us"] and row["internal_median_us"] <= row["solve_median_us"]
+    assert (
+        0 < row["c_model_median_us"] < row["tick_median_us"]
+        and row["internal_median_us"] <= row["solve_median_us"]
+    )
     (line,) = perf.fused_summary(rows)
     assert line.startswith("daqp-compiled: tick median") and "naive osqp tick / tick" in line
 
@@ -382,8 +484,9 @@ def _states_file(series: dict[str, np.ndarray], path) -> None:
         f.write(" ".join(["0.5", "nan", *["0"] * (2 * series["q"].shape[1] - 1)]) + "\n")
 
 
-def _exported_statuses(problem: qpbench.Problem, series: dict[str, np.ndarray],
-                       tmp_path) -> np.ndarray:
+def _exported_statuses(
+    problem: qpbench.Problem, series: dict[str, np.ndarray], tmp_path
+) -> np.ndarray:
     """Export, build and drive ``problem``'s controller through ``series``' states and a bad one.
 
     Checks that it ran every tick, gave the statuses and commands (1e-9) of ``series`` and
@@ -391,13 +494,20 @@ def _exported_statuses(problem: qpbench.Problem, series: dict[str, np.ndarray],
     """
     out = tmp_path / "controller"
     export.export_controller(problem, out)
-    build = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True,
-                           env={**os.environ, "CFLAGS": "-O2"})
+    build = subprocess.run(
+        ["make", "-C", str(out)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "CFLAGS": "-O2"},
+    )
     assert build.returncode == 0, build.stderr
     _states_file(series, tmp_path / "states.txt")
-    driver = subprocess.run([str(out / "driver"), str(tmp_path / "states.txt")],
-                            capture_output=True, text=True,
-                            env={k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"})
+    driver = subprocess.run(
+        [str(out / "driver"), str(tmp_path / "states.txt")],
+        capture_output=True,
+        text=True,
+        env={k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"},
+    )
     assert driver.returncode == 0, driver.stderr
     assert f"{len(series['t']) + 1} ticks" in driver.stderr
     lines = np.loadtxt(driver.stdout.splitlines())
@@ -432,13 +542,30 @@ def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):
     result = runner.invoke(cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "c")])
     assert result.exit_code == 0, result.output
     daqp_dir = c_sources.daqp_location()
-    assert f"DAQP_INCLUDE={daqp_dir.include}" in result.output and f"DAQP_LIB={daqp_dir.lib}" in result.output
+    assert (
+        f"DAQP_INCLUDE={daqp_dir.include}" in result.output
+        and f"DAQP_LIB={daqp_dir.lib}" in result.output
+    )
     names = {p.name for p in (tmp_path / "c").iterdir()}
-    assert names == {"qpbench_casadi.c", "qpbench_casadi.h", "qpbench_model.h", "qpbench_controller.c",
-                     "qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h", "driver.c", "Makefile"}
+    assert names == {
+        "qpbench_casadi.c",
+        "qpbench_casadi.h",
+        "qpbench_model.h",
+        "qpbench_controller.c",
+        "qpbench_controller.h",
+        "qpbench_common.h",
+        "qpbench_tick_api.h",
+        "driver.c",
+        "Makefile",
+    }
     assert "#define QPB_PARAMS {" in (tmp_path / "c" / "qpbench_model.h").read_text()
-    for args, words in ((["--formulation", "paper"], "formulation 'paper'"), (["--solver", "osqp"], "'osqp'")):
-        result = runner.invoke(cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "x"), *args])
+    for args, words in (
+        (["--formulation", "paper"], "formulation 'paper'"),
+        (["--solver", "osqp"], "'osqp'"),
+    ):
+        result = runner.invoke(
+            cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "x"), *args]
+        )
         assert result.exit_code == 2 and words in result.output, result.output
 
 
@@ -472,17 +599,41 @@ int main(void) {
 """
 
 
-@pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler")
+@pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler"
+)
 def test_the_exported_tick_allocates_nothing(sinusoid, tmp_path):
     """malloc, calloc and realloc wrapped at link time (DAQP linked statically): calls in new, none in 500 ticks."""
     export.export_controller(sinusoid, tmp_path)
-    assert subprocess.run(["make", "-C", str(tmp_path), "libqpbench_controller.a"], capture_output=True).returncode == 0
-    (tmp_path / "probe.c").write_text(ALLOCATION_PROBE.replace("@Q0@", ", ".join(map(repr, sinusoid.q0.tolist()))))
+    assert (
+        subprocess.run(
+            ["make", "-C", str(tmp_path), "libqpbench_controller.a"], capture_output=True
+        ).returncode
+        == 0
+    )
+    (tmp_path / "probe.c").write_text(
+        ALLOCATION_PROBE.replace("@Q0@", ", ".join(map(repr, sinusoid.q0.tolist())))
+    )
     static_daqp = c_sources.daqp_location().lib / "libdaqpstat.a"
-    build = subprocess.run(["cc", "-O2", "probe.c", "libqpbench_controller.a", str(static_daqp),
-                            "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-lm", "-o", "probe"],
-                           cwd=tmp_path, capture_output=True, text=True)
+    build = subprocess.run(
+        [
+            "cc",
+            "-O2",
+            "probe.c",
+            "libqpbench_controller.a",
+            str(static_daqp),
+            "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc",
+            "-lm",
+            "-o",
+            "probe",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
     assert build.returncode == 0, build.stderr
-    at_new, in_ticks, solved = map(int, subprocess.run(["./probe"], cwd=tmp_path, capture_output=True,
-                                                       text=True).stdout.split())
+    at_new, in_ticks, solved = map(
+        int,
+        subprocess.run(["./probe"], cwd=tmp_path, capture_output=True, text=True).stdout.split(),
+    )
     assert at_new > 0 and in_ticks == 0 and solved == 500

@@ -23,7 +23,9 @@ from qpbench.cli import cli
 from qpbench.model.paths import problems_dir
 
 SINUSOID = (problems_dir() / "sinusoid.toml").read_text()
-SCRIPT = shutil.which("qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+SCRIPT = shutil.which(
+    "qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+)
 
 
 def unwritable(tmp_path: Path) -> Path:
@@ -73,24 +75,46 @@ def test_a_run_too_long_to_hold_is_refused_before_it_starts(work):
     line = one_line_error(["run", "sinusoid", "--solver", "daqp-native", "--duration", "1e9"], cwd)
     assert "duration: 1e+09 s is 1e+12 ticks" in line and "MAX_SERIES_BYTES" in line
     path = scenario(scenarios, SINUSOID.replace("duration = 10.0", "duration = 1e9"))
-    for args in (["run", path, "--solver", "daqp-native"], ["compare", path, "--out", "x"], ["bench", path, "--out", "x"],
-                 ["sweep", path, "--seeds", "2", "--solvers", "daqp-native", "--out", "x"]):
+    for args in (
+        ["run", path, "--solver", "daqp-native"],
+        ["compare", path, "--out", "x"],
+        ["bench", path, "--out", "x"],
+        ["sweep", path, "--seeds", "2", "--solvers", "daqp-native", "--out", "x"],
+    ):
         assert f"{path}: duration: 1e+09 s" in one_line_error(args, cwd)
-    line = one_line_error(["sweep", "sinusoid", "--seeds", "2", "--solvers", "daqp-native", "--duration", "1e9", "--out", "x"], cwd)
+    line = one_line_error(
+        [
+            "sweep",
+            "sinusoid",
+            "--seeds",
+            "2",
+            "--solvers",
+            "daqp-native",
+            "--duration",
+            "1e9",
+            "--out",
+            "x",
+        ],
+        cwd,
+    )
     assert "duration: 1e+09 s is 1e+12 ticks" in line
 
 
 def test_the_limit_is_the_series_a_run_allocates():
     problem_ticks = harness.MAX_SERIES_BYTES // harness._Series.bytes_per_tick(7)
     series = harness._Series(1000, 7, 1e-3)
-    allocated = sum(a.nbytes for a in vars(series).values() if hasattr(a, "nbytes") and a.base is None)
+    allocated = sum(
+        a.nbytes for a in vars(series).values() if hasattr(a, "nbytes") and a.base is None
+    )
     assert allocated == 1000 * harness._Series.bytes_per_tick(7)
     assert 3_000_000 < problem_ticks < 5_000_000  # about an hour at 1 kHz, as docs/cli.md says
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf", "-1", "0", "ten"])
 def test_a_duration_that_is_not_a_finite_positive_number_is_one_line(work, value):
-    line = one_line_error(["run", "sinusoid", "--solver", "daqp-native", "--duration", value], work[0])
+    line = one_line_error(
+        ["run", "sinusoid", "--solver", "daqp-native", "--duration", value], work[0]
+    )
     assert "--duration" in line
 
 
@@ -101,7 +125,16 @@ def test_an_unwritable_out_is_refused_before_the_work(work, tmp_path):
         ["compare", "sinusoid", "--solvers", "daqp-native", "--out", str(folder / "out")],
         ["bench", "sinusoid", "--out", str(folder / "out")],
         ["run", "sinusoid", "--solver", "daqp-native", "--json", str(folder / "run.json")],
-        ["sweep", "sinusoid", "--seeds", "2", "--solvers", "daqp-native", "--out", str(folder / "sweep")],
+        [
+            "sweep",
+            "sinusoid",
+            "--seeds",
+            "2",
+            "--solvers",
+            "daqp-native",
+            "--out",
+            str(folder / "sweep"),
+        ],
         ["export-controller", "sinusoid", "--out", str(folder / "controller")],
         ["video", "sinusoid", "--solver", "daqp-native", "--out", str(folder / "clip.mp4")],
     ]
@@ -113,21 +146,31 @@ def test_an_out_below_a_file_is_one_line(work):
     cwd, _ = work
     blocker = cwd.parent / "a-file"
     blocker.write_text("not a folder")
-    for args in (["compare", "sinusoid", "--solvers", "daqp-native", "--out", str(blocker / "out")],
-                 ["bench", "sinusoid", "--out", str(blocker / "sub" / "out")],
-                 ["run", "sinusoid", "--solver", "daqp-native", "--json", str(blocker / "run.json")]):
+    for args in (
+        ["compare", "sinusoid", "--solvers", "daqp-native", "--out", str(blocker / "out")],
+        ["bench", "sinusoid", "--out", str(blocker / "sub" / "out")],
+        ["run", "sinusoid", "--solver", "daqp-native", "--json", str(blocker / "run.json")],
+    ):
         assert f"{blocker} is a file" in one_line_error(args, cwd)
-    assert "is a folder, not a file" in one_line_error(["run", "sinusoid", "--solver", "daqp-native", "--json", str(cwd.parent)], cwd)
+    assert "is a folder, not a file" in one_line_error(
+        ["run", "sinusoid", "--solver", "daqp-native", "--json", str(cwd.parent)], cwd
+    )
 
 
-@pytest.mark.parametrize("args,words", [
-    (["run", "sinusoid"], "Missing option '--solver'"),
-    (["compare", "sinusoid", "--jobs", "0"], "Invalid value for '--jobs'"),
-    (["run", "sinusoid", "--solver", "osqp", "--bogus"], "No such option '--bogus'"),
-    (["frobnicate"], "No such command 'frobnicate'"),
-    (["compare"], "Missing argument 'PROBLEM'"),
-    (["run", "sinusoid", "--solver", "osqp", "--preset", "ultra"], "Invalid value for '--preset'"),
-])
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["run", "sinusoid"], "Missing option '--solver'"),
+        (["compare", "sinusoid", "--jobs", "0"], "Invalid value for '--jobs'"),
+        (["run", "sinusoid", "--solver", "osqp", "--bogus"], "No such option '--bogus'"),
+        (["frobnicate"], "No such command 'frobnicate'"),
+        (["compare"], "Missing argument 'PROBLEM'"),
+        (
+            ["run", "sinusoid", "--solver", "osqp", "--preset", "ultra"],
+            "Invalid value for '--preset'",
+        ),
+    ],
+)
 def test_click_usage_errors_are_one_line(work, args, words):
     line = one_line_error(args, work[0])
     assert words in line and "--help" in line
@@ -147,7 +190,21 @@ def malformed_scenarios(rng: random.Random, count: int) -> list[bytes]:
     """``count`` scenario files, each malformed in one seeded way (every one must be refused)."""
     lines = SINUSOID.splitlines()
     keyed = [i for i, line in enumerate(lines) if "=" in line and not line.lstrip().startswith("#")]
-    required = ["robot", "duration", "dt", "q0", "h0", "h1", "h2", "h3", "h4", "k1", "k2", "alpha", "type"]
+    required = [
+        "robot",
+        "duration",
+        "dt",
+        "q0",
+        "h0",
+        "h1",
+        "h2",
+        "h3",
+        "h4",
+        "k1",
+        "k2",
+        "alpha",
+        "type",
+    ]
 
     def set_key(key: str, value: str) -> str:
         out = []
@@ -160,20 +217,45 @@ def malformed_scenarios(rng: random.Random, count: int) -> list[bytes]:
         lambda: set_key(rng.choice(["duration", "dt"]), rng.choice([*NUMBERS, "1e9", "1e30"])),
         lambda: set_key(rng.choice(["h1", "h2", "h4", "k1", "k2", "alpha"]), rng.choice(NUMBERS)),
         lambda: set_key(rng.choice(["h0", "h3"]), rng.choice(["-1.0", "nan", '"x"', "-inf"])),
-        lambda: set_key("q0", rng.choice(["[0.3, -0.25]", "[0.3, -0.25, -0.3, 1.45, 0.2, -1.3, nan]", "3",
-                                          '["a", 1, 2, 3, 4, 5, 6]', "[9.0, 0, 0, 0, 0, 0, 0]", "[]"])),
-        lambda: set_key(rng.choice(["robot", "formulation"]), rng.choice(['"no-such-robot"', "3", '"x"'])),
+        lambda: set_key(
+            "q0",
+            rng.choice(
+                [
+                    "[0.3, -0.25]",
+                    "[0.3, -0.25, -0.3, 1.45, 0.2, -1.3, nan]",
+                    "3",
+                    '["a", 1, 2, 3, 4, 5, 6]',
+                    "[9.0, 0, 0, 0, 0, 0, 0]",
+                    "[]",
+                ]
+            ),
+        ),
+        lambda: set_key(
+            rng.choice(["robot", "formulation"]), rng.choice(['"no-such-robot"', "3", '"x"'])
+        ),
         lambda: set_key("insertion", rng.choice(["-0.1", "0", "5.0", "nan", '"deep"'])),
         lambda: set_key("type", rng.choice(['"spiral"', "1", '""'])),
         lambda: set_key("amplitude", rng.choice(["[0.03]", "[0.03, 0.02, nan]", '"big"'])),
         lambda: set_key("frequency", rng.choice(["-0.1", "nan", '"fast"'])),
         lambda: set_key("dt", "0.5"),  # alpha * dt > 1
-        lambda: (key := rng.choice(required)) and "\n".join(line for line in lines if line.split("=", 1)[0].strip() != key),
-        lambda: SINUSOID + rng.choice(["\nbogus = 1\n", "\n[weights]\nh0 = 0.1\n", "\n[nonsense]\nx = 1\n"]),
-        lambda: SINUSOID.replace("[weights]", f"[weights]\n{rng.choice(['h5', 'beta', 'gain'])} = 1.0"),
+        lambda: (
+            (key := rng.choice(required))
+            and "\n".join(line for line in lines if line.split("=", 1)[0].strip() != key)
+        ),
+        lambda: (
+            SINUSOID
+            + rng.choice(["\nbogus = 1\n", "\n[weights]\nh0 = 0.1\n", "\n[nonsense]\nx = 1\n"])
+        ),
+        lambda: SINUSOID.replace(
+            "[weights]", f"[weights]\n{rng.choice(['h5', 'beta', 'gain'])} = 1.0"
+        ),
         lambda: SINUSOID.replace("[trocar]\n", "[trocar]\npoint = [0.0, 0.0, 2.0]\n"),
         lambda: SINUSOID[: rng.randrange(0, SINUSOID.index("[weights]"))],
-        lambda: "\n".join(lines[:k] + [lines[k][: lines[k].index("=") + 1]] + lines[k + 1:]) if (k := rng.choice(keyed)) else "",
+        lambda: (
+            "\n".join(lines[:k] + [lines[k][: lines[k].index("=") + 1]] + lines[k + 1 :])
+            if (k := rng.choice(keyed))
+            else ""
+        ),
         lambda: SINUSOID.replace("weights]", "weights"),
         lambda: "weights = 3\n" + SINUSOID.split("[weights]")[0],
         lambda: bytes(rng.randrange(256) for _ in range(rng.randrange(1, 200))),
@@ -186,7 +268,9 @@ def malformed_scenarios(rng: random.Random, count: int) -> list[bytes]:
     return files
 
 
-def malformed_command_lines(rng: random.Random, count: int, path: str, blocker: Path) -> list[list[str]]:
+def malformed_command_lines(
+    rng: random.Random, count: int, path: str, blocker: Path
+) -> list[list[str]]:
     """``count`` command lines, each wrong in one seeded way (every one must be refused)."""
     bad = [
         ["--duration", rng.choice(["nan", "inf", "-2", "0", "x", "1e9", "1e300"])],
@@ -195,7 +279,12 @@ def malformed_command_lines(rng: random.Random, count: int, path: str, blocker: 
         ["--formulation", rng.choice(["papers", "x"])],
         ["--preset", rng.choice(["ultra", "HIGH"])],
         ["--set", rng.choice(["nonsense", "=3", "x.=1", "1a=2", ".x=1"])],
-        ["--set", rng.choice(["bogus_setting=1", "options.max_itr=5", "options.max_iter=fast", "options=5"])],
+        [
+            "--set",
+            rng.choice(
+                ["bogus_setting=1", "options.max_itr=5", "options.max_iter=fast", "options=5"]
+            ),
+        ],
         ["--bogus-flag"],
         ["extra-argument"],
     ]
@@ -212,16 +301,45 @@ def malformed_command_lines(rng: random.Random, count: int, path: str, blocker: 
             lines.append([*commands[command], *rng.choice(bad)])
         elif kind == 1:
             solvers = rng.choice(["magic", "osqp,magic", ",", "qpsolvers:nothing", "rnn-sharde"])
-            lines.append(["run", path, "--solver", solvers] if command == "run" else
-                         ["compare", path, "--solvers", solvers, "--out", "out"])
+            lines.append(
+                ["run", path, "--solver", solvers]
+                if command == "run"
+                else ["compare", path, "--solvers", solvers, "--out", "out"]
+            )
         elif kind == 2:
-            lines.append(["compare", path, "--solvers", "nullspace", "--out", str(blocker / rng.choice(["o", "a/b"]))])
+            lines.append(
+                [
+                    "compare",
+                    path,
+                    "--solvers",
+                    "nullspace",
+                    "--out",
+                    str(blocker / rng.choice(["o", "a/b"])),
+                ]
+            )
         elif kind == 3:
-            lines.append(["run", rng.choice(["no-such-problem", "/no/such/file.toml", "sinusoid.tom"]), "--solver", "nullspace"])
+            lines.append(
+                [
+                    "run",
+                    rng.choice(["no-such-problem", "/no/such/file.toml", "sinusoid.tom"]),
+                    "--solver",
+                    "nullspace",
+                ]
+            )
         else:
-            lines.append(rng.choice([["compare", path, "--jobs", "-1"], ["compare", path, "--series-every", "0"],
-                                     ["bench", path, "--instances", "1"], ["bench", path, "--settings", "ultra"],
-                                     ["perf", path, "--ticks", "3"], ["report", str(blocker)], [rng.choice(["rn", "comapre"])]]))
+            lines.append(
+                rng.choice(
+                    [
+                        ["compare", path, "--jobs", "-1"],
+                        ["compare", path, "--series-every", "0"],
+                        ["bench", path, "--instances", "1"],
+                        ["bench", path, "--settings", "ultra"],
+                        ["perf", path, "--ticks", "3"],
+                        ["report", str(blocker)],
+                        [rng.choice(["rn", "comapre"])],
+                    ]
+                )
+            )
     return lines
 
 
@@ -233,9 +351,13 @@ def test_fuzzed_bad_input_is_always_one_line_exit_2_and_writes_nothing(work):
     files = malformed_scenarios(rng, 160)
     for i, text in enumerate(files):
         path = scenario(scenarios, text, f"fuzz{i:03d}.toml")
-        args = rng.choice([["run", path, "--solver", "nullspace", "--json", "run.json"],
-                           ["compare", path, "--solvers", "nullspace", "--out", "out"],
-                           ["bench", path, "--solvers", "qpsolvers:daqp", "--out", "bench"]])
+        args = rng.choice(
+            [
+                ["run", path, "--solver", "nullspace", "--json", "run.json"],
+                ["compare", path, "--solvers", "nullspace", "--out", "out"],
+                ["bench", path, "--solvers", "qpsolvers:daqp", "--out", "bench"],
+            ]
+        )
         one_line_error(args, cwd)
     valid = scenario(scenarios, SINUSOID, "valid.toml")
     commands = malformed_command_lines(rng, 100, valid, blocker)
@@ -248,8 +370,13 @@ def test_fuzzed_bad_input_is_always_one_line_exit_2_and_writes_nothing(work):
 def test_bad_input_through_the_console_script(work):
     cwd, scenarios = work
     bad = scenario(scenarios, SINUSOID.replace("dt = 0.001", "dt = -1"))
-    cases = [["run", bad, "--solver", "nullspace"], ["run", "sinusoid", "--solver", "nullspace", "--duration", "nan"],
-             ["compare", "sinusoid", "--duration", "1e9", "--out", "o"], ["run", "sinusoid"], ["compare", "--nope"]]
+    cases = [
+        ["run", bad, "--solver", "nullspace"],
+        ["run", "sinusoid", "--solver", "nullspace", "--duration", "nan"],
+        ["compare", "sinusoid", "--duration", "1e9", "--out", "o"],
+        ["run", "sinusoid"],
+        ["compare", "--nope"],
+    ]
     for args in cases:
         done = subprocess.run([SCRIPT, *args], cwd=cwd, capture_output=True, text=True, timeout=120)
         assert done.returncode == 2, (args, done.stderr)

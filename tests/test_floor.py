@@ -112,7 +112,10 @@ def test_replaying_a_dynamic_run_with_a_disturbance_gives_it_back_bit_for_bit(tm
 def test_perfect_tracking_drops_the_dynamic_effects_and_keeps_the_sensor():
     for name, kept in (("disturbance", None), ("payload", None), ("noise", "sensor")):
         problem = floor.perfect_tracking(load_problem(name))
-        assert "disturbance" not in problem.file_sections and "model_error" not in problem.file_sections
+        assert (
+            "disturbance" not in problem.file_sections
+            and "model_error" not in problem.file_sections
+        )
         assert kept is None or problem.file_sections[kept] == load_problem(name).file_sections[kept]
         KinematicPlant(
             problem

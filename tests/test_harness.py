@@ -24,7 +24,14 @@ from qpbench.sim.harness import (
     simulate,
     without_manipulability,
 )
-from qpbench.sim.metrics import ID_KEYS, METRIC_KEYS, TIMING_KEYS, convergence_index, mu_gain_pct, with_mu_gain
+from qpbench.sim.metrics import (
+    ID_KEYS,
+    METRIC_KEYS,
+    TIMING_KEYS,
+    convergence_index,
+    mu_gain_pct,
+    with_mu_gain,
+)
 from qpbench.sim.plant import KinematicPlant, MujocoPlant, physics_steps
 from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
@@ -42,7 +49,15 @@ class ExactQP(Backend):
     def solve(self, inst, dt):
         with Timer() as timer:
             x = qpsolvers.solve_qp(
-                inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub, solver="proxqp", eps_abs=1e-9, eps_rel=0.0
+                inst.P,
+                inst.q,
+                A=inst.A,
+                b=inst.b,
+                lb=inst.lb,
+                ub=inst.ub,
+                solver="proxqp",
+                eps_abs=1e-9,
+                eps_rel=0.0,
             )
         if x is None:
             return failed("proxqp found no solution", timer.us)
@@ -135,7 +150,9 @@ class Ramp(Backend):
 
 
 def finite_series(result) -> bool:
-    return all(np.all(np.isfinite(result.series[key])) for key in ("q", "qdot", "qdot_cmd", "tip", "X_d"))
+    return all(
+        np.all(np.isfinite(result.series[key])) for key in ("q", "qdot", "qdot_cmd", "tip", "X_d")
+    )
 
 
 def non_timing(summary: dict) -> dict:
@@ -202,18 +219,33 @@ def test_dynamic_plant_torque_is_the_documented_law(sinusoid):
     """tau = M qdd_ref + bias + K_N2 (q_ref - q) + K_D2 (qd_ref - qd), clipped, recomputed in numpy."""
     plant = MujocoPlant(sinusoid)
     plant.reset(sinusoid.q0)
-    first, second = np.full(7, 0.3), np.array([0.1, -0.2, 0.3, -40.0, 0.2, -0.1, 0.05])  # joint 4 saturates
+    first, second = (
+        np.full(7, 0.3),
+        np.array([0.1, -0.2, 0.3, -40.0, 0.2, -0.1, 0.05]),
+    )  # joint 4 saturates
     for _ in range(3):
         plant.apply(first)
-    q, qd, q_ref, qd_ref = plant.q.copy(), plant.qdot.copy(), plant.q_ref.copy(), plant.qd_ref.copy()
+    q, qd, q_ref, qd_ref = (
+        plant.q.copy(),
+        plant.qdot.copy(),
+        plant.q_ref.copy(),
+        plant.qd_ref.copy(),
+    )
     M = np.zeros((7, 7))
     mujoco.mj_fullM(plant.model, plant.data, M)
-    tau = M @ ((second - qd_ref) / sinusoid.dt) + plant.data.qfrc_bias + plant.kp * (q_ref - q) + plant.kd * (qd_ref - qd)
+    tau = (
+        M @ ((second - qd_ref) / sinusoid.dt)
+        + plant.data.qfrc_bias
+        + plant.kp * (q_ref - q)
+        + plant.kd * (qd_ref - qd)
+    )
     lo, hi = plant.model.jnt_actfrcrange.T
     plant.apply(second)
     np.testing.assert_allclose(plant.data.ctrl, np.clip(tau, lo, hi), rtol=1e-12, atol=1e-9)
     assert plant.data.ctrl[3] == lo[3]
-    np.testing.assert_allclose(plant.q_ref, q_ref + 0.5 * sinusoid.dt * (qd_ref + second), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        plant.q_ref, q_ref + 0.5 * sinusoid.dt * (qd_ref + second), rtol=0, atol=1e-15
+    )
     np.testing.assert_array_equal(plant.qd_ref, second)
 
 
@@ -229,7 +261,9 @@ def test_read_state_and_body_positions_are_mujocos(sinusoid):
     tip, wrist = plant.body_positions(np.array([q for q, _, _ in rows]))
     np.testing.assert_array_equal(tip, [t for _, t, _ in rows])
     np.testing.assert_array_equal(wrist, [w for _, _, w in rows])
-    np.testing.assert_array_equal(state, np.concatenate([plant.q, plant.qdot]))  # the plant's state is untouched
+    np.testing.assert_array_equal(
+        state, np.concatenate([plant.q, plant.qdot])
+    )  # the plant's state is untouched
 
 
 def test_physics_step_must_divide_the_period():
@@ -272,7 +306,18 @@ def test_summary_has_the_documented_keys_in_plain_json(sinusoid):
         assert value is None or type(value) in (str, int, float, bool)
     n = result.summary["ticks"]
     assert n == 200
-    for key in ("t", "q", "qdot", "qdot_cmd", "tip", "X_d", "tip_error_mm", "rcm_error_mm", "mu", "solve_us"):
+    for key in (
+        "t",
+        "q",
+        "qdot",
+        "qdot_cmd",
+        "tip",
+        "X_d",
+        "tip_error_mm",
+        "rcm_error_mm",
+        "mu",
+        "solve_us",
+    ):
         assert len(result.series[key]) == n, key
     for key in ("tick_us", "status"):
         assert len(result.series[key]) == n, key
@@ -308,11 +353,29 @@ def test_command_check_fast_path_agrees_with_numpy(sinusoid):
     over[2] = np.nextafter(bound[2], np.inf)
     nan, inf = bound.copy(), -bound.copy()
     nan[0], inf[6] = np.nan, -np.inf
-    for qdot in (bound.copy(), -bound, np.zeros(7), over, nan, inf, np.zeros(6), np.zeros((7, 1)), list(bound)):
+    for qdot in (
+        bound.copy(),
+        -bound,
+        np.zeros(7),
+        over,
+        nan,
+        inf,
+        np.zeros(6),
+        np.zeros((7, 1)),
+        list(bound),
+    ):
         step = StepResult(qdot=qdot, status=Status.INACCURATE, solve_time_us=3.0)
         fast, slow = _checked(step, bound, bound.tolist()), _refusal(step, bound)
-        assert (fast.ok, fast.reason, fast.solve_time_us) == (slow.ok, slow.reason, slow.solve_time_us), qdot
-    assert _checked(StepResult(qdot=bound.copy(), status=Status.SOLVED, solve_time_us=1.0), bound, bound.tolist()).ok
+        assert (fast.ok, fast.reason, fast.solve_time_us) == (
+            slow.ok,
+            slow.reason,
+            slow.solve_time_us,
+        ), qdot
+    assert _checked(
+        StepResult(qdot=bound.copy(), status=Status.SOLVED, solve_time_us=1.0),
+        bound,
+        bound.tolist(),
+    ).ok
     assert "joint 3" in _checked(StepResult(qdot=over, status=Status.SOLVED, solve_time_us=1.0), bound,
                                  bound.tolist()).reason  # fmt: skip
 
@@ -324,7 +387,9 @@ def test_metrics_are_the_series_statistics(sinusoid):
     for k in (0, 150, 299):
         kin = sinusoid.kinematics(x["q"][k], sinusoid.rcm)
         assert x["rcm_error_mm"][k] == pytest.approx(1e3 * np.linalg.norm(kin["E_rcm"]), abs=1e-9)
-        assert x["tip_error_mm"][k] == pytest.approx(1e3 * np.linalg.norm(kin["tip"] - sinusoid.target(x["t"][k])[0]))
+        assert x["tip_error_mm"][k] == pytest.approx(
+            1e3 * np.linalg.norm(kin["tip"] - sinusoid.target(x["t"][k])[0])
+        )
     assert s["tip_rms_mm"] == pytest.approx(math.sqrt(np.mean(x["tip_error_mm"] ** 2)))
     assert s["rcm_max_mm"] == pytest.approx(x["rcm_error_mm"].max())
     assert s["tip_final_mm"] == x["tip_error_mm"][-1]
@@ -351,7 +416,9 @@ def test_offset_start_converges_at_the_rate_k1():
     assert e0 == pytest.approx(result.series["tip_error_mm"][0]) and e0 > 5.0
     assert result.series["rcm_error_mm"][0] > 3.0
     ticks = math.log(e0 / 1.0) / -math.log(1 - problem.weights["k1"] * problem.dt)
-    assert s["convergence_time_s"] == pytest.approx(math.ceil(ticks) * problem.dt, abs=2 * problem.dt)
+    assert s["convergence_time_s"] == pytest.approx(
+        math.ceil(ticks) * problem.dt, abs=2 * problem.dt
+    )
     assert s["tip_rms_steady_mm"] < 1.0 and s["rcm_max_steady_mm"] < 1.0
 
 
@@ -378,7 +445,14 @@ def test_same_seed_same_summary(plant):
 
 def test_mu_gain_against_the_h0_zero_run(sinusoid):
     calls: list[float] = []
-    result = run(sinusoid, ExactQP(), plant="kinematic", duration=0.3, mu_baseline=True, progress=calls.append)
+    result = run(
+        sinusoid,
+        ExactQP(),
+        plant="kinematic",
+        duration=0.3,
+        mu_baseline=True,
+        progress=calls.append,
+    )
     baseline = run(without_manipulability(sinusoid), ExactQP(), plant="kinematic", duration=0.3)
     expected = 100.0 * (result.summary["mu_mean"] / baseline.summary["mu_mean"] - 1.0)
     assert result.summary["mu_gain_pct"] == pytest.approx(expected, rel=1e-12)
@@ -393,14 +467,27 @@ def test_mu_baseline_run_alone_gives_the_same_summary(sinusoid):
     alone = run(sinusoid, ExactQP(), plant="dynamic", duration=0.2).summary
     baseline = baseline_mu_mean(sinusoid, ExactQP(), plant="dynamic", duration=0.2)
     assert alone["mu_gain_pct"] is None and combined["mu_gain_pct"] > 0.0
-    assert baseline == run(without_manipulability(sinusoid), ExactQP(), plant="dynamic", duration=0.2).summary["mu_mean"]
+    assert (
+        baseline
+        == run(without_manipulability(sinusoid), ExactQP(), plant="dynamic", duration=0.2).summary[
+            "mu_mean"
+        ]
+    )
     merged = with_mu_gain(alone, baseline)
     assert list(merged) == list(combined) and non_timing(merged) == non_timing(combined)
-    assert baseline_mu_mean(sinusoid, "nullspace", plant="kinematic", duration=0.01) == pytest.approx(
-        run(without_manipulability(sinusoid), "nullspace", plant="kinematic", duration=0.01).summary["mu_mean"],
+    assert baseline_mu_mean(
+        sinusoid, "nullspace", plant="kinematic", duration=0.01
+    ) == pytest.approx(
+        run(
+            without_manipulability(sinusoid), "nullspace", plant="kinematic", duration=0.01
+        ).summary["mu_mean"],
         rel=1e-12,
     )
-    assert mu_gain_pct(None, 0.3) is None and mu_gain_pct(0.3, None) is None and mu_gain_pct(0.3, 0.0) is None
+    assert (
+        mu_gain_pct(None, 0.3) is None
+        and mu_gain_pct(0.3, None) is None
+        and mu_gain_pct(0.3, 0.0) is None
+    )
     assert mu_gain_pct(0.33, 0.3) == pytest.approx(10.0)
 
 
@@ -443,7 +530,9 @@ def test_failing_backend_holds_and_is_reported(sinusoid, plant, backend, reason)
     assert s["failures"] == s["ticks"] == 200
     assert reason in s["first_failure"] and "t = 0.000 s" in s["first_failure"]
     assert np.all(result.series["status"] == 2) and finite_series(result)
-    np.testing.assert_allclose(result.series["q"], np.tile(sinusoid.q0, (200, 1)), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        result.series["q"], np.tile(sinusoid.q0, (200, 1)), rtol=0, atol=1e-9
+    )
     assert s["tip_final_mm"] > 1.0  # the target moved on without the robot
 
 
@@ -466,12 +555,16 @@ class SingularAfter(Problem):
 
 
 def test_instance_error_is_a_failed_tick(sinusoid):
-    problem = SingularAfter(**{f.name: getattr(sinusoid, f.name) for f in fields(sinusoid) if f.init})
+    problem = SingularAfter(
+        **{f.name: getattr(sinusoid, f.name) for f in fields(sinusoid) if f.init}
+    )
     result = run(problem, ExactQP(), plant="dynamic", duration=0.2)
     s = result.summary
     assert s["failures"] == 99
     assert s["first_failure"].startswith("instance: SingularConfiguration: injected singularity")
-    assert np.all(np.isnan(result.series["mu"][101:])) and np.isfinite(result.series["mu"][:101]).all()
+    assert (
+        np.all(np.isnan(result.series["mu"][101:])) and np.isfinite(result.series["mu"][:101]).all()
+    )
     assert s["mu_mean"] == pytest.approx(np.mean(result.series["mu"][:101]))
     assert finite_series(result)
 
@@ -504,7 +597,10 @@ def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, for
     assert s["failures"] == failed_ticks == len(result.failures)
     assert (s["first_failure"] is None) == (failed_ticks == 0)
     json.dumps(s, allow_nan=False)
-    if formulation == "soft" and name in ("rnn", "rnn-shared"):  # w_tip in W: forward Euler refuses (docs/backends.md)
+    if formulation == "soft" and name in (
+        "rnn",
+        "rnn-shared",
+    ):  # w_tip in W: forward Euler refuses (docs/backends.md)
         assert s["failures"] == s["ticks"] and "forward Euler would need" in s["first_failure"]
     elif formulation != "paper":  # well posed: nothing may fail on the sinusoid
         assert s["failures"] == 0, s["first_failure"]
@@ -512,8 +608,12 @@ def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, for
 
 @pytest.mark.parametrize("name", qpbench.list_problems())
 def test_every_shipped_scenario_runs(name):
-    assert {"sinusoid", "circle", "sinusoid_offset", "sinusoid_random"} <= set(qpbench.list_problems())
+    assert {"sinusoid", "circle", "sinusoid_offset", "sinusoid_random"} <= set(
+        qpbench.list_problems()
+    )
     result = run(name, ExactQP(), plant="dynamic", duration=0.3)
     assert result.summary["problem"] == name and finite_series(result)
-    if name not in STRESS_SCENARIOS:  # a stress scenario may make (22) infeasible: that is what it stresses
+    if (
+        name not in STRESS_SCENARIOS
+    ):  # a stress scenario may make (22) infeasible: that is what it stresses
         assert result.summary["failures"] == 0

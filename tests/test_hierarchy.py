@@ -51,9 +51,13 @@ def test_equal_norm_rows_keep_the_least_squares(k):
         U, u = (np.array(a) for a in f(T, v))
         norms = np.sum(U**2, axis=1)
         assert np.ptp(norms) <= 1e-12 * norms.mean()
-        np.testing.assert_allclose(U.T @ U, T.T @ T, atol=1e-12 * (1 + np.abs(T).max() ** 2))  # U orthogonal
+        np.testing.assert_allclose(
+            U.T @ U, T.T @ T, atol=1e-12 * (1 + np.abs(T).max() ** 2)
+        )  # U orthogonal
         x = rng.normal(size=7)
-        assert abs(np.linalg.norm(U @ x - u.ravel()) - np.linalg.norm(T @ x - v)) <= 1e-12 * (1 + np.abs(v).max())
+        assert abs(np.linalg.norm(U @ x - u.ravel()) - np.linalg.norm(T @ x - v)) <= 1e-12 * (
+            1 + np.abs(v).max()
+        )
 
 
 def test_equal_norm_rows_refuses_four_rows():
@@ -92,7 +96,9 @@ def cascade_states(name: str, ticks: int, seed: int = 0) -> tuple[qpbench.Proble
 @pytest.fixture(scope="module")
 def closed_loops():
     loops = {name: cascade_states(name, 1200) for name in STRESS}
-    loops.update({f"random_start:{seed}": cascade_states("random_start", 600, seed) for seed in (1, 2)})
+    loops.update(
+        {f"random_start:{seed}": cascade_states("random_start", 600, seed) for seed in (1, 2)}
+    )
     return loops
 
 
@@ -107,9 +113,15 @@ def test_without_equal_norms_daqp_weighs_each_row(closed_loops):
     for inst, reference in states[::10]:
         H, f, _, _, lo, hi = backend.levels(inst)
         t = tasks(inst, (lo, hi))
-        as_written = hierarchy.daqp_data(H, f, np.vstack([t.J, t.Jr]), np.concatenate([t.v_d, t.vr]), lo, hi)
-        x, _, _, _ = daqp.solve(*as_written[:5], np.zeros(12, dtype=np.intc), as_written.break_points,
-                                **hierarchy.DAQP_TUNED)
+        as_written = hierarchy.daqp_data(
+            H, f, np.vstack([t.J, t.Jr]), np.concatenate([t.v_d, t.vr]), lo, hi
+        )
+        x, _, _, _ = daqp.solve(
+            *as_written[:5],
+            np.zeros(12, dtype=np.intc),
+            as_written.break_points,
+            **hierarchy.DAQP_TUNED,
+        )
         worst = max(worst, float(np.abs(x - reference.qdot).max()))
     assert worst > 1e-3
 
@@ -128,13 +140,20 @@ def test_daqp_hqp_is_the_cascade(closed_loops, loop):
         diffs.append(diff)
         tip, rcm = hierarchy.task_residuals(A, b, step.qdot)
         tip_ref, rcm_ref = hierarchy.task_residuals(A, b, reference.qdot)
-        assert rcm <= rcm_ref + 1e-6 and tip <= tip_ref + 1e-6  # every level as good as the cascade's
+        assert (
+            rcm <= rcm_ref + 1e-6 and tip <= tip_ref + 1e-6
+        )  # every level as good as the cascade's
         assert hierarchy.box_residual(step.qdot, lo, hi) <= backend.accuracy
-        if diff > 1e-5:  # a degenerate level: same residuals, the cascade's objective is the optimum
+        if (
+            diff > 1e-5
+        ):  # a degenerate level: same residuals, the cascade's objective is the optimum
             ours, optimum = (0.5 * x @ H @ x + f @ x for x in (step.qdot, reference.qdot))
             assert abs(tip - tip_ref) <= 1e-6 and ours >= optimum - 1e-9
     diffs = np.array(diffs)
-    assert np.median(diffs) <= 3e-6 and np.percentile(diffs, 99) <= 1e-5, (np.median(diffs), diffs.max())
+    assert np.median(diffs) <= 3e-6 and np.percentile(diffs, 99) <= 1e-5, (
+        np.median(diffs),
+        diffs.max(),
+    )
 
 
 def test_the_compiled_tick_gives_pythons_commands(problems_by_formulation):
@@ -142,7 +161,9 @@ def test_the_compiled_tick_gives_pythons_commands(problems_by_formulation):
     compiled = qpbench.run(problem, "daqp-hqp-compiled", duration=1.5)
     assert qpbench.backend("daqp-hqp-compiled").fused
     python = qpbench.run(problem.with_formulation("hierarchy"), "daqp-hqp", duration=1.5)
-    np.testing.assert_allclose(compiled.series["qdot_cmd"], python.series["qdot_cmd"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        compiled.series["qdot_cmd"], python.series["qdot_cmd"], rtol=0, atol=1e-9
+    )
     np.testing.assert_array_equal(compiled.series["status"], python.series["status"])
     assert compiled.summary["held_ticks"] == 0 and compiled.summary["rcm_max_mm"] < 0.5
 
@@ -158,7 +179,10 @@ def test_compiled_solve_of_any_instance_and_statuses_agree(sinusoid):
         q = sinusoid.q0 + rng.normal(scale=0.05, size=7)
         prev = rng.normal(scale=0.05, size=7)
         inst = sinusoid.instance(q, 0.1 * k, prev)
-        a, b = compiled.step(inst, 1e-3), python.step(hierarchy_problem.instance(q, 0.1 * k, prev), 1e-3)
+        a, b = (
+            compiled.step(inst, 1e-3),
+            python.step(hierarchy_problem.instance(q, 0.1 * k, prev), 1e-3),
+        )
         assert a.status == b.status, (a.reason, b.reason)
         np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-12)
         assert a.info["tip_residual"] == pytest.approx(b.info["tip_residual"], abs=1e-12)
@@ -172,7 +196,10 @@ def test_a_singular_or_invalid_state_fails_the_tick_with_a_reason(sinusoid, name
     problem = sinusoid.with_formulation("hierarchy")
     backend.reset(problem, problem.q0)
     singular = np.zeros(7)  # the arm stretched upright: J_T J_T^T singular
-    for q, words in ((singular, "SingularConfiguration"), (np.full(7, np.nan), "finite joint angles")):
+    for q, words in (
+        (singular, "SingularConfiguration"),
+        (np.full(7, np.nan), "finite joint angles"),
+    ):
         step, _ = _solve(problem, backend, q, 0.0, 1e-3, np.zeros(7))
         assert step.status is qpbench.Status.FAILED and words in step.reason, step.reason
         assert not step.qdot.any()
@@ -192,7 +219,9 @@ def test_the_daqp_it_links_matches_the_declared_api(sinusoid):
     assert tick is not None and tick.lib.qpbench_daqp_abi() == 0
 
 
-@pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler")
+@pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler"
+)
 def test_the_exported_hierarchy_builds_and_agrees_with_python(tmp_path):
     problem = qpbench.load_problem("fast")
     run = qpbench.run(problem, "daqp-hqp-compiled", duration=0.5)
@@ -200,7 +229,11 @@ def test_the_exported_hierarchy_builds_and_agrees_with_python(tmp_path):
     build = subprocess.run(["make", "-C", str(tmp_path)], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     previous = np.vstack([np.zeros((1, 7)), run.series["qdot_cmd"][:-1]])
-    np.savetxt(tmp_path / "states.txt", np.column_stack([run.series["t"], run.series["q"], previous]), fmt="%.17g")
+    np.savetxt(
+        tmp_path / "states.txt",
+        np.column_stack([run.series["t"], run.series["q"], previous]),
+        fmt="%.17g",
+    )
     out = subprocess.run(["./driver", "states.txt"], cwd=tmp_path, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     rows = np.loadtxt(out.stdout.splitlines())

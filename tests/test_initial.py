@@ -30,14 +30,18 @@ def pinocchio_points(problem: qpbench.Problem, q: np.ndarray) -> tuple[np.ndarra
     model = pin.buildModelFromUrdf(str(problem.robot_file))
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    return (data.oMf[model.getFrameId("tool_tip")].translation.copy(),
-            data.oMf[model.getFrameId("wrist")].translation.copy())
+    return (
+        data.oMf[model.getFrameId("tool_tip")].translation.copy(),
+        data.oMf[model.getFrameId("wrist")].translation.copy(),
+    )
 
 
 def rcm_error(problem: qpbench.Problem, q: np.ndarray) -> float:
     """|E_rcm| of (2), ``|(r_rcm - wrist) x (tip - wrist)| / d``, from Pinocchio's points (m)."""
     tip, wrist = pinocchio_points(problem, q)
-    return float(np.linalg.norm(np.cross(problem.rcm - wrist, tip - wrist)) / np.linalg.norm(tip - wrist))
+    return float(
+        np.linalg.norm(np.cross(problem.rcm - wrist, tip - wrist)) / np.linalg.norm(tip - wrist)
+    )
 
 
 def test_random_q0_is_the_original_uniform_perturbation():
@@ -45,15 +49,20 @@ def test_random_q0_is_the_original_uniform_perturbation():
     for seed in SEEDS:
         problem = qpbench.load_problem("sinusoid_random", seed=seed)
         rng = np.random.default_rng(seed)
-        expected = np.clip(nominal.q0 + rng.uniform(-0.05, 0.05, 7), nominal.q_min + 1e-3, nominal.q_max - 1e-3)
+        expected = np.clip(
+            nominal.q0 + rng.uniform(-0.05, 0.05, 7), nominal.q_min + 1e-3, nominal.q_max - 1e-3
+        )
         np.testing.assert_array_equal(problem.q0, expected)
         np.testing.assert_array_equal(problem.rcm, nominal.rcm)
 
 
 @pytest.fixture(scope="module")
 def poses(tmp_path_factory):
-    path = scenario(tmp_path_factory.mktemp("pose"), "random_pose = true\nself_motion_spread = 0.6\n"
-                    "insertion_min = 0.08\ninsertion_max = 0.16\nlimit_margin = 0.1")
+    path = scenario(
+        tmp_path_factory.mktemp("pose"),
+        "random_pose = true\nself_motion_spread = 0.6\n"
+        "insertion_min = 0.08\ninsertion_max = 0.16\nlimit_margin = 0.1",
+    )
     return qpbench.load_nominal(path), [qpbench.load_problem(path, seed=seed) for seed in SEEDS]
 
 
@@ -67,9 +76,13 @@ def test_random_pose_puts_the_shaft_through_the_trocar_at_a_drawn_depth(poses):
         assert rcm_error(problem, problem.q0) < 1e-10
         tip, _ = pinocchio_points(problem, problem.q0)
         depth = float((tip - problem.rcm) @ axis)
-        assert np.linalg.norm(np.cross(tip - problem.rcm, axis)) < 1e-10  # on the nominal shaft line
+        assert (
+            np.linalg.norm(np.cross(tip - problem.rcm, axis)) < 1e-10
+        )  # on the nominal shaft line
         assert 0.08 - 1e-12 <= depth <= 0.16 + 1e-12
-        assert np.all(problem.q0 >= problem.q_min + 0.1) and np.all(problem.q0 <= problem.q_max - 0.1)
+        assert np.all(problem.q0 >= problem.q_min + 0.1) and np.all(
+            problem.q0 <= problem.q_max - 0.1
+        )
         offsets = initial.start_offsets(problem)
         assert offsets["start_rcm_mm"] < 1e-7
         assert offsets["start_insertion_mm"] == pytest.approx(1e3 * depth, abs=1e-6)
@@ -86,15 +99,22 @@ def test_random_pose_without_depth_range_is_a_self_motion(tmp_path):
     for seed in SEEDS:
         problem = qpbench.load_problem(path, seed=seed)
         tip, wrist = pinocchio_points(problem, problem.q0)
-        np.testing.assert_allclose(tip, tip0, atol=1e-11)  # the tip stays, and so does the shaft line
+        np.testing.assert_allclose(
+            tip, tip0, atol=1e-11
+        )  # the tip stays, and so does the shaft line
         np.testing.assert_allclose(wrist, wrist0, atol=1e-9)
         dq = problem.q0 - nominal.q0
-        elbow_moves.append(np.linalg.norm(dq[:6]))  # joint 7 rolls the tool; joints 1-6 move the elbow
+        elbow_moves.append(
+            np.linalg.norm(dq[:6])
+        )  # joint 7 rolls the tool; joints 1-6 move the elbow
     assert min(elbow_moves) > 1e-3 and max(elbow_moves) > 0.1
 
 
 def test_random_offsets_have_their_size_and_directions(tmp_path):
-    path = scenario(tmp_path, "random_tip_offset = 0.004\nrandom_rcm_offset = 0.003\ntip_offset = [0.001, 0.0, 0.0]")
+    path = scenario(
+        tmp_path,
+        "random_tip_offset = 0.004\nrandom_rcm_offset = 0.003\ntip_offset = [0.001, 0.0, 0.0]",
+    )
     nominal = qpbench.load_nominal(path)
     tip0, wrist0 = pinocchio_points(nominal, nominal.q0)
     axis = (tip0 - wrist0) / np.linalg.norm(tip0 - wrist0)
@@ -110,9 +130,15 @@ def test_random_offsets_have_their_size_and_directions(tmp_path):
         assert initial.start_offsets(problem)["start_rcm_mm"] == pytest.approx(3.0, abs=1e-9)
         tips.append(tip_shift / 0.004)
         rcms.append(rcm_shift / 0.003)
-    # isotropic: the mean direction of 60 unit vectors is near 0 (its norm is ~0.13 for a uniform law)
-    assert np.linalg.norm(np.mean(tips, axis=0)) < 0.35 and np.linalg.norm(np.mean(rcms, axis=0)) < 0.35
-    assert min(abs(np.array(tips)[:, 2])) < 0.3 and max(abs(np.array(tips)[:, 2])) > 0.7  # not confined to a plane
+    # isotropic: the mean direction of 60 unit vectors is near 0 (its norm is ~0.13 for a uniform
+    # law)
+    assert (
+        np.linalg.norm(np.mean(tips, axis=0)) < 0.35
+        and np.linalg.norm(np.mean(rcms, axis=0)) < 0.35
+    )
+    assert (
+        min(abs(np.array(tips)[:, 2])) < 0.3 and max(abs(np.array(tips)[:, 2])) > 0.7
+    )  # not confined to a plane
 
 
 def test_each_draw_has_its_own_stream(tmp_path):
@@ -122,7 +148,9 @@ def test_each_draw_has_its_own_stream(tmp_path):
         a, b = qpbench.load_problem(both, seed=seed), qpbench.load_problem(pose, seed=seed)
         np.testing.assert_array_equal(a.q0, b.q0)
         np.testing.assert_array_equal(a.q0, qpbench.load_problem(both, seed=seed).q0)
-    assert not np.array_equal(qpbench.load_problem(pose, seed=1).q0, qpbench.load_problem(pose, seed=2).q0)
+    assert not np.array_equal(
+        qpbench.load_problem(pose, seed=1).q0, qpbench.load_problem(pose, seed=2).q0
+    )
 
 
 def test_shipped_random_start_draws_every_kind_of_start():

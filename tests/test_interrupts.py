@@ -27,20 +27,44 @@ import pytest
 
 from qpbench.experiments.runner import TIMING_KEYS
 
-SCRIPT = shutil.which("qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+SCRIPT = shutil.which(
+    "qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
+)
 BACKENDS = "nullspace,daqp-native,proxsuite-native,rnn-shared,vprnn,clarabel-native,osqp-native"
-COMPARE = ["compare", "sinusoid", "--solvers", BACKENDS, "--plant", "kinematic", "--duration", "4", "--no-mu-gain",
-           "--jobs", "2", "--series-every", "20"]
+COMPARE = [
+    "compare",
+    "sinusoid",
+    "--solvers",
+    BACKENDS,
+    "--plant",
+    "kinematic",
+    "--duration",
+    "4",
+    "--no-mu-gain",
+    "--jobs",
+    "2",
+    "--series-every",
+    "20",
+]
 #: Series columns measured by the clock: they differ between any two runs.
 TIMED_COLUMNS = ("solve_us", "tick_us", "plant_us")
 
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(SCRIPT is None, reason="console script not installed")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(SCRIPT is None, reason="console script not installed"),
+]
 
 
 def start(args: list[str], cwd: Path) -> subprocess.Popen:
     """The console script in a process group of its own (so that a signal reaches it and its workers)."""
-    return subprocess.Popen([SCRIPT, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [SCRIPT, *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def finish(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -74,7 +98,10 @@ def untimed_record(path: Path) -> dict:
 def test_ctrl_c_stops_within_2_s_keeps_finished_runs_and_resumes_to_the_same_files(tmp_path):
     out = tmp_path / "interrupted"
     process = start([*COMPARE, "--out", str(out)], tmp_path)
-    wait_for(lambda: len(run_files(out)) >= 1 or process.poll() is not None, what="the first finished run")
+    wait_for(
+        lambda: len(run_files(out)) >= 1 or process.poll() is not None,
+        what="the first finished run",
+    )
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
     os.killpg(process.pid, signal.SIGINT)
@@ -111,7 +138,9 @@ def test_ctrl_c_stops_within_2_s_keeps_finished_runs_and_resumes_to_the_same_fil
         elif name.name == "config.json":
             assert (out / name).read_text() == (reference / name).read_text()
     resumed_summary = [untimed_record_of(s) for s in json.loads((out / "summary.json").read_text())]
-    assert resumed_summary == [untimed_record_of(s) for s in json.loads((reference / "summary.json").read_text())]
+    assert resumed_summary == [
+        untimed_record_of(s) for s in json.loads((reference / "summary.json").read_text())
+    ]
 
 
 def untimed_record_of(summary: dict) -> dict:
@@ -120,17 +149,35 @@ def untimed_record_of(summary: dict) -> dict:
 
 def test_rerun_with_another_configuration_never_mixes_two_in_a_summary(tmp_path):
     out = tmp_path / "mixed"
-    base = ["compare", "sinusoid", "--solvers", "daqp-native,nullspace,proxsuite-native", "--plant", "kinematic",
-            "--no-mu-gain", "--jobs", "1", "--out", str(out)]
+    base = [
+        "compare",
+        "sinusoid",
+        "--solvers",
+        "daqp-native,nullspace,proxsuite-native",
+        "--plant",
+        "kinematic",
+        "--no-mu-gain",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+    ]
     first = finish([*base, "--duration", "0.3"], tmp_path)
     assert first.returncode == 0, first.stderr
     rerun = finish([*base[:3], "daqp-native", *base[4:], "--duration", "0.2", "--rerun"], tmp_path)
     assert rerun.returncode == 0, rerun.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert [(s["backend"], s["duration_s"]) for s in summary] == [("daqp-native", 0.2)]
-    assert "left out of the summary" in rerun.stderr and "nullspace, proxsuite-native" in rerun.stderr
-    assert json.loads((out / "runs" / "nullspace" / "0.json").read_text())["config"]["duration_s"] == 0.3  # kept, not lost
-    again = finish([*base, "--duration", "0.2"], tmp_path)  # this configuration: the 0.3 s runs are redone
+    assert (
+        "left out of the summary" in rerun.stderr and "nullspace, proxsuite-native" in rerun.stderr
+    )
+    assert (
+        json.loads((out / "runs" / "nullspace" / "0.json").read_text())["config"]["duration_s"]
+        == 0.3
+    )  # kept, not lost
+    again = finish(
+        [*base, "--duration", "0.2"], tmp_path
+    )  # this configuration: the 0.3 s runs are redone
     assert again.returncode == 0, again.stderr
     assert again.stderr.count("finished earlier") == 1
     summary = json.loads((out / "summary.json").read_text())
@@ -144,17 +191,24 @@ def test_a_second_process_on_the_same_folder_is_refused_and_killing_the_first_fr
     out = tmp_path / "shared"
     first = start([*COMPARE, "--out", str(out)], tmp_path)
     try:
-        wait_for(lambda: (out / "config.json").exists() or first.poll() is not None, what="the first compare to start")
+        wait_for(
+            lambda: (out / "config.json").exists() or first.poll() is not None,
+            what="the first compare to start",
+        )
         assert first.poll() is None
         began = time.monotonic()
         second = finish([*COMPARE, "--out", str(out)], tmp_path, timeout=60)
         assert time.monotonic() - began < 30
         assert second.returncode == 2 and second.stdout == ""
         lines = second.stderr.strip().splitlines()
-        assert len(lines) == 1 and f"in use by another qpbench process (pid {first.pid})" in lines[0], second.stderr
+        assert (
+            len(lines) == 1 and f"in use by another qpbench process (pid {first.pid})" in lines[0]
+        ), second.stderr
         report = finish(["report", str(out)], tmp_path, timeout=60)
         assert report.returncode == 2 and "in use by another qpbench process" in report.stderr
-        os.kill(first.pid, signal.SIGKILL)  # the main process only: its workers must not keep the lock
+        os.kill(
+            first.pid, signal.SIGKILL
+        )  # the main process only: its workers must not keep the lock
         first.wait(timeout=30)
         third = finish([*COMPARE, "--out", str(out)], tmp_path)
         assert third.returncode == 0, third.stderr
@@ -170,7 +224,10 @@ def test_a_second_process_on_the_same_folder_is_refused_and_killing_the_first_fr
 def test_sigterm_stops_like_ctrl_c(tmp_path):
     out = tmp_path / "terminated"
     process = start([*COMPARE, "--out", str(out)], tmp_path)
-    wait_for(lambda: len(run_files(out)) >= 1 or process.poll() is not None, what="the first finished run")
+    wait_for(
+        lambda: len(run_files(out)) >= 1 or process.poll() is not None,
+        what="the first finished run",
+    )
     sent = time.monotonic()
     os.killpg(process.pid, signal.SIGTERM)
     process.wait(timeout=30)

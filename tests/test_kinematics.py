@@ -101,7 +101,9 @@ def test_rcm_error_is_equation_2(sinusoid, pinocchio_model, random_configuration
         d = np.linalg.norm(tip - wrist)
         assert np.isclose(d, sinusoid.kinematics.d, atol=1e-12)
         expected = np.cross(sinusoid.rcm - wrist, tip - wrist) / d
-        np.testing.assert_allclose(sinusoid.kinematics(q, sinusoid.rcm)["E_rcm"], expected, atol=1e-12)
+        np.testing.assert_allclose(
+            sinusoid.kinematics(q, sinusoid.rcm)["E_rcm"], expected, atol=1e-12
+        )
 
 
 def _central_difference(f, q, eps=1e-6):
@@ -117,7 +119,9 @@ def test_jacobians_match_finite_differences(sinusoid, random_configurations):
     kin = sinusoid.kinematics
     for q in random_configurations[:10]:
         out = kin(q, sinusoid.rcm)
-        np.testing.assert_allclose(out["J_T"], _central_difference(lambda x: kin(x, sinusoid.rcm)["tip"], q), atol=1e-8)
+        np.testing.assert_allclose(
+            out["J_T"], _central_difference(lambda x: kin(x, sinusoid.rcm)["tip"], q), atol=1e-8
+        )
         J_rcm_fd = _central_difference(lambda x: kin(x, sinusoid.rcm)["E_rcm"], q)
         np.testing.assert_allclose(out["J_rcm"], J_rcm_fd, atol=1e-8)
 
@@ -127,7 +131,9 @@ def test_h_i_and_J_diamond_h_match_finite_differences(sinusoid, random_configura
     kin = sinusoid.kinematics
     for q in random_configurations[:10]:
         out = kin(q, sinusoid.rcm)
-        h = _central_difference(lambda x: kin(x, sinusoid.rcm)["J_T"], q)  # (3, 7, 7): h[..., i] = h_i
+        h = _central_difference(
+            lambda x: kin(x, sinusoid.rcm)["J_T"], q
+        )  # (3, 7, 7): h[..., i] = h_i
         expected = np.stack([(out["J_T"] @ h[..., i].T).ravel(order="F") for i in range(7)])
         np.testing.assert_allclose(out["JdH"], expected, atol=1e-7)
 
@@ -140,7 +146,9 @@ def test_manipulability_and_its_gradient(sinusoid, random_configurations):
         J = out["J_T"]
         assert np.isclose(out["mu"], np.sqrt(np.linalg.det(J @ J.T)), rtol=1e-12)
         psi = np.linalg.inv(J @ J.T).ravel(order="F")
-        grad_fd = _central_difference(lambda x: np.array([np.log(kin(x, sinusoid.rcm)["mu"])]), q)[0]
+        grad_fd = _central_difference(lambda x: np.array([np.log(kin(x, sinusoid.rcm)["mu"])]), q)[
+            0
+        ]
         np.testing.assert_allclose(out["JdH"] @ psi, grad_fd, atol=1e-7)
 
 

@@ -33,7 +33,9 @@ FAST = Path(__file__).parent / "data" / "fast_sinusoid.toml"
 NATIVE = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
 
 
-def cascade_backend(problem: qpbench.Problem, name: str = "lex:daqp-native", **settings) -> qpbench.Backend:
+def cascade_backend(
+    problem: qpbench.Problem, name: str = "lex:daqp-native", **settings
+) -> qpbench.Backend:
     """The cascade on the instance's own box (no acceleration bounds, which single-tick tests start from rest)."""
     backend = qpbench.backend(name, **{"acceleration_bounds": False, **settings})
     backend.reset(problem, problem.q0)
@@ -75,15 +77,23 @@ def least_rcm_residual(inst: qpbench.Instance, eps: float) -> np.ndarray:
 @pytest.mark.parametrize("case", ["nominal", "off the trocar, box too small"])
 def test_level_one_attains_the_least_rcm_residual(sinusoid, case):
     eps = 1e-6  # so that quadprog's P = Jr^T Jr + eps I is well enough conditioned to compare the minimizers
-    inst = sinusoid.instance(sinusoid.q0, 0.3) if case == "nominal" else with_box(off_trocar_state(sinusoid), 0.002)
+    inst = (
+        sinusoid.instance(sinusoid.q0, 0.3)
+        if case == "nominal"
+        else with_box(off_trocar_state(sinusoid), 0.002)
+    )
     t = lex.tasks(inst)
-    step = qpbench.backend("daqp-native", preset="high").step(lex.level_instance(inst, lex.rcm_level(t, eps), "rcm"), 1e-3)
+    step = qpbench.backend("daqp-native", preset="high").step(
+        lex.level_instance(inst, lex.rcm_level(t, eps), "rcm"), 1e-3
+    )
     assert step.status is Status.SOLVED
     qdot = step.qdot
-    w1 = step.x[inst.nq:]
+    w1 = step.x[inst.nq :]
     reference = least_rcm_residual(inst, eps)
     np.testing.assert_allclose(w1, t.Jr @ qdot - t.vr, atol=1e-12)  # the slack is the residual
-    np.testing.assert_allclose(np.linalg.norm(w1), np.linalg.norm(t.Jr @ reference - t.vr), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(w1), np.linalg.norm(t.Jr @ reference - t.vr), rtol=1e-6, atol=1e-12
+    )
     np.testing.assert_allclose(qdot, reference, atol=1e-6)
     if case == "nominal":
         assert np.linalg.norm(w1) < 1e-10
@@ -105,8 +115,12 @@ def test_an_unreachable_tip_gives_way_to_the_rcm(sinusoid):
     assert rcm["task_residual"] < 1e-9  # the RCM alone is feasible...
     assert tip["task_residual"] > 0.1 * np.linalg.norm(t.v_d)  # ...the tip is not
     w1 = t.Jr @ np.clip(level_qdot(inst, "rcm"), t.lo, t.hi) - t.vr
-    assert np.abs(t.Jr @ step.qdot - t.vr - w1).max() < 1e-9  # level 1's residual is kept by levels 2 and 3
-    np.testing.assert_allclose(np.linalg.norm(t.J @ step.qdot - t.v_d), tip["task_residual"], rtol=1e-6)
+    assert (
+        np.abs(t.Jr @ step.qdot - t.vr - w1).max() < 1e-9
+    )  # level 1's residual is kept by levels 2 and 3
+    np.testing.assert_allclose(
+        np.linalg.norm(t.J @ step.qdot - t.v_d), tip["task_residual"], rtol=1e-6
+    )
     assert (step.qdot >= t.lo - 1e-9).all() and (step.qdot <= t.hi + 1e-9).all()
     assert manipulability["status"] == "solved" and step.info["level"] == 3
 
@@ -117,16 +131,22 @@ def test_a_box_that_forbids_the_rcm_task_keeps_its_least_residual_down_the_casca
     step = cascade_backend(sinusoid, eps=1e-6).step(inst, 1e-3)
     assert step.ok, step.reason
     reference = least_rcm_residual(inst, 1e-6)
-    np.testing.assert_allclose(step.info["levels"][0]["task_residual"], np.linalg.norm(t.Jr @ reference - t.vr),
-                               rtol=1e-6)
-    np.testing.assert_allclose(np.linalg.norm(t.Jr @ step.qdot - t.vr), step.info["levels"][0]["task_residual"],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        step.info["levels"][0]["task_residual"], np.linalg.norm(t.Jr @ reference - t.vr), rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(t.Jr @ step.qdot - t.vr), step.info["levels"][0]["task_residual"], rtol=1e-6
+    )
 
 
 def level_qdot(inst: qpbench.Instance, level: str, eps: float = lex.DEFAULT_EPS) -> np.ndarray:
     """qdot of the cascade's first level alone (``rcm``), by daqp-native at preset high."""
     qp = lex.rcm_level(lex.tasks(inst), eps)
-    return qpbench.backend("daqp-native", preset="high").step(lex.level_instance(inst, qp, level), 1e-3).qdot
+    return (
+        qpbench.backend("daqp-native", preset="high")
+        .step(lex.level_instance(inst, qp, level), 1e-3)
+        .qdot
+    )
 
 
 class FailingAt(qpbench.Backend):
@@ -141,7 +161,9 @@ class FailingAt(qpbench.Backend):
         return qpbench.backend("qpsolvers:quadprog").step(inst, dt)
 
 
-@pytest.mark.parametrize("level,status", [(1, Status.FAILED), (2, Status.INACCURATE), (3, Status.INACCURATE)])
+@pytest.mark.parametrize(
+    "level,status", [(1, Status.FAILED), (2, Status.INACCURATE), (3, Status.INACCURATE)]
+)
 def test_a_failed_level_holds_or_falls_back_to_the_level_above(sinusoid, level, status):
     inst = off_trocar_state(sinusoid)  # so that every level's qdot is not zero
     solvers = [FailingAt() for _ in lex.LEVELS]
@@ -155,13 +177,21 @@ def test_a_failed_level_holds_or_falls_back_to_the_level_above(sinusoid, level, 
     if level == 1:
         assert not step.qdot.any()
     else:  # the previous level's answer, which keeps the tasks above it
-        assert step.info["level"] == level - 1 and np.linalg.norm(step.qdot) > 0 and step.iterations > 0
+        assert (
+            step.info["level"] == level - 1
+            and np.linalg.norm(step.qdot) > 0
+            and step.iterations > 0
+        )
         assert step.info["rcm_residual"] < 1e-9
         expected = lex.LEVELS[level - 2]
-        assert step.info["levels"][-2]["level"] == expected and step.info["levels"][-2]["status"] == "solved"
+        assert (
+            step.info["levels"][-2]["level"] == expected
+            and step.info["levels"][-2]["status"] == "solved"
+        )
 
 
-# ------------------------------------------------------------------ equal to condensed where feasible
+# ------------------------------------------------------------------ equal to condensed where
+# feasible
 @pytest.fixture(scope="module")
 def nominal_states(sinusoid):
     """Five states on the trocar along the nominal sinusoid (a rollout at 50 ms), 2 s apart."""
@@ -177,7 +207,9 @@ def largest_difference_from_condensed(condensed: qpbench.Problem, states, eps: f
     for q, t in states:
         inst = condensed.instance(q, t)
         step, ref = cascade.step(inst, 1e-3), reference.step(inst, 1e-3)
-        assert step.status is Status.SOLVED and ref.status is Status.SOLVED, step.reason or ref.reason
+        assert step.status is Status.SOLVED and ref.status is Status.SOLVED, (
+            step.reason or ref.reason
+        )
         assert step.info["levels"][0]["task_residual"] < 1e-12
         worst = max(worst, float(np.abs(step.qdot - ref.qdot).max()))
     return worst
@@ -198,43 +230,77 @@ def test_the_native_cascades_are_listed_and_any_qp_backend_resolves():
     registry = qpbench.registry()
     assert [n for n in registry.names() if n.startswith("lex:")] == [f"lex:{n}" for n in NATIVE]
     assert {f"lex:{n}" for n in NATIVE} <= set(parse_solvers("all"))
-    assert registry.resolve("lex:osqp") == registry.resolve("lex:qpsolvers:osqp") == "lex:qpsolvers:osqp"
-    assert parse_solvers("lex:osqp,lex:qpsolvers:osqp,lex:daqp-native") == ["lex:qpsolvers:osqp", "lex:daqp-native"]
+    assert (
+        registry.resolve("lex:osqp")
+        == registry.resolve("lex:qpsolvers:osqp")
+        == "lex:qpsolvers:osqp"
+    )
+    assert parse_solvers("lex:osqp,lex:qpsolvers:osqp,lex:daqp-native") == [
+        "lex:qpsolvers:osqp",
+        "lex:daqp-native",
+    ]
     backend = qpbench.backend("lex:osqp", warm_start=True)
-    assert backend.name == "lex:qpsolvers:osqp" and backend.kind == "lexicographic" and not backend.is_qp
-    assert [b.name for b in backend.levels] == ["qpsolvers:osqp"] * 3 and backend.levels[0].settings["warm_start"]
+    assert (
+        backend.name == "lex:qpsolvers:osqp"
+        and backend.kind == "lexicographic"
+        and not backend.is_qp
+    )
+    assert [b.name for b in backend.levels] == ["qpsolvers:osqp"] * 3 and backend.levels[
+        0
+    ].settings["warm_start"]
     assert KINDS["lexicographic"]
     assert backend.accuracy == qpbench.backend("qpsolvers:osqp").accuracy
 
 
-@pytest.mark.parametrize("name,message", [
-    ("lex:nullspace", "backend 'lex:nullspace': 'nullspace' is not a QP backend"),
-    ("lex:vprnn", "backend 'lex:vprnn': 'vprnn' is not a QP backend"),
-    ("lex:unknown", "backend 'lex:unknown': unknown backend 'unknown'"),
-    ("lex:daqp-compiled", "backend 'lex:daqp-compiled': 'daqp-compiled' is a compiled tick of (22)"),
-    ("lex:lex:daqp-native", "'lex:daqp-native' is not a QP backend"),
-])
+@pytest.mark.parametrize(
+    "name,message",
+    [
+        ("lex:nullspace", "backend 'lex:nullspace': 'nullspace' is not a QP backend"),
+        ("lex:vprnn", "backend 'lex:vprnn': 'vprnn' is not a QP backend"),
+        ("lex:unknown", "backend 'lex:unknown': unknown backend 'unknown'"),
+        (
+            "lex:daqp-compiled",
+            "backend 'lex:daqp-compiled': 'daqp-compiled' is a compiled tick of (22)",
+        ),
+        ("lex:lex:daqp-native", "'lex:daqp-native' is not a QP backend"),
+    ],
+)
 def test_a_name_that_is_no_cascade_is_a_one_line_error(name, message):
     with pytest.raises(ValueError) as error:
         qpbench.registry().resolve(name)
     assert message in str(error.value) and "\n" not in str(error.value)
     result = CliRunner().invoke(cli, ["run", "sinusoid", "--solver", name, "--duration", "0.01"])
-    assert result.exit_code == 2 and message in result.output and len(result.output.strip().splitlines()) == 1, result.output
+    assert (
+        result.exit_code == 2
+        and message in result.output
+        and len(result.output.strip().splitlines()) == 1
+    ), result.output
 
 
 def test_settings_go_to_the_levels_and_unknown_ones_are_refused(sinusoid):
     backend = qpbench.backend("lex:daqp-native", preset="high", eps=1e-8, options={"iter_limit": 1})
     assert backend.settings["eps"] == 1e-8
     assert all(b.preset == "high" and b.options["iter_limit"] == 1 for b in backend.levels)
-    with pytest.raises(ValueError, match=r"backend 'lex:daqp-native': unknown settings \['bogus'\]; known: acceleration_bounds, eps, options"):
+    with pytest.raises(
+        ValueError,
+        match=r"backend 'lex:daqp-native': unknown settings \['bogus'\]; known: acceleration_bounds, eps, options",
+    ):
         qpbench.backend("lex:daqp-native", bogus=1)
-    with pytest.raises(ValueError, match=r"backend 'daqp-native': unknown solver option\(s\) \['iter_lmt'\]"):
+    with pytest.raises(
+        ValueError, match=r"backend 'daqp-native': unknown solver option\(s\) \['iter_lmt'\]"
+    ):
         qpbench.backend("lex:daqp-native", options={"iter_lmt": 1})
     for bad in (0.0, -1.0, "small", float("nan")):
         with pytest.raises(ValueError, match="setting eps must be a positive number"):
             qpbench.backend("lex:daqp-native", eps=bad)
-    result = CliRunner().invoke(cli, ["run", "sinusoid", "--solver", "lex:daqp-native", "--set", "options.iter_lmt=1"])
-    assert result.exit_code == 2 and "iter_lmt" in result.output and len(result.output.strip().splitlines()) == 1
+    result = CliRunner().invoke(
+        cli, ["run", "sinusoid", "--solver", "lex:daqp-native", "--set", "options.iter_lmt=1"]
+    )
+    assert (
+        result.exit_code == 2
+        and "iter_lmt" in result.output
+        and len(result.output.strip().splitlines()) == 1
+    )
 
 
 def test_list_shows_the_cascades_in_their_group():
@@ -242,7 +308,7 @@ def test_list_shows_the_cascades_in_their_group():
     assert result.exit_code == 0
     lines = result.output.split("backends")[1].splitlines()
     start = next(i for i, line in enumerate(lines) if KINDS["lexicographic"] in line)
-    group = "\n".join(lines[start:start + len(NATIVE) + 1])  # and DAQP's hierarchy, daqp-hqp
+    group = "\n".join(lines[start : start + len(NATIVE) + 1])  # and DAQP's hierarchy, daqp-hqp
     assert all(f"lex:{n}" in group for n in NATIVE) and "daqp-hqp" in group
 
 
@@ -268,12 +334,16 @@ def held_ticks(result) -> int:
     return int(np.count_nonzero(result.series["status"] == 2))
 
 
-def test_on_the_fast_sinusoid_the_cascade_never_holds_and_keeps_the_rcm_where_the_plant_follows(fast):
+def test_on_the_fast_sinusoid_the_cascade_never_holds_and_keeps_the_rcm_where_the_plant_follows(
+    fast,
+):
     """Kinematic plant (the joints do what is commanded): RCM max <= 1 mm with no held tick; daqp-native holds."""
     cascade = qpbench.run(fast, "lex:daqp-native", plant="kinematic", duration=2.0)
     plain = qpbench.run(fast, "daqp-native", plant="kinematic", duration=2.0)
     assert held_ticks(cascade) == 0 and cascade.summary["rcm_max_mm"] <= 1.0
-    assert held_ticks(plain) > 100  # (22) is infeasible whenever the target is faster than the box allows
+    assert (
+        held_ticks(plain) > 100
+    )  # (22) is infeasible whenever the target is faster than the box allows
 
 
 def test_on_the_fast_sinusoid_the_dynamic_plant_never_holds(fast):
@@ -287,12 +357,24 @@ def test_on_the_fast_sinusoid_the_dynamic_plant_never_holds(fast):
 def test_issue_acceptance_rcm_within_1_mm_on_the_fast_sinusoid_dynamic_plant(fast):
     """With its default acceleration bounds the cascade keeps the trocar on the dynamic plant too."""
     cascade = qpbench.run(fast, "lex:daqp-native", plant="dynamic", duration=2.0)
-    assert held_ticks(cascade) == 0 and cascade.summary["rcm_max_mm"] <= 1.0 and cascade.summary["safe"]
-    assert cascade.summary["accel_max"] <= fast.qdd_max.max() * (1 + 1e-6)  # DAQP's primal tolerance
+    assert (
+        held_ticks(cascade) == 0
+        and cascade.summary["rcm_max_mm"] <= 1.0
+        and cascade.summary["safe"]
+    )
+    assert cascade.summary["accel_max"] <= fast.qdd_max.max() * (
+        1 + 1e-6
+    )  # DAQP's primal tolerance
 
 
 def test_without_acceleration_bounds_the_plant_lags_and_the_shaft_leaves_the_trocar(fast):
     """The failure mode the bounds remove: commands jumping by up to ~43 rad/s^2, joints lagging (docs/backends.md)."""
-    alone = qpbench.run(fast, qpbench.backend("lex:daqp-native", acceleration_bounds=False), plant="dynamic",
-                        duration=2.0)
-    assert held_ticks(alone) == 0 and alone.summary["rcm_max_mm"] > 10.0 and not alone.summary["safe"]
+    alone = qpbench.run(
+        fast,
+        qpbench.backend("lex:daqp-native", acceleration_bounds=False),
+        plant="dynamic",
+        duration=2.0,
+    )
+    assert (
+        held_ticks(alone) == 0 and alone.summary["rcm_max_mm"] > 10.0 and not alone.summary["safe"]
+    )

@@ -22,7 +22,9 @@ def test_naive_path_builds_the_same_qp(problems_by_formulation, formulation):
         t = float(rng.uniform(0, problem.duration))
         inst = problem.instance(q, t)
         for name, value in zip(("P", "q", "A", "b", "lb", "ub"), perf.naive_qp(problem, q, t)):
-            np.testing.assert_allclose(value, getattr(inst, name), rtol=1e-12, atol=1e-12, err_msg=name)
+            np.testing.assert_allclose(
+                value, getattr(inst, name), rtol=1e-12, atol=1e-12, err_msg=name
+            )
 
 
 def test_model_evaluator_is_the_kinematics(sinusoid):
@@ -31,7 +33,9 @@ def test_model_evaluator_is_the_kinematics(sinusoid):
     q = sinusoid.q0 + 0.05
     flat, expected = model(q, sinusoid.rcm), sinusoid.kinematics(q, sinusoid.rcm)
     for name, (start, stop, _) in model.spans.items():
-        np.testing.assert_allclose(flat[start:stop], np.ravel(expected[name], order="F"), atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(
+            flat[start:stop], np.ravel(expected[name], order="F"), atol=1e-12, err_msg=name
+        )
 
 
 def test_breakdown_rows(sinusoid):
@@ -40,10 +44,17 @@ def test_breakdown_rows(sinusoid):
     by_name = {row["backend"]: row for row in rows}
     native = by_name["daqp-native"]
     for piece in perf.PIECES:
-        assert math.isfinite(native[f"{piece}_median_us"]) and native[f"{piece}_p99_us"] >= native[f"{piece}_median_us"]
+        assert (
+            math.isfinite(native[f"{piece}_median_us"])
+            and native[f"{piece}_p99_us"] >= native[f"{piece}_median_us"]
+        )
     assert native["failed_pct"] == 0 and native["tick_median_us"] >= native["solve_median_us"]
-    assert native["internal_median_us"] <= native["solve_median_us"]  # DAQP's own clock inside our timer
-    assert math.isnan(by_name["vprnn-paper"]["internal_median_us"])  # a network reports no internal time
+    assert (
+        native["internal_median_us"] <= native["solve_median_us"]
+    )  # DAQP's own clock inside our timer
+    assert math.isnan(
+        by_name["vprnn-paper"]["internal_median_us"]
+    )  # a network reports no internal time
     naive = [row for row in rows if row["backend"].startswith("naive ")]
     assert {row["backend"] for row in naive} >= {"naive daqp", "naive osqp"}
     assert all(math.isnan(row["plant_median_us"]) for row in naive)
@@ -55,12 +66,20 @@ def test_cli_perf_prints_the_table_and_refuses_condensed():
     runner = CliRunner(env={"COLUMNS": "250"})  # the table is wide: 7 pieces, median and p99
     result = runner.invoke(cli, ["perf", "sinusoid", "--solvers", "daqp-native", "--ticks", "10"])
     assert result.exit_code == 0, result.output
-    assert "daqp-native" in result.output and "naive daqp" in result.output and "harness" in result.output
+    assert (
+        "daqp-native" in result.output
+        and "naive daqp" in result.output
+        and "harness" in result.output
+    )
     result = runner.invoke(cli, ["perf", "sinusoid", "--formulation", "condensed", "--ticks", "10"])
     assert result.exit_code == 2 and "condensed" in result.output
-    result = runner.invoke(cli, ["perf", "sinusoid", "--solvers", "no-such-backend", "--ticks", "10"])
+    result = runner.invoke(
+        cli, ["perf", "sinusoid", "--solvers", "no-such-backend", "--ticks", "10"]
+    )
     assert result.exit_code == 2 and "no-such-backend" in result.output
 
 
 def test_perf_backends_are_registered():
-    assert {"daqp-native", "proxsuite-native", "osqp-native", "clarabel-native"} <= set(qpbench.registry().names())
+    assert {"daqp-native", "proxsuite-native", "osqp-native", "clarabel-native"} <= set(
+        qpbench.registry().names()
+    )

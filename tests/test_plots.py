@@ -37,7 +37,10 @@ def test_identical_runs_are_one_group_and_different_ones_are_not():
     a = series()
     runs = {
         "a": a,
-        "a_copy": {**a, "tip_error_mm": a["tip_error_mm"] * (1 + 1e-9)},  # equal to plotting precision
+        "a_copy": {
+            **a,
+            "tip_error_mm": a["tip_error_mm"] * (1 + 1e-9),
+        },  # equal to plotting precision
         "worse": series(scale=3.0),
         "a_again": {k: np.copy(v) for k, v in a.items()},
     }
@@ -46,7 +49,10 @@ def test_identical_runs_are_one_group_and_different_ones_are_not():
 
 def test_grouping_threshold_is_the_plotting_precision_of_the_axis():
     a = series()
-    b = {**a, "tip_error_mm": 5 * a["tip_error_mm"]}  # a: 1e-3..2e-3 mm, b: 5e-3..1e-2 mm, one decade in all
+    b = {
+        **a,
+        "tip_error_mm": 5 * a["tip_error_mm"],
+    }  # a: 1e-3..2e-3 mm, b: 5e-3..1e-2 mm, one decade in all
     span = 1.0  # decades
     for shift, together in ((0.9, True), (1.1, False)):  # in units of precision x span
         c = {**a, "tip_error_mm": a["tip_error_mm"] * 10 ** (shift * plots.PLOT_PRECISION * span)}
@@ -69,7 +75,9 @@ def test_group_labels_name_the_size_the_kind_and_every_member():
     assert plots.group_label(["vprnn"]) == "vprnn"
     label = plots.group_label(members[:2], {"daqp-native": True, "osqp-native": True})
     assert label.startswith("2 QP solvers, one curve:") and "daqp-native, osqp-native" in label
-    label = plots.group_label(members, {"daqp-native": True, "osqp-native": True, "nullspace": False})
+    label = plots.group_label(
+        members, {"daqp-native": True, "osqp-native": True, "nullspace": False}
+    )
     assert label.startswith("3 backends, one curve (2 QP solvers, nullspace):")
     assert plots.group_label(members, {}).startswith("3 backends, one curve:")
     assert all(name in label.replace("\n", " ") for name in members)
@@ -94,7 +102,9 @@ def test_time_figures_draw_each_group_once_with_its_label():
     fig = plots.trajectory_figure(runs, groups)
     top = fig.axes[0]
     desired = [line for line in top.lines if line.get_label() == "desired"][0]
-    assert desired.get_zorder() > max(line.get_zorder() for line in top.lines if line is not desired)
+    assert desired.get_zorder() > max(
+        line.get_zorder() for line in top.lines if line is not desired
+    )
     assert fig.legends[0].get_texts()[0].get_text() == "desired"
     plt.close(fig)
 
@@ -112,31 +122,56 @@ def test_latency_is_sorted_by_median_with_all_held_backends_last_and_not_drawn()
         "slow": series(n, solve=np.full(n, 900.0)),
         "held": series(n, solve=np.zeros(n), status=np.full(n, 2)),
         "fast": series(n, solve=np.linspace(10, 30, n)),
-        "half": series(n, solve=np.r_[np.full(50, 50.0), np.zeros(50)], status=np.r_[np.zeros(50), np.full(50, 2)]),
+        "half": series(
+            n,
+            solve=np.r_[np.full(50, 50.0), np.zeros(50)],
+            status=np.r_[np.zeros(50), np.full(50, 2)],
+        ),
     }
     assert [row[0] for row in performance.latency_rows(runs)] == ["fast", "half", "slow", "held"]
     fig = performance.latency_figure(runs)
     ax = fig.axes[0]
     ticks = sorted(zip(ax.get_yticks(), (t.get_text() for t in ax.get_yticklabels())), reverse=True)
-    assert [label for _, label in ticks] == ["fast", "half (50% of ticks held, left out)", "slow", "held (all ticks held)"]
+    assert [label for _, label in ticks] == [
+        "fast",
+        "half (50% of ticks held, left out)",
+        "slow",
+        "held (all ticks held)",
+    ]
     low, high = ax.get_xlim()
     assert 5.0 < low < 10.0 and 900.0 < high < 1e4  # only measured solve times, no 1e-3 box
     plt.close(fig)
 
 
 def test_pareto_front_and_labels_that_do_not_overlap():
-    points = [(18.0, 0.003), (21.0, 0.003), (33.0, 0.003), (41.0, 0.0037), (66.0, 0.003), (66.7, 0.003), (120.0, 8.8)]
+    points = [
+        (18.0, 0.003),
+        (21.0, 0.003),
+        (33.0, 0.003),
+        (41.0, 0.0037),
+        (66.0, 0.003),
+        (66.7, 0.003),
+        (120.0, 8.8),
+    ]
     assert performance.pareto_front(points) == [0]
     assert performance.pareto_front([(1, 5), (2, 3), (3, 4), (4, 1)]) == [0, 1, 3]
-    summaries = [{"backend": f"backend-{i}", "tip_rms_mm": y, "rcm_rms_mm": y, "solve_us_median": x,
-                  "failures": 9 if i == 3 else 0} for i, (x, y) in enumerate(points)]
+    summaries = [
+        {
+            "backend": f"backend-{i}",
+            "tip_rms_mm": y,
+            "rcm_rms_mm": y,
+            "solve_us_median": x,
+            "failures": 9 if i == 3 else 0,
+        }
+        for i, (x, y) in enumerate(points)
+    ]
     fig = performance.pareto_figure(summaries)
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
         boxes = [t.get_window_extent(renderer) for t in ax.texts]
         assert len(boxes) == len(points)
-        assert not any(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1:])
+        assert not any(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
     assert any("backend-3 (9 held)" == t.get_text() for t in fig.axes[0].texts)
     plt.close(fig)
 
@@ -160,7 +195,9 @@ def test_bench_pareto_has_every_backend_and_formulation():
     fig = performance.bench_pareto_figure(aggregate)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert {r["backend"] for r in aggregate} <= set(labels)
-    assert {ax.get_title() for ax in fig.axes} == {f"{f}, warm" for f in ("condensed", "paper", "projected")}
+    assert {ax.get_title() for ax in fig.axes} == {
+        f"{f}, warm" for f in ("condensed", "paper", "projected")
+    }
     plt.close(fig)
 
 

@@ -20,7 +20,9 @@ def on_trocar(problem, q, t=0.0, insertion=0.12):
     out = problem.kinematics(q, problem.rcm)
     axis = (out["tip"] - out["wrist"]) / problem.kinematics.d
     X_d, _ = problem.target(t)
-    trajectory = replace(problem.trajectory, center=problem.trajectory.center + out["tip"] + 2e-3 - X_d)
+    trajectory = replace(
+        problem.trajectory, center=problem.trajectory.center + out["tip"] + 2e-3 - X_d
+    )
     return replace(problem, rcm=out["tip"] - insertion * axis, trajectory=trajectory)
 
 
@@ -32,15 +34,23 @@ def configurations(problem, count, seed, spread=0.3):
 def equality_solution(inst):
     """Minimizer of the equality-constrained QP (bounds dropped), by an independent solver."""
     solution = qpsolvers.solve_problem(
-        qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b), solver="proxqp", eps_abs=1e-12, eps_rel=0
+        qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b),
+        solver="proxqp",
+        eps_abs=1e-12,
+        eps_rel=0,
     )
     assert solution.found
     return solution
 
 
 def test_shapes_per_formulation(problems_by_formulation):
-    expected = {"paper": (16, 15, 31), "projected": (16, 14, 30), "condensed": (7, 5, 12), "soft": (10, 5, 15),
-                "hierarchy": (7, 5, 12)}
+    expected = {
+        "paper": (16, 15, 31),
+        "projected": (16, 14, 30),
+        "condensed": (7, 5, 12),
+        "soft": (10, 5, 15),
+        "hierarchy": (7, 5, 12),
+    }
     for formulation, problem in problems_by_formulation.items():
         inst = problem.instance(problem.q0, 0.0)
         n, m, nz = expected[formulation]
@@ -60,7 +70,13 @@ def test_W_has_the_block_structure_of_25(problems_by_formulation):
         K = np.kron(np.eye(3), J @ J.T)
         m, r = 7, Jr.shape[0]
         blocks = [
-            [w["h1"] * np.eye(m) + w["h2"] * J.T @ J + w["h3"] * Jr.T @ Jr, -w["h0"] * inst.JdH, -J.T, -Jr.T, np.zeros((m, 9))],
+            [
+                w["h1"] * np.eye(m) + w["h2"] * J.T @ J + w["h3"] * Jr.T @ Jr,
+                -w["h0"] * inst.JdH,
+                -J.T,
+                -Jr.T,
+                np.zeros((m, 9)),
+            ],
             [-w["h0"] * inst.JdH.T, w["h4"] * K @ K, np.zeros((9, 3)), np.zeros((9, r)), -K],
             [J, np.zeros((3, 9)), np.zeros((3, 3)), np.zeros((3, r)), np.zeros((3, 9))],
             [Jr, np.zeros((r, 9)), np.zeros((r, 3)), np.zeros((r, r)), np.zeros((r, 9))],
@@ -69,7 +85,9 @@ def test_W_has_the_block_structure_of_25(problems_by_formulation):
         np.testing.assert_allclose(inst.W, np.block(blocks), atol=1e-12)
         l11 = w["h2"] * J.T @ inst.v_d + w["h3"] * Jr.T @ v_rcm
         l12 = w["h4"] * K @ VEC_I
-        np.testing.assert_allclose(inst.l, np.concatenate([l11, l12, inst.v_d, v_rcm, VEC_I]), atol=1e-12)
+        np.testing.assert_allclose(
+            inst.l, np.concatenate([l11, l12, inst.v_d, v_rcm, VEC_I]), atol=1e-12
+        )
 
 
 def test_v_d_and_v_rcm_are_equation_20(sinusoid):
@@ -84,7 +102,11 @@ def test_kkt_solution_satisfies_W_z_equals_l(problems_by_formulation):
     """At the solution of the equality-constrained QP, W z = l with lambda = -y (qpsolvers' sign)."""
     for formulation, problem in problems_by_formulation.items():
         problem = on_trocar(problem, problem.q0) if formulation == "paper" else problem
-        inst = problem.instance(problem.q0 + 0.01, 0.5) if formulation != "paper" else problem.instance(problem.q0, 0.5)
+        inst = (
+            problem.instance(problem.q0 + 0.01, 0.5)
+            if formulation != "paper"
+            else problem.instance(problem.q0, 0.5)
+        )
         solution = equality_solution(inst)
         z = np.concatenate([solution.x, -solution.y])
         assert np.linalg.norm(inst.W @ z - inst.l) < 1e-8, formulation
@@ -96,7 +118,9 @@ def test_formulations_agree_on_the_trocar(problems_by_formulation):
     """Same qdot from the three formulations where E_rcm = 0 and no bound is active."""
     for q in configurations(problems_by_formulation["paper"], 10, 11):
         qdots = {}
-        for formulation in qpbench.FORMULATIONS_OF_22:  # soft relaxes the tip rows: tests/test_soft.py
+        for (
+            formulation
+        ) in qpbench.FORMULATIONS_OF_22:  # soft relaxes the tip rows: tests/test_soft.py
             problem = problems_by_formulation[formulation]
             inst = on_trocar(problem, q, t=2.0).instance(q, 2.0)
             qdot = equality_solution(inst).x[:7]
@@ -113,7 +137,9 @@ def test_condensed_equals_projected_off_the_trocar(problems_by_formulation):
         assert np.linalg.norm(projected.rcm_error) > 1e-4
         x_p, x_c = equality_solution(projected).x, equality_solution(condensed).x
         np.testing.assert_allclose(x_c, x_p[:7], atol=1e-7)
-        np.testing.assert_allclose(x_p[7:], np.linalg.inv(projected.J @ projected.J.T).ravel(order="F"), atol=1e-7)
+        np.testing.assert_allclose(
+            x_p[7:], np.linalg.inv(projected.J @ projected.J.T).ravel(order="F"), atol=1e-7
+        )
 
 
 def test_paper_form_on_the_trocar_is_consistent_but_W_is_singular(problems_by_formulation):
@@ -136,7 +162,9 @@ def test_paper_form_off_the_trocar_is_inconsistent(problems_by_formulation):
     for q in configurations(problem, 10, 19, spread=0.05):
         out = problem.kinematics(q, problem.rcm)
         axis = (out["tip"] - out["wrist"]) / problem.kinematics.d
-        shifted = replace(problem, rcm=out["tip"] - 0.12 * axis + 1e-3 * out["N"][:, 0])  # 1 mm off the shaft
+        shifted = replace(
+            problem, rcm=out["tip"] - 0.12 * axis + 1e-3 * out["N"][:, 0]
+        )  # 1 mm off the shaft
         inst = shifted.instance(q, 0.0)
         d = inst.diagnostics()
         assert abs(d["rcm_error_mm"] - 1.0) < 1e-9
@@ -180,7 +208,9 @@ def test_euler_step_inside_the_box_keeps_joint_limits(sinusoid):
         lo, hi = sinusoid.box(q)
         for qdot in (lo, hi, rng.uniform(lo, hi)):
             q_next = q + sinusoid.dt * qdot
-            assert np.all(q_next >= sinusoid.q_min - 1e-15) and np.all(q_next <= sinusoid.q_max + 1e-15)
+            assert np.all(q_next >= sinusoid.q_min - 1e-15) and np.all(
+                q_next <= sinusoid.q_max + 1e-15
+            )
 
 
 def test_box_beyond_a_limit_asks_to_come_back(sinusoid):
@@ -243,7 +273,9 @@ def test_replaced_instance_is_not_certified(sinusoid):
     bad = replace(inst, P=-inst.P)
     assert not bad.certified() and "non-convex" in check_instance(bad)
     assert bad.layout()[:4] == inst.layout()[:4]  # sizes and finite bounds
-    assert bad.layout().P_mask().all() and bad.layout().A_mask().all()  # not built by the problem: dense
+    assert (
+        bad.layout().P_mask().all() and bad.layout().A_mask().all()
+    )  # not built by the problem: dense
 
 
 def test_layout_patterns_hold_every_nonzero(problems_by_formulation):
@@ -262,8 +294,12 @@ def test_psi_rows_are_the_vec_identity(sinusoid):
     inst = sinusoid.instance(sinusoid.q0, 0.0)
     K = inst.A[-9:, 7:]
     Psi = np.random.default_rng(37).normal(size=(3, 3))
-    np.testing.assert_allclose(K @ Psi.ravel(order="F"), (inst.J @ inst.J.T @ Psi).ravel(order="F"), atol=1e-12)
-    np.testing.assert_allclose(K @ np.linalg.inv(inst.J @ inst.J.T).ravel(order="F"), VEC_I, atol=1e-12)
+    np.testing.assert_allclose(
+        K @ Psi.ravel(order="F"), (inst.J @ inst.J.T @ Psi).ravel(order="F"), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        K @ np.linalg.inv(inst.J @ inst.J.T).ravel(order="F"), VEC_I, atol=1e-12
+    )
 
 
 def test_compiled_and_sx_evaluation_agree(monkeypatch, problems_by_formulation):
@@ -271,7 +307,10 @@ def test_compiled_and_sx_evaluation_agree(monkeypatch, problems_by_formulation):
     monkeypatch.setenv("QPBENCH_NO_CODEGEN", "1")
     for formulation, compiled in problems_by_formulation.items():
         interpreted = compiled.with_formulation(formulation)
-        assert type(interpreted.qp).__name__ == "SXFunction" and type(compiled.qp).__name__ == "CompiledFunction"
+        assert (
+            type(interpreted.qp).__name__ == "SXFunction"
+            and type(compiled.qp).__name__ == "CompiledFunction"
+        )
         q = compiled.q0 + 0.02
         a, b = compiled.instance(q, 0.4), interpreted.instance(q, 0.4)
         for name in ("P", "q", "A", "b", "lb", "ub", "J", "J_rcm", "JdH", "N", "tip", "rcm_error"):

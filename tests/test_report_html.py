@@ -26,9 +26,18 @@ from qpbench.cli import cli
 from qpbench.report.tables import markdown_table
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
-#: Flags of a headless Chromium that needs no display, no sandbox (root in a container) and no network.
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage")
+#: Flags of a headless Chromium that needs no display, no sandbox (root in a container) and no
+#: network.
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-dev-shm-usage",
+)
 BACKENDS = ("daqp-native", "vprnn")
 
 
@@ -36,15 +45,40 @@ BACKENDS = ("daqp-native", "vprnn")
 def compared(tmp_path_factory):
     """A real 0.2 s comparison of two backends; its folder holds report.html."""
     out = tmp_path_factory.mktemp("report") / "sinusoid"
-    result = CliRunner().invoke(cli, ["compare", "sinusoid", "--solvers", ",".join(BACKENDS), "--out", str(out),
-                                      "--duration", "0.2", "--no-mu-gain", "--jobs", "1"], catch_exceptions=False)
+    result = CliRunner().invoke(
+        cli,
+        [
+            "compare",
+            "sinusoid",
+            "--solvers",
+            ",".join(BACKENDS),
+            "--out",
+            str(out),
+            "--duration",
+            "0.2",
+            "--no-mu-gain",
+            "--jobs",
+            "1",
+        ],
+        catch_exceptions=False,
+    )
     assert result.exit_code == 0, result.output
     return out
 
 
 def summary(backend, **values):
-    base = {"backend": backend, "ticks": 1000, "tip_max_mm": 0.01, "rcm_max_mm": 0.005, "tip_rms_mm": 0.003,
-            "rcm_rms_mm": 0.001, "mu_mean": 0.30, "convergence_time_s": 0.0, "failures": 0, "limit_violations": 0}
+    base = {
+        "backend": backend,
+        "ticks": 1000,
+        "tip_max_mm": 0.01,
+        "rcm_max_mm": 0.005,
+        "tip_rms_mm": 0.003,
+        "rcm_rms_mm": 0.001,
+        "mu_mean": 0.30,
+        "convergence_time_s": 0.0,
+        "failures": 0,
+        "limit_violations": 0,
+    }
     return {**base, **values}
 
 
@@ -52,9 +86,12 @@ def summary(backend, **values):
 
 
 def test_claims_agree_and_disagree_with_the_numbers():
-    rows = [summary("daqp-native"), summary("vprnn", tip_rms_mm=0.002, convergence_time_s=0.3),
-            summary("rnn", tip_max_mm=13.9, rcm_max_mm=16.8, tip_rms_mm=8.8, convergence_time_s=None),
-            summary("slow", convergence_time_s=0.5, tip_rms_mm=0.001)]
+    rows = [
+        summary("daqp-native"),
+        summary("vprnn", tip_rms_mm=0.002, convergence_time_s=0.3),
+        summary("rnn", tip_max_mm=13.9, rcm_max_mm=16.8, tip_rms_mm=8.8, convergence_time_s=None),
+        summary("slow", convergence_time_s=0.5, tip_rms_mm=0.001),
+    ]
     graded = {c["backend"]: c for c in claims.check_claims(rows)}
     assert graded["daqp-native"]["tip"].agree and graded["daqp-native"]["rcm"].agree
     assert not graded["rnn"]["tip"].agree and not graded["rnn"]["rcm"].agree
@@ -68,38 +105,62 @@ def test_claims_agree_and_disagree_with_the_numbers():
 
 
 def test_equal_metrics_are_not_better():
-    verdict = claims.best_verdict(summary("vprnn", tip_rms_mm=0.003 * 1.005), summary("daqp-native"))
+    verdict = claims.best_verdict(
+        summary("vprnn", tip_rms_mm=0.003 * 1.005), summary("daqp-native")
+    )
     assert not verdict.agree and verdict.detail.count("equal") == 3
 
 
 def test_warnings_name_failures_violations_and_safety_keys():
-    rows = [summary("ok"), summary("held", failures=9150, first_failure="diverged (t = 0.850 s)"),
-            summary("wild", limit_violations=3, limit_violation_max=0.2),
-            summary("unsafe", safe=False, rcm_breach_s=0.25, held_ticks=12),
-            summary("split", safe=True, command_violations=0, measured_violations=4,
-                    measured_limit_pct=1.0, measured_violation_first_s=0.5, measured_excess_pct=3.0,
-                    measured_excess_max=0.06, tip_breach_s=1.5, tip_breach_first_s=0.2,
-                    tip_max_mm=65.0, accel_violations=2, accel_violation_first_s=0.0,
-                    accel_max=216.0, accel_max_ratio=19.6),
-            {"backend": "crash", "error": "Boom"}]
+    rows = [
+        summary("ok"),
+        summary("held", failures=9150, first_failure="diverged (t = 0.850 s)"),
+        summary("wild", limit_violations=3, limit_violation_max=0.2),
+        summary("unsafe", safe=False, rcm_breach_s=0.25, held_ticks=12),
+        summary(
+            "split",
+            safe=True,
+            command_violations=0,
+            measured_violations=4,
+            measured_limit_pct=1.0,
+            measured_violation_first_s=0.5,
+            measured_excess_pct=3.0,
+            measured_excess_max=0.06,
+            tip_breach_s=1.5,
+            tip_breach_first_s=0.2,
+            tip_max_mm=65.0,
+            accel_violations=2,
+            accel_violation_first_s=0.0,
+            accel_max=216.0,
+            accel_max_ratio=19.6,
+        ),
+        {"backend": "crash", "error": "Boom"},
+    ]
     text = "\n".join(html_report.run_warnings(rows))
     assert "ok:" not in text and "ok UNSAFE" not in text
     assert "held: 9150 of 1000 ticks failed" in text and "diverged" in text
-    assert ("wild UNSAFE: 3 ticks beyond a joint limit (worst 0.2; the measured state, in a "
-            "summary written before") in text
+    assert (
+        "wild UNSAFE: 3 ticks beyond a joint limit (worst 0.2; the measured state, in a "
+        "summary written before"
+    ) in text
     assert "unsafe UNSAFE: RCM error above 1 mm for 0.250 s (max 0.005 mm)" in text
     assert "unsafe UNSAFE: 12 ticks held (backend failed)" in text
     assert "crash: run crashed: Boom" in text
     assert "split UNSAFE" not in text  # the terminal's words: the plant's, tip, acceleration
-    for line in ("measured joint state beyond a limit by more than 1 % on 4 ticks from t = 0.500 s",
-                 "tip error above 5 mm for 1.500 s from t = 0.200 s (max 65 mm): the tip lags",
-                 "commanded acceleration above the robot's limit on 2 ticks from t = 0.000 s"):
+    for line in (
+        "measured joint state beyond a limit by more than 1 % on 4 ticks from t = 0.500 s",
+        "tip error above 5 mm for 1.500 s from t = 0.200 s (max 65 mm): the tip lags",
+        "commanded acceleration above the robot's limit on 2 ticks from t = 0.000 s",
+    ):
         assert f"split: {line}" in text
 
 
 def test_an_acceleration_beyond_the_limit_is_flagged_in_the_tables():
-    rows = [summary("fast", accel_max=216.0, accel_violations=1, accel_max_ratio=19.6),
-            summary("bounded", accel_max=11.0, accel_violations=0), summary("old", accel_max=216.0)]
+    rows = [
+        summary("fast", accel_max=216.0, accel_violations=1, accel_max_ratio=19.6),
+        summary("bounded", accel_max=11.0, accel_violations=0),
+        summary("old", accel_max=216.0),
+    ]
     page = html_report.table_html(rows, html_report.compare_columns(rows), "summary")
     assert page.count("class=flag") == 1 and "216 &gt; limit</td>" in page and ">11</td>" in page
     md = markdown_table(rows)
@@ -112,7 +173,11 @@ def test_headers_carry_units():
     assert html_report.header("solve_us_median") == "solve us median"  # the unit is a suffix only
     assert html_report.header("runtime_us") == "runtime [us]"
     columns = html_report.compare_columns([summary("a", held_ticks=0)])
-    assert ("held_ticks", "held ticks", "{}") in columns and ("tip_breach_s", "tip breach [s]", "{:.3f}") not in columns
+    assert ("held_ticks", "held ticks", "{}") in columns and (
+        "tip_breach_s",
+        "tip breach [s]",
+        "{:.3f}",
+    ) not in columns
     keys = [key for key, _, _ in columns]
     assert len(keys) == len(set(keys)) and "safe" in keys  # the table's own safety columns, once
 
@@ -122,7 +187,9 @@ def test_report_is_self_contained_and_complete(compared):
     pngs = sorted(p.name for p in compared.glob("*.png"))
     assert "pareto.png" in pngs and len(pngs) >= 7
     assert page.count('src="data:image/png;base64,') == len(pngs)
-    assert not re.search(r"""(src|href)=["']?(https?:)?//""", page), "the page must not load anything"
+    assert not re.search(r"""(src|href)=["']?(https?:)?//""", page), (
+        "the page must not load anything"
+    )
     for backend in BACKENDS:
         assert f">{backend}</td>" in page
     environment = json.loads((compared / "environment.json").read_text())
@@ -133,10 +200,16 @@ def test_report_is_self_contained_and_complete(compared):
 def test_report_command_renders_a_bench_like_and_a_generic_folder(tmp_path, compared):
     generic = tmp_path / "sweep"
     generic.mkdir()
-    (generic / "summary.json").write_text(json.dumps([{"seed": 0, "tip_rms_mm": 0.5}, {"seed": 1, "tip_rms_mm": 0.7}]))
+    (generic / "summary.json").write_text(
+        json.dumps([{"seed": 0, "tip_rms_mm": 0.5}, {"seed": 1, "tip_rms_mm": 0.7}])
+    )
     shutil.copy(compared / "latency.png", generic / "extra.png")
     page = html_report.write_report(generic).read_text()
-    assert "tip rms [mm]" in page and page.count("data:image/png") == 1 and "The paper's claims" not in page
+    assert (
+        "tip rms [mm]" in page
+        and page.count("data:image/png") == 1
+        and "The paper's claims" not in page
+    )
     with pytest.raises(ValueError, match="no summary table"):
         html_report.write_report(tmp_path)
 
@@ -147,7 +220,11 @@ def test_report_command_renders_a_bench_like_and_a_generic_folder(tmp_path, comp
 def chromium_driver(profile: Path, width: int = 1280, height: int = 1600):
     """A selenium driver of Debian's headless Chromium, or ``pytest.skip``/``fail`` saying what is missing."""
     missing = [path for path in (CHROMIUM, CHROMEDRIVER) if not os.access(path, os.X_OK)]
-    reason = f"missing {', '.join(missing)} (apt-get install chromium chromium-driver)" if missing else None
+    reason = (
+        f"missing {', '.join(missing)} (apt-get install chromium chromium-driver)"
+        if missing
+        else None
+    )
     try:
         from selenium import webdriver
         from selenium.webdriver.chrome.service import Service
@@ -168,14 +245,19 @@ def column(driver, table_id: str, index: int) -> list[str]:
     """The ``data-v`` values of a table column, in display order."""
     return driver.execute_script(
         "return Array.from(document.getElementById(arguments[0]).tBodies[0].rows)"
-        ".map(r => r.cells[arguments[1]].dataset.v);", table_id, index)
+        ".map(r => r.cells[arguments[1]].dataset.v);",
+        table_id,
+        index,
+    )
 
 
 def test_report_in_headless_chromium(compared, tmp_path):
     driver = chromium_driver(tmp_path / "profile")
     try:
         driver.get((compared / "report.html").as_uri())
-        images = driver.execute_script("return Array.from(document.images).map(i => [i.complete, i.naturalWidth]);")
+        images = driver.execute_script(
+            "return Array.from(document.images).map(i => [i.complete, i.naturalWidth]);"
+        )
         assert len(images) == len(list(compared.glob("*.png")))
         assert all(complete and width > 0 for complete, width in images), images
         headers = [th.text for th in driver.find_elements("css selector", "#summary thead th")]
@@ -185,7 +267,9 @@ def test_report_in_headless_chromium(compared, tmp_path):
         ascending = [float(v) for v in column(driver, "summary", solve)]
         assert ascending == sorted(ascending) and ascending[0] < ascending[-1]
         driver.find_elements("css selector", "#summary thead th")[solve].click()
-        assert [float(v) for v in column(driver, "summary", solve)] == sorted(ascending, reverse=True)
+        assert [float(v) for v in column(driver, "summary", solve)] == sorted(
+            ascending, reverse=True
+        )
         driver.find_elements("css selector", "#summary thead th")[0].click()
         assert column(driver, "summary", 0) == sorted(BACKENDS)
         assert driver.find_element("id", "claims").is_displayed()

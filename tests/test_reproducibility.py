@@ -39,20 +39,34 @@ RELATIVE = 1e-9
 CASES = json.loads((Path(__file__).parent / "data" / "reference_summaries.json").read_text())
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c['problem']}-{c['backend']}-{c['plant']}" for c in CASES])
+@pytest.mark.parametrize(
+    "case", CASES, ids=[f"{c['problem']}-{c['backend']}-{c['plant']}" for c in CASES]
+)
 def test_short_run_reproduces_its_stored_summary(case):
     backend = qpbench.backend(case["backend"], **case["settings"])
-    result = qpbench.run(case["problem"], backend, plant=case["plant"], duration=case["duration"], seed=case["seed"],
-                         formulation=case["formulation"])
+    result = qpbench.run(
+        case["problem"],
+        backend,
+        plant=case["plant"],
+        duration=case["duration"],
+        seed=case["seed"],
+        formulation=case["formulation"],
+    )
     same_cpu = cpu_model() == RECORDED_ON
     if same_cpu:
         digest = hashlib.sha256()
         for key in ("q", "qdot", "qdot_cmd", "status"):
             digest.update(np.ascontiguousarray(result.series[key]).tobytes())
-        assert digest.hexdigest() == case["series_sha256"], "the closed loop's motion differs from the stored run"
+        assert digest.hexdigest() == case["series_sha256"], (
+            "the closed loop's motion differs from the stored run"
+        )
     summary = {k: v for k, v in result.summary.items() if k not in TIMING_KEYS}
     stored = case["summary"]
-    differing = {k: (stored[k], summary.get(k)) for k in stored if not _equal(stored[k], summary.get(k), same_cpu)}
+    differing = {
+        k: (stored[k], summary.get(k))
+        for k in stored
+        if not _equal(stored[k], summary.get(k), same_cpu)
+    }
     assert not differing, f"summary differs from the stored one: {differing}"
 
 

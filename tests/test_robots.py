@@ -53,11 +53,20 @@ SCENARIOS = {"lwr4": "sinusoid", "iiwa14": "iiwa14_sinusoid", "panda": "panda_si
 #: A fixed trocar point for the E_rcm checks (any point will do for the formula of (2)).
 R_RCM = np.array([0.5, 0.1, 0.4])
 
-#: The makers' numbers, transcribed from the sources cited in the generators (not from their tables).
+#: The makers' numbers, transcribed from the sources cited in the generators (not from their
+#: tables).
 #: KUKA LWR4+ (kuka-lwr description): position (deg), velocity (deg/s), torque (Nm).
-_LWR4 = ([170, 120, 170, 120, 170, 120, 170], [110, 110, 128, 128, 204, 184, 184], [176, 176, 100, 100, 100, 38, 38])
+_LWR4 = (
+    [170, 120, 170, 120, 170, 120, 170],
+    [110, 110, 128, 128, 204, 184, 184],
+    [176, 176, 100, 100, 100, 38, 38],
+)
 #: KUKA LBR iiwa 14 R820 data sheet and brochure p. 30: the same units.
-_IIWA14 = ([170, 120, 170, 120, 170, 120, 175], [85, 85, 100, 75, 130, 135, 135], [320, 320, 176, 176, 110, 40, 40])
+_IIWA14 = (
+    [170, 120, 170, 120, 170, 120, 175],
+    [85, 85, 100, 75, 130, 135, 135],
+    [320, 320, 176, 176, 110, 40, 40],
+)
 CITED_LIMITS = {  # name -> lower (rad), upper (rad), velocity (rad/s), torque (Nm)
     name: (-np.deg2rad(pos), np.deg2rad(pos), np.deg2rad(vel), np.array(tau, float))
     for name, (pos, vel, tau) in (("lwr4", _LWR4), ("iiwa14", _IIWA14))
@@ -69,8 +78,12 @@ CITED_LIMITS["panda"] = (  # Franka, "Limits for Panda" (control-parameters-join
     np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
 )
 #: Hu et al., Table I: K_N2 (Nm/rad) and K_D2 (Nm s/rad), the LWR4+'s gains.
-TABLE_I = {"kp": [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0], "kd": [6.0, 10.0, 5.0, 3.0, 2.0, 1.0, 1.0]}
-#: Franka, "Limits for Panda": qddot_max (rad/s^2), the only acceleration limits a maker publishes here.
+TABLE_I = {
+    "kp": [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0],
+    "kd": [6.0, 10.0, 5.0, 3.0, 2.0, 1.0, 1.0],
+}
+#: Franka, "Limits for Panda": qddot_max (rad/s^2), the only acceleration limits a maker publishes
+#: here.
 PANDA_ACCELERATION = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
 
 
@@ -87,7 +100,9 @@ class Arm:
     mdata: mujoco.MjData
     qs: np.ndarray
 
-    def pinocchio_point(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pinocchio_point(
+        self, q: np.ndarray, frame: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, rotation and translational Jacobian of ``frame`` by Pinocchio."""
         m, d = self.pmodel, self.pdata
         pin.computeJointJacobians(m, d, q)
@@ -116,7 +131,16 @@ def arm(request) -> Arm:
     lo, hi = pmodel.lowerPositionLimit, pmodel.upperPositionLimit
     rng = np.random.default_rng(2024)
     qs = rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo), size=(20, pmodel.nq))
-    return Arm(request.param, urdf, build_kinematics(urdf), pmodel, pmodel.createData(), mmodel, mujoco.MjData(mmodel), qs)
+    return Arm(
+        request.param,
+        urdf,
+        build_kinematics(urdf),
+        pmodel,
+        pmodel.createData(),
+        mmodel,
+        mujoco.MjData(mmodel),
+        qs,
+    )
 
 
 def _generator(script: str) -> ModuleType:
@@ -135,7 +159,9 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-def _rcm_jacobian(tip: np.ndarray, wrist: np.ndarray, J_tip: np.ndarray, J_wrist: np.ndarray, d: float) -> np.ndarray:
+def _rcm_jacobian(
+    tip: np.ndarray, wrist: np.ndarray, J_tip: np.ndarray, J_wrist: np.ndarray, d: float
+) -> np.ndarray:
     """d E_rcm / dq for E_rcm = (r - w) x (t - w) / d (2), by the product rule, from point Jacobians."""
     a, b = R_RCM - wrist, tip - wrist
     return (_skew(b) @ J_wrist + _skew(a) @ (J_tip - J_wrist)) / d
@@ -158,7 +184,9 @@ def test_casadi_pinocchio_and_mujoco_agree_on_tip_wrist_and_jacobians(arm):
             np.testing.assert_allclose(out["tip"], tip, atol=1e-9)
             np.testing.assert_allclose(out["wrist"], wrist, atol=1e-9)
             np.testing.assert_allclose(out["J_T"], J_tip, atol=1e-9)
-            np.testing.assert_allclose(out["J_rcm"], _rcm_jacobian(tip, wrist, J_tip, J_wrist, arm.kin.d), atol=1e-9)
+            np.testing.assert_allclose(
+                out["J_rcm"], _rcm_jacobian(tip, wrist, J_tip, J_wrist, arm.kin.d), atol=1e-9
+            )
             np.testing.assert_allclose(out["N"], R_flange[:, :2], atol=1e-9)
 
 
@@ -200,7 +228,9 @@ def test_inertias_satisfy_the_triangle_inequality(arm):
     for inertia, name in zip(arm.pmodel.inertias, arm.pmodel.names):
         A, B, C = principal_moments(inertia.inertia)
         assert A > 0 and A + B >= C * (1 - 1e-12), name
-    for frame in arm.pmodel.frames:  # fixed links are merged into their joint's inertia by Pinocchio
+    for (
+        frame
+    ) in arm.pmodel.frames:  # fixed links are merged into their joint's inertia by Pinocchio
         if frame.type == pin.FrameType.BODY:
             A, B, C = principal_moments(frame.inertia.inertia)
             assert A + B >= C * (1 - 1e-12), frame.name
@@ -218,7 +248,9 @@ def test_urdf_limits_are_the_cited_numbers(name):
     np.testing.assert_allclose(model.effortLimit, torque, rtol=1e-12)
     mj = build_model(urdf, 1e-3)
     np.testing.assert_allclose(mj.jnt_range, np.column_stack([lower, upper]), rtol=1e-11)
-    np.testing.assert_allclose(np.column_stack(effort_limits(mj)), np.column_stack([-torque, torque]), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.column_stack(effort_limits(mj)), np.column_stack([-torque, torque]), rtol=1e-12
+    )
 
 
 def test_iiwa14_link_lengths_are_the_data_sheet_s():
@@ -235,19 +267,38 @@ def test_iiwa14_link_lengths_are_the_data_sheet_s():
         shoulder, elbow, wrist = (data.oMi[j].translation for j in (2, 4, 6))
         flange = data.oMf[model.getFrameId("flange")].translation
         np.testing.assert_allclose(shoulder, [0.0, 0.0, 0.36], atol=1e-12)
-        lengths = [np.linalg.norm(b - a) for a, b in ((shoulder, elbow), (elbow, wrist), (wrist, flange))]
+        lengths = [
+            np.linalg.norm(b - a) for a, b in ((shoulder, elbow), (elbow, wrist), (wrist, flange))
+        ]
         np.testing.assert_allclose(lengths, [0.42, 0.40, 0.126], atol=1e-12)
-        np.testing.assert_allclose(data.oMf[model.getFrameId("wrist")].translation, wrist, atol=1e-12)
+        np.testing.assert_allclose(
+            data.oMf[model.getFrameId("wrist")].translation, wrist, atol=1e-12
+        )
 
 
 def _craig_dh(q: np.ndarray) -> np.ndarray:
     """Flange pose of the Panda from Franka's modified DH table, written out independently of the generator."""
-    rows = [(0, 0, 0.333), (0, -np.pi / 2, 0), (0, np.pi / 2, 0.316), (0.0825, np.pi / 2, 0),
-            (-0.0825, -np.pi / 2, 0.384), (0, np.pi / 2, 0), (0.088, np.pi / 2, 0), (0, 0, 0.107)]
+    rows = [
+        (0, 0, 0.333),
+        (0, -np.pi / 2, 0),
+        (0, np.pi / 2, 0.316),
+        (0.0825, np.pi / 2, 0),
+        (-0.0825, -np.pi / 2, 0.384),
+        (0, np.pi / 2, 0),
+        (0.088, np.pi / 2, 0),
+        (0, 0, 0.107),
+    ]
     T = np.eye(4)
     for (a, alpha, d), theta in zip(rows, [*q, 0.0]):
         ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
-        T = T @ np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -sa * d], [st * sa, ct * sa, ca, ca * d], [0, 0, 0, 1]])
+        T = T @ np.array(
+            [
+                [ct, -st, 0, a],
+                [st * ca, ct * ca, -sa, -sa * d],
+                [st * sa, ct * sa, ca, ca * d],
+                [0, 0, 0, 1],
+            ]
+        )
     return T
 
 
@@ -270,12 +321,18 @@ def test_test_arms_are_the_lwr4_with_a_locked_and_an_added_joint():
     rng = np.random.default_rng(5)
     for q, theta in zip(rng.uniform(-1.5, 1.5, size=(10, 7)), rng.uniform(-2.5, 2.5, 10)):
         q[6] = 0.0
-        lwr4, six, eight = kin7(q, R_RCM), kin6(q[:6], R_RCM), kin8(np.concatenate([[theta], q]), R_RCM)
+        lwr4, six, eight = (
+            kin7(q, R_RCM),
+            kin6(q[:6], R_RCM),
+            kin8(np.concatenate([[theta], q]), R_RCM),
+        )
         np.testing.assert_allclose(six["tip"], lwr4["tip"], atol=1e-12)
         np.testing.assert_allclose(six["E_rcm"], lwr4["E_rcm"], atol=1e-12)
         turn = rotation_rpy((0.0, 0.0, theta))
         for point in ("tip", "wrist"):
-            np.testing.assert_allclose(eight[point], [0.1, 0.0, 0.05] + turn @ lwr4[point], atol=1e-12)
+            np.testing.assert_allclose(
+                eight[point], [0.1, 0.0, 0.05] + turn @ lwr4[point], atol=1e-12
+            )
 
 
 def _robot_data(name: str) -> dict:
@@ -287,7 +344,10 @@ def _robot_data(name: str) -> dict:
 def test_robot_data_file(name):
     """The format the loader reads: URDF next to it, frames in it, gains per joint, accelerations only where published."""
     data = _robot_data(name)
-    assert set(data) <= {"description", "urdf", "frames", "limits", "controller"} and data["description"]
+    assert (
+        set(data) <= {"description", "urdf", "frames", "limits", "controller"}
+        and data["description"]
+    )
     urdf = ROBOTS / data["urdf"]
     assert urdf == ARMS[name][0]
     model = pin.buildModelFromUrdf(str(urdf))
@@ -296,8 +356,13 @@ def test_robot_data_file(name):
     assert set(data["controller"]) == {"kp", "kd"}
     for gains in data["controller"].values():
         assert len(gains) == model.nq and all(g > 0 for g in gains)
-    torque_derived = {"lwr4": [11.0] * 7, "iiwa14": [15.0] * 7}  # test_torque_derived_acceleration_limits_...
-    assert data.get("limits", {}).get("acceleration") == (PANDA_ACCELERATION if name == "panda" else torque_derived[name])
+    torque_derived = {
+        "lwr4": [11.0] * 7,
+        "iiwa14": [15.0] * 7,
+    }  # test_torque_derived_acceleration_limits_...
+    assert data.get("limits", {}).get("acceleration") == (
+        PANDA_ACCELERATION if name == "panda" else torque_derived[name]
+    )
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -389,11 +454,20 @@ def test_inertial_re_expressed_matches_pinocchio():
     rng = np.random.default_rng(7)
     A = rng.normal(size=(3, 3))
     source = Inertial(2.5, rng.normal(size=3) * 0.1, A @ A.T * 0.01 + np.eye(3) * 0.01)
-    T_source, T_link = (np.vstack([np.hstack([rotation_rpy(rng.uniform(-3, 3, 3)), rng.normal(size=(3, 1))]),
-                                   [0, 0, 0, 1]]) for _ in range(2))
+    T_source, T_link = (
+        np.vstack(
+            [
+                np.hstack([rotation_rpy(rng.uniform(-3, 3, 3)), rng.normal(size=(3, 1))]),
+                [0, 0, 0, 1],
+            ]
+        )
+        for _ in range(2)
+    )
     moved = source.re_expressed(T_source, T_link)
     T_ls = np.linalg.inv(T_link) @ T_source
-    expected = pin.SE3(T_ls[:3, :3], T_ls[:3, 3]).act(pin.Inertia(source.mass, source.com, source.inertia))
+    expected = pin.SE3(T_ls[:3, :3], T_ls[:3, 3]).act(
+        pin.Inertia(source.mass, source.com, source.inertia)
+    )
     np.testing.assert_allclose(moved.com, expected.lever, atol=1e-12)
     np.testing.assert_allclose(moved.inertia, expected.inertia, atol=1e-12)
 
@@ -417,7 +491,9 @@ def test_writer_rejects_an_unphysical_inertia_and_a_broken_chain():
     limits = Limits(-1.0, 1.0, 1.0, 10.0)
     stray = Joint("j1", "nowhere", "l1", axis=(0, 0, 1), limits=limits)
     with pytest.raises(ValueError, match="joint j1 must join base to l1"):
-        write_arm_urdf("arm", "test", base, [(stray, Link("l1", base.inertial))], Mount("l1"), Mount("l1"))
+        write_arm_urdf(
+            "arm", "test", base, [(stray, Link("l1", base.inertial))], Mount("l1"), Mount("l1")
+        )
     with pytest.raises(ValueError, match="needs both an axis and limits"):
         Joint("j2", "base", "l2", axis=(0, 0, 1))
 
@@ -431,7 +507,8 @@ def test_torque_derived_acceleration_limits_are_what_the_derivation_gives(name):
     derived = torque_acceleration_limit(robot.urdf, samples=500)
     assert robot.acceleration is not None and np.all(robot.acceleration == robot.acceleration[0])
     assert robot.acceleration[0] <= derived < robot.acceleration[0] + 1.5
-    # at the shipped limit, every acceleration of the box is within the effort limits at random states
+    # at the shipped limit, every acceleration of the box is within the effort limits at random
+    # states
     model = pin.buildModelFromUrdf(str(robot.urdf))
     data = model.createData()
     rng = np.random.default_rng(7)

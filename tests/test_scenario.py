@@ -34,23 +34,58 @@ BAD_VARIANTS = [
     ("non-positive gain", r"^k1 = 5.0", "k1 = -5.0", r"\[weights\] k1: must be positive"),
     ("zero gain", r"^k2 = 5.0", "k2 = 0", r"\[weights\] k2: must be positive"),
     ("q0 of wrong length", r"^q0 = .*$", "q0 = [0.1, 0.2]", r"q0: expected a list of 7 numbers"),
-    ("q0 outside the limits", r"^q0 = .*$", "q0 = [0.3, -0.25, -0.3, 2.5, 0.2, -1.3, 0.0]", r"q0: joint 4 at 2.5000 rad is outside"),
-    ("trocar not on the shaft", r"^insertion = 0.12", "point = [0.0, 0.0, 0.0]", r"\[trocar\] point: not between the wrist and the tool tip"),
-    ("trocar beyond the wrist", r"^insertion = 0.12", "insertion = 0.9", r"\[trocar\] insertion: must be shorter than the shaft"),
+    (
+        "q0 outside the limits",
+        r"^q0 = .*$",
+        "q0 = [0.3, -0.25, -0.3, 2.5, 0.2, -1.3, 0.0]",
+        r"q0: joint 4 at 2.5000 rad is outside",
+    ),
+    (
+        "trocar not on the shaft",
+        r"^insertion = 0.12",
+        "point = [0.0, 0.0, 0.0]",
+        r"\[trocar\] point: not between the wrist and the tool tip",
+    ),
+    (
+        "trocar beyond the wrist",
+        r"^insertion = 0.12",
+        "insertion = 0.9",
+        r"\[trocar\] insertion: must be shorter than the shaft",
+    ),
     ("missing key", r"^h4 = 30.0\n", "", r"\[weights\] h4: missing required key"),
-    ("unknown formulation", r'^formulation = "projected"', 'formulation = "magic"', r"formulation: 'magic' is not one of"),
-    ("unknown trajectory", r'^type = "sinusoid"', 'type = "spiral"', r"\[trajectory\] type: 'spiral' is not one of"),
-    ("alpha * dt above 1", r"^alpha = 10.0", "alpha = 2000.0", r"\[weights\] alpha: alpha \* dt must be <= 1"),
+    (
+        "unknown formulation",
+        r'^formulation = "projected"',
+        'formulation = "magic"',
+        r"formulation: 'magic' is not one of",
+    ),
+    (
+        "unknown trajectory",
+        r'^type = "sinusoid"',
+        'type = "spiral"',
+        r"\[trajectory\] type: 'spiral' is not one of",
+    ),
+    (
+        "alpha * dt above 1",
+        r"^alpha = 10.0",
+        "alpha = 2000.0",
+        r"\[weights\] alpha: alpha \* dt must be <= 1",
+    ),
     ("not TOML", r"^\[weights\]", "[weights", r"not valid TOML"),
-    ("missing robot file", r'^robot = .*$', 'robot = "robots/none.urdf"', r"robot: no such file"),
+    ("missing robot file", r"^robot = .*$", 'robot = "robots/none.urdf"', r"robot: no such file"),
     ("boolean is not a number", r"^dt = 0.001", "dt = true", r"dt: expected a finite number"),
-    ("negative measured tolerance", r"^\[weights\]",
-     "[safety]\nmeasured_limit_pct = -1\n\n[weights]",
-     r"\[safety\] measured_limit_pct: must be non-negative"),
+    (
+        "negative measured tolerance",
+        r"^\[weights\]",
+        "[safety]\nmeasured_limit_pct = -1\n\n[weights]",
+        r"\[safety\] measured_limit_pct: must be non-negative",
+    ),
 ]
 
 
-@pytest.mark.parametrize("old,new,message", [v[1:] for v in BAD_VARIANTS], ids=[v[0] for v in BAD_VARIANTS])
+@pytest.mark.parametrize(
+    "old,new,message", [v[1:] for v in BAD_VARIANTS], ids=[v[0] for v in BAD_VARIANTS]
+)
 def test_bad_scenario_is_a_clear_error(scenario_dir, old, new, message):
     path = write_variant(scenario_dir, old, new)
     with pytest.raises(qpbench.ScenarioError, match=message) as info:
@@ -79,10 +114,22 @@ def test_default_scenario_meets_the_paper_task(sinusoid):
     assert np.linalg.norm(out["E_rcm"]) < 1e-12
     assert np.linalg.norm(out["tip"] - sinusoid.rcm) >= 0.08
     assert np.linalg.norm(sinusoid.rcm - out["wrist"]) > 0.0
-    assert sinusoid.trajectory.kind == "sinusoid" and np.max(np.abs(sinusoid.trajectory.amplitude)) >= 0.02
+    assert (
+        sinusoid.trajectory.kind == "sinusoid"
+        and np.max(np.abs(sinusoid.trajectory.amplitude)) >= 0.02
+    )
     assert sinusoid.duration >= 10 and sinusoid.dt == 0.001
-    assert sinusoid.weights == {"h0": 0.1, "h1": 10.0, "h2": 50.0, "h3": 30.0, "h4": 30.0, "k1": 5.0, "k2": 5.0, "alpha": 10.0,
-                                "w_tip": 1e7}  # w_tip: formulation soft's, unused by (22)
+    assert sinusoid.weights == {
+        "h0": 0.1,
+        "h1": 10.0,
+        "h2": 50.0,
+        "h3": 30.0,
+        "h4": 30.0,
+        "k1": 5.0,
+        "k2": 5.0,
+        "alpha": 10.0,
+        "w_tip": 1e7,
+    }  # w_tip: formulation soft's, unused by (22)
     X_d, Xd_dot = sinusoid.target(0.0)
     np.testing.assert_allclose(X_d, out["tip"], atol=1e-12)
     tip_below = all(sinusoid.target(t)[0][2] < sinusoid.rcm[2] for t in np.linspace(0, 10, 101))
@@ -105,14 +152,17 @@ def test_circle_passes_through_the_start_and_has_its_radius():
     points = np.array([problem.target(t)[0] for t in np.linspace(0, period, 200, endpoint=False)])
     np.testing.assert_allclose(points[0], start, atol=1e-12)
     centre = points.mean(axis=0)
-    np.testing.assert_allclose(np.linalg.norm(points - centre, axis=1), problem.trajectory.radius, atol=1e-9)
+    np.testing.assert_allclose(
+        np.linalg.norm(points - centre, axis=1), problem.trajectory.radius, atol=1e-9
+    )
 
 
 def test_the_safety_thresholds_reach_the_summary(scenario_dir):
     """``[safety] measured_limit_pct`` (default 1 %) is the measured state's tolerance, recorded
     in the summary."""
     assert qpbench.load_problem("sinusoid").file_sections["safety"]["measured_limit_pct"] == 1.0
-    path = write_variant(scenario_dir, r"^\[weights\]",
-                         "[safety]\nmeasured_limit_pct = 5\ntip_mm = 2.0\n\n[weights]")
+    path = write_variant(
+        scenario_dir, r"^\[weights\]", "[safety]\nmeasured_limit_pct = 5\ntip_mm = 2.0\n\n[weights]"
+    )
     summary = qpbench.run(path, "nullspace", plant="kinematic", duration=0.01).summary
     assert summary["measured_limit_pct"] == 5.0 and summary["tip_safety_mm"] == 2.0

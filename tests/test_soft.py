@@ -28,8 +28,10 @@ from scipy.spatial import ConvexHull
 import qpbench
 from qpbench.model.qp import RCM_REACH_MARGIN, acceleration_box, reachable_rcm_target
 
-#: |qdot_soft - qdot_projected| per unit of 1 / w_tip (rad/s), the bound the docs state: the slack trades
-#: the tip rows against the other terms of (21), whose gradient is of order h1 |qdot| + h2 |J^T v_d|.
+#: |qdot_soft - qdot_projected| per unit of 1 / w_tip (rad/s), the bound the docs state: the slack
+#: trades
+#: the tip rows against the other terms of (21), whose gradient is of order h1 |qdot| + h2 |J^T
+#: v_d|.
 SOFT_GAP_PER_INVERSE_WEIGHT = 5e4
 
 
@@ -70,7 +72,9 @@ def test_bounds_are_off_by_default_for_the_formulations_of_22():
         lo, hi = problem.box(problem.q0)
         np.testing.assert_array_equal(inst.lb[: problem.nq], lo)
         np.testing.assert_array_equal(inst.ub[: problem.nq], hi)
-    on = replace(qpbench.load_problem("sinusoid", formulation="projected"), acceleration_bounds=True)
+    on = replace(
+        qpbench.load_problem("sinusoid", formulation="projected"), acceleration_bounds=True
+    )
     inst = on.instance(on.q0, 0.0, np.zeros(on.nq))
     np.testing.assert_allclose(inst.ub[: on.nq], on.qdd_max * on.dt)
 
@@ -80,10 +84,20 @@ def test_soft_is_feasible_where_projected_is_not():
     q, t = projected.q0, 0.0
     assert not qpbench.backend("daqp-native").step(projected.instance(q, t), projected.dt).ok
     inst = soft.instance(q, t)
-    reference = qpsolvers.solve_problem(qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub),
-                                        solver="proxqp", eps_abs=1e-10, eps_rel=0)
+    reference = qpsolvers.solve_problem(
+        qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub),
+        solver="proxqp",
+        eps_abs=1e-10,
+        eps_rel=0,
+    )
     assert reference.found
-    for name in ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native", "qpsolvers:quadprog"):
+    for name in (
+        "daqp-native",
+        "osqp-native",
+        "proxsuite-native",
+        "clarabel-native",
+        "qpsolvers:quadprog",
+    ):
         backend = qpbench.backend(name, preset="high")
         backend.reset(soft, q)
         step = backend.step(inst, soft.dt)
@@ -91,25 +105,40 @@ def test_soft_is_feasible_where_projected_is_not():
         nq = soft.nq
         rcm_rows = inst.A[3:, :nq] @ step.qdot - inst.b[3:]
         assert np.abs(rcm_rows).max() < 1e-6, name  # the RCM rows stay hard
-        assert np.all(step.qdot >= inst.lb[:nq] - 1e-7) and np.all(step.qdot <= inst.ub[:nq] + 1e-7), name
+        assert np.all(step.qdot >= inst.lb[:nq] - 1e-7) and np.all(
+            step.qdot <= inst.ub[:nq] + 1e-7
+        ), name
         np.testing.assert_allclose(step.qdot, reference.x[:nq], atol=1e-4, err_msg=name)
 
 
 @pytest.mark.parametrize("w_tip", [1e7, 1e9])
 def test_soft_converges_to_projected_where_projected_is_feasible(w_tip):
     projected = qpbench.load_problem("sinusoid", formulation="projected")
-    soft = replace(projected.with_formulation("soft"), acceleration_bounds=False,
-                   weights={**projected.weights, "w_tip": w_tip})
+    soft = replace(
+        projected.with_formulation("soft"),
+        acceleration_bounds=False,
+        weights={**projected.weights, "w_tip": w_tip},
+    )
     rng = np.random.default_rng(0)
     for _ in range(10):
         q, t = projected.q0 + 0.05 * rng.standard_normal(projected.nq), rng.uniform(0, 10)
         a, b = projected.instance(q, t), soft.instance(q, t)
-        ref = qpsolvers.solve_problem(qpsolvers.Problem(a.P, a.q, A=a.A, b=a.b, lb=a.lb, ub=a.ub), solver="proxqp",
-                                      eps_abs=1e-11, eps_rel=0)
-        got = qpsolvers.solve_problem(qpsolvers.Problem(b.P, b.q, A=b.A, b=b.b, lb=b.lb, ub=b.ub), solver="proxqp",
-                                      eps_abs=1e-11, eps_rel=0)
+        ref = qpsolvers.solve_problem(
+            qpsolvers.Problem(a.P, a.q, A=a.A, b=a.b, lb=a.lb, ub=a.ub),
+            solver="proxqp",
+            eps_abs=1e-11,
+            eps_rel=0,
+        )
+        got = qpsolvers.solve_problem(
+            qpsolvers.Problem(b.P, b.q, A=b.A, b=b.b, lb=b.lb, ub=b.ub),
+            solver="proxqp",
+            eps_abs=1e-11,
+            eps_rel=0,
+        )
         nq = projected.nq
-        assert np.all(ref.x[:nq] > a.lb[:nq] + 1e-3) and np.all(ref.x[:nq] < a.ub[:nq] - 1e-3)  # no bound active
+        assert np.all(ref.x[:nq] > a.lb[:nq] + 1e-3) and np.all(
+            ref.x[:nq] < a.ub[:nq] - 1e-3
+        )  # no bound active
         assert np.abs(got.x[:nq] - ref.x[:nq]).max() <= SOFT_GAP_PER_INVERSE_WEIGHT / w_tip
 
 
@@ -241,8 +270,13 @@ def test_soft_is_feasible_off_the_trocar_at_rest_where_the_rcm_rows_of_20_are_no
         new = qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub)
         reference = qpsolvers.solve_problem(new, solver="proxqp", eps_abs=1e-10, eps_rel=0)
         assert reference.found
-        for name in ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native",
-                     "qpsolvers:quadprog"):
+        for name in (
+            "daqp-native",
+            "osqp-native",
+            "proxsuite-native",
+            "clarabel-native",
+            "qpsolvers:quadprog",
+        ):
             backend = qpbench.backend(name, preset="high")
             backend.reset(problem, problem.q0)
             step = backend.step(inst, problem.dt)
@@ -250,8 +284,9 @@ def test_soft_is_feasible_off_the_trocar_at_rest_where_the_rcm_rows_of_20_are_no
             assert np.abs(Jr @ step.qdot - inst.b[3:]).max() < 1e-6, name  # the RCM rows: hard
             # OSQP, first order, is within 1e-5 here at its high preset (and says inaccurate)
             atol = 1e-9 if step.status is qpbench.Status.SOLVED else 1e-4
-            np.testing.assert_allclose(step.qdot, reference.x[:nq], atol=atol,
-                                       err_msg=f"{name}, seed {seed}")
+            np.testing.assert_allclose(
+                step.qdot, reference.x[:nq], atol=atol, err_msg=f"{name}, seed {seed}"
+            )
 
 
 def rest_and_moving_states(seed: int):

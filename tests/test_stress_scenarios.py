@@ -27,7 +27,16 @@ from qpbench.sim.harness import simulate
 from qpbench.model.paths import problems_dir
 from qpbench.sim.plant import TIP_BODY, KinematicPlant, MujocoPlant, build_model
 
-STRESS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "disturbance", "noise", "payload")
+STRESS = (
+    "fast",
+    "unreachable",
+    "start_moving",
+    "near_limit",
+    "singular",
+    "disturbance",
+    "noise",
+    "payload",
+)
 SINUSOID = (problems_dir() / "sinusoid.toml").read_text()
 
 
@@ -38,21 +47,39 @@ def scenario_dir(tmp_path):
 
 
 BAD_KEYS = [
-    ("[disturbance]\nstep_force = [1.0, 2.0]", r"\[disturbance\] step_force: expected a list of 3 numbers"),
+    (
+        "[disturbance]\nstep_force = [1.0, 2.0]",
+        r"\[disturbance\] step_force: expected a list of 3 numbers",
+    ),
     ("[disturbance]\nstep_start = -1.0", r"\[disturbance\] step_start: must be non-negative"),
-    ("[disturbance]\nstep_start = 2.0\nstep_end = 1.0", r"\[disturbance\] step_end: must be after step_start"),
+    (
+        "[disturbance]\nstep_start = 2.0\nstep_end = 1.0",
+        r"\[disturbance\] step_end: must be after step_start",
+    ),
     ("[disturbance]\nsine_frequency = 0", r"\[disturbance\] sine_frequency: must be positive"),
-    ("[disturbance]\nsine_amplitude = [0.0, 1.0, 0.0]", r"\[disturbance\] sine_frequency: required"),
-    ("[disturbance]\nsine_amplitude = \"big\"", r"\[disturbance\] sine_amplitude: expected a list of 3"),
-    ("[disturbance]\nbody = \"nowhere\"", r"\[disturbance\] body: the robot has no body 'nowhere'"),
+    (
+        "[disturbance]\nsine_amplitude = [0.0, 1.0, 0.0]",
+        r"\[disturbance\] sine_frequency: required",
+    ),
+    (
+        '[disturbance]\nsine_amplitude = "big"',
+        r"\[disturbance\] sine_amplitude: expected a list of 3",
+    ),
+    ('[disturbance]\nbody = "nowhere"', r"\[disturbance\] body: the robot has no body 'nowhere'"),
     ("[disturbance]\npush = 1.0", r"unknown key \[disturbance\] 'push'"),
     ("[sensor]\nnoise_std = -1e-4", r"\[sensor\] noise_std: must be non-negative"),
-    ("[sensor]\nquantization = \"fine\"", r"\[sensor\] quantization: expected a finite number"),
+    ('[sensor]\nquantization = "fine"', r"\[sensor\] quantization: expected a finite number"),
     ("[sensor]\nseed = 1.5", r"\[sensor\] seed: expected an integer"),
     ("[sensor]\nseed = -2", r"\[sensor\] seed: must be non-negative"),
     ("[model_error]\ntool_mass = -0.5", r"\[model_error\] tool_mass: must be non-negative"),
-    ("[model_error]\nfriction = [1.0, 2.0]", r"\[model_error\] friction: expected one number or a list of 7"),
-    ("[model_error]\ndamping = [0.1, 0.1, 0.1, -0.1, 0.1, 0.1, 0.1]", r"\[model_error\] damping: every entry must be non-negative"),
+    (
+        "[model_error]\nfriction = [1.0, 2.0]",
+        r"\[model_error\] friction: expected one number or a list of 7",
+    ),
+    (
+        "[model_error]\ndamping = [0.1, 0.1, 0.1, -0.1, 0.1, 0.1, 0.1]",
+        r"\[model_error\] damping: every entry must be non-negative",
+    ),
     ("[model_error]\nfriction = true", r"\[model_error\] friction: expected a finite number"),
     ("[model_error]\ndamping = -1", r"\[model_error\] damping: must be non-negative"),
 ]
@@ -70,7 +97,10 @@ def test_a_bad_effect_key_is_one_error_naming_file_and_key(scenario_dir, section
 @pytest.mark.parametrize("name", ["disturbance", "payload"])
 def test_the_kinematic_plant_refuses_what_only_mujoco_simulates(name):
     section = "disturbance" if name == "disturbance" else "model_error"
-    with pytest.raises(ValueError, match=rf"{name}.toml: \[{section}\] \w+: only the dynamic .*not the kinematic plant"):
+    with pytest.raises(
+        ValueError,
+        match=rf"{name}.toml: \[{section}\] \w+: only the dynamic .*not the kinematic plant",
+    ):
         qpbench.run(name, "daqp-native", plant="kinematic", duration=0.01)
 
 
@@ -79,7 +109,11 @@ def test_every_stress_scenario_loads_with_a_documented_header():
         text = (problems_dir() / f"{name}.toml").read_text()
         assert text.startswith("# Stress:"), name
         problem = qpbench.load_problem(name)
-        assert problem.duration == 5.0 and problem.robot.name == "lwr4" and problem.formulation == "projected"
+        assert (
+            problem.duration == 5.0
+            and problem.robot.name == "lwr4"
+            and problem.formulation == "projected"
+        )
 
 
 class Spy(Backend):
@@ -105,9 +139,16 @@ def without(problem, section):
 
 # ---- [disturbance]
 
+
 def test_the_force_is_the_documented_step_plus_sinusoid():
-    d = Disturbance(step_force=(5.0, 0.0, 0.0), step_start=1.0, step_end=2.0, sine_amplitude=(0.0, 3.0, 0.0),
-                    sine_frequency=2.0, sine_start=1.5)
+    d = Disturbance(
+        step_force=(5.0, 0.0, 0.0),
+        step_start=1.0,
+        step_end=2.0,
+        sine_amplitude=(0.0, 3.0, 0.0),
+        sine_frequency=2.0,
+        sine_start=1.5,
+    )
     assert np.array_equal(d.force(0.999), np.zeros(3))
     assert np.array_equal(d.force(1.0), [5.0, 0.0, 0.0])
     assert np.allclose(d.force(1.625), [5.0, 3.0 * math.sin(2 * math.pi * 2.0 * 0.125), 0.0])
@@ -124,7 +165,8 @@ def test_disturbance_moves_the_plant_from_its_start_only_and_the_controller_neve
     assert not np.array_equal(rec.q[start + 1], free.q[start + 1])
     push = (rec.tip[-1] - free.tip[-1]) @ np.array([1.0, 0.0, 0.0])  # the 5 N step is along +x
     assert push > 1e-4, "the tip must give way along the force"
-    # What the backend received is exactly problem (22) of the undisturbed problem at the recorded q.
+    # What the backend received is exactly problem (22) of the undisturbed problem at the recorded
+    # q.
     for k in (0, start, start + 50, n - 1):
         t, q, data = spy.seen[k]
         assert t == k * problem.dt and np.array_equal(q, rec.q[k])
@@ -138,16 +180,22 @@ def test_the_force_is_set_in_xfrc_applied_of_the_tip_for_its_period():
     body = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, TIP_BODY)
     for k in range(3):
         plant.apply(np.zeros(problem.nq))
-        assert np.array_equal(plant.data.xfrc_applied[body, :3], plant.disturbance.force(k * problem.dt))
+        assert np.array_equal(
+            plant.data.xfrc_applied[body, :3], plant.disturbance.force(k * problem.dt)
+        )
     assert np.count_nonzero(plant.data.xfrc_applied[np.arange(plant.model.nbody) != body]) == 0
 
 
 # ---- [sensor]
 
+
 def test_the_sensor_quantizes_and_adds_noise_of_the_given_std():
     q = np.linspace(-1.0, 1.0, 7)
     quantized = Sensor(quantization=1e-3).measure(q)
-    assert np.allclose(quantized / 1e-3, np.round(quantized / 1e-3)) and np.abs(quantized - q).max() <= 0.5e-3 + 1e-15
+    assert (
+        np.allclose(quantized / 1e-3, np.round(quantized / 1e-3))
+        and np.abs(quantized - q).max() <= 0.5e-3 + 1e-15
+    )
     sensor = Sensor(noise_std=1e-4, seed=3)
     errors = np.array([sensor.measure(q) - q for _ in range(2000)])
     assert abs(errors.std() / 1e-4 - 1.0) < 0.05 and abs(errors.mean()) < 1e-5
@@ -177,6 +225,7 @@ def test_the_controller_reads_the_encoders_and_the_record_keeps_the_true_q():
 
 # ---- [model_error]
 
+
 def test_the_true_model_is_heavier_and_has_friction_while_the_feedforward_is_nominal():
     problem = qpbench.load_problem("payload")
     plant = MujocoPlant(problem)
@@ -184,9 +233,15 @@ def test_the_true_model_is_heavier_and_has_friction_while_the_feedforward_is_nom
     tip = mujoco.mj_name2id(nominal, mujoco.mjtObj.mjOBJ_BODY, TIP_BODY)
     spec = problem.file_sections["model_error"]
     assert plant.model.body_mass[tip] - nominal.body_mass[tip] == pytest.approx(spec["tool_mass"])
-    assert np.all(plant.model.dof_frictionloss == spec["friction"]) and np.all(plant.model.dof_damping == spec["damping"])
-    assert np.array_equal(plant._ff_model.body_mass, nominal.body_mass) and not nominal.dof_frictionloss.any()
-    # The first period's torque from rest (no impedance term yet) is the nominal M qdd_ref + bias at q0.
+    assert np.all(plant.model.dof_frictionloss == spec["friction"]) and np.all(
+        plant.model.dof_damping == spec["damping"]
+    )
+    assert (
+        np.array_equal(plant._ff_model.body_mass, nominal.body_mass)
+        and not nominal.dof_frictionloss.any()
+    )
+    # The first period's torque from rest (no impedance term yet) is the nominal M qdd_ref + bias at
+    # q0.
     plant.reset(problem.q0)
     command = np.full(problem.nq, 1e-3)
     expected = {}
@@ -219,6 +274,7 @@ def test_a_model_error_degrades_joint_tracking():
 
 # ---- torque saturation
 
+
 def test_torques_saturate_under_a_large_command_and_not_nominally(sinusoid):
     rec, _ = simulate(sinusoid, qpbench.backend("daqp-native"), MujocoPlant(sinusoid), 300)
     assert rec.torque_saturated.dtype == bool and not rec.torque_saturated.any()
@@ -235,6 +291,7 @@ def test_torques_saturate_under_a_large_command_and_not_nominally(sinusoid):
 
 
 # ---- the stress scenarios' own properties
+
 
 def test_fast_makes_the_velocity_box_bind_or_22_infeasible():
     r = qpbench.run("fast", "daqp-native", plant="kinematic", duration=1.0)
@@ -258,7 +315,9 @@ def test_near_limit_starts_within_a_few_degrees_of_a_joint_limit():
 
 def test_singular_drives_the_manipulability_well_below_the_nominal_run():
     low = qpbench.run("singular", "daqp-native", plant="kinematic", duration=2.5).summary["mu_min"]
-    nominal = qpbench.run("sinusoid", "daqp-native", plant="kinematic", duration=2.5).summary["mu_min"]
+    nominal = qpbench.run("sinusoid", "daqp-native", plant="kinematic", duration=2.5).summary[
+        "mu_min"
+    ]
     assert low < 0.4 * nominal
 
 
@@ -277,7 +336,21 @@ def test_every_stress_scenario_runs_in_closed_loop():
 
 
 def test_the_effects_are_documented():
-    text = (Path(__file__).parent.parent / "docs" / "scenarios.md").read_text()  # a checkout's docs (not installed)
-    for key in ("step_force", "step_start", "step_end", "sine_amplitude", "sine_frequency", "sine_start",
-                "noise_std", "quantization", "tool_mass", "friction", "damping", *STRESS):
+    text = (
+        Path(__file__).parent.parent / "docs" / "scenarios.md"
+    ).read_text()  # a checkout's docs (not installed)
+    for key in (
+        "step_force",
+        "step_start",
+        "step_end",
+        "sine_amplitude",
+        "sine_frequency",
+        "sine_start",
+        "noise_std",
+        "quantization",
+        "tool_mass",
+        "friction",
+        "damping",
+        *STRESS,
+    ):
         assert re.search(rf"`{key}`", text), key

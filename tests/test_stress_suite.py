@@ -13,8 +13,21 @@ from qpbench.cli import cli
 
 def test_stress_suite_writes_the_side_by_side_report(tmp_path):
     out = tmp_path / "stress"
-    args = ["stress", "--solvers", "daqp-native", "--scenarios", "fast", "--formulations", "projected,soft",
-            "--duration", "0.2", "--jobs", "1", "--out", str(out)]
+    args = [
+        "stress",
+        "--solvers",
+        "daqp-native",
+        "--scenarios",
+        "fast",
+        "--formulations",
+        "projected,soft",
+        "--duration",
+        "0.2",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+    ]
     result = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert "warning: daqp-native UNSAFE" in result.output  # projected holds from t = 0
@@ -38,9 +51,16 @@ def test_cells_name_unsafe_runs_and_missing_ones():
     assert stress.cell(None) == "-"
     assert stress.cell({"error": "boom"}) == "crashed"
     assert stress.cell({"rcm_max_mm": 0.1234, "held_ticks": 0, "safe": True}) == "0.123 / 0"
-    assert stress.cell({"rcm_max_mm": 99.8, "held_ticks": 2206, "safe": False}) == "**99.8 / 2206 UNSAFE**"
+    assert (
+        stress.cell({"rcm_max_mm": 99.8, "held_ticks": 2206, "safe": False})
+        == "**99.8 / 2206 UNSAFE**"
+    )
 
 
 def test_an_empty_suite_folder_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(cli, ["stress", "--scenarios", "nope"], catch_exceptions=False)
-    assert result.exit_code == 2 and "nope" in result.output and len(result.output.strip().splitlines()) == 1
+    assert (
+        result.exit_code == 2
+        and "nope" in result.output
+        and len(result.output.strip().splitlines()) == 1
+    )

@@ -29,7 +29,12 @@ BACKENDS = ("daqp-native", "nullspace")
 
 def read_rows(out: Path) -> list[dict]:
     """The records of a sweep folder (one per run), by backend then seed."""
-    return sorted(({"error": None, **r} for r in load_records(out)), key=lambda row: (row["backend"], row["seed"]))
+    return sorted(
+        ({"error": None, **r} for r in load_records(out)),
+        key=lambda row: (row["backend"], row["seed"]),
+    )
+
+
 PROBLEM, SEEDS, DURATION = "random_start", 3, 0.2
 
 
@@ -41,7 +46,13 @@ def comparable(row: dict) -> dict:
 def serial_row(problem: str, backend: str, seed: int, duration: float) -> dict:
     """The row of (backend, seed) done as a user would, one ``qpbench.run`` by name."""
     summary = qpbench.run(problem, backend, duration=duration, seed=seed).summary
-    return comparable({**initial.start_offsets(qpbench.load_problem(problem, seed=seed)), **summary, "error": None})
+    return comparable(
+        {
+            **initial.start_offsets(qpbench.load_problem(problem, seed=seed)),
+            **summary,
+            "error": None,
+        }
+    )
 
 
 def serial_rows(problem: str, backends, seeds, duration: float) -> dict[tuple[str, int], dict]:
@@ -51,7 +62,9 @@ def serial_rows(problem: str, backends, seeds, duration: float) -> dict[tuple[st
 def csv_rows(out: Path) -> list[dict]:
     """``sweep.csv`` without its timing columns."""
     with open(out / "sweep.csv", newline="") as handle:
-        return [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in csv.DictReader(handle)]
+        return [
+            {k: v for k, v in row.items() if k not in TIMING_KEYS} for row in csv.DictReader(handle)
+        ]
 
 
 def as_cells(row: dict) -> dict:
@@ -78,31 +91,59 @@ def test_local_cluster_sweep_equals_serial_runs_bit_for_bit(local_sweep, serial)
         assert comparable(row) == serial[row["backend"], row["seed"]], (row["backend"], row["seed"])
     assert len({row["worker"] for row in rows}) == 2  # both workers took tasks
     expected = [as_cells(serial[r["backend"], r["seed"]]) for r in rows]
-    assert [{k: v for k, v in row.items() if k in serial[(BACKENDS[0], 0)]} for row in csv_rows(local_sweep.out)] == expected
+    assert [
+        {k: v for k, v in row.items() if k in serial[(BACKENDS[0], 0)]}
+        for row in csv_rows(local_sweep.out)
+    ] == expected
 
 
 def test_sweep_writes_the_report_and_the_figures(local_sweep):
     out = local_sweep.out
-    for name in ("config.json", "sweep.csv", "report.md", "summary.json", "report.html", "environment.json", *FIGURES):
+    for name in (
+        "config.json",
+        "sweep.csv",
+        "report.md",
+        "summary.json",
+        "report.html",
+        "environment.json",
+        *FIGURES,
+    ):
         assert (out / name).is_file(), name
     report = (out / "report.md").read_text()
     for backend in BACKENDS:
         assert f"| {backend} | {SEEDS} |" in report
-    assert f"qpbench run {PROBLEM} --solver nullspace --seed 2 --duration 0.2 --plant dynamic" in report
+    assert (
+        f"qpbench run {PROBLEM} --solver nullspace --seed 2 --duration 0.2 --plant dynamic"
+        in report
+    )
     header = (out / "sweep.csv").read_text().splitlines()[0].split(",")
-    assert header[:7] == ["problem", "backend", "formulation", "plant", "duration_s", "seed", "ticks"]
+    assert header[:7] == [
+        "problem",
+        "backend",
+        "formulation",
+        "plant",
+        "duration_s",
+        "seed",
+        "ticks",
+    ]
     assert set(initial.START_KEYS) <= set(header) and "worker" not in header
 
 
 def test_the_reported_command_repeats_the_seed(local_sweep, tmp_path):
-    line = next(line for line in (local_sweep.out / "report.md").read_text().splitlines() if "--seed 1 " in line)
+    line = next(
+        line
+        for line in (local_sweep.out / "report.md").read_text().splitlines()
+        if "--seed 1 " in line
+    )
     args = line.strip().strip("`").split()[1:]
     result = CliRunner().invoke(cli, [*args, "--json", str(tmp_path / "run.json")])
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "run.json").read_text())
     row = json.loads(record_path(local_sweep.out, summary["backend"], 1).read_text())
     shared = summary.keys() & row.keys()  # run --json adds its preset and settings
-    assert {k: v for k, v in comparable(summary).items() if k in shared} == {k: v for k, v in comparable(row).items() if k in shared}
+    assert {k: v for k, v in comparable(summary).items() if k in shared} == {
+        k: v for k, v in comparable(row).items() if k in shared
+    }
 
 
 def test_resume_runs_only_what_is_missing(local_sweep, serial, tmp_path):
@@ -120,10 +161,21 @@ def test_resume_runs_only_what_is_missing(local_sweep, serial, tmp_path):
 def test_a_worker_loads_the_scenario_once_for_all_its_tasks(tmp_path, serial):
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        outcome = qpbench.sweep(PROBLEM, BACKENDS, SEEDS, tmp_path / "out", scheduler=cluster.scheduler_address,
-                                duration=DURATION, report=False)
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        outcome = qpbench.sweep(
+            PROBLEM,
+            BACKENDS,
+            SEEDS,
+            tmp_path / "out",
+            scheduler=cluster.scheduler_address,
+            duration=DURATION,
+            report=False,
+        )
         (info,) = client.run(lambda: runner.nominal_problem.cache_info()._asdict()).values()
     assert (info["misses"], info["hits"]) == (1, len(serial) - 1)
     assert {(r["backend"], r["seed"]): comparable(r) for r in outcome.rows} == serial
@@ -153,20 +205,38 @@ def test_bad_input_is_one_line_exit_2_and_no_work(args, message, tmp_path, monke
 
 def test_a_folder_of_another_configuration_is_refused(local_sweep):
     before = sorted(p.name for p in local_sweep.out.iterdir())
-    result = invoke(PROBLEM, "--seeds", "3", "--solvers", "nullspace", "--duration", "0.3", "--out", str(local_sweep.out))
-    assert result.exit_code == 2 and "another configuration (duration_s: 0.2 there, 0.3 now)" in result.output
-    other = invoke("sinusoid_random", "--seeds", "3", "--solvers", "nullspace", "--out", str(local_sweep.out))
+    result = invoke(
+        PROBLEM,
+        "--seeds",
+        "3",
+        "--solvers",
+        "nullspace",
+        "--duration",
+        "0.3",
+        "--out",
+        str(local_sweep.out),
+    )
+    assert (
+        result.exit_code == 2
+        and "another configuration (duration_s: 0.2 there, 0.3 now)" in result.output
+    )
+    other = invoke(
+        "sinusoid_random", "--seeds", "3", "--solvers", "nullspace", "--out", str(local_sweep.out)
+    )
     assert other.exit_code == 2 and "another configuration (problem" in other.output
     assert sorted(p.name for p in local_sweep.out.iterdir()) == before
 
 
 def test_a_crashing_run_is_a_row_and_the_sweep_goes_on(tmp_path):
-    # With 0.7105 rad of margin, seed 0 of random_start finds no pose in its draws (its best margin is
+    # With 0.7105 rad of margin, seed 0 of random_start finds no pose in its draws (its best margin
+    # is
     # 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
     source = Path(qpbench.load_nominal("random_start").source)
     problem = tmp_path / "tight.toml"
     problem.write_text(source.read_text().replace("limit_margin = 0.05 ", "limit_margin = 0.7105 "))
-    outcome = qpbench.sweep(problem, ["daqp-native"], [2, 0], tmp_path / "out", workers=1, duration=DURATION)
+    outcome = qpbench.sweep(
+        problem, ["daqp-native"], [2, 0], tmp_path / "out", workers=1, duration=DURATION
+    )
     errors = {row["seed"]: row["error"] for row in outcome.rows}
     assert outcome.ran == 2 and errors[2] is None, errors
     assert "random_pose (seed 0): no configuration 0.7105 rad inside the joint limits" in errors[0]
@@ -178,8 +248,12 @@ def test_a_worker_killed_mid_task_has_its_task_rerun_elsewhere(tmp_path):
     from distributed import Client, LocalCluster
 
     seeds, duration = 4, 3.0
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         killed: dict = {}
 
         def kill_a_busy_worker():
@@ -195,18 +269,31 @@ def test_a_worker_killed_mid_task_has_its_task_rerun_elsewhere(tmp_path):
 
         killer = threading.Thread(target=kill_a_busy_worker)
         killer.start()
-        outcome = qpbench.sweep("sinusoid_random", ["daqp-native"], seeds, tmp_path / "out",
-                                scheduler=cluster.scheduler_address, duration=duration, report=False)
+        outcome = qpbench.sweep(
+            "sinusoid_random",
+            ["daqp-native"],
+            seeds,
+            tmp_path / "out",
+            scheduler=cluster.scheduler_address,
+            duration=duration,
+            report=False,
+        )
         killer.join()
     assert killed and outcome.ran == seeds
     rows = {row["seed"]: row for row in read_rows(tmp_path / "out")}
     run = functools.partial(runner.execute, _setup(duration))
-    rerun = [seed for seed in rows if executors.dask_key(run, runner.Task("daqp-native", seed)) in killed["keys"]]
+    rerun = [
+        seed
+        for seed in rows
+        if executors.dask_key(run, runner.Task("daqp-native", seed)) in killed["keys"]
+    ]
     assert rerun, killed
     for seed in rerun:
         assert rows[seed]["worker"] != killed["address"] and rows[seed]["error"] is None
     serial = serial_rows("sinusoid_random", ["daqp-native"], range(seeds), duration)
-    assert {seed: comparable(row) for seed, row in rows.items()} == {s: serial["daqp-native", s] for s in range(seeds)}
+    assert {seed: comparable(row) for seed, row in rows.items()} == {
+        s: serial["daqp-native", s] for s in range(seeds)
+    }
 
 
 def _setup(duration: float) -> runner.Setup:
@@ -214,9 +301,27 @@ def _setup(duration: float) -> runner.Setup:
 
 
 def _start_cli(out: Path, *args: str) -> subprocess.Popen:
-    command = [sys.executable, "-m", "qpbench.cli", "sweep", PROBLEM, "--seeds", "4", "--solvers", ",".join(BACKENDS),
-               "--duration", "1.0", "--workers", "2", "--out", str(out), *args]
-    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    command = [
+        sys.executable,
+        "-m",
+        "qpbench.cli",
+        "sweep",
+        PROBLEM,
+        "--seeds",
+        "4",
+        "--solvers",
+        ",".join(BACKENDS),
+        "--duration",
+        "1.0",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        *args,
+    ]
+    return subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
 
 
 def _wait_for_tasks(process: subprocess.Popen, out: Path, count: int) -> None:
@@ -233,19 +338,25 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
     _wait_for_tasks(process, out, 2)
     os.killpg(process.pid, signal.SIGINT)  # Ctrl-C: the whole foreground group
     _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130 and "run the same command to continue" in " ".join(stderr.split()), stderr
+    assert process.returncode == 130 and "run the same command to continue" in " ".join(
+        stderr.split()
+    ), stderr
     interrupted = {p: p.read_bytes() for p in (out / "runs").rglob("*.json")}
     assert 2 <= len(interrupted) < 8 and len(csv_rows(out)) == len(interrupted)
     process = _start_cli(out)
     _wait_for_tasks(process, out, len(interrupted) + 1)
-    os.killpg(process.pid, signal.SIGKILL)  # the client and its local cluster, with no chance to clean up
+    os.killpg(
+        process.pid, signal.SIGKILL
+    )  # the client and its local cluster, with no chance to clean up
     process.wait(timeout=30)
     survived = {p: p.read_bytes() for p in (out / "runs").rglob("*.json")}
     process = _start_cli(out)
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     assert f"{len(survived)} runs finished earlier, kept" in " ".join(stderr.split())
-    assert {p: p.read_bytes() for p in survived} == survived and interrupted.items() <= survived.items()
+    assert {
+        p: p.read_bytes() for p in survived
+    } == survived and interrupted.items() <= survived.items()
     serial = serial_rows(PROBLEM, BACKENDS, range(4), 1.0)
     expected = [as_cells(serial[b, s]) for b in sorted(BACKENDS) for s in range(4)]
     assert [{k: v for k, v in row.items() if k in expected[0]} for row in csv_rows(out)] == expected
@@ -254,9 +365,17 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
 def test_rcm_grew_compares_the_excursion_with_the_start():
     from qpbench.report.sweep_report import backend_stats, rcm_grew
 
-    base = {"backend": "b", "seed": 0, "start_rcm_mm": 5.0, "rcm_safety_mm": 1.0, "convergence_time_s": 1.0}
+    base = {
+        "backend": "b",
+        "seed": 0,
+        "start_rcm_mm": 5.0,
+        "rcm_safety_mm": 1.0,
+        "convergence_time_s": 1.0,
+    }
     assert not rcm_grew({**base, "rcm_max_mm": 5.9})
     assert rcm_grew({**base, "rcm_max_mm": 6.1})
     assert not rcm_grew({**base, "rcm_max_mm": 60.0, "error": "crashed"})
-    rows = [{**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))]
+    rows = [
+        {**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))
+    ]
     assert backend_stats(rows)[0]["rcm_grew_pct"] == 50.0

@@ -13,7 +13,12 @@ import qpbench
 from qpbench.model.paths import problems_dir
 from qpbench.model.trajectories import TRAJECTORIES, Context, make_trajectory
 
-TYPES = {"sinusoid": "sinusoid", "circle": "circle", "waypoints": "waypoints", "min_jerk": "min_jerk"}
+TYPES = {
+    "sinusoid": "sinusoid",
+    "circle": "circle",
+    "waypoints": "waypoints",
+    "min_jerk": "min_jerk",
+}
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +61,9 @@ def test_waypoints_spline_is_scipy_clamped_cubic_through_the_csv(problems):
     spline = CubicSpline(table[:, 0], table[:, 1:], bc_type="clamped")
     times = np.linspace(0.0, table[-1, 0], 333)
     np.testing.assert_allclose(problem.trajectory.sample(times), start + spline(times), atol=1e-13)
-    velocity, acceleration = problem.trajectory.derivatives(np.array([table[0, 0], table[-1, 0] - 1e-9]))
+    velocity, acceleration = problem.trajectory.derivatives(
+        np.array([table[0, 0], table[-1, 0] - 1e-9])
+    )
     np.testing.assert_allclose(velocity, 0.0, atol=1e-8)
     knots = table[1:-1, 0]
     before = problem.trajectory.derivatives(knots - 1e-7)[1]
@@ -73,7 +80,9 @@ def test_min_jerk_moves_follow_the_closed_form_profile(problems):
     for i in range(3):
         for s in (0.1, 0.5, 0.77):
             t = breaks[i] + s * (breaks[i + 1] - breaks[i])
-            expected = start + points[i] + (points[i + 1] - points[i]) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            expected = (
+                start + points[i] + (points[i + 1] - points[i]) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            )
             np.testing.assert_allclose(trajectory(t)[0], expected, atol=1e-14)
     velocity, _ = trajectory.derivatives(breaks[:-1] + 1e-12)
     np.testing.assert_allclose(velocity, 0.0, atol=1e-9)
@@ -97,10 +106,18 @@ def context(tmp_path: Path) -> Context:
 BAD_CSV = [
     ("wrong header", "time,x,y,z\n0,0,0,0\n1,0,0,0\n", r"must start with the header t,x,y,z"),
     ("one row", "t,x,y,z\n0,0,0,0\n", r"at least 2 rows"),
-    ("not monotone", "t,x,y,z\n0,0,0,0\n2,0,0,0\n1,0,0,0\n", r"line 4: times must be non-negative and strictly increasing"),
+    (
+        "not monotone",
+        "t,x,y,z\n0,0,0,0\n2,0,0,0\n1,0,0,0\n",
+        r"line 4: times must be non-negative and strictly increasing",
+    ),
     ("not a number", "t,x,y,z\n0,0,0,0\n1,a,0,0\n", r"not a number"),
     ("NaN", "t,x,y,z\n0,0,0,0\n1,nan,0,0\n", r"every entry must be finite"),
-    ("too fast", "t,x,y,z\n0,0,0,0\n0.01,0.05,0,0\n", r"\[trajectory\] file: the tip speed .* needs joint \d at .* rad/s, beyond its limit"),
+    (
+        "too fast",
+        "t,x,y,z\n0,0,0,0\n0.01,0.05,0,0\n",
+        r"\[trajectory\] file: the tip speed .* needs joint \d at .* rad/s, beyond its limit",
+    ),
 ]
 
 
@@ -114,19 +131,30 @@ def test_bad_waypoint_file_is_a_clear_error(tmp_path, text, message):
 
 def test_limit_check_can_be_turned_off(tmp_path):
     (tmp_path / "w.csv").write_text("t,x,y,z\n0,0,0,0\n0.01,0.05,0,0\n")
-    trajectory = make_trajectory({"type": "waypoints", "file": "w.csv", "check_limits": False}, context(tmp_path))
+    trajectory = make_trajectory(
+        {"type": "waypoints", "file": "w.csv", "check_limits": False}, context(tmp_path)
+    )
     assert trajectory.breaks[-1] == 0.01
 
 
 def test_key_of_another_type_is_refused(tmp_path):
-    with pytest.raises(qpbench.ScenarioError, match=r"\[trajectory\] radius: not a key of type 'sinusoid'"):
-        make_trajectory({"type": "sinusoid", "amplitude": [0.01, 0, 0], "frequency": 0.1, "radius": 0.1},
-                        context(tmp_path))
+    with pytest.raises(
+        qpbench.ScenarioError, match=r"\[trajectory\] radius: not a key of type 'sinusoid'"
+    ):
+        make_trajectory(
+            {"type": "sinusoid", "amplitude": [0.01, 0, 0], "frequency": 0.1, "radius": 0.1},
+            context(tmp_path),
+        )
 
 
 def test_min_jerk_needs_one_duration_per_point(tmp_path):
-    with pytest.raises(qpbench.ScenarioError, match=r"\[trajectory\] durations: expected 2 positive durations"):
-        make_trajectory({"type": "min_jerk", "points": [[0.01, 0, 0], [0, 0, 0]], "durations": [1.0]}, context(tmp_path))
+    with pytest.raises(
+        qpbench.ScenarioError, match=r"\[trajectory\] durations: expected 2 positive durations"
+    ):
+        make_trajectory(
+            {"type": "min_jerk", "points": [[0.01, 0, 0], [0, 0, 0]], "durations": [1.0]},
+            context(tmp_path),
+        )
 
 
 def test_a_scenario_copied_anywhere_finds_its_robot_by_name(tmp_path):
@@ -146,17 +174,27 @@ def test_unknown_robot_name_lists_the_shipped_ones(tmp_path):
 def test_robot_data_file_is_validated(tmp_path):
     shutil.copy(problems_dir() / "robots" / "lwr4_tool.urdf", tmp_path)
     (tmp_path / "arm.toml").write_text('urdf = "lwr4_tool.urdf"\n[limits]\njerk = [1.0]\n')
-    text = (problems_dir() / "sinusoid.toml").read_text().replace('robot = "lwr4"', 'robot = "arm.toml"')
+    text = (
+        (problems_dir() / "sinusoid.toml")
+        .read_text()
+        .replace('robot = "lwr4"', 'robot = "arm.toml"')
+    )
     (tmp_path / "s.toml").write_text(text)
     with pytest.raises(qpbench.ScenarioError, match=r"arm.toml: unknown key \[limits\] 'jerk'"):
         qpbench.load_problem(tmp_path / "s.toml")
 
 
 def test_bare_urdf_without_gains_fails_clearly_on_the_dynamic_plant(tmp_path):
-    text = (problems_dir() / "sinusoid.toml").read_text().replace(
-        'robot = "lwr4"', f'robot = "{problems_dir() / "robots" / "lwr4_tool.urdf"}"')
+    text = (
+        (problems_dir() / "sinusoid.toml")
+        .read_text()
+        .replace('robot = "lwr4"', f'robot = "{problems_dir() / "robots" / "lwr4_tool.urdf"}"')
+    )
     (tmp_path / "s.toml").write_text(text)
     problem = qpbench.load_problem(tmp_path / "s.toml")
-    assert qpbench.run(problem, "daqp-native", plant="kinematic", duration=0.05).summary["failures"] == 0
+    assert (
+        qpbench.run(problem, "daqp-native", plant="kinematic", duration=0.05).summary["failures"]
+        == 0
+    )
     with pytest.raises(ValueError, match=r"\[controller\] kp: the dynamic plant needs joint gains"):
         qpbench.run(problem, "daqp-native", plant="dynamic", duration=0.05)

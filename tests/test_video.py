@@ -52,8 +52,22 @@ def invoke(*args):
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
     out = tmp_path_factory.mktemp("video") / "two.mp4"
-    result = invoke("video", "sinusoid", "--solvers", "daqp-native,rnn", "--plant", "kinematic", "--duration",
-                    str(DURATION), "--fps", str(FPS), "--size", "x".join(map(str, PANEL)), "--out", str(out))
+    result = invoke(
+        "video",
+        "sinusoid",
+        "--solvers",
+        "daqp-native,rnn",
+        "--plant",
+        "kinematic",
+        "--duration",
+        str(DURATION),
+        "--fps",
+        str(FPS),
+        "--size",
+        "x".join(map(str, PANEL)),
+        "--out",
+        str(out),
+    )
     assert result.exit_code == 0, result.output
     return out
 
@@ -94,8 +108,16 @@ def test_scene_gets_the_trocar_path_target_and_trace(sinusoid):
         counts = []
         n = 50
         track = np.tile(sinusoid.rcm, (n, 1)) + np.linspace(0, 0.02, n)[:, None]
-        clip = video.Clip("x", np.arange(n) * 1e-3, np.tile(sinusoid.q0, (n, 1)), track, track, np.zeros(n),
-                          np.zeros(n), np.zeros(n))
+        clip = video.Clip(
+            "x",
+            np.arange(n) * 1e-3,
+            np.tile(sinusoid.q0, (n, 1)),
+            track,
+            track,
+            np.zeros(n),
+            np.zeros(n),
+            np.zeros(n),
+        )
 
         def count(scene):
             counts.append(scene.ngeom)
@@ -104,7 +126,8 @@ def test_scene_gets_the_trocar_path_target_and_trace(sinusoid):
         before = counts[-1]
         video.panel(renderer, clip, 10, 1)
         scene = renderer.scene
-        # trocar sphere + wall disc + 49 path segments + target + 10 trace segments (ticks 0..10, then tick 10 again)
+        # trocar sphere + wall disc + 49 path segments + target + 10 trace segments (ticks 0..10,
+        # then tick 10 again)
         assert scene.ngeom - before == 2 + (n - 1) + 1 + 11
     finally:
         renderer.close()
@@ -120,8 +143,22 @@ def test_gif_output(tmp_path):
     from PIL import Image
 
     out = tmp_path / "clip.gif"
-    result = invoke("video", "sinusoid", "--solver", "daqp-native", "--plant", "kinematic", "--duration", "0.4",
-                    "--fps", "10", "--size", "96x72", "--out", str(out))
+    result = invoke(
+        "video",
+        "sinusoid",
+        "--solver",
+        "daqp-native",
+        "--plant",
+        "kinematic",
+        "--duration",
+        "0.4",
+        "--fps",
+        "10",
+        "--size",
+        "96x72",
+        "--out",
+        str(out),
+    )
     assert result.exit_code == 0, result.output
     with Image.open(out) as gif:
         assert gif.n_frames == 4 and gif.size == (96, 72)
@@ -149,7 +186,9 @@ def test_bad_input_is_one_line(args, message, tmp_path):
 def test_unwritable_out_is_refused_before_running(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    result = invoke("video", "sinusoid", "--solver", "daqp-native", "--out", str(blocker / "clip.mp4"))
+    result = invoke(
+        "video", "sinusoid", "--solver", "daqp-native", "--out", str(blocker / "clip.mp4")
+    )
     assert result.exit_code == 2 and f"{blocker / 'clip.mp4'}: {blocker} is a file" in result.output
     result = invoke("video", "sinusoid", "--solver", "daqp-native", "--out", str(tmp_path))
     assert result.exit_code == 2 and "is a directory" in result.output

@@ -36,7 +36,9 @@ def _two_digits(values: np.ndarray) -> np.ndarray:
     return np.array([float(f"{v:.2g}") for v in values])
 
 
-def impedance_gains(M: np.ndarray, omega: float = OMEGA, zeta: float = ZETA) -> tuple[np.ndarray, np.ndarray]:
+def impedance_gains(
+    M: np.ndarray, omega: float = OMEGA, zeta: float = ZETA
+) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal gains ``(K_N, K_D)`` (Nm/rad, Nm s/rad) for the joint-space inertia ``M``, two significant digits.
 
     ``K_N,i = omega^2 m_i`` and ``K_D,i = 2 zeta omega m_i`` with
@@ -47,7 +49,9 @@ def impedance_gains(M: np.ndarray, omega: float = OMEGA, zeta: float = ZETA) -> 
     return _two_digits(omega**2 * m), _two_digits(2 * zeta * omega * m)
 
 
-def impedance_modes(M: np.ndarray, kp: np.ndarray, kd: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+def impedance_modes(
+    M: np.ndarray, kp: np.ndarray, kd: np.ndarray, dt: float
+) -> tuple[np.ndarray, float]:
     """Natural frequencies ``sqrt(eig(M^-1 K_N))`` (rad/s, ascending) and ``dt * max eig(M^-1 K_D)``."""
     M = np.asarray(M, dtype=float)
     stiffness = scipy.linalg.eigh(np.diag(kp), M, eigvals_only=True)

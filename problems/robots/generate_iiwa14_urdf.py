@@ -43,10 +43,20 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.problems.robots.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, save, write_arm_urdf
+from qpbench.problems.robots.urdf import (
+    Cylinder,
+    Inertial,
+    Joint,
+    Limits,
+    Link,
+    Mount,
+    save,
+    write_arm_urdf,
+)
 
 PI = np.pi
-#: Joint origins (xyz m, rpy rad) of Drake's iiwa14_no_collision.urdf; every axis is the child frame's +z.
+#: Joint origins (xyz m, rpy rad) of Drake's iiwa14_no_collision.urdf; every axis is the child
+#: frame's +z.
 JOINT_ORIGINS = [
     ((0.0, 0.0, 0.1575), (0.0, 0.0, 0.0)),
     ((0.0, 0.0, 0.2025), (PI / 2, 0.0, PI)),
@@ -92,22 +102,39 @@ LINK_RADIUS = 0.06
 def link(i: int) -> Link:
     """Link ``i`` (0 is the base) with its inertial and a visual cylinder towards the next joint."""
     end = JOINT_ORIGINS[i][0] if i < 7 else FLANGE_XYZ
-    return Link(f"iiwa_link_{i}", Inertial.diagonal(MASS[i], COM[i], INERTIA[i]), Cylinder.between((0, 0, 0), end, LINK_RADIUS))
+    return Link(
+        f"iiwa_link_{i}",
+        Inertial.diagonal(MASS[i], COM[i], INERTIA[i]),
+        Cylinder.between((0, 0, 0), end, LINK_RADIUS),
+    )
 
 
 def joint(i: int) -> Joint:
     """Joint ``i + 1`` (``i`` 0-based) with the data sheet's limits."""
     lo, qd = np.deg2rad(POSITION_LIMIT_DEG[i]), np.deg2rad(VELOCITY_LIMIT_DEG[i])
     xyz, rpy = JOINT_ORIGINS[i]
-    return Joint(f"iiwa_joint_{i + 1}", f"iiwa_link_{i}", f"iiwa_link_{i + 1}", xyz, rpy, axis=(0, 0, 1),
-                 limits=Limits(-lo, lo, qd, EFFORT_NM[i]))
+    return Joint(
+        f"iiwa_joint_{i + 1}",
+        f"iiwa_link_{i}",
+        f"iiwa_link_{i + 1}",
+        xyz,
+        rpy,
+        axis=(0, 0, 1),
+        limits=Limits(-lo, lo, qd, EFFORT_NM[i]),
+    )
 
 
 def generate() -> str:
     """The URDF text."""
     chain = [(joint(i), link(i + 1)) for i in range(7)]
-    return write_arm_urdf("iiwa14_tool", "generate_iiwa14_urdf.py", link(0), chain,
-                          wrist=Mount("iiwa_link_6"), flange=Mount("iiwa_link_7", FLANGE_XYZ))
+    return write_arm_urdf(
+        "iiwa14_tool",
+        "generate_iiwa14_urdf.py",
+        link(0),
+        chain,
+        wrist=Mount("iiwa_link_6"),
+        flange=Mount("iiwa_link_7", FLANGE_XYZ),
+    )
 
 
 def main() -> None:

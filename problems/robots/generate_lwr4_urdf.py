@@ -31,7 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.problems.robots.urdf import Cylinder, Inertial, Joint, Limits, Link, Mount, pose, save, standard_dh_frames, write_arm_urdf
+from qpbench.problems.robots.urdf import (
+    Cylinder,
+    Inertial,
+    Joint,
+    Limits,
+    Link,
+    Mount,
+    pose,
+    save,
+    standard_dh_frames,
+    write_arm_urdf,
+)
 
 JOINT_OFFSETS_Z = [0.11, 0.2005, 0.20, 0.20, 0.20, 0.19, 0.078]
 JOINT_AXES = [(0, 0, 1), (0, -1, 0), (0, 0, 1), (0, 1, 0), (0, 0, 1), (0, -1, 0), (0, 0, 1)]
@@ -62,13 +73,24 @@ INERTIA_DH = [
 ]
 #: The root link; welded to the world, so its (nominal) inertial has no effect on the dynamics.
 BASE = Link("base", Inertial.diagonal(2.0, (0.0, 0.0, 0.05), (0.01, 0.01, 0.01)))
-#: The 8-joint test arm: the LWR4+ base on a nominal turntable (not a KUKA part), turning about a vertical
+#: The 8-joint test arm: the LWR4+ base on a nominal turntable (not a KUKA part), turning about a
+#: vertical
 #: axis 0.1 m beside joint 1's, with joint 1's limits.
 PEDESTAL = Link("pedestal", Inertial.diagonal(5.0, (0.0, 0.0, 0.05), (0.05, 0.05, 0.05)))
-BASE_JOINT = Joint("base_joint", "pedestal", "base", (0.1, 0.0, 0.05), axis=(0, 0, 1),
-                   limits=Limits(-np.deg2rad(170), np.deg2rad(170), np.deg2rad(110), 176))
+BASE_JOINT = Joint(
+    "base_joint",
+    "pedestal",
+    "base",
+    (0.1, 0.0, 0.05),
+    axis=(0, 0, 1),
+    limits=Limits(-np.deg2rad(170), np.deg2rad(170), np.deg2rad(110), 176),
+)
 #: Where each variant is written, relative to the repository root.
-OUTPUTS = {7: "problems/robots/lwr4_tool.urdf", 6: "tests/data/lwr4_6dof_tool.urdf", 8: "tests/data/lwr4_8dof_tool.urdf"}
+OUTPUTS = {
+    7: "problems/robots/lwr4_tool.urdf",
+    6: "tests/data/lwr4_6dof_tool.urdf",
+    8: "tests/data/lwr4_8dof_tool.urdf",
+}
 
 
 def urdf_link_frames_at_zero() -> list[np.ndarray]:
@@ -79,7 +101,9 @@ def urdf_link_frames_at_zero() -> list[np.ndarray]:
 def link(i: int) -> Link:
     """URDF link ``i`` (0-based): the DH-frame inertial of Gaz et al. re-expressed in its frame, and a visual."""
     T_dh = standard_dh_frames(DH_D, [0.0] * 7, DH_ALPHA)[i]
-    inertial = Inertial.diagonal(MASS[i], COM_DH[i], INERTIA_DH[i]).re_expressed(T_dh, urdf_link_frames_at_zero()[i])
+    inertial = Inertial.diagonal(MASS[i], COM_DH[i], INERTIA_DH[i]).re_expressed(
+        T_dh, urdf_link_frames_at_zero()[i]
+    )
     length = JOINT_OFFSETS_Z[i + 1] if i < 6 else 0.02
     z = JOINT_OFFSETS_Z[i + 1] / 2 if i < 6 else 0.0
     return Link(f"lwr_link_{i + 1}", inertial, Cylinder(0.06, length, (0.0, 0.0, z)))
@@ -89,8 +113,14 @@ def joint(i: int) -> Joint:
     """URDF joint ``i`` (0-based) with the LWR4+'s limits."""
     lo, hi = np.deg2rad(POSITION_LIMIT_DEG[i]), np.deg2rad(VELOCITY_LIMIT_DEG[i])
     parent = "base" if i == 0 else f"lwr_link_{i}"
-    return Joint(f"lwr_joint_{i + 1}", parent, f"lwr_link_{i + 1}", (0.0, 0.0, JOINT_OFFSETS_Z[i]),
-                 axis=JOINT_AXES[i], limits=Limits(-lo, lo, hi, EFFORT_NM[i]))
+    return Joint(
+        f"lwr_joint_{i + 1}",
+        parent,
+        f"lwr_link_{i + 1}",
+        (0.0, 0.0, JOINT_OFFSETS_Z[i]),
+        axis=JOINT_AXES[i],
+        limits=Limits(-lo, lo, hi, EFFORT_NM[i]),
+    )
 
 
 def generate(joints: int = 7) -> str:
@@ -104,12 +134,21 @@ def generate(joints: int = 7) -> str:
     if joints == 8:
         base, chain = PEDESTAL, [(BASE_JOINT, BASE), *chain]
     name = "lwr4_tool" if joints == 7 else f"lwr4_{joints}dof_tool"
-    return write_arm_urdf(name, "generate_lwr4_urdf.py", base, chain, wrist=Mount("lwr_link_6"), flange=Mount("lwr_link_7"))
+    return write_arm_urdf(
+        name,
+        "generate_lwr4_urdf.py",
+        base,
+        chain,
+        wrist=Mount("lwr_link_6"),
+        flange=Mount("lwr_link_7"),
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--joints", type=int, choices=sorted(OUTPUTS), help="write only this variant")
+    parser.add_argument(
+        "--joints", type=int, choices=sorted(OUTPUTS), help="write only this variant"
+    )
     args = parser.parse_args()
     root = Path(__file__).resolve().parents[2]
     for joints in [args.joints] if args.joints else sorted(OUTPUTS):

@@ -45,10 +45,22 @@ from pathlib import Path
 
 import numpy as np
 
-from qpbench.problems.robots.urdf import MASSLESS, Cylinder, Inertial, Joint, Limits, Link, Mount, modified_dh_origin, save, write_arm_urdf
+from qpbench.problems.robots.urdf import (
+    MASSLESS,
+    Cylinder,
+    Inertial,
+    Joint,
+    Limits,
+    Link,
+    Mount,
+    modified_dh_origin,
+    save,
+    write_arm_urdf,
+)
 
 PI = np.pi
-#: Franka's modified DH table: a_{i-1} (m), alpha_{i-1} (rad), d_i (m) of joints 1-7, then the flange.
+#: Franka's modified DH table: a_{i-1} (m), alpha_{i-1} (rad), d_i (m) of joints 1-7, then the
+#: flange.
 DH_A = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088, 0.0]
 DH_ALPHA = [0.0, -PI / 2, PI / 2, PI / 2, -PI / 2, PI / 2, PI / 2, 0.0]
 DH_D = [0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0, 0.107]
@@ -57,7 +69,8 @@ Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
 Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
 QD_MAX = [2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100]
 TAU_MAX = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
-#: Gaz et al. 2019, Tables VIII-IX (DynPars2VREP.m): mass (kg) and centre of mass (m) of links 1-7 ...
+#: Gaz et al. 2019, Tables VIII-IX (DynPars2VREP.m): mass (kg) and centre of mass (m) of links 1-7
+#: ...
 MASS = [4.970684, 0.646926, 3.228604, 3.587895, 1.225946, 1.666555, 7.35522e-01]
 COM = [
     [3.875e-03, 2.081e-03, 0.0],
@@ -102,8 +115,15 @@ def link(i: int) -> Link:
 def joint(i: int) -> Joint:
     """Joint ``i + 1`` (``i`` 0-based) with Franka's limits."""
     xyz, rpy = origins()[i]
-    return Joint(f"panda_joint{i + 1}", f"panda_link{i}", f"panda_link{i + 1}", xyz, rpy, axis=(0, 0, 1),
-                 limits=Limits(Q_MIN[i], Q_MAX[i], QD_MAX[i], TAU_MAX[i]))
+    return Joint(
+        f"panda_joint{i + 1}",
+        f"panda_link{i}",
+        f"panda_link{i + 1}",
+        xyz,
+        rpy,
+        axis=(0, 0, 1),
+        limits=Limits(Q_MIN[i], Q_MAX[i], QD_MAX[i], TAU_MAX[i]),
+    )
 
 
 def generate() -> str:
@@ -111,8 +131,14 @@ def generate() -> str:
     chain = [(joint(i), link(i + 1)) for i in range(7)]
     wrist_xyz, _ = origins()[6]
     flange_xyz, flange_rpy = origins()[7]
-    return write_arm_urdf("panda_tool", "generate_panda_urdf.py", link(0), chain,
-                          wrist=Mount("panda_link6", wrist_xyz), flange=Mount("panda_link7", flange_xyz, flange_rpy))
+    return write_arm_urdf(
+        "panda_tool",
+        "generate_panda_urdf.py",
+        link(0),
+        chain,
+        wrist=Mount("panda_link6", wrist_xyz),
+        flange=Mount("panda_link7", flange_xyz, flange_rpy),
+    )
 
 
 def main() -> None:

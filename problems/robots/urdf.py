@@ -77,7 +77,9 @@ def pose(xyz: Sequence[float], rpy: Sequence[float] = (0.0, 0.0, 0.0)) -> np.nda
     return T
 
 
-def standard_dh_frames(d: Sequence[float], a: Sequence[float], alpha: Sequence[float]) -> list[np.ndarray]:
+def standard_dh_frames(
+    d: Sequence[float], a: Sequence[float], alpha: Sequence[float]
+) -> list[np.ndarray]:
     """Standard-DH frames 1..n at q = 0, in the base frame (4x4 each).
 
     ``T_i = T_{i-1} Rz(0) Tz(d_i) Tx(a_i) Rx(alpha_i)`` (Spong's convention:
@@ -111,8 +113,17 @@ class Inertial:
     inertia: np.ndarray
 
     @classmethod
-    def of(cls, mass: float, com: Sequence[float], ixx: float, ixy: float, ixz: float, iyy: float, iyz: float,
-           izz: float) -> Inertial:
+    def of(
+        cls,
+        mass: float,
+        com: Sequence[float],
+        ixx: float,
+        ixy: float,
+        ixz: float,
+        iyy: float,
+        iyz: float,
+        izz: float,
+    ) -> Inertial:
         """An inertial from the six components of its inertia about the centre of mass."""
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
         return cls(float(mass), np.asarray(com, dtype=float), inertia)
@@ -120,7 +131,9 @@ class Inertial:
     @classmethod
     def diagonal(cls, mass: float, com: Sequence[float], moments: Sequence[float]) -> Inertial:
         """An inertial whose principal axes are those of its frame."""
-        return cls(float(mass), np.asarray(com, dtype=float), np.diag(np.asarray(moments, dtype=float)))
+        return cls(
+            float(mass), np.asarray(com, dtype=float), np.diag(np.asarray(moments, dtype=float))
+        )
 
     def re_expressed(self, T_source: np.ndarray, T_link: np.ndarray) -> Inertial:
         """This inertial, given in the frame ``T_source``, expressed in the frame ``T_link``.
@@ -136,7 +149,8 @@ class Inertial:
         return Inertial(self.mass, com, R @ self.inertia @ R.T)
 
 
-#: A frame-only link: Pinocchio and MuJoCo both accept a tiny inertial, which keeps the frame a body in MuJoCo.
+#: A frame-only link: Pinocchio and MuJoCo both accept a tiny inertial, which keeps the frame a body
+#: in MuJoCo.
 MASSLESS = Inertial.diagonal(1e-6, (0.0, 0.0, 0.0), (1e-9, 1e-9, 1e-9))
 
 
@@ -196,7 +210,9 @@ class Joint:
 
     def __post_init__(self) -> None:
         if (self.axis is None) != (self.limits is None):
-            raise ValueError(f"joint {self.name}: a revolute joint needs both an axis and limits, a fixed one neither")
+            raise ValueError(
+                f"joint {self.name}: a revolute joint needs both an axis and limits, a fixed one neither"
+            )
 
     @property
     def revolute(self) -> bool:
@@ -224,7 +240,11 @@ class Tool:
     def link(self) -> Link:
         """The ``tool`` link: the shaft's inertial and visual, from the flange to the tip."""
         L, r = self.length, self.radius
-        inertial = Inertial.diagonal(self.mass, (0.0, 0.0, L / 2), self.mass * np.array([L**2 / 12 + r**2 / 4] * 2 + [r**2 / 2]))
+        inertial = Inertial.diagonal(
+            self.mass,
+            (0.0, 0.0, L / 2),
+            self.mass * np.array([L**2 / 12 + r**2 / 4] * 2 + [r**2 / 2]),
+        )
         return Link(TOOL, inertial, Cylinder(r, L, (0.0, 0.0, L / 2)))
 
 
@@ -251,7 +271,9 @@ def check_inertia(name: str, inertial: Inertial) -> None:
         raise ValueError(f"link {name}: inertia is not symmetric")
     A, B, C = principal_moments(I)
     if A <= 0 or A + B < C * (1 - _TRIANGLE_TOL):
-        raise ValueError(f"link {name}: principal moments {A:.4g}, {B:.4g}, {C:.4g} break A + B >= C > 0")
+        raise ValueError(
+            f"link {name}: principal moments {A:.4g}, {B:.4g}, {C:.4g} break A + B >= C > 0"
+        )
 
 
 def _inertial_xml(inertial: Inertial) -> str:
@@ -330,7 +352,9 @@ def write_arm_urdf(
     parent = base.name
     for joint, link in chain:
         if joint.parent != parent or joint.child != link.name:
-            raise ValueError(f"joint {joint.name} must join {parent} to {link.name}, got {joint.parent} -> {joint.child}")
+            raise ValueError(
+                f"joint {joint.name} must join {parent} to {link.name}, got {joint.parent} -> {joint.child}"
+            )
         parent = link.name
     parts = [
         '<?xml version="1.0"?>\n',
@@ -342,9 +366,15 @@ def write_arm_urdf(
     for joint, link in chain:
         parts += [joint_xml(joint), link_xml(link)]
     for frame, mount in ((WRIST, wrist), (FLANGE, flange)):
-        parts += [joint_xml(Joint(f"{frame}_joint", mount.parent, frame, mount.xyz, mount.rpy)), link_xml(Link(frame, MASSLESS))]
+        parts += [
+            joint_xml(Joint(f"{frame}_joint", mount.parent, frame, mount.xyz, mount.rpy)),
+            link_xml(Link(frame, MASSLESS)),
+        ]
     parts += [joint_xml(Joint(f"{TOOL}_joint", FLANGE, TOOL)), link_xml(tool.link())]
-    parts += [joint_xml(Joint(f"{TIP}_joint", TOOL, TIP, (0.0, 0.0, tool.length))), link_xml(Link(TIP, MASSLESS))]
+    parts += [
+        joint_xml(Joint(f"{TIP}_joint", TOOL, TIP, (0.0, 0.0, tool.length))),
+        link_xml(Link(TIP, MASSLESS)),
+    ]
     parts.append("</robot>\n")
     return "".join(parts)
 

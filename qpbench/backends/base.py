@@ -29,12 +29,13 @@ import numpy as np
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-#: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
+    #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
     from qpbench.model.problem import Problem
 
 #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
 PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
-#: Kinds of backend (``Backend.kind``), in the order and with the titles of ``qpbench list``; a kind not
+#: Kinds of backend (``Backend.kind``), in the order and with the titles of ``qpbench list``; a kind
+#: not
 #: listed here is shown under its own name.
 KINDS: dict[str, str] = {
     "qpsolvers": "QP solvers through qpsolvers",
@@ -96,7 +97,9 @@ class StepResult:
 
 def failed(reason: str, solve_time_us: float = 0.0, nq: int = 0) -> StepResult:
     """A failed step: hold (qdot = 0, ``nq`` zeros; :meth:`Backend.step` sizes it) and say why."""
-    return StepResult(qdot=np.zeros(nq), status=Status.FAILED, solve_time_us=solve_time_us, reason=reason)
+    return StepResult(
+        qdot=np.zeros(nq), status=Status.FAILED, solve_time_us=solve_time_us, reason=reason
+    )
 
 
 class Backend:
@@ -136,7 +139,9 @@ class Backend:
         unknown = set(settings) - set(self.defaults)
         if unknown:
             known = ", ".join(sorted(self.defaults)) or "none"
-            raise ValueError(f"backend {self.name!r}: unknown settings {sorted(unknown)}; known: {known}")
+            raise ValueError(
+                f"backend {self.name!r}: unknown settings {sorted(unknown)}; known: {known}"
+            )
         self.preset = preset
         self.settings = {**self.defaults, **settings}
         self.problem: Problem | None = None
@@ -166,14 +171,26 @@ class Backend:
             result = self.solve(inst, dt)
         except Exception as exc:  # a solver failure is data, not a crash
             return failed(f"{type(exc).__name__}: {exc}", nq=nq)
-        if result.ok and (result.qdot.shape != (nq,) or not math.isfinite(result.qdot.sum())):  # NaN or inf in it
-            return failed(f"{self.name}: non-finite or misshapen qdot {result.qdot!r}", result.solve_time_us, nq)
+        if result.ok and (
+            result.qdot.shape != (nq,) or not math.isfinite(result.qdot.sum())
+        ):  # NaN or inf in it
+            return failed(
+                f"{self.name}: non-finite or misshapen qdot {result.qdot!r}",
+                result.solve_time_us,
+                nq,
+            )
         if not result.ok and result.qdot.shape != (nq,):
             result.qdot = np.zeros(nq)
         return result
 
-    def tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
-             qdot_prev: np.ndarray | None = None) -> tuple[StepResult, float | None]:
+    def tick(
+        self,
+        problem: "Problem",
+        q: np.ndarray,
+        t: float,
+        dt: float,
+        qdot_prev: np.ndarray | None = None,
+    ) -> tuple[StepResult, float | None]:
         """One control tick from the state: the step and mu (None where no instance could be built).
 
         ``inst = problem.instance(q, t, qdot_prev); step(inst, dt)`` (``qdot_prev``
@@ -209,7 +226,9 @@ def parse_settings(assignments: Iterable[str]) -> dict[str, Any]:
         key, sep, raw = text.partition("=")
         key = key.strip()
         if not sep or not _KEY.fullmatch(key):
-            raise ValueError(f"--set {text!r}: expected KEY=VALUE, KEY a setting name (options.NAME for a solver option)")
+            raise ValueError(
+                f"--set {text!r}: expected KEY=VALUE, KEY a setting name (options.NAME for a solver option)"
+            )
         *parents, leaf = key.split(".")
         target = settings
         for part in parents:

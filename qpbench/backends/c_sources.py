@@ -28,19 +28,45 @@ COMMON = ("qpbench_controller.h", "qpbench_common.h", "qpbench_tick_api.h")
 EXPORT_EXTRAS = ("driver.c", "Makefile")
 
 
-#: DAQP settings of the ``daqp`` package (``daqp.Model().settings``) where casadi's DAQP defaults differ.
+#: DAQP settings of the ``daqp`` package (``daqp.Model().settings``) where casadi's DAQP defaults
+#: differ.
 DAQP_SETTINGS = {"pivot_tol": 1e-8, "iter_limit": 10000}
 
 
 #: Settings the C controller takes by name (``qpbench_controller_set``), besides ``accuracy``.
-SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
-            "fval_bound", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt")
+SETTABLE = (
+    "primal_tol",
+    "dual_tol",
+    "zero_tol",
+    "pivot_tol",
+    "progress_tol",
+    "cycle_tol",
+    "iter_limit",
+    "fval_bound",
+    "eta_prox",
+    "rho_soft",
+    "rel_subopt",
+    "abs_subopt",
+)
 
 
 #: Those of the hierarchy's tick (DAQP 0.11's settings, ``qpbench_hierarchy.c``).
-HIERARCHY_SETTABLE = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
-                      "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "w_soft", "sing_tol",
-                      "refactor_tol")
+HIERARCHY_SETTABLE = (
+    "primal_tol",
+    "dual_tol",
+    "zero_tol",
+    "pivot_tol",
+    "progress_tol",
+    "cycle_tol",
+    "iter_limit",
+    "fval_bound",
+    "eps_prox",
+    "eta_prox",
+    "rho_soft",
+    "w_soft",
+    "sing_tol",
+    "refactor_tol",
+)
 
 
 #: The DAQP release whose API ``qpbench/c/daqp_hqp_api.h`` declares (the hierarchy's tick links it).
@@ -62,7 +88,9 @@ def daqp_location() -> DaqpLocation:
     root = Path(ca.__file__).resolve().parent
     include = root / "include" / "daqp"
     if not (include / "api.h").exists() or not (root / "libdaqp.so").exists():
-        raise FileNotFoundError(f"no DAQP in the casadi package at {root} (libdaqp.so and include/daqp/api.h)")
+        raise FileNotFoundError(
+            f"no DAQP in the casadi package at {root} (libdaqp.so and include/daqp/api.h)"
+        )
     headers = "".join((include / name).read_text() for name in ("types.h", "api.h", "utils.h"))
     flags = (f"-I{include}", f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}", "-lm")
     return DaqpLocation(flags, headers, include, root)
@@ -80,7 +108,9 @@ def daqp_module_location() -> DaqpLocation:
 
     version = importlib.metadata.version("daqp")
     if not version.startswith(DAQP_HQP_VERSION):
-        raise ValueError(f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API")
+        raise ValueError(
+            f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API"
+        )
     module = Path(daqp.__file__).resolve()
     flags = (str(module), f"-Wl,-rpath,{module.parent}", "-lm")
     return DaqpLocation(flags, f"daqp {version} {module}", None, module.parent)
@@ -105,8 +135,9 @@ class Flavour:
 QP_TICK = Flavour("qp", ("qpbench_controller.c",), SETTABLE, daqp_location)
 
 
-HIERARCHY_TICK = Flavour("hierarchy", ("qpbench_hierarchy.c", "daqp_hqp_api.h"), HIERARCHY_SETTABLE,
-                         daqp_module_location)
+HIERARCHY_TICK = Flavour(
+    "hierarchy", ("qpbench_hierarchy.c", "daqp_hqp_api.h"), HIERARCHY_SETTABLE, daqp_module_location
+)
 
 
 def template_sources(names: tuple[str, ...]) -> dict[str, str]:

@@ -47,8 +47,10 @@ class CompiledBackend(Backend):
         self.options = {**solver_options(self.solver, preset), **(self.settings["options"] or {})}
         unknown = sorted(set(self.options) - set(self.flavour.settable))
         if unknown:
-            raise ValueError(f"backend {self.name!r}: DAQP settings {unknown} are not in the {self.flavour.name} "
-                             f"tick's DAQP; known: {', '.join(self.flavour.settable)}")
+            raise ValueError(
+                f"backend {self.name!r}: DAQP settings {unknown} are not in the {self.flavour.name} "
+                f"tick's DAQP; known: {', '.join(self.flavour.settable)}"
+            )
         self._tick: ct.CController | None = None
         self._built_for: Any = None  # the problem's QP evaluator the tick was built for
         self._source: Problem | None = None
@@ -76,7 +78,9 @@ class CompiledBackend(Backend):
                 for key, value in self.options.items():
                     self._tick.set(key, value)
         if self._tick is None:
-            self._fallback = make_backend(self.fallback, preset=self.preset, **self.fallback_settings())
+            self._fallback = make_backend(
+                self.fallback, preset=self.preset, **self.fallback_settings()
+            )
             self._fallback.reset(target, q)
         else:
             self._fallback = None
@@ -87,8 +91,14 @@ class CompiledBackend(Backend):
         """Whether the ticks run in C (False: the Python fallback)."""
         return self._tick is not None
 
-    def tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
-             qdot_prev: np.ndarray | None = None) -> tuple[StepResult, float | None]:
+    def tick(
+        self,
+        problem: "Problem",
+        q: np.ndarray,
+        t: float,
+        dt: float,
+        qdot_prev: np.ndarray | None = None,
+    ) -> tuple[StepResult, float | None]:
         """One control tick from the state (the fused hook of the harness): the step and mu.
 
         ``qdot_prev`` is the previous command (None: zeros, as for
@@ -100,13 +110,17 @@ class CompiledBackend(Backend):
         if tick is None:
             return self._python_tick(target, q, t, dt, qdot_prev)
         if getattr(q, "shape", None) != tick.shape and np.shape(q) != tick.shape:
-            return failed(f"instance: ValueError: q must be {tick.nq} finite joint angles, got {q!r}", nq=tick.nq), None
+            return failed(
+                f"instance: ValueError: q must be {tick.nq} finite joint angles, got {q!r}",
+                nq=tick.nq,
+            ), None
         if tick.tick(q, t, qdot_prev) == ct.SOLVED:
             return self._solved()
         return self._not_solved(target, q, t, qdot_prev)
 
-    def _python_tick(self, problem: "Problem", q: np.ndarray, t: float, dt: float,
-                     qdot_prev: np.ndarray | None) -> tuple[StepResult, float | None]:
+    def _python_tick(
+        self, problem: "Problem", q: np.ndarray, t: float, dt: float, qdot_prev: np.ndarray | None
+    ) -> tuple[StepResult, float | None]:
         """The harness's own path (``problem.instance`` and ``step``) with the fallback backend."""
         try:
             inst = problem.instance(q, t, qdot_prev)
@@ -114,8 +128,9 @@ class CompiledBackend(Backend):
             return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
         return self._fallback.step(inst, dt), inst.mu
 
-    def _not_solved(self, problem: "Problem", q: np.ndarray, t: float,
-                    qdot_prev: np.ndarray | None) -> tuple[StepResult, float | None]:
+    def _not_solved(
+        self, problem: "Problem", q: np.ndarray, t: float, qdot_prev: np.ndarray | None
+    ) -> tuple[StepResult, float | None]:
         """A tick that is not solved, worded by the Python path that would have reached the same verdict."""
         info = self._tick.info()
         if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
@@ -123,7 +138,10 @@ class CompiledBackend(Backend):
                 problem.instance(q, t, qdot_prev)
             except Exception as exc:  # noqa: BLE001
                 return failed(f"instance: {type(exc).__name__}: {exc}", nq=self._tick.nq), None
-            return failed(f"instance: the state is invalid (compiled tick reason {info.reason})", nq=self._tick.nq), None
+            return failed(
+                f"instance: the state is invalid (compiled tick reason {info.reason})",
+                nq=self._tick.nq,
+            ), None
         return self._classified(info), info.mu
 
     def _solved(self) -> tuple[StepResult, float]:  # pragma: no cover - abstract

@@ -45,7 +45,13 @@ from qpbench.backends.c_sources import DAQP_SETTINGS, HIERARCHY_TICK, QP_TICK, D
 from qpbench.backends.daqp_flags import EXIT_FLAGS
 from qpbench.backends.hierarchy import DAQP_TUNED
 from qpbench.model.scenario import CONDENSED_FORMS
-from qpbench.model.instance import CONVEXITY_MARGIN, QP_FIELDS, SINGULAR_MU, Instance, qp_data_layout
+from qpbench.model.instance import (
+    CONVEXITY_MARGIN,
+    QP_FIELDS,
+    SINGULAR_MU,
+    Instance,
+    qp_data_layout,
+)
 from qpbench.backends.solution import FAILURE_WORDS, packed_residual_function
 from qpbench.backends.presets import default_accuracy
 
@@ -60,16 +66,33 @@ QP_READ = (*QP_FIELDS, "mu", "checksum", "convexity")
 #: Codes of ``qpbench_tick_info.status`` and ``.reason`` (qpbench_controller.h).
 SOLVED, INACCURATE, FAILED = 0, 1, 2
 OK, BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX = range(8)
-SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUALS, LEVEL_FAILED = range(8, 15)
+SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUALS, LEVEL_FAILED = (
+    range(8, 15)
+)
 #: Reasons found before DAQP runs, on the state or the data (the warm start is kept).
 BEFORE_DAQP = (BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX)
 
 #: ``qpbench_tick_info`` as a numpy record (C layout: six ints, then doubles).
-INFO = np.dtype([("status", np.intc), ("reason", np.intc), ("index", np.intc), ("exitflag", np.intc),
-                 ("iterations", np.intc), ("setup", np.intc), ("primal_residual", float),
-                 ("dual_residual", float), ("duality_gap", float), ("tip_residual", float),
-                 ("rcm_residual", float), ("mu", float), ("model_us", float),
-                 ("solve_us", float), ("daqp_us", float)], align=True)
+INFO = np.dtype(
+    [
+        ("status", np.intc),
+        ("reason", np.intc),
+        ("index", np.intc),
+        ("exitflag", np.intc),
+        ("iterations", np.intc),
+        ("setup", np.intc),
+        ("primal_residual", float),
+        ("dual_residual", float),
+        ("duality_gap", float),
+        ("tip_residual", float),
+        ("rcm_residual", float),
+        ("mu", float),
+        ("model_us", float),
+        ("solve_us", float),
+        ("daqp_us", float),
+    ],
+    align=True,
+)
 
 
 class TickInfo(NamedTuple):
@@ -94,8 +117,11 @@ class TickInfo(NamedTuple):
 
 def failure_flags() -> list[int]:
     """DAQP exit flags whose status names a failure (:data:`qpbench.backends.solution.FAILURE_WORDS`): failed, not inaccurate."""
-    return [flag for flag, word in EXIT_FLAGS.items()
-            if flag <= 0 and any(w in word.lower() for w in FAILURE_WORDS)]
+    return [
+        flag
+        for flag, word in EXIT_FLAGS.items()
+        if flag <= 0 and any(w in word.lower() for w in FAILURE_WORDS)
+    ]
 
 
 def _inputs(function: ca.Function) -> dict[str, int]:
@@ -104,12 +130,16 @@ def _inputs(function: ca.Function) -> dict[str, int]:
     unknown = [n for n in names if n not in QP_INPUTS]
     missing = [n for n in QP_INPUTS if n != "qdot_prev" and n not in names]
     if unknown or missing:
-        raise ValueError(f"QP function {function.name()}: inputs {names}; the compiled tick takes {QP_INPUTS} "
-                         f"(unknown {unknown}, missing {missing})")
+        raise ValueError(
+            f"QP function {function.name()}: inputs {names}; the compiled tick takes {QP_INPUTS} "
+            f"(unknown {unknown}, missing {missing})"
+        )
     return {name: (names.index(name) if name in names else -1) for name in QP_INPUTS}
 
 
-def generate(problem: "Problem", bake: bool = False, accuracy: float | None = None) -> dict[str, str]:
+def generate(
+    problem: "Problem", bake: bool = False, accuracy: float | None = None
+) -> dict[str, str]:
     """The generated sources of ``problem``'s tick, by file name.
 
     ``qpbench_casadi.c``/``.h``: CasADi's code of the problem's QP function
@@ -126,7 +156,10 @@ def generate(problem: "Problem", bake: bool = False, accuracy: float | None = No
     generator.add(residuals)
     with tempfile.TemporaryDirectory() as tmp:
         generator.generate(f"{tmp}/")
-        casadi_files = {name: (Path(tmp) / name).read_text() for name in ("qpbench_casadi.c", "qpbench_casadi.h")}
+        casadi_files = {
+            name: (Path(tmp) / name).read_text()
+            for name in ("qpbench_casadi.c", "qpbench_casadi.h")
+        }
     return {**casadi_files, "qpbench_model.h": model_header(problem, residuals, bake, accuracy)}
 
 
@@ -139,22 +172,32 @@ def c_double(value: float) -> str:
         return "NAN"
     return repr(value)
 
-def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accuracy: float | None) -> str:
+
+def model_header(
+    problem: "Problem", residuals: ca.Function, bake: bool, accuracy: float | None
+) -> str:
     """``qpbench_model.h``: sizes, the QP function's inputs and outputs by name, the status table."""
     qp = problem.qp.function
     n, m = qp.size1_out(qp.index_out("P")), qp.size1_out(qp.index_out("A"))
     inputs = _inputs(qp)
     failures = " || ".join(f"(flag) == {flag}" for flag in failure_flags()) or "0"
     defines = {
-        "QPBENCH_PROBLEM": f'"{problem.name}"', "QPBENCH_FORMULATION": f'"{problem.formulation}"',
-        "QPBENCH_NQ": qp.nnz_in(inputs["q_state"]), "QPBENCH_NX": n, "QPBENCH_NEQ": m,
+        "QPBENCH_PROBLEM": f'"{problem.name}"',
+        "QPBENCH_FORMULATION": f'"{problem.formulation}"',
+        "QPBENCH_NQ": qp.nnz_in(inputs["q_state"]),
+        "QPBENCH_NX": n,
+        "QPBENCH_NEQ": m,
         "QPBENCH_NDATA": sum(size for _, size in qp_data_layout(n, m).values()),
         "QPBENCH_NPARAMS": qp.nnz_in(inputs["params"]),
         "QPBENCH_MU_MIN": repr(SINGULAR_MU) if problem.formulation in CONDENSED_FORMS else "(-1.0)",
         "QPBENCH_CONVEXITY_MARGIN": repr(CONVEXITY_MARGIN),
-        "QPB_QP": qp.name(), "QPB_RES": residuals.name(),
-        **{f"QPB_{f}_SZ_{k}": f"{fn.name()}_SZ_{k}" for f, fn in (("QP", qp), ("RES", residuals))
-           for k in ("ARG", "RES", "IW", "W")},
+        "QPB_QP": qp.name(),
+        "QPB_RES": residuals.name(),
+        **{
+            f"QPB_{f}_SZ_{k}": f"{fn.name()}_SZ_{k}"
+            for f, fn in (("QP", qp), ("RES", residuals))
+            for k in ("ARG", "RES", "IW", "W")
+        },
         **{f"QPB_IN_{name.upper()}": index for name, index in inputs.items()},
         **{f"QPB_OUT_{name.upper()}": qp.index_out(name) for name in QP_READ},
         "QPB_FLAG_IS_FAILURE(flag)": f"({failures})",
@@ -163,9 +206,16 @@ def model_header(problem: "Problem", residuals: ca.Function, bake: bool, accurac
     }
     if bake:
         defines["QPB_PARAMS"] = "{" + ", ".join(c_double(v) for v in problem.params) + "}"
-    lines = [f"/* Generated by qpbench for problem {problem.name}, formulation {problem.formulation}: do not edit. */",
-             "#ifndef QPBENCH_MODEL_H", "#define QPBENCH_MODEL_H", "#include <math.h>", '#include "qpbench_casadi.h"',
-             *(f"#define {k} {v}" for k, v in defines.items()), "#endif", ""]
+    lines = [
+        f"/* Generated by qpbench for problem {problem.name}, formulation {problem.formulation}: do not edit. */",
+        "#ifndef QPBENCH_MODEL_H",
+        "#define QPBENCH_MODEL_H",
+        "#include <math.h>",
+        '#include "qpbench_casadi.h"',
+        *(f"#define {k} {v}" for k, v in defines.items()),
+        "#endif",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -186,10 +236,15 @@ def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
     try:
         daqp = flavour.locate()
     except (FileNotFoundError, ValueError, ImportError) as exc:
-        warnings.warn(f"no compiled {flavour.name} tick ({exc}): running the Python path instead", stacklevel=2)
+        warnings.warn(
+            f"no compiled {flavour.name} tick ({exc}): running the Python path instead",
+            stacklevel=2,
+        )
         return None
     sources = {**generate(problem), **flavour.sources()}
-    digest = hashlib.sha256(repr((sorted(sources.items()), daqp.flags, daqp.identity)).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(
+        repr((sorted(sources.items()), daqp.flags, daqp.identity)).encode()
+    ).hexdigest()[:16]
     library = cache_dir() / f"tick_{flavour.name}_{problem.qp.function.name()}_{digest}.so"
     if not library.exists() and not _compiled(sources, library, daqp):
         return None
@@ -203,15 +258,20 @@ def _compiled(sources: dict[str, str], library: Path, daqp: DaqpLocation) -> boo
     """Compile ``sources`` into ``library`` against ``daqp``; False (with a warning) where it cannot."""
     compiler = find_compiler()
     if compiler is None:
-        warnings.warn("no C compiler found: the compiled tick runs its backend's Python path instead (slower)",
-                      stacklevel=3)
+        warnings.warn(
+            "no C compiler found: the compiled tick runs its backend's Python path instead (slower)",
+            stacklevel=3,
+        )
         return False
     try:
         build_library(sources, library, compiler, daqp.flags)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = (getattr(exc, "stderr", b"") or b"").decode(errors="replace").strip()
-        warnings.warn(f"compiling the tick failed ({exc}{': ' + detail[:500] if detail else ''}); falling back to "
-                      "the backend's Python path", stacklevel=3)
+        warnings.warn(
+            f"compiling the tick failed ({exc}{': ' + detail[:500] if detail else ''}); falling back to "
+            "the backend's Python path",
+            stacklevel=3,
+        )
         return False
     return True
 
@@ -231,15 +291,22 @@ class CController:
         self.lib = ctypes.CDLL(str(library))
         self.flavour = flavour
         qp = problem.qp.function
-        self.nq, self.n, self.m = (qp.nnz_in(qp.index_in("q_state")), qp.size1_out(qp.index_out("P")),
-                                   qp.size1_out(qp.index_out("A")))
+        self.nq, self.n, self.m = (
+            qp.nnz_in(qp.index_in("q_state")),
+            qp.size1_out(qp.index_out("P")),
+            qp.size1_out(qp.index_out("A")),
+        )
         self.shape = (self.nq,)
         for name, restype, argtypes in (
             ("qpbench_controller_new", _p, []),
             ("qpbench_controller_set", ctypes.c_int, [_p, ctypes.c_char_p, ctypes.c_double]),
             ("qpbench_controller_set_params", None, [_p, _p]),
             ("qpbench_controller_reset", None, [_p]),
-            ("qpbench_controller_tick", ctypes.c_int, None),  # called with ctypes objects: no conversions
+            (
+                "qpbench_controller_tick",
+                ctypes.c_int,
+                None,
+            ),  # called with ctypes objects: no conversions
             ("qpbench_controller_solve", ctypes.c_int, [_p, _p, ctypes.c_int, _p]),
             ("qpbench_controller_solution", ctypes.POINTER(ctypes.c_double), [_p]),
             ("qpbench_controller_data", ctypes.POINTER(ctypes.c_double), [_p]),
@@ -256,9 +323,13 @@ class CController:
         self.q, self.qdot_prev, self.qdot = np.zeros(self.nq), np.zeros(self.nq), np.zeros(self.nq)
         self.record = np.zeros(1, INFO)
         #: Views of the controller's own x and QP data (valid as long as this object lives).
-        self.x = np.ctypeslib.as_array(self.lib.qpbench_controller_solution(self._handle), (self.n,))
+        self.x = np.ctypeslib.as_array(
+            self.lib.qpbench_controller_solution(self._handle), (self.n,)
+        )
         data_size = sum(size for _, size in qp_data_layout(self.n, self.m).values())
-        self.data = np.ctypeslib.as_array(self.lib.qpbench_controller_data(self._handle), (data_size,))
+        self.data = np.ctypeslib.as_array(
+            self.lib.qpbench_controller_data(self._handle), (data_size,)
+        )
         self._input = np.zeros(data_size)
         self._tick = self.lib.qpbench_controller_tick
         self._solve = self.lib.qpbench_controller_solve
@@ -278,7 +349,9 @@ class CController:
         """Set ``accuracy`` or a DAQP setting (``flavour.settable``); ValueError naming an unknown one."""
         if self.lib.qpbench_controller_set(self._handle, name.encode(), float(value)) != 0:
             known = ", ".join(self.flavour.settable)
-            raise ValueError(f"unknown setting {name!r} of the compiled DAQP tick; known: accuracy, {known}")
+            raise ValueError(
+                f"unknown setting {name!r} of the compiled DAQP tick; known: accuracy, {known}"
+            )
 
     def set_params(self, params: np.ndarray) -> None:
         """The problem's constants (``Problem.params``); drops the warm start."""
@@ -310,7 +383,9 @@ class CController:
         """
         layout = qp_data_layout(self.n, self.m)
         shapes = {"P": (self.n, self.n), "A": (self.m, self.n)}
-        spans = {name: (start, start + size, shapes.get(name)) for name, (start, size) in layout.items()}
+        spans = {
+            name: (start, start + size, shapes.get(name)) for name, (start, size) in layout.items()
+        }
         return Instance.from_buffer(self.data, spans, self.data.size, q_state=self.q)
 
     def info(self) -> TickInfo:
@@ -330,8 +405,11 @@ def load_tick(problem: "Problem", flavour: Flavour = QP_TICK) -> CController | N
         return None
     tick = CController(library, problem, flavour)
     if flavour is HIERARCHY_TICK and tick.lib.qpbench_daqp_abi() != 0:
-        warnings.warn("the installed daqp does not match the C API the hierarchy's tick declares "
-                      "(qpbench/c/daqp_hqp_api.h): running the Python path instead", stacklevel=2)
+        warnings.warn(
+            "the installed daqp does not match the C API the hierarchy's tick declares "
+            "(qpbench/c/daqp_hqp_api.h): running the Python path instead",
+            stacklevel=2,
+        )
         return None
     return tick
 

@@ -46,10 +46,17 @@ class Controller:
         As for the ``daqp-compiled`` backend (``docs/backends.md``).
     """
 
-    def __init__(self, problem: "Problem", solver: str = "daqp", preset: str = "default",
-                 options: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        problem: "Problem",
+        solver: str = "daqp",
+        preset: str = "default",
+        options: dict[str, Any] | None = None,
+    ) -> None:
         if solver not in COMPILED:
-            raise ValueError(f"no compiled tick for solver {solver!r}; available: {', '.join(COMPILED)}")
+            raise ValueError(
+                f"no compiled tick for solver {solver!r}; available: {', '.join(COMPILED)}"
+            )
         self.problem = problem
         self.backend = make_backend(COMPILED[solver], preset=preset, options=options)
         self.backend.reset(problem, problem.q0.copy())
@@ -80,7 +87,11 @@ class Controller:
         self._command = np.zeros(self.problem.nq)
 
 
-def controller(problem: "Problem", solver: str = "daqp", preset: str = "default",
-               options: dict[str, Any] | None = None) -> Controller:
+def controller(
+    problem: "Problem",
+    solver: str = "daqp",
+    preset: str = "default",
+    options: dict[str, Any] | None = None,
+) -> Controller:
     """A :class:`Controller` of ``problem`` (its compiled tick, built and cached on first use)."""
     return Controller(problem, solver, preset, options)

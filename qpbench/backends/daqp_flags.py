@@ -7,11 +7,21 @@ other unsuccessful flag an inaccurate one.
 
 from __future__ import annotations
 
-#: DAQP exit flags (https://darnstrom.github.io/daqp/parameters) as words of :data:`qpbench.backends.solution.FAILURE_WORDS`.
+#: DAQP exit flags (https://darnstrom.github.io/daqp/parameters) as words of
+#: :data:`qpbench.backends.solution.FAILURE_WORDS`.
 EXIT_FLAGS = {
-    5: "feasible", 4: "solved (inexact)", 3: "constrained point", 2: "soft optimal", 1: "solved",
-    -1: "primal infeasible", -2: "cycling detected", -3: "unbounded", -4: "iteration limit",
-    -5: "non convex", -6: "error: overdetermined initial active set", -7: "time limit",
+    5: "feasible",
+    4: "solved (inexact)",
+    3: "constrained point",
+    2: "soft optimal",
+    1: "solved",
+    -1: "primal infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit",
+    -5: "non convex",
+    -6: "error: overdetermined initial active set",
+    -7: "time limit",
     -8: "error: unsupported problem",
 }
 #: DAQP's constraint type of an equality row (active and immutable).

@@ -6,8 +6,15 @@ import sysconfig
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from qpbench.backends.c_sources import (DAQP_HQP_VERSION, EXPORT_EXTRAS, HIERARCHY_TICK, QP_TICK, DaqpLocation,
-                                        Flavour, template_sources)
+from qpbench.backends.c_sources import (
+    DAQP_HQP_VERSION,
+    EXPORT_EXTRAS,
+    HIERARCHY_TICK,
+    QP_TICK,
+    DaqpLocation,
+    Flavour,
+    template_sources,
+)
 from qpbench.backends.compiled_tick import generate, hierarchy_problem
 
 if TYPE_CHECKING:
@@ -18,8 +25,9 @@ if TYPE_CHECKING:
 EXPORTS = {"daqp": QP_TICK, "daqp-hqp": HIERARCHY_TICK}
 
 
-def export_controller(problem: "Problem", out: Path, solver: str = "daqp",
-                      accuracy: float | None = None) -> list[Path]:
+def export_controller(
+    problem: "Problem", out: Path, solver: str = "daqp", accuracy: float | None = None
+) -> list[Path]:
     """Write the standalone controller of ``problem`` into ``out``: sources, header, driver, Makefile.
 
     ``solver`` is ``daqp`` (the QP of ``problem``'s formulation, casadi's
@@ -35,18 +43,25 @@ def export_controller(problem: "Problem", out: Path, solver: str = "daqp",
     from qpbench.common.files import write_atomic
 
     if solver not in EXPORTS:
-        raise ValueError(f"no compiled controller for solver {solver!r}: choose {' or '.join(EXPORTS)} "
-                         "(docs/deploy.md)")
+        raise ValueError(
+            f"no compiled controller for solver {solver!r}: choose {' or '.join(EXPORTS)} "
+            "(docs/deploy.md)"
+        )
     flavour = EXPORTS[solver]
     if flavour is HIERARCHY_TICK:
         problem = hierarchy_problem(problem)
     elif problem.formulation == "paper":
-        raise ValueError("formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
-                         "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
-                         "or 'condensed' (docs/deploy.md)")
+        raise ValueError(
+            "formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
+            "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
+            "or 'condensed' (docs/deploy.md)"
+        )
     daqp = flavour.locate()
-    sources = {**generate(problem, bake=True, accuracy=accuracy), **flavour.sources(),
-               **template_sources(EXPORT_EXTRAS)}
+    sources = {
+        **generate(problem, bake=True, accuracy=accuracy),
+        **flavour.sources(),
+        **template_sources(EXPORT_EXTRAS),
+    }
     sources["Makefile"] = makefile(sources["Makefile"], flavour, daqp)
     out.mkdir(parents=True, exist_ok=True)
     for name, text in sources.items():
@@ -69,13 +84,21 @@ def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
         libdir = sysconfig.get_config_var("LIBDIR")
         libpython = f"python{sysconfig.get_config_var('LDVERSION')}"
         include, lib = ".", daqp.lib
-        ldlibs = f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} " \
-                 f"-Wl,-rpath,{libdir}"
+        ldlibs = (
+            f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} "
+            f"-Wl,-rpath,{libdir}"
+        )
         release, origin = f"DAQP {DAQP_HQP_VERSION}x", daqp.identity
     headers = " ".join(name for name in flavour.template if name.endswith(".h"))
-    values = {"CONTROLLER": flavour.template[0].removesuffix(".c"), "DAQP_INCLUDE": str(include),
-              "DAQP_LIB": str(lib), "DAQP_LDLIBS": ldlibs, "HEADERS": headers, "DAQP_RELEASE": release,
-              "DAQP_ORIGIN": origin}
+    values = {
+        "CONTROLLER": flavour.template[0].removesuffix(".c"),
+        "DAQP_INCLUDE": str(include),
+        "DAQP_LIB": str(lib),
+        "DAQP_LDLIBS": ldlibs,
+        "HEADERS": headers,
+        "DAQP_RELEASE": release,
+        "DAQP_ORIGIN": origin,
+    }
     for key, value in values.items():
         template = template.replace(f"@{key}@", value)
     return template

@@ -62,9 +62,12 @@ if TYPE_CHECKING:
 
 #: Regularization added to h1 in H, so that H is positive definite where h1 = 0 (the graph's).
 EPS = HIERARCHY_EPS
-#: DAQP settings of the hierarchy backends that differ from DAQP's defaults: the levels' soft penalty
-#: (rho_soft 1e-6 leaves a level's slack up to ~3e-6 rad/s from the cascade's; 1e-9 made DAQP give up
-#: a level on 4 of 2500 ticks of ``fast``; 1e-8 did neither on the stress scenarios, docs/backends.md).
+#: DAQP settings of the hierarchy backends that differ from DAQP's defaults: the levels' soft
+#: penalty
+#: (rho_soft 1e-6 leaves a level's slack up to ~3e-6 rad/s from the cascade's; 1e-9 made DAQP give
+#: up
+#: a level on 4 of 2500 ticks of ``fast``; 1e-8 did neither on the stress scenarios,
+#: docs/backends.md).
 DAQP_TUNED = MappingProxyType({"rho_soft": 1e-8})
 #: DAQP's exit flags of a hierarchical solve that give a point (``docs/backends.md``).
 OPTIMAL, SOFT_OPTIMAL, CONSTRAINED_POINT = 1, 2, 3
@@ -78,13 +81,27 @@ def levels_function(nq: int) -> FlatEvaluator:
     ``A, b`` (:func:`hierarchy_rows` of ``J, v_d`` and ``N^T J_rcm, N^T v_rcm``):
     the ``hierarchy`` formulation's graph on the tasks of any other formulation.
     """
-    J, J_rcm, N = ca.SX.sym("J", N_TIP, nq), ca.SX.sym("J_rcm", N_TIP, nq), ca.SX.sym("N", N_TIP, N_RCM)
-    v_d, v_rcm, JdH, h0 = ca.SX.sym("v_d", N_TIP), ca.SX.sym("v_rcm", N_TIP), ca.SX.sym("JdH", nq, 9), ca.SX.sym("h0")
+    J, J_rcm, N = (
+        ca.SX.sym("J", N_TIP, nq),
+        ca.SX.sym("J_rcm", N_TIP, nq),
+        ca.SX.sym("N", N_TIP, N_RCM),
+    )
+    v_d, v_rcm, JdH, h0 = (
+        ca.SX.sym("v_d", N_TIP),
+        ca.SX.sym("v_rcm", N_TIP),
+        ca.SX.sym("JdH", nq, 9),
+        ca.SX.sym("h0"),
+    )
     A, b = hierarchy_rows(J, v_d, N.T @ J_rcm, N.T @ v_rcm)
     f = -h0 * JdH @ ca.vec(ca.inv(J @ J.T))
     names = ["J", "v_d", "J_rcm", "N", "v_rcm", "JdH", "h0"]
-    function = ca.Function(f"hierarchy_levels_{nq}", [J, v_d, J_rcm, N, v_rcm, JdH, h0], [f, A, b], names,
-                           ["f", "A", "b"])
+    function = ca.Function(
+        f"hierarchy_levels_{nq}",
+        [J, v_d, J_rcm, N, v_rcm, JdH, h0],
+        [f, A, b],
+        names,
+        ["f", "A", "b"],
+    )
     return compile_function(function)
 
 
@@ -92,10 +109,14 @@ def daqp_options(name: str, preset: str, settings: Mapping[str, Any]) -> dict[st
     """The DAQP settings of a hierarchy backend: ``DAQP_TUNED``, the preset's, then ``options``; checked."""
     given = settings["options"] or {}
     if not isinstance(given, Mapping):
-        raise ValueError(f"backend {name!r}: setting options must be a table of DAQP settings, got {given!r}")
+        raise ValueError(
+            f"backend {name!r}: setting options must be a table of DAQP settings, got {given!r}"
+        )
     if not isinstance(settings["acceleration_bounds"], bool):
-        raise ValueError(f"backend {name!r}: setting acceleration_bounds must be true or false, "
-                         f"got {settings['acceleration_bounds']!r}")
+        raise ValueError(
+            f"backend {name!r}: setting acceleration_bounds must be true or false, "
+            f"got {settings['acceleration_bounds']!r}"
+        )
     options = {**DAQP_TUNED, **solver_options("daqp", preset), **given}
     check_options(name, options, daqp.Model().settings)
     return options
@@ -117,20 +138,34 @@ def break_points(nq: int) -> np.ndarray:
     return np.array([nq, nq + N_RCM, nq + N_RCM + N_TIP], dtype=np.intc)
 
 
-def daqp_data(H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray,
-              hi: np.ndarray) -> DaqpData:
+def daqp_data(
+    H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> DaqpData:
     """DAQP's data from the rows ``A = [tip (3); RCM (2)]`` of the instance's order: the RCM level first."""
     rows = np.ascontiguousarray(np.vstack([A[N_TIP:], A[:N_TIP]]))
     targets = np.concatenate([b[N_TIP:], b[:N_TIP]])
-    return DaqpData(np.ascontiguousarray(H), f, rows, np.concatenate([hi, targets]),
-                    np.concatenate([lo, targets]), break_points(lo.size))
+    return DaqpData(
+        np.ascontiguousarray(H),
+        f,
+        rows,
+        np.concatenate([hi, targets]),
+        np.concatenate([lo, targets]),
+        break_points(lo.size),
+    )
 
 
 def task_data(inst: "Instance", h0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``f, A, b`` of the hierarchy at an instance of any formulation (:func:`levels_function`)."""
     evaluate = levels_function(inst.nq)
-    out = evaluate(inst.J.ravel(order="F"), inst.v_d, inst.J_rcm.ravel(order="F"), inst.N.ravel(order="F"),
-                   inst.v_rcm, inst.JdH.ravel(order="F"), h0)
+    out = evaluate(
+        inst.J.ravel(order="F"),
+        inst.v_d,
+        inst.J_rcm.ravel(order="F"),
+        inst.N.ravel(order="F"),
+        inst.v_rcm,
+        inst.JdH.ravel(order="F"),
+        h0,
+    )
     f, A, b = (out[start:stop] for start, stop, _ in (evaluate.spans[k] for k in ("f", "A", "b")))
     return f.copy(), A.reshape(inst.nq, N_TIP + N_RCM).T.copy(), b.copy()
 
@@ -151,9 +186,16 @@ def box_residual(qdot: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     return float(max(0.0, np.max(lo - qdot), np.max(qdot - hi)))
 
 
-def step_result(qdot: np.ndarray | None, exitflag: int, status: str, accuracy: float, time_us: float,
-                name: str, rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                info: dict[str, Any]) -> StepResult:
+def step_result(
+    qdot: np.ndarray | None,
+    exitflag: int,
+    status: str,
+    accuracy: float,
+    time_us: float,
+    name: str,
+    rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    info: dict[str, Any],
+) -> StepResult:
     """The status rule of a hierarchical solve (the compiled tick's C code applies the same).
 
     - **failed** (hold): an exit flag that is not a point (DAQP could not
@@ -180,8 +222,18 @@ def step_result(qdot: np.ndarray | None, exitflag: int, status: str, accuracy: f
     if exitflag == CONSTRAINED_POINT:
         verdict, reason = Status.INACCURATE, f"{name}: {status}: a level could not be solved"
     elif rp > accuracy:
-        verdict, reason = Status.INACCURATE, f"{name}: the box is violated by {rp:.1e} (above {accuracy:g})"
+        verdict, reason = (
+            Status.INACCURATE,
+            f"{name}: the box is violated by {rp:.1e} (above {accuracy:g})",
+        )
     else:
         verdict, reason = Status.SOLVED, ""
-    return StepResult(qdot=np.array(qdot, dtype=float), status=verdict, solve_time_us=time_us,
-                      primal_residual=rp, reason=reason, x=np.array(qdot, dtype=float), info=info)
+    return StepResult(
+        qdot=np.array(qdot, dtype=float),
+        status=verdict,
+        solve_time_us=time_us,
+        primal_residual=rp,
+        reason=reason,
+        x=np.array(qdot, dtype=float),
+        info=info,
+    )

@@ -94,11 +94,20 @@ def tasks(inst: Instance, box: tuple[np.ndarray, np.ndarray] | None = None) -> T
     nq = inst.nq
     N = inst.N
     lo, hi = (inst.lb[:nq], inst.ub[:nq]) if box is None else box
-    return Tasks(J=inst.J, v_d=inst.v_d, Jr=N.T @ inst.J_rcm, vr=N.T @ inst.v_rcm, lo=lo, hi=hi,
-                 grad=grad_log_manipulability(inst.J, inst.JdH))
+    return Tasks(
+        J=inst.J,
+        v_d=inst.v_d,
+        Jr=N.T @ inst.J_rcm,
+        vr=N.T @ inst.v_rcm,
+        lo=lo,
+        hi=hi,
+        grad=grad_log_manipulability(inst.J, inst.JdH),
+    )
 
 
-def task_box(inst: Instance, problem: "Problem", acceleration_bounds: bool) -> tuple[np.ndarray, np.ndarray] | None:
+def task_box(
+    inst: Instance, problem: "Problem", acceleration_bounds: bool
+) -> tuple[np.ndarray, np.ndarray] | None:
     """The joint box of the hierarchy's levels: the instance's, with the acceleration bounds added.
 
     The bounds ``|qdot - qdot_prev| <= qdd_max dt`` of the problem's robot
@@ -113,20 +122,26 @@ def task_box(inst: Instance, problem: "Problem", acceleration_bounds: bool) -> t
         return None
     nq = inst.nq
     previous = np.zeros(nq) if inst.qdot_prev is None else inst.qdot_prev
-    return acceleration_box(inst.lb[:nq], inst.ub[:nq], previous, problem.qdd_max, problem.dt, xp=np)
+    return acceleration_box(
+        inst.lb[:nq], inst.ub[:nq], previous, problem.qdd_max, problem.dt, xp=np
+    )
 
 
-#: One level's QP, ``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``lb <= x <= ub``: qpsolvers' own problem type.
+#: One level's QP, ``min 1/2 x^T P x + q^T x`` s.t. ``A x = b``, ``lb <= x <= ub``: qpsolvers' own
+#: problem type.
 LevelQP = qpsolvers.Problem
 
 
-def level_problem(P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> LevelQP:
+def level_problem(
+    P: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> LevelQP:
     """A level's QP with equalities and a box only (no inequality rows G x <= h)."""
     return qpsolvers.Problem(P, q, A=A, b=b, lb=lb, ub=ub)
 
 
-def slack_level(t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.ndarray, np.ndarray],
-                eps: float) -> LevelQP:
+def slack_level(
+    t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.ndarray, np.ndarray], eps: float
+) -> LevelQP:
     """``min 1/2 |w|^2 + eps/2 |qdot|^2`` s.t. ``K qdot = k``, ``T qdot - w = v``, box; x = [qdot; w], w free.
 
     Parameters
@@ -146,8 +161,14 @@ def slack_level(t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.nd
     A = np.zeros((nk + nw, nq + nw))
     A[:nk, :nq], A[nk:, :nq], A[nk:, nq:] = K, T, -np.eye(nw)
     free = np.full(nw, np.inf)
-    return level_problem(P, np.zeros(nq + nw), A, np.concatenate([k, v]), np.concatenate([t.lo, -free]),
-                   np.concatenate([t.hi, free]))
+    return level_problem(
+        P,
+        np.zeros(nq + nw),
+        A,
+        np.concatenate([k, v]),
+        np.concatenate([t.lo, -free]),
+        np.concatenate([t.hi, free]),
+    )
 
 
 def rcm_level(t: Tasks, eps: float) -> LevelQP:
@@ -169,7 +190,9 @@ def manipulability_level(t: Tasks, x2: np.ndarray, h0: float, h1: float, eps: fl
     terms of (21) vanish on its feasible set.
     """
     A = np.vstack([t.Jr, t.J])
-    return level_problem((h1 + eps) * np.eye(t.nq), -h0 * t.grad, A, A @ x2, t.lo.copy(), t.hi.copy())
+    return level_problem(
+        (h1 + eps) * np.eye(t.nq), -h0 * t.grad, A, A @ x2, t.lo.copy(), t.hi.copy()
+    )
 
 
 def level_instance(inst: Instance, qp: LevelQP, level: str) -> Instance:
@@ -178,21 +201,54 @@ def level_instance(inst: Instance, qp: LevelQP, level: str) -> Instance:
     The kinematic fields are those of ``inst``; x starts with qdot, so the
     backend's ``qdot = x[:nq]`` is the level's qdot.
     """
-    return Instance(formulation=f"lexicographic:{level}", t=inst.t, q_state=inst.q_state, P=qp.P, q=qp.q, A=qp.A,
-                    b=qp.b, lb=qp.lb, ub=qp.ub, J=inst.J, J_rcm=inst.J_rcm, JdH=inst.JdH, N=inst.N, mu=inst.mu,
-                    tip=inst.tip, wrist=inst.wrist, rcm_error=inst.rcm_error, X_d=inst.X_d, v_d=inst.v_d,
-                    v_rcm=inst.v_rcm)
+    return Instance(
+        formulation=f"lexicographic:{level}",
+        t=inst.t,
+        q_state=inst.q_state,
+        P=qp.P,
+        q=qp.q,
+        A=qp.A,
+        b=qp.b,
+        lb=qp.lb,
+        ub=qp.ub,
+        J=inst.J,
+        J_rcm=inst.J_rcm,
+        JdH=inst.JdH,
+        N=inst.N,
+        mu=inst.mu,
+        tip=inst.tip,
+        wrist=inst.wrist,
+        rcm_error=inst.rcm_error,
+        X_d=inst.X_d,
+        v_d=inst.v_d,
+        v_rcm=inst.v_rcm,
+    )
 
 
 def level_record(level: str, step: StepResult, residual: float) -> dict[str, Any]:
     """What ``info["levels"]`` says about one level: its status, task residual |w*| and its QP's residuals."""
-    return {"level": level, "status": step.status.value, "task_residual": residual, "reason": step.reason,
-            "primal_residual": step.primal_residual, "dual_residual": step.dual_residual,
-            "duality_gap": step.duality_gap, "iterations": step.iterations, "solve_time_us": step.solve_time_us}
+    return {
+        "level": level,
+        "status": step.status.value,
+        "task_residual": residual,
+        "reason": step.reason,
+        "primal_residual": step.primal_residual,
+        "dual_residual": step.dual_residual,
+        "duality_gap": step.duality_gap,
+        "iterations": step.iterations,
+        "solve_time_us": step.solve_time_us,
+    }
 
 
-def cascade(inst: Instance, solvers: Sequence["Backend"], weights: Mapping[str, float], eps: float, dt: float,
-            name: str, box: tuple[np.ndarray, np.ndarray] | None = None) -> StepResult:
+def cascade(
+    inst: Instance,
+    solvers: Sequence["Backend"],
+    weights: Mapping[str, float],
+    eps: float,
+    dt: float,
+    name: str,
+    box: tuple[np.ndarray, np.ndarray] | None = None,
+) -> StepResult:
     """Solve the three levels in turn, each by its own backend of ``solvers``; never raises.
 
     Returns the last level's qdot.  Failure modes: level 1 fails -> a
@@ -233,7 +289,9 @@ def task_residual(t: Tasks, level: str, x: np.ndarray) -> float:
     return math.nan
 
 
-def level_qp(t: Tasks, level: str, anchor: np.ndarray | None, weights: Mapping[str, float], eps: float) -> LevelQP:
+def level_qp(
+    t: Tasks, level: str, anchor: np.ndarray | None, weights: Mapping[str, float], eps: float
+) -> LevelQP:
     """The QP of ``level`` given the previous level's box-clipped qdot ``anchor`` (None for the first)."""
     if level == "rcm":
         return rcm_level(t, eps)
@@ -242,14 +300,23 @@ def level_qp(t: Tasks, level: str, anchor: np.ndarray | None, weights: Mapping[s
     return manipulability_level(t, anchor, weights["h0"], weights["h1"], eps)
 
 
-def combine(steps: list[StepResult], records: list[dict[str, Any]], reason: str, t: Tasks, nq: int,
-            name: str) -> StepResult:
+def combine(
+    steps: list[StepResult],
+    records: list[dict[str, Any]],
+    reason: str,
+    t: Tasks,
+    nq: int,
+    name: str,
+) -> StepResult:
     """The cascade's :class:`StepResult` from its levels' steps (see :func:`cascade` for the rules)."""
     time_us = float(sum(s.solve_time_us for s in steps))
     iterations = int(sum(s.iterations for s in steps))
     internal = [s.info.get("internal_us", math.nan) for s in steps]
-    info: dict[str, Any] = {"levels": records, "internal_us": float(sum(internal)),
-                            "setup": any(s.info.get("setup", False) for s in steps)}
+    info: dict[str, Any] = {
+        "levels": records,
+        "internal_us": float(sum(internal)),
+        "setup": any(s.info.get("setup", False) for s in steps),
+    }
     good = [s for s in steps if s.ok]
     if not good:
         result = failed(reason, time_us, nq)
@@ -257,16 +324,29 @@ def combine(steps: list[StepResult], records: list[dict[str, Any]], reason: str,
         return result
     last = good[-1]
     qdot = last.qdot.copy()
-    info["rcm_residual"], info["tip_residual"] = task_residual(t, "rcm", qdot), task_residual(t, "tip", qdot)
+    info["rcm_residual"], info["tip_residual"] = (
+        task_residual(t, "rcm", qdot),
+        task_residual(t, "tip", qdot),
+    )
     info["level"] = len(good)
-    inaccurate = [f"{name}: level {LEVELS.index(r['level']) + 1} ({r['level']}) inaccurate: {r['reason']}"
-                  for r, s in zip(records, steps) if s.status is Status.INACCURATE]
+    inaccurate = [
+        f"{name}: level {LEVELS.index(r['level']) + 1} ({r['level']}) inaccurate: {r['reason']}"
+        for r, s in zip(records, steps)
+        if s.status is Status.INACCURATE
+    ]
     reasons = [reason] if reason else []
     status = Status.INACCURATE if reasons or inaccurate else Status.SOLVED
     return StepResult(
-        qdot=qdot, status=status, solve_time_us=time_us, iterations=iterations,
-        primal_residual=_largest(s.primal_residual for s in good), dual_residual=_largest(s.dual_residual for s in good),
-        duality_gap=_largest(s.duality_gap for s in good), reason="; ".join(reasons + inaccurate), x=qdot, info=info,
+        qdot=qdot,
+        status=status,
+        solve_time_us=time_us,
+        iterations=iterations,
+        primal_residual=_largest(s.primal_residual for s in good),
+        dual_residual=_largest(s.dual_residual for s in good),
+        duality_gap=_largest(s.duality_gap for s in good),
+        reason="; ".join(reasons + inaccurate),
+        x=qdot,
+        info=info,
     )
 
 

@@ -24,7 +24,8 @@ IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 IMPLICIT_METHODS = ("Radau", "BDF", "LSODA")
 PROJECTIONS = ("off", "output", "state")
 INITS = ("zeros", "random")
-#: Most forward-Euler substeps of one control period that ``substeps = "auto"`` may ask (nominal: ~100).
+#: Most forward-Euler substeps of one control period that ``substeps = "auto"`` may ask (nominal:
+#: ~100).
 MAX_SUBSTEPS = 100_000
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
@@ -70,7 +71,9 @@ class Gain:
         check_positive("beta", self.beta)
         check_positive("power", self.power)
         if not (isinstance(self.cap, (int, float)) and 1.0 <= self.cap < math.inf):
-            raise ValueError(f"setting cap={self.cap!r}: must be a finite number >= 1 (gamma = beta min(e^t, cap))")
+            raise ValueError(
+                f"setting cap={self.cap!r}: must be a finite number >= 1 (gamma = beta min(e^t, cap))"
+            )
 
     def __call__(self, t: float) -> float:
         """gamma(t), 1/s."""

@@ -21,8 +21,19 @@ import numpy as np
 
 from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.backends.network import (
-    INITS, IVP_METHODS, MAX_SUBSTEPS, PROJECTIONS, Convergence, Gain, Integration, Rhs,
-    box_outside, check_choice, check_positive, divergence, integrate,
+    INITS,
+    IVP_METHODS,
+    MAX_SUBSTEPS,
+    PROJECTIONS,
+    Convergence,
+    Gain,
+    Integration,
+    Rhs,
+    box_outside,
+    check_choice,
+    check_positive,
+    divergence,
+    integrate,
 )
 from qpbench.backends.solution import check_instance
 from qpbench.common.timing import Timer
@@ -30,6 +41,7 @@ from qpbench.common.timing import Timer
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
     from qpbench.model.problem import Problem
+
 
 class NeuralBackend(Backend):
     """A backend whose answer is the state of a neural network integrated in time.
@@ -127,7 +139,9 @@ class NeuralBackend(Backend):
         return np.zeros(size)
 
     # ------------------------------------------------------- subclass hooks
-    def _advance(self, inst: "Instance", dt: float, y: np.ndarray) -> Integration:  # pragma: no cover
+    def _advance(
+        self, inst: "Instance", dt: float, y: np.ndarray
+    ) -> Integration:  # pragma: no cover
         """Integrate the network over one period from ``y``."""
         raise NotImplementedError
 
@@ -142,8 +156,10 @@ class NeuralBackend(Backend):
     def _substeps(self, inst: "Instance", dt: float) -> int:
         """Forward-Euler substeps of one period: the setting, or enough for stability (``auto``).
 
-        ``auto`` refuses (``ValueError``, a failed step) a network so stiff that it would need more than
-        :data:`MAX_SUBSTEPS` per period (e.g. formulation ``soft``'s tip weight 1e7 in W), instead of
+        ``auto`` refuses (``ValueError``, a failed step) a network so stiff that it would need more
+        than
+        :data:`MAX_SUBSTEPS` per period (e.g. formulation ``soft``'s tip weight 1e7 in W), instead
+        of
         running for hours: an implicit integrator (``integrator = "Radau"``) is the way there.
         """
         if self.settings["substeps"] != "auto":
@@ -151,11 +167,15 @@ class NeuralBackend(Backend):
         fastest = self.gain(self.t + dt) * self._rate(inst)  # every schedule is nondecreasing
         substeps = max(1, math.ceil(dt * fastest)) if math.isfinite(fastest) else 1
         if substeps > MAX_SUBSTEPS:
-            raise ValueError(f"forward Euler would need {substeps:.3g} substeps per period for stability (gain x |W|_F "
-                             f"= {fastest:.3g} /s), more than {MAX_SUBSTEPS}: use integrator = 'Radau'")
+            raise ValueError(
+                f"forward Euler would need {substeps:.3g} substeps per period for stability (gain x |W|_F "
+                f"= {fastest:.3g} /s), more than {MAX_SUBSTEPS}: use integrator = 'Radau'"
+            )
         return substeps
 
-    def _integrate(self, inst: "Instance", dt: float, y: np.ndarray, rhs: Rhs, jac: Rhs) -> Integration:
+    def _integrate(
+        self, inst: "Instance", dt: float, y: np.ndarray, rhs: Rhs, jac: Rhs
+    ) -> Integration:
         """One period of y' = rhs(t, y) with the configured integrator, from neural time ``t``."""
         s = self.settings
         substeps = self._substeps(inst, dt) if s["integrator"] == "euler" else 0
@@ -195,7 +215,9 @@ class NeuralBackend(Backend):
         self.t += dt
         r = self._residual_vector(inst, run.y)
         res = float(np.abs(r).max())
-        reason = divergence(run.y, self._res, res, self.settings["divergence_floor"], self.growth_limit)
+        reason = divergence(
+            run.y, self._res, res, self.settings["divergence_floor"], self.growth_limit
+        )
         if reason:
             self._failure = f"neural state diverged: {reason} (t = {self.t:.4g} s, gamma = {self.gain(self.t):.3g})"
             return self._failure
@@ -227,15 +249,28 @@ class NeuralBackend(Backend):
             "box_excess": period.excess,
         }
         return StepResult(
-            qdot=x[: inst.nq].copy(), status=status, solve_time_us=0.0, iterations=period.steps, primal_residual=primal,
-            dual_residual=float(np.abs(period.r[:n]).max()), reason=reason, x=x.copy(), info=info,
+            qdot=x[: inst.nq].copy(),
+            status=status,
+            solve_time_us=0.0,
+            iterations=period.steps,
+            primal_residual=primal,
+            dual_residual=float(np.abs(period.r[:n]).max()),
+            reason=reason,
+            x=x.copy(),
+            info=info,
         )
 
     def _status(self, res: float, outside: int) -> tuple[Status, str]:
         if res > self.accuracy:
-            return Status.INACCURATE, f"neural state not converged: residual {res:.3g} > {self.accuracy:g}"
+            return (
+                Status.INACCURATE,
+                f"neural state not converged: residual {res:.3g} > {self.accuracy:g}",
+            )
         if outside and self.settings["projection"] == "off":
-            return Status.INACCURATE, f"qdot outside the joint box at {outside} joints (projection off)"
+            return (
+                Status.INACCURATE,
+                f"qdot outside the joint box at {outside} joints (projection off)",
+            )
         if outside:
             return Status.INACCURATE, f"qdot clipped to the joint box at {outside} joints"
         return Status.SOLVED, ""

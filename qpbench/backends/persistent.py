@@ -37,7 +37,9 @@ class PersistentBackend(Backend):
         super().__init__(preset, **settings)
         given = self.settings["options"] or {}
         if not isinstance(given, Mapping):
-            raise ValueError(f"backend {self.name!r}: setting options must be a table of solver options, got {given!r}")
+            raise ValueError(
+                f"backend {self.name!r}: setting options must be a table of solver options, got {given!r}"
+            )
         self.options = {**solver_options(self.solver, preset), **given}
         check_options(self.name, self.options, self.solver_settings())
         self._layout: tuple | None = None
@@ -64,7 +66,10 @@ class PersistentBackend(Backend):
         if reason:
             return failed(f"{self.name}: {reason}")
         layout = inst.layout()
-        fresh, self._layout = layout != self._layout, None  # stays None if this tick raises or fails
+        fresh, self._layout = (
+            layout != self._layout,
+            None,
+        )  # stays None if this tick raises or fails
         with Timer() as timer:
             if fresh:
                 self._setup(inst)
@@ -92,7 +97,9 @@ def option_names(settings: Any) -> list[str]:
     """The option names of a solver settings object (public non-callable attributes) or dict (its keys)."""
     if isinstance(settings, Mapping):
         return sorted(settings)
-    return sorted(a for a in dir(settings) if not a.startswith("_") and not callable(getattr(settings, a)))
+    return sorted(
+        a for a in dir(settings) if not a.startswith("_") and not callable(getattr(settings, a))
+    )
 
 
 def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> None:
@@ -105,16 +112,22 @@ def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> No
     known = option_names(settings)
     unknown = sorted(set(options) - set(known))
     if unknown:
-        raise ValueError(f"backend {backend!r}: unknown solver option(s) {unknown}; known: {', '.join(known)}")
+        raise ValueError(
+            f"backend {backend!r}: unknown solver option(s) {unknown}; known: {', '.join(known)}"
+        )
     for key, value in options.items():
         if isinstance(settings, Mapping):
             default = settings[key]
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not number or (isinstance(default, int) and not isinstance(value, int)):
-                raise ValueError(f"backend {backend!r}: option {key}={value!r}: expected {type(default).__name__}")
+                raise ValueError(
+                    f"backend {backend!r}: option {key}={value!r}: expected {type(default).__name__}"
+                )
             continue
         expected = type(getattr(settings, key)).__name__
         try:
             setattr(settings, key, value)
         except (TypeError, ValueError, AttributeError, OverflowError):
-            raise ValueError(f"backend {backend!r}: option {key}={value!r}: the solver takes a value of type {expected}") from None
+            raise ValueError(
+                f"backend {backend!r}: option {key}={value!r}: the solver takes a value of type {expected}"
+            ) from None

@@ -33,7 +33,8 @@ class Keywords:
 #: same solver settings under the same names.
 TOLERANCES: Mapping[str, Keywords] = MappingProxyType(
     {
-        # OSQP's default rule is eps_abs + eps_rel * (data norm), 1e-3 each: residuals reach ~3e-3 on (22).
+        # OSQP's default rule is eps_abs + eps_rel * (data norm), 1e-3 each: residuals reach ~3e-3
+        # on (22).
         "osqp": Keywords(abs=("eps_abs",), rel=("eps_rel",), default=1e-2),
         # ProxQP ignores its duality-gap tolerances unless asked to check the gap.
         "proxqp": Keywords(
@@ -43,11 +44,17 @@ TOLERANCES: Mapping[str, Keywords] = MappingProxyType(
             extra=MappingProxyType({"check_duality_gap": True}),
         ),
         "clarabel": Keywords(abs=("tol_feas", "tol_gap_abs"), rel=("tol_gap_rel",), default=1e-8),
-        "piqp": Keywords(abs=("eps_abs", "eps_duality_gap_abs"), rel=("eps_rel", "eps_duality_gap_rel"), default=1e-8),
+        "piqp": Keywords(
+            abs=("eps_abs", "eps_duality_gap_abs"),
+            rel=("eps_rel", "eps_duality_gap_rel"),
+            default=1e-8,
+        ),
         "daqp": Keywords(abs=("primal_tol", "dual_tol"), default=1e-6),
         # Goldfarb-Idnani dual active set: a direct method without tolerance settings.
         "quadprog": Keywords(abs=(), default=1e-9),
-        "highs": Keywords(abs=("primal_feasibility_tolerance", "dual_feasibility_tolerance"), default=1e-7),
+        "highs": Keywords(
+            abs=("primal_feasibility_tolerance", "dual_feasibility_tolerance"), default=1e-7
+        ),
         "qpalm": Keywords(abs=("eps_abs",), rel=("eps_rel",), default=1e-4),
         "scs": Keywords(abs=("eps_abs",), rel=("eps_rel",), default=1e-4),
         "cvxopt": Keywords(abs=("feastol",), default=1e-7),
@@ -58,6 +65,7 @@ TOLERANCES: Mapping[str, Keywords] = MappingProxyType(
 
 #: Status threshold at preset ``default`` for a solver missing from :data:`TOLERANCES`.
 UNKNOWN_DEFAULT_ACCURACY = 1e-6
+
 
 def default_accuracy(solver: str) -> float:
     """Absolute accuracy that ``solver``'s default settings aim at."""
@@ -75,6 +83,8 @@ def solver_options(solver: str, preset: str) -> dict[str, Any]:
     if eps is None:
         return {}
     if solver not in TOLERANCES:
-        raise ValueError(f"solver {solver!r} has no known tolerance keywords: use preset 'default' and options")
+        raise ValueError(
+            f"solver {solver!r} has no known tolerance keywords: use preset 'default' and options"
+        )
     keywords = TOLERANCES[solver]
     return {**{k: eps for k in keywords.abs}, **{k: 0.0 for k in keywords.rel}, **keywords.extra}

@@ -2,7 +2,8 @@
 
 A solver module declares, at its top level and as literals, what it provides::
 
-    PROVIDES = ("osqp-native",)                   # backend names; a pattern such as "qpsolvers:*" may stand for many
+    PROVIDES = ("osqp-native",)                   # backend names; a pattern such as "qpsolvers:*"
+    may stand for many
     ALIASES = {"osqp": "qpsolvers:osqp"}          # optional: other names of backends it provides
 
 and defines ``BACKENDS``, a mapping from backend name to a
@@ -56,7 +57,8 @@ from typing import Any, Callable
 from qpbench.backends.base import Backend
 
 Factory = Callable[..., Backend]
-#: ``factory_for(name, registry)`` of a solver module: the factory of a backend ``name`` made on demand.
+#: ``factory_for(name, registry)`` of a solver module: the factory of a backend ``name`` made on
+#: demand.
 Maker = Callable[[str, "Registry"], Factory]
 PACKAGE = "qpbench.solvers"
 #: The entry point group of third-party backends.
@@ -92,7 +94,8 @@ class Registry:
     available: dict[str, Factory]
     unavailable: dict[str, str]
     aliases: dict[str, str] = field(default_factory=dict)
-    #: ``pattern -> factory_for`` of the modules that make backends on demand (see the module docstring).
+    #: ``pattern -> factory_for`` of the modules that make backends on demand (see the module
+    #: docstring).
     makers: dict[str, Maker] = field(default_factory=dict)
     _made: dict[str, Factory] = field(default_factory=dict, repr=False, compare=False)
 
@@ -111,7 +114,9 @@ class Registry:
             return target, self.available[target]
         if target in self._made:
             return self._made[target].name, self._made[target]
-        maker = next((m for pattern, m in self.makers.items() if fnmatch.fnmatchcase(target, pattern)), None)
+        maker = next(
+            (m for pattern, m in self.makers.items() if fnmatch.fnmatchcase(target, pattern)), None
+        )
         if maker is not None and target not in self.unavailable:
             factory = self._made[target] = maker(target, self)
             return factory.name, factory
@@ -139,18 +144,37 @@ def declaration(path: Path) -> Declaration:
     """``PROVIDES`` and ``ALIASES`` of the solver module at ``path``, read from its source (no import)."""
     values: dict[str, Any] = {}
     for node in ast.parse(path.read_text(), filename=str(path)).body:
-        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        targets = (
+            node.targets
+            if isinstance(node, ast.Assign)
+            else [node.target]
+            if isinstance(node, ast.AnnAssign)
+            else []
+        )
         for target in targets:
-            if isinstance(target, ast.Name) and target.id in ("PROVIDES", "ALIASES") and node.value is not None:
+            if (
+                isinstance(target, ast.Name)
+                and target.id in ("PROVIDES", "ALIASES")
+                and node.value is not None
+            ):
                 try:
                     values[target.id] = ast.literal_eval(node.value)
                 except ValueError:
-                    raise RegistryError(f"{path}: {target.id} must be a literal (discovery reads it without importing)") from None
+                    raise RegistryError(
+                        f"{path}: {target.id} must be a literal (discovery reads it without importing)"
+                    ) from None
     provides, aliases = values.get("PROVIDES"), values.get("ALIASES", {})
     if not (isinstance(provides, tuple) and provides and all(isinstance(n, str) for n in provides)):
-        raise RegistryError(f"{path}: PROVIDES must be a non-empty tuple of backend names, e.g. PROVIDES = ('my-solver',)")
-    if not (isinstance(aliases, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in aliases.items())):
-        raise RegistryError(f"{path}: ALIASES must be a dict of names, e.g. ALIASES = {{'osqp': 'qpsolvers:osqp'}}")
+        raise RegistryError(
+            f"{path}: PROVIDES must be a non-empty tuple of backend names, e.g. PROVIDES = ('my-solver',)"
+        )
+    if not (
+        isinstance(aliases, dict)
+        and all(isinstance(k, str) and isinstance(v, str) for k, v in aliases.items())
+    ):
+        raise RegistryError(
+            f"{path}: ALIASES must be a dict of names, e.g. ALIASES = {{'osqp': 'qpsolvers:osqp'}}"
+        )
     return Declaration(path.name, provides, aliases)
 
 
@@ -165,24 +189,35 @@ class Source:
 def folder_sources(folder: Path, package: str) -> list[Source]:
     """The modules ``folder/*.py`` (except ``_*.py``) of the importable package ``package``."""
     paths = [path for path in sorted(Path(folder).glob("*.py")) if not path.name.startswith("_")]
-    return [Source(declaration(path), lambda stem=path.stem: importlib.import_module(f"{package}.{stem}"))
-            for path in paths]
+    return [
+        Source(
+            declaration(path), lambda stem=path.stem: importlib.import_module(f"{package}.{stem}")
+        )
+        for path in paths
+    ]
 
 
 def entry_point_sources(group: str = ENTRY_POINTS) -> list[Source]:
     """The modules of the entry points of ``group`` installed here, each declared by its entry point's name."""
-    return [Source(Declaration(f"{ep.value} (entry point {ep.name!r})", (ep.name,)), ep.load)
-            for ep in importlib.metadata.entry_points(group=group)]
+    return [
+        Source(Declaration(f"{ep.value} (entry point {ep.name!r})", (ep.name,)), ep.load)
+        for ep in importlib.metadata.entry_points(group=group)
+    ]
 
 
 def loaded_declaration(source: Source, module: ModuleType) -> Declaration:
     """What an imported module provides: its ``PROVIDES`` and ``ALIASES``, covering its declared names."""
     declared = source.declaration
-    provides, aliases = getattr(module, "PROVIDES", declared.provides), getattr(module, "ALIASES", declared.aliases)
+    provides, aliases = (
+        getattr(module, "PROVIDES", declared.provides),
+        getattr(module, "ALIASES", declared.aliases),
+    )
     loaded = Declaration(declared.module, tuple(provides), dict(aliases))
     missing = [name for name in declared.provides if name not in loaded.provides]
     if missing:
-        raise RegistryError(f"{declared.module}: declares {missing[0]!r}, which its PROVIDES {loaded.provides} lacks")
+        raise RegistryError(
+            f"{declared.module}: declares {missing[0]!r}, which its PROVIDES {loaded.provides} lacks"
+        )
     return loaded
 
 
@@ -199,7 +234,9 @@ def discover_sources(sources: list[Source]) -> Registry:
     _check_unique([source.declaration for source in sources])
     available: dict[str, Factory] = {}
     unavailable: dict[str, str] = {}
-    aliases = {alias: target for source in sources for alias, target in source.declaration.aliases.items()}
+    aliases = {
+        alias: target for source in sources for alias, target in source.declaration.aliases.items()
+    }
     origin: dict[str, str] = {}
     makers: dict[str, Maker] = {}
     deferred: list[str] = []
@@ -220,11 +257,17 @@ def discover_sources(sources: list[Source]) -> Registry:
             makers.update({pattern: maker for pattern in decl.provides if _is_pattern(pattern)})
         for name, factory in defined.items():
             if not decl.covers(name):
-                raise RegistryError(f"{decl.module}: backend {name!r} is not declared in its PROVIDES {decl.provides}")
+                raise RegistryError(
+                    f"{decl.module}: backend {name!r} is not declared in its PROVIDES {decl.provides}"
+                )
             if name in available or name in deferred:
-                raise RegistryError(f"backend {name!r} is defined twice: in {origin[name]} and {decl.module}")
+                raise RegistryError(
+                    f"backend {name!r} is defined twice: in {origin[name]} and {decl.module}"
+                )
             if factory is None and maker is None:
-                raise RegistryError(f"{decl.module}: backend {name!r} is None in BACKENDS but the module has no factory_for")
+                raise RegistryError(
+                    f"{decl.module}: backend {name!r} is None in BACKENDS but the module has no factory_for"
+                )
             origin[name] = decl.module
             if factory is None:
                 deferred.append(name)
@@ -232,11 +275,17 @@ def discover_sources(sources: list[Source]) -> Registry:
                 available[name] = factory
         for name in decl.provides:
             if name not in defined and name not in unavailable and not _is_pattern(name):
-                unavailable[name] = f"{decl.module} declares it in PROVIDES but its BACKENDS has no such backend"
+                unavailable[name] = (
+                    f"{decl.module} declares it in PROVIDES but its BACKENDS has no such backend"
+                )
     clash = sorted(set(aliases) & {*available, *deferred})
     if clash:
-        raise RegistryError(f"{clash[0]!r} is both a backend and an alias (of {aliases[clash[0]]!r})")
-    registry = Registry(available=available, unavailable=unavailable, aliases=aliases, makers=makers)
+        raise RegistryError(
+            f"{clash[0]!r} is both a backend and an alias (of {aliases[clash[0]]!r})"
+        )
+    registry = Registry(
+        available=available, unavailable=unavailable, aliases=aliases, makers=makers
+    )
     for name in deferred:  # made once every module is imported: they may build on any other backend
         try:
             available[name] = registry.factory(name)
@@ -255,7 +304,9 @@ def _check_unique(declarations: list[Declaration]) -> None:
     for decl in declarations:
         for name in (*decl.provides, *decl.aliases):
             if name in seen:
-                raise RegistryError(f"backend {name!r} is defined twice: in {seen[name]} and {decl.module}")
+                raise RegistryError(
+                    f"backend {name!r} is defined twice: in {seen[name]} and {decl.module}"
+                )
             seen[name] = decl.module
 
 

@@ -49,10 +49,21 @@ def check_instance(inst: "Instance", convex: bool = True) -> str:
         return ""
     P, q, A, b, lb, ub = inst.P, inst.q, inst.A, inst.b, inst.lb, inst.ub
     n, m = P.shape[0], A.shape[0]
-    if (P.shape, q.shape, A.shape, b.shape, lb.shape, ub.shape) != ((n, n), (n,), (m, n), (m,), (n,), (n,)):
+    if (P.shape, q.shape, A.shape, b.shape, lb.shape, ub.shape) != (
+        (n, n),
+        (n,),
+        (m, n),
+        (m,),
+        (n,),
+        (n,),
+    ):
         return _shape_error(inst, n, m)
-    if not math.isfinite(inst.qp_data()[: n * n + n + m * n + m].sum()):  # P, q, A, b: one NaN or inf makes it so
-        bad = next(name for name in ("P", "q", "A", "b") if not np.isfinite(getattr(inst, name)).all())
+    if not math.isfinite(
+        inst.qp_data()[: n * n + n + m * n + m].sum()
+    ):  # P, q, A, b: one NaN or inf makes it so
+        bad = next(
+            name for name in ("P", "q", "A", "b") if not np.isfinite(getattr(inst, name)).all()
+        )
         return f"{bad} has non-finite entries"
     if not (lb <= ub).all():  # false at a NaN bound too; infinite bounds are allowed
         i = int(np.flatnonzero(~(lb <= ub))[0])
@@ -113,8 +124,9 @@ class Residuals:
     def __init__(self) -> None:
         self._functions: dict[tuple[int, int], FlatEvaluator] = {}
 
-    def __call__(self, inst: "Instance", x: np.ndarray, y: np.ndarray | None,
-                 z_box: np.ndarray | None) -> tuple[float, float, float]:
+    def __call__(
+        self, inst: "Instance", x: np.ndarray, y: np.ndarray | None, z_box: np.ndarray | None
+    ) -> tuple[float, float, float]:
         m, n = inst.A.shape
         function = self._functions.get((n, m))
         if function is None:
@@ -133,13 +145,23 @@ def packed_residual_function(n: int, m: int) -> ca.Function:
     function = build_residual_function(n, m)
     data = ca.SX.sym("data", n * n + n + m * n + m + 2 * n)
     sizes = np.cumsum([0, n * n, n, m * n, m, n, n]).tolist()
-    pieces = [ca.reshape(data[a:b], function.size_in(i)) for i, (a, b) in enumerate(itertools.pairwise(sizes))]
+    pieces = [
+        ca.reshape(data[a:b], function.size_in(i))
+        for i, (a, b) in enumerate(itertools.pairwise(sizes))
+    ]
     x, y, z = ca.SX.sym("x", n), ca.SX.sym("y", m), ca.SX.sym("z_box", n)
-    return ca.Function(f"{function.name()}_packed", [data, x, y, z], function.call([*pieces, x, y, z]),
-                       ["data", "x", "y", "z_box"], function.name_out())
+    return ca.Function(
+        f"{function.name()}_packed",
+        [data, x, y, z],
+        function.call([*pieces, x, y, z]),
+        ["data", "x", "y", "z_box"],
+        function.name_out(),
+    )
 
 
-def residuals(inst: "Instance", x: np.ndarray, y: np.ndarray | None, z_box: np.ndarray | None) -> tuple[float, float, float]:
+def residuals(
+    inst: "Instance", x: np.ndarray, y: np.ndarray | None, z_box: np.ndarray | None
+) -> tuple[float, float, float]:
     """:class:`Residuals` for a one-off call (compiles or loads the function each time)."""
     return Residuals()(inst, x, y, z_box)
 
@@ -168,23 +190,45 @@ def step_result(
     """
     x, status = out.x, out.status
     if x is not None:
-        x = np.array(x, dtype=float)  # the solver's array may be its own buffer, overwritten by its next solve
+        x = np.array(
+            x, dtype=float
+        )  # the solver's array may be its own buffer, overwritten by its next solve
     if x is None or not math.isfinite(x.sum()):  # one NaN or inf makes the sum so
-        return failed(f"{name}: no solution ({status or 'the solver gave no status'})", solve_time_us)
+        return failed(
+            f"{name}: no solution ({status or 'the solver gave no status'})", solve_time_us
+        )
     if not out.found and any(word in status.lower() for word in FAILURE_WORDS):
         return failed(f"{name}: {status}", solve_time_us)
     rp, rd, gap = (residuals or Residuals())(inst, x, out.y, out.z_box)
     if not out.found:
-        verdict, reason = Status.INACCURATE, f"{name}: {status or 'no success reported'} (primal residual {rp:.1e})"
+        verdict, reason = (
+            Status.INACCURATE,
+            f"{name}: {status or 'no success reported'} (primal residual {rp:.1e})",
+        )
     elif max(rp, rd, gap) > accuracy:
         verdict = Status.INACCURATE
-        reason = f"{name}: residuals above {accuracy:g}: primal {rp:.1e}, dual {rd:.1e}, gap {gap:.1e}"
+        reason = (
+            f"{name}: residuals above {accuracy:g}: primal {rp:.1e}, dual {rd:.1e}, gap {gap:.1e}"
+        )
     else:
         verdict, reason = Status.SOLVED, ""
     info = {} if info is None else info
-    info["found"] = bool(out.found)  # the solver's own success (qpsolvers' and qpbenchmark's "found")
-    info["y"], info["z_box"] = out.y, out.z_box  # the multipliers, valid until the backend's next step
+    info["found"] = bool(
+        out.found
+    )  # the solver's own success (qpsolvers' and qpbenchmark's "found")
+    info["y"], info["z_box"] = (
+        out.y,
+        out.z_box,
+    )  # the multipliers, valid until the backend's next step
     return StepResult(
-        qdot=x[: inst.nq], status=verdict, solve_time_us=solve_time_us, iterations=out.iterations,
-        primal_residual=rp, dual_residual=rd, duality_gap=gap, reason=reason, x=x, info=info,
+        qdot=x[: inst.nq],
+        status=verdict,
+        solve_time_us=solve_time_us,
+        iterations=out.iterations,
+        primal_residual=rp,
+        dual_residual=rd,
+        duality_gap=gap,
+        reason=reason,
+        x=x,
+        info=info,
     )

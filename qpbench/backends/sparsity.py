@@ -88,7 +88,9 @@ class RowStack:
     def matrix(self, A: np.ndarray) -> sp.csc_matrix:
         """``[A; D]`` as a CSC matrix."""
         pattern = self.pattern
-        return sp.csc_matrix((self.values(A).copy(), pattern.rows, pattern.indptr), shape=pattern.shape)
+        return sp.csc_matrix(
+            (self.values(A).copy(), pattern.rows, pattern.indptr), shape=pattern.shape
+        )
 
 
 def gather(inst: "Instance", parts: list[tuple[str, np.ndarray | None]]) -> np.ndarray:

@@ -34,8 +34,15 @@ from qpbench.report import html as html_report
 from qpbench.report import tables
 from qpbench.report.folder import render as render_folder
 from qpbench.report.stress_report import write_stress_report
-from qpbench.report.terminal import (comparison_progress, console, out_console, print_warnings, progress_bar,
-                                     show_folder, stop)
+from qpbench.report.terminal import (
+    comparison_progress,
+    console,
+    out_console,
+    print_warnings,
+    progress_bar,
+    show_folder,
+    stop,
+)
 from qpbench.sim.harness import run_ticks
 
 
@@ -62,8 +69,12 @@ def list_problems_and_backends() -> None:
         table.add_column(column)
     for kind, names in groups.items():
         for i, name in enumerate(names):
-            table.add_row(KINDS.get(kind, kind) if i == 0 else "", name, ", ".join(aliases.get(name, [])),
-                          end_section=i == len(names) - 1)
+            table.add_row(
+                KINDS.get(kind, kind) if i == 0 else "",
+                name,
+                ", ".join(aliases.get(name, [])),
+                end_section=i == len(names) - 1,
+            )
     out_console.print(table)
     if registry.unavailable:
         table = Table(title="backends unavailable here")
@@ -78,22 +89,50 @@ def list_problems_and_backends() -> None:
 def show(problem_name: str, formulation: str | None) -> None:
     formulations = [formulation] if formulation else list(FORMULATIONS)
     table = Table(title=f"{problem_name}: problem (22) at q0, t = 0")
-    for column in ("formulation", "x", "rows A", "rank A", "consistent", "LS residual", "min eig P", "cond W", "mu", "|E_rcm| [mm]"):
+    for column in (
+        "formulation",
+        "x",
+        "rows A",
+        "rank A",
+        "consistent",
+        "LS residual",
+        "min eig P",
+        "cond W",
+        "mu",
+        "|E_rcm| [mm]",
+    ):
         table.add_column(Text(column), justify="right")  # Text: "[mm]" is no markup
     for f in formulations:
         problem = qpbench.load_problem(problem_name, formulation=f)
         inst = problem.instance(problem.q0, 0.0)
         d = inst.diagnostics()
         table.add_row(
-            f, str(inst.n), str(d["rows_A"]), str(d["rank_A"]), str(d["consistent"]), f"{d['eq_residual']:.1e}",
-            f"{d['min_eig_P']:.3g}", f"{d['cond_W']:.2e}", f"{d['mu']:.4f}", f"{d['rcm_error_mm']:.2e}",
+            f,
+            str(inst.n),
+            str(d["rows_A"]),
+            str(d["rank_A"]),
+            str(d["consistent"]),
+            f"{d['eq_residual']:.1e}",
+            f"{d['min_eig_P']:.3g}",
+            f"{d['cond_W']:.2e}",
+            f"{d['mu']:.4f}",
+            f"{d['rcm_error_mm']:.2e}",
         )
     out_console.print(table)
 
 
 @user_errors
-def run(problem_name: str, solver: str, plant: str, formulation: str | None, duration: float | None, seed: int,
-         preset: str, assignments: tuple[str, ...], json_file: Path | None) -> None:
+def run(
+    problem_name: str,
+    solver: str,
+    plant: str,
+    formulation: str | None,
+    duration: float | None,
+    seed: int,
+    preset: str,
+    assignments: tuple[str, ...],
+    json_file: Path | None,
+) -> None:
     settings = parse_settings(assignments)
     name = resolve_backends(parse_solvers(solver), preset, settings)[0]
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
@@ -103,8 +142,14 @@ def run(problem_name: str, solver: str, plant: str, formulation: str | None, dur
     backend = qpbench.backend(name, preset=preset, **settings)
     with progress_bar() as bar:
         task = bar.add_task(name, total=1.0)
-        result = qpbench.run(problem, backend, plant=plant, duration=duration, seed=seed,
-                             progress=lambda f: bar.update(task, completed=f))
+        result = qpbench.run(
+            problem,
+            backend,
+            plant=plant,
+            duration=duration,
+            seed=seed,
+            progress=lambda f: bar.update(task, completed=f),
+        )
     summary = files.json_ready({**result.summary, "preset": preset, "settings": settings})
     if json_file:
         files.write_json(json_file, summary)
@@ -113,24 +158,53 @@ def run(problem_name: str, solver: str, plant: str, formulation: str | None, dur
 
 
 @user_errors
-def compare(problem_name: str, solvers: str, plant: str, formulation: str | None, duration: float | None,
-             seed: int, out: Path | None, rerun: bool, mu_gain: bool, jobs: int = 1, series_every: int = 1,
-             preset: str = "default", assignments: tuple[str, ...] = (), scheduler: str | None = None) -> None:
+def compare(
+    problem_name: str,
+    solvers: str,
+    plant: str,
+    formulation: str | None,
+    duration: float | None,
+    seed: int,
+    out: Path | None,
+    rerun: bool,
+    mu_gain: bool,
+    jobs: int = 1,
+    series_every: int = 1,
+    preset: str = "default",
+    assignments: tuple[str, ...] = (),
+    scheduler: str | None = None,
+) -> None:
     settings = parse_settings(assignments)
     names = parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
     target = out or Path("out") / f"{problem.name}-{problem.formulation}"
-    bar = progress_bar()  # started by the first progress report: an input error prints only its line
+    bar = (
+        progress_bar()
+    )  # started by the first progress report: an input error prints only its line
     try:
         with interrupts_as_keyboard_interrupt():
-            outcome = api.compare(problem, names, target, plant=plant, duration=duration, seed=seed,
-                                  mu_gain=mu_gain, jobs=jobs, scheduler=scheduler, series_every=series_every,
-                                  rerun=rerun, preset=preset, settings=settings,
-                                  progress=comparison_progress(bar, parallel=jobs > 1 or scheduler is not None))
+            outcome = api.compare(
+                problem,
+                names,
+                target,
+                plant=plant,
+                duration=duration,
+                seed=seed,
+                mu_gain=mu_gain,
+                jobs=jobs,
+                scheduler=scheduler,
+                series_every=series_every,
+                rerun=rerun,
+                preset=preset,
+                settings=settings,
+                progress=comparison_progress(bar, parallel=jobs > 1 or scheduler is not None),
+            )
     except KeyboardInterrupt:
         stop(bar)
         kept = len(list(target.glob("runs/*/*.json")))
-        console.print(f"qpbench: interrupted; {kept} finished runs are kept in {target}/: the same command resumes")
+        console.print(
+            f"qpbench: interrupted; {kept} finished runs are kept in {target}/: the same command resumes"
+        )
         sys.exit(INTERRUPTED)
     finally:
         stop(bar)
@@ -140,10 +214,21 @@ def compare(problem_name: str, solvers: str, plant: str, formulation: str | None
 
 
 @user_errors
-def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str, duration: float | None,
-            preset: str, assignments: tuple[str, ...], out: Path, rerun: bool, jobs: int,
-            series_every: int, floor_settings: FloorSettings | None = None,
-            scheduler: str | None = None) -> None:
+def stress_suite(
+    solvers: str,
+    scenarios: str,
+    formulations: str,
+    plant: str,
+    duration: float | None,
+    preset: str,
+    assignments: tuple[str, ...],
+    out: Path,
+    rerun: bool,
+    jobs: int,
+    series_every: int,
+    floor_settings: FloorSettings | None = None,
+    scheduler: str | None = None,
+) -> None:
     names = names_of(scenarios, "--scenarios")
     forms = names_of(formulations, "--formulations")
     for formulation in forms:
@@ -153,8 +238,22 @@ def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str, du
     for name in names:
         for formulation in forms:
             console.print(f"[bold]{name} ({formulation})[/bold]")
-            compare(name, solvers, plant, formulation, duration, 0, stress.folder(out, name, formulation), rerun,
-                     False, jobs, series_every, preset, assignments, scheduler)
+            compare(
+                name,
+                solvers,
+                plant,
+                formulation,
+                duration,
+                0,
+                stress.folder(out, name, formulation),
+                rerun,
+                False,
+                jobs,
+                series_every,
+                preset,
+                assignments,
+                scheduler,
+            )
     if floor_settings is not None:
         floors(out, names, forms, floor_settings, jobs)
         for name in names:
@@ -164,22 +263,27 @@ def stress_suite(solvers: str, scenarios: str, formulations: str, plant: str, du
     console.print(f"stress suite in {out}/: {', '.join(p.name for p in paths)}")
 
 
-def floors(out: Path, names: list[str], forms: list[str], settings: FloorSettings,
-            jobs: int) -> None:
+def floors(
+    out: Path, names: list[str], forms: list[str], settings: FloorSettings, jobs: int
+) -> None:
     """The floors of the suite's unsafe runs, a line each; an interrupt keeps what is recorded."""
+
     def report(label: str, done: int, total: int, record: dict[str, Any]) -> None:
         kin = record.get("kinematic") or {}
         rcm = kin.get("rcm_max_mm", float("nan"))
-        what = record.get("error") or (f"kinematic RCM max {rcm:.3g} mm, "
-                                       f"{'safe' if kin.get('safe') else 'unsafe'}")
+        what = record.get("error") or (
+            f"kinematic RCM max {rcm:.3g} mm, {'safe' if kin.get('safe') else 'unsafe'}"
+        )
         console.print(f"floor {done}/{total} {label}: {what}")
 
     try:
         with interrupts_as_keyboard_interrupt():
             stress.compute_floors(out, names, forms, settings, jobs, report)
     except KeyboardInterrupt:
-        console.print(f"qpbench: interrupted; the floors recorded so far are kept in {out}/: "
-                      "the same command resumes")
+        console.print(
+            f"qpbench: interrupted; the floors recorded so far are kept in {out}/: "
+            "the same command resumes"
+        )
         sys.exit(INTERRUPTED)
 
 
@@ -193,8 +297,17 @@ def report(directory: Path) -> None:
 
 
 @user_errors
-def video(problem_name: str, solver: str | None, solvers: str | None, out: Path | None, duration: float | None,
-           plant: str, formulation: str | None, fps: int, size: str) -> None:
+def video(
+    problem_name: str,
+    solver: str | None,
+    solvers: str | None,
+    out: Path | None,
+    duration: float | None,
+    plant: str,
+    formulation: str | None,
+    fps: int,
+    size: str,
+) -> None:
     from qpbench.report.video import RenderingUnavailable, make_video, parse_size
 
     if not (solver or solvers):
@@ -203,7 +316,9 @@ def video(problem_name: str, solver: str | None, solvers: str | None, out: Path 
     panel = parse_size(size)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     run_ticks(problem, duration)
-    out = files.writable_file(out or Path("out") / f"{problem.name}-{'-'.join(map(files.file_stem, names))}.mp4")
+    out = files.writable_file(
+        out or Path("out") / f"{problem.name}-{'-'.join(map(files.file_stem, names))}.mp4"
+    )
     with progress_bar() as bar:
         rows: dict[str, TaskID] = {}
 
@@ -220,8 +335,15 @@ def video(problem_name: str, solver: str | None, solvers: str | None, out: Path 
 
 
 @user_errors
-def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repeats: int, seed: int,
-           out: Path | None) -> None:
+def bench(
+    problem_name: str,
+    n_instances: int,
+    solvers: str,
+    presets: str,
+    repeats: int,
+    seed: int,
+    out: Path | None,
+) -> None:
     from qpbench.experiments import bench as instance_bench
     from qpbench.experiments import test_set as test_set_
 
@@ -233,7 +355,9 @@ def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repea
     chosen = [p.strip() for p in presets.split(",") if p.strip()]
     unknown = [p for p in chosen if p not in instance_bench.PRESETS]
     if unknown or not chosen:
-        raise ValueError(f"--presets: unknown {unknown}; choose from {', '.join(instance_bench.PRESETS)}")
+        raise ValueError(
+            f"--presets: unknown {unknown}; choose from {', '.join(instance_bench.PRESETS)}"
+        )
     problem = qpbench.load_problem(problem_name, seed=seed)
     run_ticks(problem)
     out = files.writable_folder(out or Path("out") / f"bench-{problem.name}")
@@ -243,10 +367,19 @@ def bench(problem_name: str, n_instances: int, solvers: str, presets: str, repea
     with progress_bar() as bar:
         task = bar.add_task("solving", total=len(names) * len(chosen) * len(instance_bench.MODES))
         rows = instance_bench.run_benchmark(
-            test_set, {n: available[n] for n in names}, chosen, repeats,
+            test_set,
+            {n: available[n] for n in names},
+            chosen,
+            repeats,
             progress=lambda label: bar.update(task, advance=1, description=label),
         )
-    meta = {"problem": problem.name, "seed": seed, "repeats": repeats, "presets": chosen, "backends": names}
+    meta = {
+        "problem": problem.name,
+        "seed": seed,
+        "repeats": repeats,
+        "presets": chosen,
+        "backends": names,
+    }
     bench_report.write_outputs(out, rows, test_set, meta)
     record_environment(out)
     out_console.print((out / "report.md").read_text())
@@ -262,21 +395,35 @@ def render_bench(out: Path) -> None:
 
 
 @user_errors
-def perf(problem_name: str, solvers: str, ticks: int, formulation: str | None, preset: str = "default",
-          assignments: tuple[str, ...] = ()) -> None:
+def perf(
+    problem_name: str,
+    solvers: str,
+    ticks: int,
+    formulation: str | None,
+    preset: str = "default",
+    assignments: tuple[str, ...] = (),
+) -> None:
     from qpbench.experiments.perf import PIECES, fused_summary, run_perf
 
     settings = parse_settings(assignments)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     if problem.formulation == "condensed":
-        raise ValueError("perf compares against the naive path of (22) with psi, which formulation 'condensed' "
-                         "eliminates: use --formulation paper or projected")
+        raise ValueError(
+            "perf compares against the naive path of (22) with psi, which formulation 'condensed' "
+            "eliminates: use --formulation paper or projected"
+        )
     run_ticks(problem, ticks * problem.dt)
     with progress_bar() as bar:
         task = bar.add_task("timing", total=len(names) + 4)
-        rows, plant = run_perf(problem, names, ticks, progress=lambda label: bar.update(task, advance=1, description=label),
-                               preset=preset, settings=settings)
+        rows, plant = run_perf(
+            problem,
+            names,
+            ticks,
+            progress=lambda label: bar.update(task, advance=1, description=label),
+            preset=preset,
+            settings=settings,
+        )
     rows = sorted(rows, key=lambda r: r["tick_median_us"])
     for stat, label in (("median", "medians"), ("p99", "99th percentiles")):
         title = f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control tick, {label}"
@@ -285,7 +432,10 @@ def perf(problem_name: str, solvers: str, ticks: int, formulation: str | None, p
         for header in ["backend", *PIECES, *extra]:
             table.add_column(header, justify="right")
         for row in rows:
-            cells = ["-" if math.isnan(row[f"{k}_{stat}_us"]) else f"{row[f'{k}_{stat}_us']:.1f}" for k in PIECES]
+            cells = [
+                "-" if math.isnan(row[f"{k}_{stat}_us"]) else f"{row[f'{k}_{stat}_us']:.1f}"
+                for k in PIECES
+            ]
             if extra:
                 cells += [f"{row['naive_ratio']:.2f}", f"{row['failed_pct']:.0f}"]
             table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
@@ -308,40 +458,73 @@ def export_controller(problem_name: str, solver: str, out: Path, formulation: st
     form = "hierarchy" if solver == "daqp-hqp" else problem.formulation
     out_console.print(f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/")
     for key in ("DAQP_INCLUDE", "DAQP_LIB"):
-        out_console.print(next(line for line in make.splitlines() if line.startswith(f"{key} ?=")).replace(" ?= ", "="))
+        out_console.print(
+            next(line for line in make.splitlines() if line.startswith(f"{key} ?=")).replace(
+                " ?= ", "="
+            )
+        )
     out_console.print(f"build: make -C {out}   (docs/deploy.md)")
 
 
 @user_errors
-def sweep(problem: str, seeds: int, solvers: str, out: Path, workers: int | None, scheduler: str | None,
-           duration: float | None, formulation: str | None, plant: str, preset: str = "default",
-           assignments: tuple[str, ...] = ()) -> None:
+def sweep(
+    problem: str,
+    seeds: int,
+    solvers: str,
+    out: Path,
+    workers: int | None,
+    scheduler: str | None,
+    duration: float | None,
+    formulation: str | None,
+    plant: str,
+    preset: str = "default",
+    assignments: tuple[str, ...] = (),
+) -> None:
     from qpbench.experiments.executors import ClusterError
     from qpbench.report.sweep_report import STAT_COLUMNS, backend_stats
 
     counts, bar, rows = {"crashed": 0, "failed": 0}, progress_bar(), []
 
     def advance(result: dict[str, Any] | None, done: int, total: int) -> None:
-        if not rows:  # the first call, once the tasks are submitted: bad input has been reported before
+        if (
+            not rows
+        ):  # the first call, once the tasks are submitted: bad input has been reported before
             bar.start()
             rows.append(bar.add_task("", total=total))
         if result is not None:
             counts["crashed"] += bool(result.get("error"))
             counts["failed"] += (result.get("failures") or 0) > 0
-        bar.update(rows[0], completed=done,
-                   description=f"{done}/{total} runs, {counts['crashed']} crashed, {counts['failed']} w/ failed ticks")
+        bar.update(
+            rows[0],
+            completed=done,
+            description=f"{done}/{total} runs, {counts['crashed']} crashed, {counts['failed']} w/ failed ticks",
+        )
 
     try:
-        outcome = qpbench.sweep(problem, parse_solvers(solvers), seeds, out, workers=workers, scheduler=scheduler,
-                                duration=duration, formulation=formulation, plant=plant, preset=preset,
-                                settings=parse_settings(assignments), progress=advance)
+        outcome = qpbench.sweep(
+            problem,
+            parse_solvers(solvers),
+            seeds,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            duration=duration,
+            formulation=formulation,
+            plant=plant,
+            preset=preset,
+            settings=parse_settings(assignments),
+            progress=advance,
+        )
     except ClusterError as exc:
         stop(bar)
         click.echo(f"qpbench: error: {exc}; finished runs are kept in {out}/", err=True)
         raise SystemExit(1) from None
     except KeyboardInterrupt:
         stop(bar)
-        console.print(f"interrupted: finished runs are kept in {out}/; run the same command to continue", soft_wrap=True)
+        console.print(
+            f"interrupted: finished runs are kept in {out}/; run the same command to continue",
+            soft_wrap=True,
+        )
         raise SystemExit(130) from None
     stop(bar)
     if outcome.kept:

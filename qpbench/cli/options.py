@@ -33,8 +33,14 @@ class InputError(click.ClickException):
 class OneLineGroup(click.Group):
     """A group whose usage errors (click's own) are one line, like every other error, and exit 2."""
 
-    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, complete_var: str | None = None,
-             standalone_mode: bool = True, **extra: Any) -> Any:
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
         try:
             value = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.UsageError as exc:
@@ -77,7 +83,9 @@ class Duration(click.ParamType):
 
     name = "seconds"
 
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> float:
         try:
             seconds = float(value)
         except (TypeError, ValueError):
@@ -88,37 +96,62 @@ class Duration(click.ParamType):
 
 
 formulation_option = click.option(
-    "--formulation", type=click.Choice(FORMULATIONS), default=None, help="Override the scenario's formulation."
+    "--formulation",
+    type=click.Choice(FORMULATIONS),
+    default=None,
+    help="Override the scenario's formulation.",
 )
 
 
 plant_option = click.option(
-    "--plant", type=click.Choice(list(PLANTS)), default="dynamic", show_default=True,
+    "--plant",
+    type=click.Choice(list(PLANTS)),
+    default="dynamic",
+    show_default=True,
     help="MuJoCo dynamics (Table I joint gains), q integrated exactly from qdot, or MuJoCo with "
-         "stiff joints.",
+    "stiff joints.",
 )
 
 
-duration_option = click.option("--duration", type=Duration(), default=None,
-                               help="Seconds to simulate (default: the scenario's).")
+duration_option = click.option(
+    "--duration",
+    type=Duration(),
+    default=None,
+    help="Seconds to simulate (default: the scenario's).",
+)
 
 
-seed_option = click.option("--seed", type=int, default=0, show_default=True, help="Seed of random initial states.")
+seed_option = click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of random initial states."
+)
 
 
 def backend_options(command: Callable) -> Callable:
     """``--preset`` and ``--set KEY=VALUE`` (repeatable): every backend's accuracy preset and settings."""
-    command = click.option("--set", "assignments", multiple=True, metavar="KEY=VALUE",
-                           help="A backend setting (repeatable; VALUE as TOML: 5, 1e-6, true, text), "
-                                "options.NAME=VALUE for a native solver option.")(command)
-    return click.option("--preset", type=click.Choice(list(PRESETS)), default="default", show_default=True,
-                        help="Accuracy preset of every backend.")(command)
+    command = click.option(
+        "--set",
+        "assignments",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="A backend setting (repeatable; VALUE as TOML: 5, 1e-6, true, text), "
+        "options.NAME=VALUE for a native solver option.",
+    )(command)
+    return click.option(
+        "--preset",
+        type=click.Choice(list(PRESETS)),
+        default="default",
+        show_default=True,
+        help="Accuracy preset of every backend.",
+    )(command)
 
 
 def scheduler_option(command: Callable) -> Callable:
     """``--scheduler ADDRESS``: run the tasks on a running Dask scheduler instead of local processes."""
-    return click.option("--scheduler", default=None,
-                        help="Address of a running Dask scheduler (tcp://host:8786) to run the runs on.")(command)
+    return click.option(
+        "--scheduler",
+        default=None,
+        help="Address of a running Dask scheduler (tcp://host:8786) to run the runs on.",
+    )(command)
 
 
 def parse_solvers(spec: str) -> list[str]:

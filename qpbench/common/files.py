@@ -63,7 +63,9 @@ def writable_folder(path: Path, target: Path | None = None) -> Path:
         with tempfile.TemporaryFile(dir=part):
             pass
     except OSError as exc:
-        raise ValueError(f"{named}: cannot write there ({exc.strerror or type(exc).__name__})") from None
+        raise ValueError(
+            f"{named}: cannot write there ({exc.strerror or type(exc).__name__})"
+        ) from None
     return path
 
 
@@ -108,8 +110,6 @@ def write_json(path: Path, value: Any) -> None:
 def file_stem(backend: str) -> str:
     """A file name for a backend name (``qpsolvers:daqp`` -> ``qpsolvers-daqp``)."""
     return backend.replace(":", "-").replace("/", "-")
-
-
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:

@@ -54,8 +54,9 @@ def objective(inst: Instance, x: np.ndarray) -> float:
     return float(0.5 * x @ inst.P @ x + inst.q @ x)
 
 
-def measure(factory: Callable[..., Any], preset: str, test_set: list[TestInstance], mode: str,
-            repeats: int) -> list[dict[str, Any]]:
+def measure(
+    factory: Callable[..., Any], preset: str, test_set: list[TestInstance], mode: str, repeats: int
+) -> list[dict[str, Any]]:
     """Solve ``test_set`` ``repeats`` times in ``mode``; one row per instance (median time)."""
     times = np.zeros((repeats, len(test_set)))
     last, accuracy = [], 0.0
@@ -68,12 +69,18 @@ def measure(factory: Callable[..., Any], preset: str, test_set: list[TestInstanc
                 backend.reset(item.problem, item.state.q)
             step = backend.step(item.instance, item.problem.dt)
             times[r, k] = step.solve_time_us
-            if r == repeats - 1:  # the multipliers may be the solver's buffers: read them before its next solve
-                step.primal_residual, step.dual_residual, step.duality_gap = qpsolvers_residuals(item.instance, step, sparse)
+            if (
+                r == repeats - 1
+            ):  # the multipliers may be the solver's buffers: read them before its next solve
+                step.primal_residual, step.dual_residual, step.duality_gap = qpsolvers_residuals(
+                    item.instance, step, sparse
+                )
             results.append(step)
         last = results
-    return [_row(item, step, float(np.median(times[:, k])), preset, mode, accuracy) for k, (item, step) in
-            enumerate(zip(test_set, last))]
+    return [
+        _row(item, step, float(np.median(times[:, k])), preset, mode, accuracy)
+        for k, (item, step) in enumerate(zip(test_set, last))
+    ]
 
 
 def sparse_only(solver: str) -> bool:
@@ -81,7 +88,9 @@ def sparse_only(solver: str) -> bool:
     return solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
 
 
-def qpsolvers_residuals(inst: Instance, step: Any, sparse: bool = False) -> tuple[float | None, float | None, float | None]:
+def qpsolvers_residuals(
+    inst: Instance, step: Any, sparse: bool = False
+) -> tuple[float | None, float | None, float | None]:
     """Primal residual, dual residual and duality gap of a step's x, y, z_box, computed by ``qpsolvers.Solution``.
 
     The very code qpbenchmark uses, on the same matrices (``sparse``: CSC,
@@ -92,13 +101,28 @@ def qpsolvers_residuals(inst: Instance, step: Any, sparse: bool = False) -> tupl
     success.  A step without multipliers keeps its own residuals.
     """
     y, z_box = step.info.get("y"), step.info.get("z_box")
-    if step.x is None or y is None or z_box is None or step.status is Status.FAILED or not (
-        np.isfinite(y).all() and np.isfinite(z_box).all()
+    if (
+        step.x is None
+        or y is None
+        or z_box is None
+        or step.status is Status.FAILED
+        or not (np.isfinite(y).all() and np.isfinite(z_box).all())
     ):  # no multipliers (daqp-compiled computes its residuals in C)
         return step.primal_residual, step.dual_residual, step.duality_gap
-    P, A = (scipy.sparse.csc_matrix(inst.P), scipy.sparse.csc_matrix(inst.A)) if sparse else (inst.P, inst.A)
-    solution = qpsolvers.Solution(qpsolvers.Problem(P, inst.q, A=A, b=inst.b, lb=inst.lb, ub=inst.ub))
-    solution.x, solution.y, solution.z_box, solution.found = step.x, np.asarray(y), np.asarray(z_box), True
+    P, A = (
+        (scipy.sparse.csc_matrix(inst.P), scipy.sparse.csc_matrix(inst.A))
+        if sparse
+        else (inst.P, inst.A)
+    )
+    solution = qpsolvers.Solution(
+        qpsolvers.Problem(P, inst.q, A=A, b=inst.b, lb=inst.lb, ub=inst.ub)
+    )
+    solution.x, solution.y, solution.z_box, solution.found = (
+        step.x,
+        np.asarray(y),
+        np.asarray(z_box),
+        True,
+    )
     return solution.primal_residual(), solution.dual_residual(), solution.duality_gap()
 
 
@@ -107,8 +131,12 @@ def succeeded(found: bool, residuals: Iterable[float | None], tolerance: float) 
     return bool(found) and all(r is not None and r < tolerance for r in residuals)
 
 
-def _row(item: TestInstance, step: Any, runtime_us: float, preset: str, mode: str, accuracy: float) -> dict[str, Any]:
-    found = bool(step.info.get("found", False)) and step.x is not None  # the solver's own success (qpsolvers' found)
+def _row(
+    item: TestInstance, step: Any, runtime_us: float, preset: str, mode: str, accuracy: float
+) -> dict[str, Any]:
+    found = (
+        bool(step.info.get("found", False)) and step.x is not None
+    )  # the solver's own success (qpsolvers' found)
     residuals = [step.primal_residual, step.dual_residual, step.duality_gap]
     success = succeeded(found, residuals, accuracy)
     cost_error = qdot_error = None
@@ -117,12 +145,23 @@ def _row(item: TestInstance, step: Any, runtime_us: float, preset: str, mode: st
         nq = item.instance.nq
         qdot_error = float(np.max(np.abs(step.x[:nq] - item.reference[:nq])))
     return {
-        "instance": item.name, "tag": item.state.tag, "formulation": item.instance.formulation,
+        "instance": item.name,
+        "tag": item.state.tag,
+        "formulation": item.instance.formulation,
         "has_reference": item.reference is not None,
-        "status": step.status.value, "found": found, "success": bool(success),
-        "primal_residual": residuals[0], "dual_residual": residuals[1], "duality_gap": residuals[2],
-        "runtime_us": runtime_us, "cost_error": cost_error, "qdot_error": qdot_error,
-        "reason": step.reason, "preset": preset, "mode": mode, "accuracy": accuracy,
+        "status": step.status.value,
+        "found": found,
+        "success": bool(success),
+        "primal_residual": residuals[0],
+        "dual_residual": residuals[1],
+        "duality_gap": residuals[2],
+        "runtime_us": runtime_us,
+        "cost_error": cost_error,
+        "qdot_error": qdot_error,
+        "reason": step.reason,
+        "preset": preset,
+        "mode": mode,
+        "accuracy": accuracy,
     }
 
 
@@ -131,8 +170,13 @@ def qp_backends() -> dict[str, Callable[..., Any]]:
     return {name: f for name, f in registry().available.items() if getattr(f, "is_qp", True)}
 
 
-def run_benchmark(test_set: list[TestInstance], backends: dict[str, Callable[..., Any]], presets: Iterable[str],
-                  repeats: int, progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+def run_benchmark(
+    test_set: list[TestInstance],
+    backends: dict[str, Callable[..., Any]],
+    presets: Iterable[str],
+    repeats: int,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
     """Every backend x preset x mode on the whole test set; the CSV rows."""
     rows = []
     for name, factory in backends.items():
@@ -140,9 +184,10 @@ def run_benchmark(test_set: list[TestInstance], backends: dict[str, Callable[...
             for mode in MODES:
                 for formulation in sorted({t.instance.formulation for t in test_set}):
                     subset = [t for t in test_set if t.instance.formulation == formulation]
-                    rows += [{**row, "backend": name} for row in measure(factory, preset, subset, mode, repeats)]
+                    rows += [
+                        {**row, "backend": name}
+                        for row in measure(factory, preset, subset, mode, repeats)
+                    ]
                 if progress:
                     progress(f"{name} {preset} {mode}")
     return rows
-
-

@@ -23,13 +23,32 @@ from qpbench.experiments.test_set import TestInstance
 def diagnostics_csv(test_set: list[TestInstance]) -> str:
     """One row per instance: tag, formulation, mu, |E_rcm|, min eig P, rank A, cond W, consistency."""
     buffer = io.StringIO()
-    fields = ["instance", "tag", "formulation", "mu", "rcm_error_mm", "min_eig_P", "rank_A", "rows_A", "cond_W",
-              "eq_residual", "consistent", "has_reference"]
+    fields = [
+        "instance",
+        "tag",
+        "formulation",
+        "mu",
+        "rcm_error_mm",
+        "min_eig_P",
+        "rank_A",
+        "rows_A",
+        "cond_W",
+        "eq_residual",
+        "consistent",
+        "has_reference",
+    ]
     writer = csv.DictWriter(buffer, fieldnames=fields)
     writer.writeheader()
     for t in test_set:
-        writer.writerow({"instance": t.name, "tag": t.state.tag, "formulation": t.instance.formulation,
-                         **t.diagnostics, "has_reference": t.reference is not None})
+        writer.writerow(
+            {
+                "instance": t.name,
+                "tag": t.state.tag,
+                "formulation": t.instance.formulation,
+                **t.diagnostics,
+                "has_reference": t.reference is not None,
+            }
+        )
     return buffer.getvalue()
 
 
@@ -41,7 +60,8 @@ def export_test_set(test_set: list[TestInstance], folder: Path) -> None:
     write_atomic(folder / "diagnostics.csv", diagnostics_csv(test_set))
 
 
-#: A qpbenchmark test-set module (``qpbenchmark FILE.py run``), filled by :func:`write_qpbenchmark_modules`.
+#: A qpbenchmark test-set module (``qpbenchmark FILE.py run``), filled by
+#: :func:`write_qpbenchmark_modules`.
 TEST_SET_MODULE = '''"""qpbenchmark test set {title!r}, written by `qpbench bench` (docs/bench.md).
 
 {description}
@@ -88,7 +108,9 @@ def qpbenchmark_class_name(stem: str) -> str:
     return stem.title().replace("_", "")
 
 
-def write_qpbenchmark_modules(out: Path, problem: str, test_set: list[TestInstance]) -> dict[str, Any]:
+def write_qpbenchmark_modules(
+    out: Path, problem: str, test_set: list[TestInstance]
+) -> dict[str, Any]:
     """``out/qpbench_PROBLEM.py`` (instances with a reference solution) and ``out/qpbench_PROBLEM_no_reference.py``.
 
     Each is a ``qpbenchmark.TestSet`` subclass loading ``out/instances/*.npz``.
@@ -97,17 +119,40 @@ def write_qpbenchmark_modules(out: Path, problem: str, test_set: list[TestInstan
     base = "qpbench_" + "".join(c if c.isalnum() else "_" for c in problem.lower())
     written: dict[str, Any] = {}
     for key, stem, chosen, what in (
-        ("reference", base, [t for t in test_set if t.reference is not None], "with a reference solution"),
-        ("no_reference", f"{base}_no_reference", [t for t in test_set if t.reference is None],
-         "without a reference solution (mostly infeasible: the paper formulation off the trocar)"),
+        (
+            "reference",
+            base,
+            [t for t in test_set if t.reference is not None],
+            "with a reference solution",
+        ),
+        (
+            "no_reference",
+            f"{base}_no_reference",
+            [t for t in test_set if t.reference is None],
+            "without a reference solution (mostly infeasible: the paper formulation off the trocar)",
+        ),
     ):
         title = f"qpbench {problem}, {what.split(' (')[0]}"
-        description = (f"Instances of the QP (22) of Hu et al. on the {problem} scenario, every formulation, {what}: "
-                       f"{len(chosen)} of {len(test_set)}.")
-        literal = "(\n" + "".join(f"            {chunk!r}\n" for chunk in textwrap.wrap(description, 70, drop_whitespace=False)) + "        )"
-        text = TEST_SET_MODULE.format(title=title, description=textwrap.fill(description, 79), description_literal=literal,
-                                      stem=stem, class_name=qpbenchmark_class_name(stem),
-                                      names="(\n" + "".join(f"    {t.name!r},\n" for t in chosen) + ")")
+        description = (
+            f"Instances of the QP (22) of Hu et al. on the {problem} scenario, every formulation, {what}: "
+            f"{len(chosen)} of {len(test_set)}."
+        )
+        literal = (
+            "(\n"
+            + "".join(
+                f"            {chunk!r}\n"
+                for chunk in textwrap.wrap(description, 70, drop_whitespace=False)
+            )
+            + "        )"
+        )
+        text = TEST_SET_MODULE.format(
+            title=title,
+            description=textwrap.fill(description, 79),
+            description_literal=literal,
+            stem=stem,
+            class_name=qpbenchmark_class_name(stem),
+            names="(\n" + "".join(f"    {t.name!r},\n" for t in chosen) + ")",
+        )
         write_atomic(out / f"{stem}.py", text)
         written[key], written[f"{key}_count"] = f"{stem}.py", len(chosen)
     return written

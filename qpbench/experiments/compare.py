@@ -32,7 +32,8 @@ from qpbench.experiments import executors, folders, runner
 from qpbench.experiments.environment import record_environment
 from qpbench.model.problem import Problem
 
-#: ``progress(label, fraction, done, total)``: run ``label`` is ``fraction`` done (0 to 1; about 100 calls
+#: ``progress(label, fraction, done, total)``: run ``label`` is ``fraction`` done (0 to 1; about 100
+#: calls
 #: per run in this process, one call with 1.0 when a run finishes elsewhere), and ``done`` of the
 #: comparison's ``total`` tasks are finished.
 ProgressCallback = Callable[[str, float, int, int], None]
@@ -58,12 +59,24 @@ class Comparison:
 
 def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[str, Any]:
     """What a comparison's folder holds results of (``config.json``, and ``config`` of every record)."""
-    return {"kind": "compare", "problem": name, "source": setup.scenario, "scenario_sha256": setup.sha256,
-            "formulation": setup.formulation, "plant": setup.plant, "duration_s": setup.duration,
-            "seed": seed, "mu_gain": mu_gain, "preset": setup.preset, "settings": dict(setup.settings)}
+    return {
+        "kind": "compare",
+        "problem": name,
+        "source": setup.scenario,
+        "scenario_sha256": setup.sha256,
+        "formulation": setup.formulation,
+        "plant": setup.plant,
+        "duration_s": setup.duration,
+        "seed": seed,
+        "mu_gain": mu_gain,
+        "preset": setup.preset,
+        "settings": dict(setup.settings),
+    }
 
 
-def resolve_backends(names: Sequence[str], preset: str = "default", settings: dict[str, Any] | None = None) -> list[str]:
+def resolve_backends(
+    names: Sequence[str], preset: str = "default", settings: dict[str, Any] | None = None
+) -> list[str]:
     """``names`` as backend names (aliases resolved, each once, in order), each created once to check it.
 
     Raises ``ValueError`` for an unknown or unavailable backend, a bad preset,
@@ -119,7 +132,8 @@ def compare(
     rerun
         Redo runs already finished in ``out`` (and accept a folder of another configuration).
     preset, settings
-        Every backend's accuracy preset and settings (``qpbench.backend(name, preset, **settings)``).
+        Every backend's accuracy preset and settings (``qpbench.backend(name, preset,
+        **settings)``).
     progress
         :data:`ProgressCallback`.
 
@@ -136,11 +150,17 @@ def compare(
     form = formulation or (problem.formulation if isinstance(problem, Problem) else None)
     setup = runner.make_setup(source, form, plant, duration, seed, preset, settings, series_every)
     names = resolve_backends(backends, preset, settings)
-    title = problem.name if isinstance(problem, Problem) else runner.nominal_problem(
-        setup.scenario, setup.formulation, setup.sha256).name
+    title = (
+        problem.name
+        if isinstance(problem, Problem)
+        else runner.nominal_problem(setup.scenario, setup.formulation, setup.sha256).name
+    )
     out = Path(out) if out is not None else Path("out") / f"{title}-{setup.formulation}"
     folder = folders.ResultFolder(out, config_of(setup, title, seed, mu_gain))
-    with folder.open(rerun) as opened, executors.executor(jobs, scheduler, [opened.lock.fd]) as pool:
+    with (
+        folder.open(rerun) as opened,
+        executors.executor(jobs, scheduler, [opened.lock.fd]) as pool,
+    ):
         record_environment(out)
         outcome = Comparison(out=out, config=folder.config)
         for name in names:
@@ -149,9 +169,15 @@ def compare(
         tasks = [runner.Task(name, seed, baseline) for name in outcome.ran for baseline in parts]
         if jobs > 1 or scheduler is not None:
             tasks = runner.longest_first(tasks, out)
-        labelled = None if progress is None else (
-            lambda task, fraction, done, total: progress(task.backend if not task.baseline else task.label,
-                                                         fraction, done, total))
+        labelled = (
+            None
+            if progress is None
+            else (
+                lambda task, fraction, done, total: progress(
+                    task.backend if not task.baseline else task.label, fraction, done, total
+                )
+            )
+        )
         order = {name: _previous_order(out, name, seed, index) for index, name in enumerate(names)}
         outcome.records = runner.run(setup, tasks, folder, pool, labelled, order)
     return outcome

@@ -17,8 +17,24 @@ from typing import Any
 from qpbench.common.files import write_json
 
 #: Packages whose versions the environment lists (distribution names).
-PACKAGES = ("qpbench", "numpy", "scipy", "casadi", "pin", "mujoco", "qpsolvers", "osqp", "proxsuite", "clarabel",
-            "daqp", "piqp", "quadprog", "matplotlib", "imageio-ffmpeg")
+PACKAGES = (
+    "qpbench",
+    "numpy",
+    "scipy",
+    "casadi",
+    "pin",
+    "mujoco",
+    "qpsolvers",
+    "osqp",
+    "proxsuite",
+    "clarabel",
+    "daqp",
+    "piqp",
+    "quadprog",
+    "matplotlib",
+    "imageio-ffmpeg",
+)
+
 
 def cpu_model() -> str:
     """The CPU's model name (``/proc/cpuinfo`` on Linux), else what ``platform`` knows."""

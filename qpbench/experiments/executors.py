@@ -50,8 +50,12 @@ def first_line(exc: BaseException) -> str:
 class Executor(Protocol):
     """Runs ``function(item)`` for every item and yields ``(item, result)`` as each finishes."""
 
-    def map(self, function: Callable[..., Any], items: Iterable[Any],
-            progress: Callable[[Any], RunProgress | None] | None = None) -> Iterator[tuple[Any, Any]]:
+    def map(
+        self,
+        function: Callable[..., Any],
+        items: Iterable[Any],
+        progress: Callable[[Any], RunProgress | None] | None = None,
+    ) -> Iterator[tuple[Any, Any]]:
         """``progress(item)`` is the per-run progress callback where the item runs in this process."""
         ...  # pragma: no cover - protocol
 
@@ -72,8 +76,12 @@ class LocalPool:
         self.jobs = jobs
         self.inherited = tuple(inherited)
 
-    def map(self, function: Callable[..., Any], items: Iterable[Any],
-            progress: Callable[[Any], RunProgress | None] | None = None) -> Iterator[tuple[Any, Any]]:
+    def map(
+        self,
+        function: Callable[..., Any],
+        items: Iterable[Any],
+        progress: Callable[[Any], RunProgress | None] | None = None,
+    ) -> Iterator[tuple[Any, Any]]:
         pending = collections.deque(items)
         if self.jobs == 1 or len(pending) <= 1:
             for item in pending:
@@ -82,7 +90,9 @@ class LocalPool:
             return
         yield from self._parallel(function, pending)
 
-    def _parallel(self, function: Callable[..., Any], pending: collections.deque) -> Iterator[tuple[Any, Any]]:
+    def _parallel(
+        self, function: Callable[..., Any], pending: collections.deque
+    ) -> Iterator[tuple[Any, Any]]:
         workers: list[_Worker] = []
         try:
             busy = {}
@@ -192,7 +202,9 @@ class DaskCluster:
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
         if workers is not None and scheduler is not None:
-            raise ValueError("give either workers (a local cluster) or scheduler (an existing one), not both")
+            raise ValueError(
+                "give either workers (a local cluster) or scheduler (an existing one), not both"
+            )
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be at least 1, got {workers}")
         self.workers, self.scheduler = workers, scheduler
@@ -207,12 +219,18 @@ class DaskCluster:
         self._stack.__exit__(*exc)
         self.client = None
 
-    def map(self, function: Callable[..., Any], items: Iterable[Any],
-            progress: Callable[[Any], RunProgress | None] | None = None) -> Iterator[tuple[Any, Any]]:
+    def map(
+        self,
+        function: Callable[..., Any],
+        items: Iterable[Any],
+        progress: Callable[[Any], RunProgress | None] | None = None,
+    ) -> Iterator[tuple[Any, Any]]:
         from distributed import KilledWorker, as_completed
 
-        futures = {self.client.submit(function, item, key=dask_key(function, item), pure=False): item
-                   for item in items}
+        futures = {
+            self.client.submit(function, item, key=dask_key(function, item), pure=False): item
+            for item in items
+        }
         try:
             for future in as_completed(futures):
                 item = futures.pop(future)
@@ -221,8 +239,10 @@ class DaskCluster:
                 except KilledWorker:
                     yield item, WorkerDied(None)
                 except Exception as exc:  # noqa: BLE001 - raised again, as the cluster's
-                    raise ClusterError(f"the cluster failed to run {getattr(item, 'label', item)}: "
-                                       f"{type(exc).__name__}: {first_line(exc)}") from exc
+                    raise ClusterError(
+                        f"the cluster failed to run {getattr(item, 'label', item)}: "
+                        f"{type(exc).__name__}: {first_line(exc)}"
+                    ) from exc
                 future.release()
         finally:
             self.client.cancel(list(futures))
@@ -248,14 +268,23 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ValueError(f"cannot reach the Dask scheduler at {scheduler!r}: {first_line(exc)}") from None
+            raise ValueError(
+                f"cannot reach the Dask scheduler at {scheduler!r}: {first_line(exc)}"
+            ) from None
         with client:
             yield client
         return
     with warnings.catch_warnings(), _workers_ignore_sigint():
-        warnings.filterwarnings("ignore", message="Port .* is already in use")  # a second cluster here: harmless
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        warnings.filterwarnings(
+            "ignore", message="Port .* is already in use"
+        )  # a second cluster here: harmless
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     with cluster, Client(cluster) as client:
         yield client
 

@@ -2,11 +2,15 @@
 
 Every experiment of :mod:`qpbench.experiments.runner` writes the same layout::
 
-    DIR/config.json                      what the folder holds results of (kind, scenario, formulation, ...)
+    DIR/config.json                      what the folder holds results of (kind, scenario,
+    formulation, ...)
     DIR/environment.json                 the machine (:mod:`qpbench.experiments.environment`)
-    DIR/runs/<backend>/<seed>.json       one record per finished run, with its ``config`` (resume reads these)
-    DIR/series/<backend>/<seed>.csv.gz   a run's time series (gzip CSV, fast level 1), one row per stored tick
-    DIR/.qpbench.lock                    the lock of the process writing the folder (:class:`FolderLock`)
+    DIR/runs/<backend>/<seed>.json       one record per finished run, with its ``config`` (resume
+    reads these)
+    DIR/series/<backend>/<seed>.csv.gz   a run's time series (gzip CSV, fast level 1), one row per
+    stored tick
+    DIR/.qpbench.lock                    the lock of the process writing the folder
+    (:class:`FolderLock`)
 
 and the report adds ``summary.{csv,json,md}`` (a comparison), ``sweep.csv``
 and ``report.md`` (a sweep), the figures and ``report.html``.
@@ -29,7 +33,8 @@ import numpy as np
 
 from qpbench.common.files import file_stem, json_ready, writable_folder, write_atomic, write_json
 
-#: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 % larger.
+#: gzip level of the series files: level 1 writes a 10000-tick series about 14x faster than 9, 10 %
+#: larger.
 SERIES_GZIP_LEVEL = 1
 
 
@@ -98,7 +103,9 @@ def series_to_csv(series: dict[str, np.ndarray]) -> str:
     writer.writerow(columns)
     if all(values.dtype.kind in "biuf" for values in columns.values()):
         line = ",".join(["%.10g"] * len(columns)) + writer.dialect.lineterminator
-        table = np.column_stack(list(columns.values())).astype(float) if columns else np.zeros((0, 0))
+        table = (
+            np.column_stack(list(columns.values())).astype(float) if columns else np.zeros((0, 0))
+        )
         buffer.write("".join([line % row for row in map(tuple, table.tolist())]))
         return buffer.getvalue()
     for row in zip(*columns.values()):
@@ -113,7 +120,10 @@ def _column_groups(header: list[str]) -> dict[str, int | list[int]]:
         base, _, suffix = name.rpartition("_")
         key = base if suffix.isdigit() and base else name
         grouped.setdefault(key, []).append(index)
-    return {key: indices[0] if len(indices) == 1 and key in header else indices for key, indices in grouped.items()}
+    return {
+        key: indices[0] if len(indices) == 1 and key in header else indices
+        for key, indices in grouped.items()
+    }
 
 
 def _parse_series(rows: list[list[str]]) -> dict[str, np.ndarray]:
@@ -134,7 +144,9 @@ def _parse_series(rows: list[list[str]]) -> dict[str, np.ndarray]:
 def load_records(out: Path) -> list[dict[str, Any]]:
     """Every record in ``out/runs`` (any configuration), by ``order`` then backend then seed."""
     records = [json.loads(p.read_text()) for p in sorted(Path(out).glob("runs/*/*.json"))]
-    return sorted(records, key=lambda r: (r.get("order", 0), r.get("backend", ""), r.get("seed", 0)))
+    return sorted(
+        records, key=lambda r: (r.get("order", 0), r.get("backend", ""), r.get("seed", 0))
+    )
 
 
 #: The lock file of a result folder (:class:`FolderLock`).
@@ -165,8 +177,10 @@ class FolderLock:
         except BlockingIOError:
             holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
             os.close(fd)
-            raise FolderBusy(f"{self.path.parent} is in use by another qpbench process (pid {holder}): "
-                             "wait for it to finish, or choose another --out") from None
+            raise FolderBusy(
+                f"{self.path.parent} is in use by another qpbench process (pid {holder}): "
+                "wait for it to finish, or choose another --out"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self.fd = fd
@@ -201,18 +215,22 @@ class ResultFolder:
             write_json(self.out / "config.json", self.config)
             yield self
 
-    #: Keys of a configuration that say where the scenario file is, not what it is (its digest does).
+    #: Keys of a configuration that say where the scenario file is, not what it is (its digest
+    #: does).
     LOCATION_KEYS = ("scenario", "source")
 
     def check(self) -> None:
         """``ValueError`` naming the first key whose value differs from ``config.json``'s (reads, writes nothing).
 
-        :data:`LOCATION_KEYS` are not compared: a scenario given by name or by path is the same file.
+        :data:`LOCATION_KEYS` are not compared: a scenario given by name or by path is the same
+        file.
         """
         path = self.out / "config.json"
         if not path.exists():
             if self.out.is_dir() and any(p.name != LOCK_FILE for p in self.out.iterdir()):
-                raise ValueError(f"{self.out} is not empty and holds no results (no config.json); use another --out")
+                raise ValueError(
+                    f"{self.out} is not empty and holds no results (no config.json); use another --out"
+                )
             return
         try:
             previous = json.loads(path.read_text())
@@ -220,8 +238,10 @@ class ResultFolder:
             raise ValueError(f"{path}: not valid JSON; use another --out") from None
         for key in dict.fromkeys([*self.config, *previous]):
             if key not in self.LOCATION_KEYS and previous.get(key) != self.config.get(key):
-                raise ValueError(f"{self.out} holds results of another configuration ({key}: {previous.get(key)!r} "
-                                 f"there, {self.config.get(key)!r} now); pass --rerun or another --out")
+                raise ValueError(
+                    f"{self.out} holds results of another configuration ({key}: {previous.get(key)!r} "
+                    f"there, {self.config.get(key)!r} now); pass --rerun or another --out"
+                )
 
     def done(self, backend: str, seed: int = 0) -> bool:
         """Whether the folder holds a finished (not crashed) run of ``backend`` from ``seed`` of its configuration."""

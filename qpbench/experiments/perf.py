@@ -52,8 +52,9 @@ NAIVE_SOLVERS = ("daqp", "proxqp", "osqp", "clarabel")
 PIECES = ("model", "instance", "internal", "solve", "step", "plant", "tick")
 
 
-def naive_qp(problem: Problem, q: np.ndarray, t: float,
-             kin: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+def naive_qp(
+    problem: Problem, q: np.ndarray, t: float, kin: dict[str, np.ndarray] | None = None
+) -> tuple[np.ndarray, ...]:
     """(20)-(22) built the straightforward way: SX kinematics call, numpy assembly.
 
     Returns ``P, q, A, b, lb, ub`` of the problem's formulation (``paper``
@@ -71,12 +72,20 @@ def naive_qp(problem: Problem, q: np.ndarray, t: float,
     nq = problem.nq
     K = np.kron(np.eye(3), J @ J.T)
     vec_I = np.eye(3).ravel(order="F")
-    P = np.block([
-        [w["h1"] * np.eye(nq) + w["h2"] * J.T @ J + w["h3"] * Jr.T @ Jr, -w["h0"] * JdH],
-        [-w["h0"] * JdH.T, w["h4"] * K.T @ K],
-    ])
+    P = np.block(
+        [
+            [w["h1"] * np.eye(nq) + w["h2"] * J.T @ J + w["h3"] * Jr.T @ Jr, -w["h0"] * JdH],
+            [-w["h0"] * JdH.T, w["h4"] * K.T @ K],
+        ]
+    )
     lin = np.concatenate([-w["h2"] * J.T @ v_d - w["h3"] * Jr.T @ vr, -w["h4"] * K.T @ vec_I])
-    A = np.block([[J, np.zeros((N_TASK, N_PSI))], [Jr, np.zeros((Jr.shape[0], N_PSI))], [np.zeros((N_PSI, nq)), K]])
+    A = np.block(
+        [
+            [J, np.zeros((N_TASK, N_PSI))],
+            [Jr, np.zeros((Jr.shape[0], N_PSI))],
+            [np.zeros((N_PSI, nq)), K],
+        ]
+    )
     b = np.concatenate([v_d, vr, vec_I])
     lo, hi = problem.box(q)
     inf = np.full(N_PSI, np.inf)
@@ -94,7 +103,9 @@ def _median_p99(values: list[float] | np.ndarray) -> tuple[float, float]:
     return (math.nan, math.nan) if median is None else (median, p99)
 
 
-def _row(name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarray]) -> dict[str, Any]:
+def _row(
+    name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarray]
+) -> dict[str, Any]:
     """A table row: median and p99 of each timed piece (NaN where a piece was not measured)."""
     row: dict[str, Any] = {"backend": name, "failed_pct": failed_pct}
     for key in PIECES:
@@ -102,15 +113,23 @@ def _row(name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarra
     return row
 
 
-def measure_backend(problem: Problem, name: str, ticks: int, model: FlatEvaluator | None = None,
-                    preset: str = "default", settings: dict[str, Any] | None = None
-                    ) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
+def measure_backend(
+    problem: Problem,
+    name: str,
+    ticks: int,
+    model: FlatEvaluator | None = None,
+    preset: str = "default",
+    settings: dict[str, Any] | None = None,
+) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
     """Time ``ticks`` closed-loop ticks of backend ``name`` (``preset``, ``settings``) on the dynamic plant.
 
     Also returns the states.  A failed step holds the robot (qdot = 0), as in the harness.
     """
     model = model or model_evaluator(problem)
-    backend, plant = make_backend(name, preset=preset, **(settings or {})), make_plant("dynamic", problem)
+    backend, plant = (
+        make_backend(name, preset=preset, **(settings or {})),
+        make_plant("dynamic", problem),
+    )
     plant.reset(problem.q0)
     backend.reset(problem, problem.q0.copy())
     clock, hold = time.perf_counter_ns, np.zeros(problem.q0.size)
@@ -142,11 +161,15 @@ def measure_backend(problem: Problem, name: str, ticks: int, model: FlatEvaluato
         us["internal"].append(step.info.get("internal_us", math.nan))
         failed += not step.ok
     row = _row(name, 100.0 * failed / ticks, us)
-    row["c_model_median_us"] = _median_p99(c_model)[0]  # a compiled tick's own clock of its QP function
+    row["c_model_median_us"] = _median_p99(c_model)[
+        0
+    ]  # a compiled tick's own clock of its QP function
     return row, states
 
 
-def measure_naive(problem: Problem, solver: str, states: list[tuple[np.ndarray, float]]) -> dict[str, Any]:
+def measure_naive(
+    problem: Problem, solver: str, states: list[tuple[np.ndarray, float]]
+) -> dict[str, Any]:
     """The naive path on ``states``: SX kinematics + numpy assembly + fresh ``solve_qp``."""
     us: dict[str, list[float]] = {key: [] for key in ("model", "instance", "solve", "tick")}
     clock = time.perf_counter_ns
@@ -174,9 +197,14 @@ def measure_plant(problem: Problem, ticks: int) -> dict[str, float]:
     return {"plant_median_us": median, "plant_p99_us": p99}
 
 
-def run_perf(problem: Problem, names: list[str], ticks: int, progress: Callable[[str], None] | None = None,
-             preset: str = "default", settings: dict[str, Any] | None = None
-             ) -> tuple[list[dict[str, Any]], dict[str, float]]:
+def run_perf(
+    problem: Problem,
+    names: list[str],
+    ticks: int,
+    progress: Callable[[str], None] | None = None,
+    preset: str = "default",
+    settings: dict[str, Any] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers, plus the plant's figures."""
     rows, states, model = [], None, model_evaluator(problem)
     for name in names:
@@ -205,15 +233,19 @@ def fused_summary(rows: list[dict[str, Any]]) -> list[str]:
     to it; the C clock of its generated QP function; and how many times
     faster it is than the naive OSQP path.
     """
-    naive = {row["backend"]: row["tick_median_us"] for row in rows if row["backend"].startswith("naive ")}
+    naive = {
+        row["backend"]: row["tick_median_us"] for row in rows if row["backend"].startswith("naive ")
+    }
     lines = []
     for row in rows:
         if not math.isfinite(row.get("c_model_median_us", math.nan)):
             continue
         tick, floor = row["tick_median_us"], row["model_median_us"] + row["internal_median_us"]
-        line = (f"{row['backend']}: tick median {tick:.1f} us, p99 {row['tick_p99_us']:.1f} us; model + internal "
-                f"{floor:.1f} us (tick / (model + internal) = {tick / floor:.2f}); its QP function in C "
-                f"{row['c_model_median_us']:.1f} us")
+        line = (
+            f"{row['backend']}: tick median {tick:.1f} us, p99 {row['tick_p99_us']:.1f} us; model + internal "
+            f"{floor:.1f} us (tick / (model + internal) = {tick / floor:.2f}); its QP function in C "
+            f"{row['c_model_median_us']:.1f} us"
+        )
         if "naive osqp" in naive:
             line += f"; naive osqp tick / tick = {naive['naive osqp'] / tick:.0f}"
         lines.append(line)

@@ -9,7 +9,8 @@ run by an :class:`Executor`, each finished task recorded atomically in a
 - a :class:`Task` is one closed-loop run (backend, seed) or its h0 = 0 run
   (``baseline``, for ``mu_gain_pct``); :func:`execute` runs one in any
   process and never raises (a crash is the record's ``error``);
-- a :class:`~qpbench.experiments.folders.ResultFolder` holds ``config.json`` (what the experiment is),
+- a :class:`~qpbench.experiments.folders.ResultFolder` holds ``config.json`` (what the experiment
+is),
   one record per finished task (:func:`qpbench.experiments.folders.record_path`,
   with its configuration) and the series; it refuses a folder of another
   configuration (naming the key that differs), resumes by skipping the
@@ -104,22 +105,38 @@ class Outcome:
     series: dict[str, Any] | None = None
 
 
-def make_setup(scenario: str | Path, formulation: str | None = None, plant: str = "dynamic",
-               duration: float | None = None, seed: int = 0, preset: str = "default",
-               settings: dict[str, Any] | None = None, series_every: int = 0) -> Setup:
+def make_setup(
+    scenario: str | Path,
+    formulation: str | None = None,
+    plant: str = "dynamic",
+    duration: float | None = None,
+    seed: int = 0,
+    preset: str = "default",
+    settings: dict[str, Any] | None = None,
+    series_every: int = 0,
+) -> Setup:
     """Load the scenario here (every input error surfaces now, before any task) and describe it for the workers."""
     path = resolve_problem_path(scenario)
     nominal = load_nominal(path, formulation)
     initial.apply(nominal, seed)  # the [initial] section's own checks
-    harness.run_ticks(nominal, duration)  # a finite duration, and a run small enough to hold (docs/cli.md)
+    harness.run_ticks(
+        nominal, duration
+    )  # a finite duration, and a run small enough to hold (docs/cli.md)
     duration = nominal.duration if duration is None else float(duration)
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
     check_plant(nominal.sections, plant, str(path))
     shipped = not Path(scenario).exists() and Path(scenario).suffix != ".toml"
-    return Setup(scenario=str(scenario) if shipped else str(path.resolve()), sha256=file_sha256(path),
-                 formulation=nominal.formulation, plant=plant, duration=duration, preset=preset,
-                 settings=tuple((settings or {}).items()), series_every=series_every)
+    return Setup(
+        scenario=str(scenario) if shipped else str(path.resolve()),
+        sha256=file_sha256(path),
+        formulation=nominal.formulation,
+        plant=plant,
+        duration=duration,
+        preset=preset,
+        settings=tuple((settings or {}).items()),
+        series_every=series_every,
+    )
 
 
 def file_sha256(path: Path) -> str:
@@ -143,20 +160,36 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
     raises: a crash is the record's ``error``.
     """
     start, cpu = time.perf_counter(), time.process_time()
-    record: dict[str, Any] = {"problem": None, "backend": task.backend, "formulation": setup.formulation,
-                              "plant": setup.plant, "duration_s": setup.duration, "seed": task.seed, "error": None}
+    record: dict[str, Any] = {
+        "problem": None,
+        "backend": task.backend,
+        "formulation": setup.formulation,
+        "plant": setup.plant,
+        "duration_s": setup.duration,
+        "seed": task.seed,
+        "error": None,
+    }
     series = None
     try:
         problem = setup.problem(task.seed)
         record["problem"] = problem.name
         backend = setup.backend(task.backend)
         if task.baseline:
-            mu = harness.baseline_mu_mean(problem, backend, plant=setup.plant, duration=setup.duration,
-                                          progress=progress)
-            return Outcome(json_ready({k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu}))
+            mu = harness.baseline_mu_mean(
+                problem, backend, plant=setup.plant, duration=setup.duration, progress=progress
+            )
+            return Outcome(
+                json_ready({k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu})
+            )
         record.update(initial.start_offsets(problem))
-        result = harness.run(problem, backend, plant=setup.plant, duration=setup.duration, seed=task.seed,
-                             progress=progress)
+        result = harness.run(
+            problem,
+            backend,
+            plant=setup.plant,
+            duration=setup.duration,
+            seed=task.seed,
+            progress=progress,
+        )
         record.update(result.summary)
         record["backend"] = task.backend
         if setup.series_every:
@@ -210,9 +243,14 @@ def _previous_seconds(out: Path, backend: str, seed: int) -> float:
         return math.inf
 
 
-def run(setup: Setup, tasks: list[Task], folder: ResultFolder, pool: Any,
-        progress: Callable[[Task, float, int, int], None] | None = None,
-        order: dict[str, int] | None = None) -> list[dict[str, Any]]:
+def run(
+    setup: Setup,
+    tasks: list[Task],
+    folder: ResultFolder,
+    pool: Any,
+    progress: Callable[[Task, float, int, int], None] | None = None,
+    order: dict[str, int] | None = None,
+) -> list[dict[str, Any]]:
     """Run ``tasks`` with ``pool`` and record each finished one in ``folder``; the records made now.
 
     A baseline's result is kept until its run's is in, then the two make one
@@ -236,7 +274,9 @@ def run(setup: Setup, tasks: list[Task], folder: ResultFolder, pool: Any,
         for task, outcome in pool.map(functools.partial(execute, setup), tasks, live):
             done += 1
             if isinstance(outcome, WorkerDied):
-                outcome = Outcome({"backend": task.backend, "seed": task.seed, "error": str(outcome)})
+                outcome = Outcome(
+                    {"backend": task.backend, "seed": task.seed, "error": str(outcome)}
+                )
             key = (task.backend, task.seed)
             parts[key][task.baseline] = outcome
             pending[key] -= 1

@@ -19,8 +19,18 @@ from qpbench.experiments import floor
 from qpbench.experiments.compare import Comparison, ProgressCallback, compare
 
 #: The stress scenarios of ``problems/``, in the order of ``docs/scenarios.md``.
-STRESS_SCENARIOS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "disturbance", "noise", "payload")
-#: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that degrades
+STRESS_SCENARIOS = (
+    "fast",
+    "unreachable",
+    "start_moving",
+    "near_limit",
+    "singular",
+    "disturbance",
+    "noise",
+    "payload",
+)
+#: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that
+#: degrades
 #: gracefully (the strict-priority backends read the tasks of either).
 STRESS_FORMULATIONS = ("projected", "soft")
 
@@ -35,10 +45,16 @@ def folder(out: Path, scenario: str, formulation: str) -> Path:
     return Path(out) / f"{scenario_name(scenario)}-{formulation}"
 
 
-def run_suite(backends: Sequence[str], out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
-              formulations: Sequence[str] = STRESS_FORMULATIONS, *,
-              started: Callable[[str, str], None] | None = None,
-              progress: ProgressCallback | None = None, **options: Any) -> list[Comparison]:
+def run_suite(
+    backends: Sequence[str],
+    out: Path,
+    scenarios: Sequence[str] = STRESS_SCENARIOS,
+    formulations: Sequence[str] = STRESS_FORMULATIONS,
+    *,
+    started: Callable[[str, str], None] | None = None,
+    progress: ProgressCallback | None = None,
+    **options: Any,
+) -> list[Comparison]:
     """One comparison per scenario and formulation, into :func:`folder`; the comparisons.
 
     ``options`` are :func:`~qpbench.experiments.compare.compare`'s (plant,
@@ -50,14 +66,28 @@ def run_suite(backends: Sequence[str], out: Path, scenarios: Sequence[str] = STR
         for formulation in formulations:
             if started is not None:
                 started(scenario, formulation)
-            done.append(compare(scenario, backends, folder(out, scenario, formulation), formulation=formulation,
-                                mu_gain=False, progress=progress, **options))
+            done.append(
+                compare(
+                    scenario,
+                    backends,
+                    folder(out, scenario, formulation),
+                    formulation=formulation,
+                    mu_gain=False,
+                    progress=progress,
+                    **options,
+                )
+            )
     return done
 
 
-def compute_floors(out: Path, scenarios: Sequence[str], formulations: Sequence[str],
-                   settings: floor.FloorSettings | None = None, jobs: int = 1,
-                   progress: floor.FloorProgress | None = None) -> list[dict[str, Any]]:
+def compute_floors(
+    out: Path,
+    scenarios: Sequence[str],
+    formulations: Sequence[str],
+    settings: floor.FloorSettings | None = None,
+    jobs: int = 1,
+    progress: floor.FloorProgress | None = None,
+) -> list[dict[str, Any]]:
     """:func:`qpbench.experiments.floor.compute` (default settings unless ``settings``) on the suite's folders.
 
     Returns the records made now.

@@ -41,7 +41,8 @@ from qpbench.sim import metrics
 
 #: Row keys that are wall-clock timings: they differ between identical sweeps.
 TIMING_KEYS = runner.TIMING_KEYS
-#: Keys of a record that are not columns of ``sweep.csv`` (where the run ran; the folder's configuration).
+#: Keys of a record that are not columns of ``sweep.csv`` (where the run ran; the folder's
+#: configuration).
 TASK_ONLY_KEYS = ("worker", "config")
 #: ``progress(row, done, total)``: ``(None, 0, total)`` once the cluster is up, then after each run.
 SweepProgress = Callable[[dict[str, Any] | None, int, int], None]
@@ -60,10 +61,17 @@ class SweepResult:
 
 def config_of(setup: runner.Setup, name: str) -> dict[str, Any]:
     """What a sweep's folder holds results of (``config.json``, and ``config`` of every record)."""
-    return {"kind": "sweep", "problem": name, "scenario": setup.scenario, "scenario_sha256": setup.sha256,
-            "formulation": setup.formulation,
-            "plant": setup.plant, "duration_s": setup.duration, "preset": setup.preset,
-            "settings": dict(setup.settings)}
+    return {
+        "kind": "sweep",
+        "problem": name,
+        "scenario": setup.scenario,
+        "scenario_sha256": setup.sha256,
+        "formulation": setup.formulation,
+        "plant": setup.plant,
+        "duration_s": setup.duration,
+        "preset": setup.preset,
+        "settings": dict(setup.settings),
+    }
 
 
 def sweep(
@@ -118,7 +126,12 @@ def sweep(
     name = runner.nominal_problem(setup.scenario, setup.formulation, setup.sha256).name
     folder = folders.ResultFolder(out, config_of(setup, name))
     folder.check()  # a folder of another configuration: refused before any work
-    todo = [runner.Task(backend, seed) for seed in seeds for backend in names if not folder.done(backend, seed)]
+    todo = [
+        runner.Task(backend, seed)
+        for seed in seeds
+        for backend in names
+        if not folder.done(backend, seed)
+    ]
     ran = 0
     try:
         if todo:
@@ -134,8 +147,13 @@ def sweep(
                 ran = len(runner.run(setup, todo, opened, cluster, advance))
     finally:
         rows = write_csv(folder) if (folder.out / "config.json").exists() else []
-    return SweepResult(out=folder.out, rows=rows, ran=ran, kept=len(seeds) * len(names) - len(todo),
-                       config=folder.config)
+    return SweepResult(
+        out=folder.out,
+        rows=rows,
+        ran=ran,
+        kept=len(seeds) * len(names) - len(todo),
+        config=folder.config,
+    )
 
 
 def seed_list(seeds: int | Iterable[int]) -> list[int]:
@@ -152,7 +170,9 @@ def seed_list(seeds: int | Iterable[int]) -> list[int]:
 
 def read_rows(folder: folders.ResultFolder) -> list[dict[str, Any]]:
     """Every row of the sweep (its records of the folder's configuration), by backend then seed."""
-    rows = [{"error": None, **{k: v for k, v in r.items() if k != "order"}} for r in folder.records()]
+    rows = [
+        {"error": None, **{k: v for k, v in r.items() if k != "order"}} for r in folder.records()
+    ]
     return sorted(rows, key=lambda row: (row["backend"], row["seed"]))
 
 
@@ -160,7 +180,12 @@ def columns(rows: list[dict[str, Any]]) -> list[str]:
     """Columns of ``sweep.csv``: identification, start offsets, metrics, other summary keys, error, timings."""
     first = [*metrics.ID_KEYS, *initial.START_KEYS, *metrics.METRIC_KEYS]
     last = ["error", *TIMING_KEYS]
-    others = [k for row in rows for k in row if k not in first and k not in last and k not in TASK_ONLY_KEYS]
+    others = [
+        k
+        for row in rows
+        for k in row
+        if k not in first and k not in last and k not in TASK_ONLY_KEYS
+    ]
     return [k for k in first if k not in TIMING_KEYS] + list(dict.fromkeys(others)) + last
 
 

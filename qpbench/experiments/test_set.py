@@ -36,7 +36,9 @@ class State:
 
     def apply(self, problem: Problem) -> Problem:
         """``problem`` with this state's trocar and shifted trajectory."""
-        return replace(problem, rcm=self.rcm, trajectory=problem.trajectory.shifted(self.target_shift))
+        return replace(
+            problem, rcm=self.rcm, trajectory=problem.trajectory.shifted(self.target_shift)
+        )
 
 
 @dataclass(frozen=True)
@@ -56,8 +58,9 @@ class TestInstance:
         return qpsolvers.Problem(i.P, i.q, A=i.A, b=i.b, lb=i.lb, ub=i.ub)
 
 
-def collect_states(problem: Problem, n: int, seed: int, backend: str = "proxsuite",
-                   duration: float | None = None) -> list[State]:
+def collect_states(
+    problem: Problem, n: int, seed: int, backend: str = "proxsuite", duration: float | None = None
+) -> list[State]:
     """``n`` states: 70% along a closed-loop run, 10% of each perturbed kind.
 
     - ``loop``: evenly spaced ticks of a dynamic-plant run of ``problem``
@@ -75,9 +78,16 @@ def collect_states(problem: Problem, n: int, seed: int, backend: str = "proxsuit
     series = run(problem, backend, plant="dynamic", seed=seed, duration=duration).series
     ticks = np.linspace(0, len(series["t"]) - 1, n_loop).astype(int)
     zero = np.zeros(3)
-    loop = [State(i, "loop", series["q"][k].copy(), float(series["t"][k]), problem.rcm, zero) for i, k in enumerate(ticks)]
+    loop = [
+        State(i, "loop", series["q"][k].copy(), float(series["t"][k]), problem.rcm, zero)
+        for i, k in enumerate(ticks)
+    ]
     extra = n - n_loop
-    counts = {"off_trocar": extra - 2 * (extra // 3), "near_singular": extra // 3, "bound_active": extra // 3}
+    counts = {
+        "off_trocar": extra - 2 * (extra // 3),
+        "near_singular": extra // 3,
+        "bound_active": extra // 3,
+    }
     states = loop + _off_trocar(loop, counts["off_trocar"], rng)
     states += _near_singular(problem, counts["near_singular"], rng)
     states += _bound_active(problem, loop, counts["bound_active"], rng)
@@ -92,18 +102,24 @@ def _off_trocar(loop: list[State], count: int, rng: np.random.Generator) -> list
 
 
 def _near_singular(problem: Problem, count: int, rng: np.random.Generator) -> list[State]:
-    pool = rng.uniform(0.9 * problem.q_min, 0.9 * problem.q_max, size=(40 * max(count, 1), problem.nq))
+    pool = rng.uniform(
+        0.9 * problem.q_min, 0.9 * problem.q_max, size=(40 * max(count, 1), problem.nq)
+    )
     kin = [problem.kinematics(q, problem.rcm) for q in pool]
     order = np.argsort([k["mu"] for k in kin])
     states = []
     for i in order[:count]:
         k, (X_d, _) = kin[i], problem.target(0.0)
         axis = (k["tip"] - k["wrist"]) / problem.kinematics.d
-        states.append(State(0, "near_singular", pool[i], 0.0, k["tip"] - 0.12 * axis, k["tip"] + 2e-3 - X_d))
+        states.append(
+            State(0, "near_singular", pool[i], 0.0, k["tip"] - 0.12 * axis, k["tip"] + 2e-3 - X_d)
+        )
     return states
 
 
-def _bound_active(problem: Problem, loop: list[State], count: int, rng: np.random.Generator) -> list[State]:
+def _bound_active(
+    problem: Problem, loop: list[State], count: int, rng: np.random.Generator
+) -> list[State]:
     """Loop states with the target moved just inside the edge of feasibility, where the box binds.
 
     With hard tip and RCM equalities, (22) goes from "no bound active" to
@@ -120,7 +136,9 @@ def _bound_active(problem: Problem, loop: list[State], count: int, rng: np.rando
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
 
-        def solve(distance: float, base: State = base, direction: np.ndarray = direction) -> tuple[State, Instance, np.ndarray | None]:
+        def solve(
+            distance: float, base: State = base, direction: np.ndarray = direction
+        ) -> tuple[State, Instance, np.ndarray | None]:
             state = replace(base, tag="bound_active", target_shift=distance * direction)
             inst = state.apply(condensed).instance(state.q, state.t)
             return state, inst, reference_solution(inst)
@@ -128,7 +146,9 @@ def _bound_active(problem: Problem, loop: list[State], count: int, rng: np.rando
         feasible, infeasible = 0.0, 1.0
         for _ in range(30):
             middle = 0.5 * (feasible + infeasible)
-            feasible, infeasible = (middle, infeasible) if solve(middle)[2] is not None else (feasible, middle)
+            feasible, infeasible = (
+                (middle, infeasible) if solve(middle)[2] is not None else (feasible, middle)
+            )
         state, inst, x = solve(feasible)
         if x is not None and min(np.min(x - inst.lb), np.min(inst.ub - x)) < 1e-7:
             states.append(state)
@@ -140,14 +160,17 @@ def reference_solution(inst: Instance) -> np.ndarray | None:
     problem = qpsolvers.Problem(inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub)
     with warnings.catch_warnings():  # infeasible instances are expected here
         warnings.simplefilter("ignore")
-        solution = qpsolvers.solve_problem(problem, solver="clarabel", tol_gap_abs=1e-10, tol_gap_rel=1e-10,
-                                           tol_feas=1e-10)
+        solution = qpsolvers.solve_problem(
+            problem, solver="clarabel", tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10
+        )
     if not solution.found or solution.primal_residual() > 1e-7:
         return None
     return solution.x
 
 
-def build_test_set(problem: Problem, states: list[State], formulations: Iterable[str]) -> list[TestInstance]:
+def build_test_set(
+    problem: Problem, states: list[State], formulations: Iterable[str]
+) -> list[TestInstance]:
     """Every state as an instance of each formulation, with diagnostics and reference."""
     test_set = []
     for formulation in formulations:
@@ -159,5 +182,9 @@ def build_test_set(problem: Problem, states: list[State], formulations: Iterable
             except SingularConfiguration:
                 continue
             name = f"{problem.name}_{formulation}_{state.index:04d}_{state.tag}"
-            test_set.append(TestInstance(name, state, at_state, inst, inst.diagnostics(), reference_solution(inst)))
+            test_set.append(
+                TestInstance(
+                    name, state, at_state, inst, inst.diagnostics(), reference_solution(inst)
+                )
+            )
     return test_set

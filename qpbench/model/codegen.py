@@ -41,15 +41,23 @@ class FlatEvaluator:
     given to :func:`compile_function`, before it was densified.
     """
 
-    def __init__(self, function: ca.Function, structure: dict[str, np.ndarray] | None = None) -> None:
+    def __init__(
+        self, function: ca.Function, structure: dict[str, np.ndarray] | None = None
+    ) -> None:
         self.function = function
-        #: What the function is specific to, set by its maker (e.g. :func:`qpbench.model.problem.qp_key`).
+        #: What the function is specific to, set by its maker (e.g.
+        #: :func:`qpbench.model.problem.qp_key`).
         self.key: object = None
         self.structure = structure if structure is not None else nonzero_structure(function)
         self.names = [function.name_out(i) for i in range(function.n_out())]
-        self.shapes = [(function.size1_out(i), function.size2_out(i)) for i in range(function.n_out())]
+        self.shapes = [
+            (function.size1_out(i), function.size2_out(i)) for i in range(function.n_out())
+        ]
         sizes = [r * c for r, c in self.shapes]
-        self.offsets = [0, *np.cumsum(sizes).tolist()]  # Python ints: numpy ints make slicing slower
+        self.offsets = [
+            0,
+            *np.cumsum(sizes).tolist(),
+        ]  # Python ints: numpy ints make slicing slower
         self.out = np.zeros(self.offsets[-1])
         #: name -> (start, stop, shape): output ``name`` is ``buffer[start:stop]``, reshaped
         #: column-major to ``shape`` for a matrix (``shape`` None for a vector).
@@ -62,25 +70,41 @@ class FlatEvaluator:
 def span_view(flat: np.ndarray, span: tuple[int, int, tuple[int, int] | None]) -> np.ndarray:
     """The array at ``span`` (an entry of :attr:`FlatEvaluator.spans`) as a view into ``flat``."""
     start, stop, shape = span
-    return flat[start:stop] if shape is None else flat[start:stop].reshape(shape[1], shape[0]).T  # column-major
+    return (
+        flat[start:stop] if shape is None else flat[start:stop].reshape(shape[1], shape[0]).T
+    )  # column-major
 
 
 class CompiledFunction(FlatEvaluator):
     """A CasADi function compiled to a shared library, called through ctypes."""
 
-    def __init__(self, function: ca.Function, library: Path, structure: dict[str, np.ndarray] | None = None) -> None:
+    def __init__(
+        self, function: ca.Function, library: Path, structure: dict[str, np.ndarray] | None = None
+    ) -> None:
         super().__init__(function, structure)
         self.library = ctypes.CDLL(str(library))
         self.entry = getattr(self.library, function.name())
         self.entry.restype = ctypes.c_int
-        self.entry.argtypes = [ctypes.POINTER(_double_p)] * 2 + [ctypes.c_void_p, _double_p, ctypes.c_int]
+        self.entry.argtypes = [ctypes.POINTER(_double_p)] * 2 + [
+            ctypes.c_void_p,
+            _double_p,
+            ctypes.c_int,
+        ]
         self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self.work = np.zeros(max(function.sz_w(), 1))
         self.iwork = np.zeros(max(function.sz_iw(), 1), dtype=np.int64)
-        self.arg = (_double_p * max(function.sz_arg(), 1))(*[a.ctypes.data_as(_double_p) for a in self.inputs])
+        self.arg = (_double_p * max(function.sz_arg(), 1))(
+            *[a.ctypes.data_as(_double_p) for a in self.inputs]
+        )
         out_ptrs = [self.out[start:].ctypes.data_as(_double_p) for start in self.offsets[:-1]]
         self.res = (_double_p * max(function.sz_res(), 1))(*out_ptrs)
-        self._args = (self.arg, self.res, self.iwork.ctypes.data, self.work.ctypes.data_as(_double_p), 0)
+        self._args = (
+            self.arg,
+            self.res,
+            self.iwork.ctypes.data,
+            self.work.ctypes.data_as(_double_p),
+            0,
+        )
 
     def __call__(self, *inputs: np.ndarray) -> np.ndarray:
         """Evaluate; returns :attr:`out` (overwritten by the next call: copy it to keep it)."""
@@ -131,13 +155,19 @@ def compile_function(function: ca.Function, compile: bool = True) -> FlatEvaluat
     if not library.exists():
         compiler = find_compiler()
         if compiler is None:
-            warnings.warn(f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual machine "
-                          "(slower)", stacklevel=2)
+            warnings.warn(
+                f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual machine "
+                "(slower)",
+                stacklevel=2,
+            )
             return SXFunction(function, structure)
         try:
             _build(code, library, compiler)
         except (OSError, subprocess.CalledProcessError) as exc:
-            warnings.warn(f"compiling {function.name()} failed ({exc}); falling back to SX evaluation", stacklevel=2)
+            warnings.warn(
+                f"compiling {function.name()} failed ({exc}); falling back to SX evaluation",
+                stacklevel=2,
+            )
             return SXFunction(function, structure)
     return CompiledFunction(function, library, structure)
 
@@ -152,7 +182,9 @@ def _build(code: str, library: Path, compiler: str) -> None:
     build_library({"f.c": code}, library, compiler)
 
 
-def build_library(files: dict[str, str], library: Path, compiler: str, flags: tuple[str, ...] = ()) -> None:
+def build_library(
+    files: dict[str, str], library: Path, compiler: str, flags: tuple[str, ...] = ()
+) -> None:
     """Compile the C sources ``files`` (name -> text; headers too) into the shared ``library`` atomically.
 
     ``flags`` (include folders, libraries to link) follow the sources on the
@@ -165,6 +197,9 @@ def build_library(files: dict[str, str], library: Path, compiler: str, flags: tu
             (Path(tmp) / name).write_text(text)
         sources = [str(Path(tmp) / name) for name in files if name.endswith(".c")]
         so_file = Path(tmp) / library.name
-        subprocess.run([compiler, "-O2", "-shared", "-fPIC", *sources, "-o", str(so_file), *flags],
-                       check=True, capture_output=True)
+        subprocess.run(
+            [compiler, "-O2", "-shared", "-fPIC", *sources, "-o", str(so_file), *flags],
+            check=True,
+            capture_output=True,
+        )
         os.replace(so_file, library)

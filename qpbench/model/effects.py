@@ -73,7 +73,10 @@ class Disturbance:
         if self.step_start <= t < self.step_end:
             f += self.step_force
         if t >= self.sine_start and self.sine_frequency > 0.0:
-            f += np.multiply(self.sine_amplitude, math.sin(2.0 * math.pi * self.sine_frequency * (t - self.sine_start)))
+            f += np.multiply(
+                self.sine_amplitude,
+                math.sin(2.0 * math.pi * self.sine_frequency * (t - self.sine_start)),
+            )
         return f
 
 
@@ -89,7 +92,11 @@ class Sensor:
     """
 
     def __init__(self, noise_std: float = 0.0, quantization: float = 0.0, seed: int = 0) -> None:
-        self.noise_std, self.quantization, self.seed = float(noise_std), float(quantization), int(seed)
+        self.noise_std, self.quantization, self.seed = (
+            float(noise_std),
+            float(quantization),
+            int(seed),
+        )
         self.reset()
 
     @classmethod
@@ -148,13 +155,21 @@ def check(sections: dict[str, dict[str, Any]], nq: int, bodies: set[str], source
         if body not in bodies:
             raise ScenarioError(f"{source}: [disturbance] body: the robot has no body {body!r}")
         if "step_end" in dist and dist["step_end"] <= dist.get("step_start", 0.0):
-            raise ScenarioError(f"{source}: [disturbance] step_end: must be after step_start, got {dist['step_end']!r}")
+            raise ScenarioError(
+                f"{source}: [disturbance] step_end: must be after step_start, got {dist['step_end']!r}"
+            )
         if any(dist.get("sine_amplitude", _ZERO3)) and "sine_frequency" not in dist:
-            raise ScenarioError(f"{source}: [disturbance] sine_frequency: required with a nonzero sine_amplitude")
+            raise ScenarioError(
+                f"{source}: [disturbance] sine_frequency: required with a nonzero sine_amplitude"
+            )
     for key in ("friction", "damping"):
         value = sections.get("model_error", {}).get(key)
         if isinstance(value, list) and len(value) != nq:
-            raise ScenarioError(f"{source}: [model_error] {key}: expected one number or a list of {nq} "
-                                f"(one per joint), got {value!r}")
+            raise ScenarioError(
+                f"{source}: [model_error] {key}: expected one number or a list of {nq} "
+                f"(one per joint), got {value!r}"
+            )
     if TIP_BODY not in bodies and sections.get("model_error", {}).get("tool_mass"):
-        raise ScenarioError(f"{source}: [model_error] tool_mass: the robot has no body {TIP_BODY!r}")
+        raise ScenarioError(
+            f"{source}: [model_error] tool_mass: the robot has no body {TIP_BODY!r}"
+        )

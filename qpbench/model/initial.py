@@ -58,7 +58,14 @@ RANDOM_Q0_MARGIN = 1e-3
 #: Stream index of each seeded draw besides ``random_q0``'s (``default_rng([seed, k])``).
 STREAMS = {"pose": 1, "tip": 2, "rcm": 3}
 #: Keys of :func:`start_offsets`, in table order.
-START_KEYS = ("start_tip_mm", "start_rcm_mm", "start_insertion_mm", "start_dq_rad", "start_margin_rad", "start_mu")
+START_KEYS = (
+    "start_tip_mm",
+    "start_rcm_mm",
+    "start_insertion_mm",
+    "start_dq_rad",
+    "start_margin_rad",
+    "start_mu",
+)
 
 
 def apply(nominal: Problem, seed: int | None) -> Problem:
@@ -82,26 +89,38 @@ def apply(nominal: Problem, seed: int | None) -> Problem:
     _check(spec, nominal.kinematics, where)
     q0 = nominal.q0
     if spec.random_q0:
-        q0 = joint_perturbation(q0, nominal.q_min, nominal.q_max, spec.random_q0_spread, np.random.default_rng(seed))
+        q0 = joint_perturbation(
+            q0, nominal.q_min, nominal.q_max, spec.random_q0_spread, np.random.default_rng(seed)
+        )
     if spec.random_pose:
         q0 = trocar_pose(nominal, spec, _stream(seed, "pose"), f"{where} random_pose (seed {seed})")
     tip_shift = spec.random_tip_offset * _unit(_stream(seed, "tip").standard_normal(3))
     k = nominal.kinematics(q0, nominal.rcm)
     axis = (k["tip"] - k["wrist"]) / nominal.kinematics.d
-    rcm_shift = spec.random_rcm_offset * _unit(_normal_to(axis, _stream(seed, "rcm").standard_normal(3)))
+    rcm_shift = spec.random_rcm_offset * _unit(
+        _normal_to(axis, _stream(seed, "rcm").standard_normal(3))
+    )
     trajectory = nominal.trajectory.shifted(np.array(spec.tip_offset)).shifted(tip_shift)
-    return replace(nominal, q0=q0, rcm=nominal.rcm + np.array(spec.rcm_offset) + rcm_shift, trajectory=trajectory,
-                   seed=seed)
+    return replace(
+        nominal,
+        q0=q0,
+        rcm=nominal.rcm + np.array(spec.rcm_offset) + rcm_shift,
+        trajectory=trajectory,
+        seed=seed,
+    )
 
 
-def joint_perturbation(q0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, spread: float,
-                       rng: np.random.Generator) -> np.ndarray:
+def joint_perturbation(
+    q0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, spread: float, rng: np.random.Generator
+) -> np.ndarray:
     """(c): ``q0 + U(-spread, spread)`` per joint, clipped to :data:`RANDOM_Q0_MARGIN` inside the limits."""
     q = q0 + rng.uniform(-spread, spread, size=q0.shape)
     return np.clip(q, q_min + RANDOM_Q0_MARGIN, q_max - RANDOM_Q0_MARGIN)
 
 
-def trocar_pose(nominal: Problem, spec: InitialSection, rng: np.random.Generator, where: str) -> np.ndarray:
+def trocar_pose(
+    nominal: Problem, spec: InitialSection, rng: np.random.Generator, where: str
+) -> np.ndarray:
     """(a): a configuration with the shaft through the trocar, another elbow pose and depth (module docstring)."""
     kin, rcm, q = nominal.kinematics, nominal.rcm, nominal.q0
     along = kin(q, rcm)["tip"] - rcm
@@ -113,15 +132,28 @@ def trocar_pose(nominal: Problem, spec: InitialSection, rng: np.random.Generator
     for _ in range(MAX_DRAWS):
         delta = rng.uniform(-spread, spread, size=q.shape)
         depth = rng.uniform(low, high)
-        end = self_motion(kin, q, rcm, delta, [rcm + d * axis for d in np.linspace(depth0, depth, PATH_STEPS + 1)[1:]])
-        if end is not None and np.all(end >= nominal.q_min + margin) and np.all(end <= nominal.q_max - margin):
+        end = self_motion(
+            kin,
+            q,
+            rcm,
+            delta,
+            [rcm + d * axis for d in np.linspace(depth0, depth, PATH_STEPS + 1)[1:]],
+        )
+        if (
+            end is not None
+            and np.all(end >= nominal.q_min + margin)
+            and np.all(end <= nominal.q_max - margin)
+        ):
             return end
-    raise ScenarioError(f"{where}: no configuration {margin:g} rad inside the joint limits in {MAX_DRAWS} draws; "
-                        "lower self_motion_spread or limit_margin")
+    raise ScenarioError(
+        f"{where}: no configuration {margin:g} rad inside the joint limits in {MAX_DRAWS} draws; "
+        "lower self_motion_spread or limit_margin"
+    )
 
 
-def self_motion(kin: Kinematics, q: np.ndarray, rcm: np.ndarray, delta: np.ndarray,
-                tips: list[np.ndarray]) -> np.ndarray | None:
+def self_motion(
+    kin: Kinematics, q: np.ndarray, rcm: np.ndarray, delta: np.ndarray, tips: list[np.ndarray]
+) -> np.ndarray | None:
     """Follow the null space of ``[J_T; J_rcm]`` by ``delta`` while the tip goes through ``tips``.
 
     Step k adds the projection of ``delta / len(tips)`` on the null space at
@@ -144,8 +176,14 @@ def null_space(J: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
     return Vt[rank:].T
 
 
-def solve_onto(kin: Kinematics, q: np.ndarray, rcm: np.ndarray, tip: np.ndarray | None, tol: float = 1e-12,
-               max_iter: int = 50) -> np.ndarray | None:
+def solve_onto(
+    kin: Kinematics,
+    q: np.ndarray,
+    rcm: np.ndarray,
+    tip: np.ndarray | None,
+    tol: float = 1e-12,
+    max_iter: int = 50,
+) -> np.ndarray | None:
     """Joint angles near ``q`` with the tip at ``tip`` and E_rcm = 0 (2): Gauss-Newton, minimum-norm steps.
 
     The residual is ``[tip(q) - tip; E_rcm(q)]`` with Jacobian ``[J_T; J_rcm]``
@@ -191,7 +229,9 @@ def start_offsets(problem: Problem) -> dict[str, float]:
 def _check(spec: InitialSection, kin: Kinematics, where: str) -> None:
     """Consistency of the keys of ``[initial]`` (each alone is checked by the schema)."""
     if spec.random_pose and spec.random_q0:
-        raise ScenarioError(f"{where} random_pose: cannot be combined with random_q0 (choose one start)")
+        raise ScenarioError(
+            f"{where} random_pose: cannot be combined with random_q0 (choose one start)"
+        )
     given = [key for key in ("insertion_min", "insertion_max") if spec.given(key)]
     if given and not spec.random_pose:
         raise ScenarioError(f"{where} {given[0]}: only used with random_pose = true")
@@ -200,7 +240,9 @@ def _check(spec: InitialSection, kin: Kinematics, where: str) -> None:
     if given and spec.insertion_min > spec.insertion_max:
         raise ScenarioError(f"{where} insertion_min: larger than insertion_max")
     if given and spec.insertion_max >= kin.d:
-        raise ScenarioError(f"{where} insertion_max: must be shorter than the shaft ({kin.d:.3f} m)")
+        raise ScenarioError(
+            f"{where} insertion_max: must be shorter than the shaft ({kin.d:.3f} m)"
+        )
 
 
 def _stream(seed: int, name: str) -> np.random.Generator:

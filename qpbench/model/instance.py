@@ -23,8 +23,22 @@ from qpbench.model.qp import N_TASK
 
 #: Array fields of :class:`Instance` that are outputs of the compiled QP function, by output name.
 ARRAY_OUTPUTS = {
-    "P": "P", "q": "q", "A": "A", "b": "b", "lb": "lb", "ub": "ub", "J": "J_T", "J_rcm": "J_rcm", "JdH": "JdH",
-    "N": "N", "tip": "tip", "wrist": "wrist", "rcm_error": "E_rcm", "v_d": "v_d", "v_rcm": "v_rcm", "X_d": "X_d",
+    "P": "P",
+    "q": "q",
+    "A": "A",
+    "b": "b",
+    "lb": "lb",
+    "ub": "ub",
+    "J": "J_T",
+    "J_rcm": "J_rcm",
+    "JdH": "JdH",
+    "N": "N",
+    "tip": "tip",
+    "wrist": "wrist",
+    "rcm_error": "E_rcm",
+    "v_d": "v_d",
+    "v_rcm": "v_rcm",
+    "X_d": "X_d",
 }
 
 
@@ -32,7 +46,8 @@ ARRAY_OUTPUTS = {
 QP_FIELDS = ("P", "q", "A", "b", "lb", "ub")
 
 
-#: An instance is certified convex when the smallest LDL^T pivot of P exceeds this fraction of its scale.
+#: An instance is certified convex when the smallest LDL^T pivot of P exceeds this fraction of its
+#: scale.
 CONVEXITY_MARGIN = 1e-9
 
 
@@ -57,7 +72,12 @@ class Layout(NamedTuple):
     @classmethod
     def of(cls, lb: np.ndarray, ub: np.ndarray, P_mask: np.ndarray, A_mask: np.ndarray) -> "Layout":
         """The layout of a QP with bounds ``lb, ub`` and nonzero masks of P and A."""
-        as_bytes = (np.isfinite(lb), np.isfinite(ub), np.asarray(P_mask, bool), np.asarray(A_mask, bool))
+        as_bytes = (
+            np.isfinite(lb),
+            np.isfinite(ub),
+            np.asarray(P_mask, bool),
+            np.asarray(A_mask, bool),
+        )
         return cls(len(lb), len(A_mask), *(np.ascontiguousarray(a).tobytes() for a in as_bytes))
 
     def P_mask(self) -> np.ndarray:
@@ -95,7 +115,8 @@ class Instance:
 
     ``x = [qdot; psi]`` for ``paper`` and ``projected``, ``x = qdot`` for
     ``condensed`` and ``x = [qdot; s]`` (the tip slack) for ``soft``;
-    ``qdot_prev`` is the previous command the box's acceleration bounds start from.  ``J`` and ``J_rcm`` are the full 3 x nq Jacobians of (4);
+    ``qdot_prev`` is the previous command the box's acceleration bounds start from.  ``J`` and
+    ``J_rcm`` are the full 3 x nq Jacobians of (4);
     the RCM rows actually used are ``A[3:3 + n_rcm, :nq]``.
     """
 
@@ -122,8 +143,15 @@ class Instance:
     qdot_prev: np.ndarray | None = None
 
     @classmethod
-    def from_buffer(cls, flat: np.ndarray, spans: dict[str, tuple], data_stop: int, certified: bool = False,
-                    layout: Layout | None = None, **scalars: Any) -> Instance:
+    def from_buffer(
+        cls,
+        flat: np.ndarray,
+        spans: dict[str, tuple],
+        data_stop: int,
+        certified: bool = False,
+        layout: Layout | None = None,
+        **scalars: Any,
+    ) -> Instance:
         """An instance whose array fields are views into ``flat`` at ``spans``.
 
         The QP's own arrays (:data:`QP_FIELDS`, read by every backend) are made
@@ -134,7 +162,9 @@ class Instance:
         ``dataclasses.replace`` gives an uncertified instance.
         """
         inst = cls.__new__(cls)
-        inst.__dict__.update(scalars, _flat=flat, _spans=spans, _data=flat[:data_stop], _certified=certified)
+        inst.__dict__.update(
+            scalars, _flat=flat, _spans=spans, _data=flat[:data_stop], _certified=certified
+        )
         inst.__dict__.update({name: span_view(flat, spans[name]) for name in QP_FIELDS})
         if layout is not None:
             inst.__dict__["_layout"] = layout

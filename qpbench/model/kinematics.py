@@ -84,12 +84,16 @@ def joint_axes(model: pin.Model) -> list[np.ndarray]:
         joint.calc(data, np.zeros(model.nq))
         S = np.array(data.S).ravel()
         if np.linalg.norm(S[:3]) > 1e-12:
-            raise ValueError(f"joint {joint.shortname()} is prismatic; only revolute joints are supported")
+            raise ValueError(
+                f"joint {joint.shortname()} is prismatic; only revolute joints are supported"
+            )
         axes.append(S[3:] / np.linalg.norm(S[3:]))
     return axes
 
 
-def frame_pose(model: pin.Model, joint_poses: list[tuple[ca.SX, ca.SX]], name: str) -> tuple[ca.SX, ca.SX]:
+def frame_pose(
+    model: pin.Model, joint_poses: list[tuple[ca.SX, ca.SX]], name: str
+) -> tuple[ca.SX, ca.SX]:
     """Rotation and position (base frame) of the named Pinocchio frame."""
     if not model.existFrame(name):
         raise ValueError(f"robot model has no frame named {name!r}")
@@ -110,7 +114,9 @@ def forward_kinematics(model: pin.Model, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
     return poses
 
 
-def build_kinematics(urdf: Path, wrist: str = "wrist", tip: str = "tool_tip", flange: str = "flange") -> Kinematics:
+def build_kinematics(
+    urdf: Path, wrist: str = "wrist", tip: str = "tool_tip", flange: str = "flange"
+) -> Kinematics:
     """Build the kinematics of problem (22) from a URDF.
 
     Outputs of the returned function, at ``(q, r_rcm)``:
@@ -144,7 +150,11 @@ def build_kinematics(urdf: Path, wrist: str = "wrist", tip: str = "tool_tip", fl
     mu = ca.sqrt(ca.det(J_T @ J_T.T))
     N = R_flange[:, 0:2]
     function = ca.Function(
-        "kinematics", [q, r_rcm], [p_tip, p_wrist, E_rcm, J_T, J_rcm, JdH, mu, N], ["q", "r_rcm"], list(OUTPUTS)
+        "kinematics",
+        [q, r_rcm],
+        [p_tip, p_wrist, E_rcm, J_T, J_rcm, JdH, mu, N],
+        ["q", "r_rcm"],
+        list(OUTPUTS),
     )
     return Kinematics(function=function, d=d, nq=model.nq)
 

@@ -34,7 +34,9 @@ def resolve_problem_path(name_or_path: str | Path) -> Path:
         return path
     candidate = problems_dir() / f"{name_or_path}.toml"
     if not candidate.exists():
-        raise ScenarioError(f"unknown problem {str(name_or_path)!r}; available: {', '.join(list_problems())}")
+        raise ScenarioError(
+            f"unknown problem {str(name_or_path)!r}; available: {', '.join(list_problems())}"
+        )
     return candidate
 
 
@@ -43,7 +45,9 @@ def list_problems() -> list[str]:
     return sorted(p.stem for p in problems_dir().glob("*.toml"))
 
 
-def load_problem(name_or_path: str | Path, formulation: str | None = None, seed: int | None = None) -> Problem:
+def load_problem(
+    name_or_path: str | Path, formulation: str | None = None, seed: int | None = None
+) -> Problem:
     """Load a scenario and build its problem (22), from the initial state of ``seed``.
 
     Parameters
@@ -73,10 +77,16 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
     robot = resolve_robot(top["robot"], path.parent, f"{path}: robot")
     model, kin = _robot_model(robot, s["frames"], path)
     nq = model.nq
-    q_min, q_max, qd_max = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy(), model.velocityLimit.copy()
+    q_min, q_max, qd_max = (
+        model.lowerPositionLimit.copy(),
+        model.upperPositionLimit.copy(),
+        model.velocityLimit.copy(),
+    )
     weights = dict(s["weights"])
     if weights["alpha"] * top["dt"] > 1.0:
-        raise ScenarioError(f"{path}: [weights] alpha: alpha * dt must be <= 1 (got {weights['alpha'] * top['dt']:g})")
+        raise ScenarioError(
+            f"{path}: [weights] alpha: alpha * dt must be <= 1 (got {weights['alpha'] * top['dt']:g})"
+        )
     q_nominal = np.array(_per_joint(top["q0"], nq, robot, f"{path}: q0"))
     qdd_max = _acceleration_limits(s["limits"], robot, nq, path)
     _check_inside(q_nominal, q_min, q_max, f"{path}: q0")
@@ -84,13 +94,28 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
     effects.check(s, nq, {frame.name for frame in model.frames}, str(path))
     rcm = _trocar(s["trocar"], kin, q_nominal, path)
     start = kin(q_nominal, rcm)["tip"]
-    check = tip_motion_check(kin, q_nominal, rcm, qd_max, qdd_max if np.isfinite(qdd_max).all() else None)
+    check = tip_motion_check(
+        kin, q_nominal, rcm, qd_max, qdd_max if np.isfinite(qdd_max).all() else None
+    )
     trajectory = make_trajectory(s["trajectory"], Context(start, path, check))
     return Problem(
-        name=top.get("name", path.stem), source=path, robot=robot, formulation=formulation,
-        kinematics=kin, q0=q_nominal, q_min=q_min, q_max=q_max, qd_max=qd_max, rcm=rcm, trajectory=trajectory,
-        weights=weights, dt=top["dt"], duration=top["duration"], qdd_max=qdd_max,
-        acceleration_bounds=s["limits"].get("acceleration_bounds"), file_sections=s,
+        name=top.get("name", path.stem),
+        source=path,
+        robot=robot,
+        formulation=formulation,
+        kinematics=kin,
+        q0=q_nominal,
+        q_min=q_min,
+        q_max=q_max,
+        qd_max=qd_max,
+        rcm=rcm,
+        trajectory=trajectory,
+        weights=weights,
+        dt=top["dt"],
+        duration=top["duration"],
+        qdd_max=qdd_max,
+        acceleration_bounds=s["limits"].get("acceleration_bounds"),
+        file_sections=s,
         qp=qp_evaluator(kin, formulation, trajectory),
     )
 
@@ -100,14 +125,20 @@ def _robot_model(robot: Robot, frames: dict[str, str], path: Path) -> tuple[pin.
     try:
         model = pin.buildModelFromUrdf(str(robot.urdf))
     except (RuntimeError, ValueError) as exc:
-        raise ScenarioError(f"{path}: robot: Pinocchio cannot read {robot.urdf} ({str(exc).splitlines()[0]})") from None
+        raise ScenarioError(
+            f"{path}: robot: Pinocchio cannot read {robot.urdf} ({str(exc).splitlines()[0]})"
+        ) from None
     names = {**robot.frames, **frames}
     missing = [key for key, name in names.items() if not model.existFrame(name)]
     if missing:
         where = "[frames]" if any(k in frames for k in missing) else f"robot {robot.name!r}"
-        raise ScenarioError(f"{path}: {where} {missing[0]}: {robot.urdf.name} has no frame {names[missing[0]]!r}")
+        raise ScenarioError(
+            f"{path}: {where} {missing[0]}: {robot.urdf.name} has no frame {names[missing[0]]!r}"
+        )
     try:
-        kin = build_kinematics(robot.urdf, wrist=names["wrist"], tip=names["tip"], flange=names["flange"])
+        kin = build_kinematics(
+            robot.urdf, wrist=names["wrist"], tip=names["tip"], flange=names["flange"]
+        )
     except ValueError as exc:
         raise ScenarioError(f"{path}: robot: {exc}") from None
     return model, kin
@@ -116,7 +147,9 @@ def _robot_model(robot: Robot, frames: dict[str, str], path: Path) -> tuple[pin.
 def _per_joint(values: list[float], nq: int, robot: Robot, where: str) -> list[float]:
     """``values`` if it has one entry per joint, else an error naming ``where``."""
     if len(values) != nq:
-        raise ScenarioError(f"{where}: expected a list of {nq} numbers (one per joint of {robot.name}), got {values!r}")
+        raise ScenarioError(
+            f"{where}: expected a list of {nq} numbers (one per joint of {robot.name}), got {values!r}"
+        )
     return values
 
 
@@ -127,15 +160,21 @@ def _acceleration_limits(limits: dict[str, Any], robot: Robot, nq: int, path: Pa
     with no limit known is an error naming the key.
     """
     if "acceleration" in limits:
-        values = np.array(_per_joint(limits["acceleration"], nq, robot, f"{path}: [limits] acceleration"))
+        values = np.array(
+            _per_joint(limits["acceleration"], nq, robot, f"{path}: [limits] acceleration")
+        )
         if (values <= 0).any():
-            raise ScenarioError(f"{path}: [limits] acceleration: every limit must be positive, got {values.tolist()}")
+            raise ScenarioError(
+                f"{path}: [limits] acceleration: every limit must be positive, got {values.tolist()}"
+            )
         return values
     if robot.acceleration is not None:
         return np.asarray(robot.acceleration, dtype=float)
     if limits.get("acceleration_bounds"):
-        raise ScenarioError(f"{path}: [limits] acceleration_bounds: robot {robot.name!r} has no acceleration limits; "
-                            "give [limits] acceleration")
+        raise ScenarioError(
+            f"{path}: [limits] acceleration_bounds: robot {robot.name!r} has no acceleration limits; "
+            "give [limits] acceleration"
+        )
     return np.full(nq, np.inf)
 
 
@@ -148,8 +187,13 @@ def _controller_gains(controller: dict[str, Any], robot: Robot, nq: int, path: P
             _per_joint(controller[key], nq, robot, f"{path}: [controller] {key}")
 
 
-def tip_motion_check(kin: Kinematics, q: np.ndarray, r_rcm: np.ndarray, qd_max: np.ndarray,
-                     qdd_max: np.ndarray | None) -> LimitCheck:
+def tip_motion_check(
+    kin: Kinematics,
+    q: np.ndarray,
+    r_rcm: np.ndarray,
+    qd_max: np.ndarray,
+    qdd_max: np.ndarray | None,
+) -> LimitCheck:
     """A load-time check of a tip path against the joint limits, linearized at the start configuration ``q``.
 
     The joint velocities (accelerations) a tip velocity v (acceleration a)
@@ -163,8 +207,13 @@ def tip_motion_check(kin: Kinematics, q: np.ndarray, r_rcm: np.ndarray, qd_max: 
     rows = np.vstack([k["J_T"], k["N"].T @ k["J_rcm"]])
     tip_to_joints = np.linalg.pinv(rows)[:, :N_TASK]
 
-    def check(times: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, where: str) -> None:
-        for what, tip, limit, unit in (("speed", velocity, qd_max, "rad/s"), ("acceleration", acceleration, qdd_max, "rad/s^2")):
+    def check(
+        times: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, where: str
+    ) -> None:
+        for what, tip, limit, unit in (
+            ("speed", velocity, qd_max, "rad/s"),
+            ("acceleration", acceleration, qdd_max, "rad/s^2"),
+        ):
             if limit is None:
                 continue
             joints = tip @ tip_to_joints.T
@@ -174,7 +223,8 @@ def tip_motion_check(kin: Kinematics, q: np.ndarray, r_rcm: np.ndarray, qd_max: 
                 raise ScenarioError(
                     f"{where}: the tip {what} {np.linalg.norm(tip[k_bad]):.3g} at t = {times[k_bad]:.3f} s needs joint "
                     f"{j_bad + 1} at {joints[k_bad, j_bad]:.3g} {unit}, beyond its limit {limit[j_bad]:.3g} "
-                    "(checked at q0; set [trajectory] check_limits = false to run it anyway)")
+                    "(checked at q0; set [trajectory] check_limits = false to run it anyway)"
+                )
 
     return check
 
@@ -194,7 +244,9 @@ def _trocar(spec: dict[str, Any], kin: Kinematics, q0: np.ndarray, path: Path) -
     axis = (k["tip"] - k["wrist"]) / kin.d
     if "insertion" in spec:
         if spec["insertion"] >= kin.d:
-            raise ScenarioError(f"{path}: [trocar] insertion: must be shorter than the shaft ({kin.d:.3f} m)")
+            raise ScenarioError(
+                f"{path}: [trocar] insertion: must be shorter than the shaft ({kin.d:.3f} m)"
+            )
         return k["tip"] - spec["insertion"] * axis
     point = np.array(spec["point"])
     along = float((point - k["wrist"]) @ axis)

@@ -42,12 +42,23 @@ from typing import Any
 import numpy as np
 
 from qpbench.model.codegen import FlatEvaluator, compile_function
-from qpbench.model.instance import (ARRAY_OUTPUTS, CONVEXITY_MARGIN, SINGULAR_MU, Instance, Layout,
-                                    SingularConfiguration)
+from qpbench.model.instance import (
+    ARRAY_OUTPUTS,
+    CONVEXITY_MARGIN,
+    SINGULAR_MU,
+    Instance,
+    Layout,
+    SingularConfiguration,
+)
 from qpbench.model.kinematics import Kinematics
 from qpbench.model.qp import build_qp_function, merged_box, param_layout
 from qpbench.model.robots import Robot
-from qpbench.model.scenario import ACCELERATION_BOUNDED, CONDENSED_FORMS, DEFAULT_TIP_WEIGHT, FORMULATIONS
+from qpbench.model.scenario import (
+    ACCELERATION_BOUNDED,
+    CONDENSED_FORMS,
+    DEFAULT_TIP_WEIGHT,
+    FORMULATIONS,
+)
 from qpbench.model.sections import Sections
 from qpbench.model.trajectories import Trajectory
 
@@ -77,9 +88,11 @@ class Problem:
     acceleration_bounds: bool | None
     file_sections: dict[str, dict[str, Any]] = field(repr=False)
     qp: FlatEvaluator = field(repr=False)
-    #: The seed of the initial state (:func:`qpbench.model.initial.apply`; 0 for the nominal problem).
+    #: The seed of the initial state (:func:`qpbench.model.initial.apply`; 0 for the nominal
+    #: problem).
     seed: int = 0
-    #: The typed sections of the scenario file (:class:`qpbench.model.sections.Sections`), made from ``file_sections``.
+    #: The typed sections of the scenario file (:class:`qpbench.model.sections.Sections`), made from
+    #: ``file_sections``.
     sections: Sections = field(init=False, repr=False)
     params: np.ndarray = field(init=False, repr=False)
     _spans: dict[str, tuple] = field(init=False, repr=False)
@@ -113,40 +126,66 @@ class Problem:
     @property
     def settings(self) -> dict[str, dict[str, Any]]:
         """Deprecated name of :attr:`file_sections` (the scenario file's sections as validated)."""
-        warnings.warn("Problem.settings is deprecated: use Problem.sections (typed) or Problem.file_sections",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            "Problem.settings is deprecated: use Problem.sections (typed) or Problem.file_sections",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return self.file_sections
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sections", Sections.of(self.file_sections))
-        if self.qp.key != qp_key(self.formulation, self.trajectory):  # e.g. replace() with another trajectory type
-            object.__setattr__(self, "qp", qp_evaluator(self.kinematics, self.formulation, self.trajectory))
+        if self.qp.key != qp_key(
+            self.formulation, self.trajectory
+        ):  # e.g. replace() with another trajectory type
+            object.__setattr__(
+                self, "qp", qp_evaluator(self.kinematics, self.formulation, self.trajectory)
+            )
         trajectory = self.trajectory.parameters()
         qdd_max = self.qdd_max if self.accelerations_bounded else np.full(self.nq, np.inf)
-        values = {"r_rcm": self.rcm, "w_tip": DEFAULT_TIP_WEIGHT, **self.weights, "q_min": self.q_min,
-                  "q_max": self.q_max, "qd_max": self.qd_max, "qdd_max": qdd_max, "dt": self.dt, "trajectory": trajectory}
+        values = {
+            "r_rcm": self.rcm,
+            "w_tip": DEFAULT_TIP_WEIGHT,
+            **self.weights,
+            "q_min": self.q_min,
+            "q_max": self.q_max,
+            "qd_max": self.qd_max,
+            "qdd_max": qdd_max,
+            "dt": self.dt,
+            "trajectory": trajectory,
+        }
         params = param_layout(self.nq, trajectory.size).pack(values)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "_no_command", np.zeros(self.nq))
         spans = self.qp.spans
-        object.__setattr__(self, "_spans", {name: spans[output] for name, output in ARRAY_OUTPUTS.items()})
+        object.__setattr__(
+            self, "_spans", {name: spans[output] for name, output in ARRAY_OUTPUTS.items()}
+        )
         object.__setattr__(self, "_mu_index", spans["mu"][0])
         object.__setattr__(self, "_check_index", (spans["checksum"][0], spans["convexity"][0]))
         object.__setattr__(self, "_data_stop", spans["ub"][1])  # P, q, A, b, lb, ub come first
-        # Which bounds are finite depends on the limits only, not on the state: one layout per problem.
+        # Which bounds are finite depends on the limits only, not on the state: one layout per
+        # problem.
         flat = self.qp(self.q0, self._no_command, 0.0, params)
         lb, ub = (flat[spans[k][0] : spans[k][1]] for k in ("lb", "ub"))
-        object.__setattr__(self, "_layout", Layout.of(lb, ub, self.qp.structure["P"], self.qp.structure["A"]))
+        object.__setattr__(
+            self, "_layout", Layout.of(lb, ub, self.qp.structure["P"], self.qp.structure["A"])
+        )
 
     def with_formulation(self, formulation: str) -> "Problem":
         """The same scenario in another formulation."""
         check_formulation(formulation)
-        return replace(self, formulation=formulation, qp=qp_evaluator(self.kinematics, formulation, self.trajectory))
+        return replace(
+            self,
+            formulation=formulation,
+            qp=qp_evaluator(self.kinematics, formulation, self.trajectory),
+        )
 
     def box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Merged joint box Omega on qdot at ``q`` (the first nq entries of lb, ub).
 
-        :func:`qpbench.model.qp.merged_box` evaluated in numpy: the compiled graph's formula, the same numbers.
+        :func:`qpbench.model.qp.merged_box` evaluated in numpy: the compiled graph's formula, the
+        same numbers.
         """
         return merged_box(q, self.q_min, self.q_max, self.qd_max, self.weights["alpha"], xp=np)
 
@@ -171,11 +210,22 @@ class Problem:
                 raise ValueError(f"t must be a finite time in seconds, got {t!r}")
         mu = float(flat[self._mu_index])
         if self.formulation in CONDENSED_FORMS and mu < SINGULAR_MU:
-            raise SingularConfiguration(f"J_T J_T^T is singular (mu = {mu:.1e}): the {self.formulation} form is "
-                                        "undefined here")
-        return Instance.from_buffer(flat, self._spans, self._data_stop, finite and convexity > CONVEXITY_MARGIN,
-                                    self._layout, formulation=self.formulation, t=float(t), q_state=q, mu=mu,
-                                    qdot_prev=prev)
+            raise SingularConfiguration(
+                f"J_T J_T^T is singular (mu = {mu:.1e}): the {self.formulation} form is "
+                "undefined here"
+            )
+        return Instance.from_buffer(
+            flat,
+            self._spans,
+            self._data_stop,
+            finite and convexity > CONVEXITY_MARGIN,
+            self._layout,
+            formulation=self.formulation,
+            t=float(t),
+            q_state=q,
+            mu=mu,
+            qdot_prev=prev,
+        )
 
 
 def qp_evaluator(kinematics: Kinematics, formulation: str, trajectory: Trajectory) -> FlatEvaluator:
@@ -197,6 +247,6 @@ def qp_key(formulation: str, trajectory: Trajectory) -> tuple:
 def check_formulation(formulation: str) -> None:
     """Raise ``ValueError`` unless ``formulation`` is one of :data:`FORMULATIONS`."""
     if formulation not in FORMULATIONS:
-        raise ValueError(f"unknown formulation {formulation!r}; choose one of {', '.join(FORMULATIONS)}")
-
-
+        raise ValueError(
+            f"unknown formulation {formulation!r}; choose one of {', '.join(FORMULATIONS)}"
+        )

@@ -22,16 +22,38 @@ from qpbench.model.trajectories import Trajectory
 
 N_TASK = 3  # n of the paper: Cartesian dimension
 N_PSI = N_TASK * N_TASK
-#: Rows of the hierarchy's levels: the tip (J_T) and the RCM projected normal to the shaft (N^T J_rcm).
+#: Rows of the hierarchy's levels: the tip (J_T) and the RCM projected normal to the shaft (N^T
+#: J_rcm).
 N_TIP, N_RCM = N_TASK, N_TASK - 1
 #: Regularization added to h1 in the ``hierarchy`` formulation's P (as the cascade's eps).
 HIERARCHY_EPS = 1e-9
 WEIGHT_NAMES = ("h0", "h1", "h2", "h3", "h4", "k1", "k2", "alpha")
 
 #: Outputs of the QP function, in order.
-QP_OUTPUTS = ("P", "q", "A", "b", "lb", "ub", "tip", "wrist", "E_rcm", "J_T", "J_rcm", "JdH", "mu", "N", "v_d", "v_rcm",
-              "X_d", "Xd_dot", "checksum", "convexity")
-#: Inputs of the QP function, in order: the state, the previous command, the time, the scenario's constants.
+QP_OUTPUTS = (
+    "P",
+    "q",
+    "A",
+    "b",
+    "lb",
+    "ub",
+    "tip",
+    "wrist",
+    "E_rcm",
+    "J_T",
+    "J_rcm",
+    "JdH",
+    "mu",
+    "N",
+    "v_d",
+    "v_rcm",
+    "X_d",
+    "Xd_dot",
+    "checksum",
+    "convexity",
+)
+#: Inputs of the QP function, in order: the state, the previous command, the time, the scenario's
+#: constants.
 QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
 #: Fraction of the inscribed radius of the reachable RCM rates that ``soft``'s RCM target may
 #: use (:func:`reachable_rcm_target`): strictly inside, so that the RCM rows and the box never
@@ -85,8 +107,19 @@ def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
     bound is off) and ``dt`` the control period that turns it into a bound on
     the change of the command (:func:`acceleration_box`).
     """
-    return ParamLayout((("r_rcm", 3), *((name, 1) for name in WEIGHT_NAMES), ("w_tip", 1), ("q_min", nq), ("q_max", nq),
-                        ("qd_max", nq), ("qdd_max", nq), ("dt", 1), ("trajectory", n_trajectory)))
+    return ParamLayout(
+        (
+            ("r_rcm", 3),
+            *((name, 1) for name in WEIGHT_NAMES),
+            ("w_tip", 1),
+            ("q_min", nq),
+            ("q_max", nq),
+            ("qd_max", nq),
+            ("qdd_max", nq),
+            ("dt", 1),
+            ("trajectory", n_trajectory),
+        )
+    )
 
 
 def convexity_margin(P: ca.SX) -> ca.SX:
@@ -102,7 +135,9 @@ def convexity_margin(P: ca.SX) -> ca.SX:
     return ca.mmin(D) / scale
 
 
-def merged_box(q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: ModuleType = ca) -> tuple[Any, Any]:
+def merged_box(
+    q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: ModuleType = ca
+) -> tuple[Any, Any]:
     """Joint box Omega (Section III-B): ``max(-qd_max, alpha (q_min - q)) <= qdot <= min(qd_max, alpha (q_max - q))``.
 
     Where q is beyond a limit by more than qd_max / alpha the two bounds
@@ -116,7 +151,9 @@ def merged_box(q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: Modu
     return lo, hi
 
 
-def acceleration_box(lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp: ModuleType = ca) -> tuple[Any, Any]:
+def acceleration_box(
+    lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp: ModuleType = ca
+) -> tuple[Any, Any]:
     """The joint box ``[lo, hi]`` intersected with ``|qdot - qdot_prev| <= qdd_max dt`` (acceleration bounds).
 
     ``lo2 = min(max(qdot_prev - qdd_max dt, lo), hi)`` and
@@ -133,8 +170,9 @@ def acceleration_box(lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp
     return lo2, hi2
 
 
-def reachable_rcm_target(Jr: Any, vr: Any, lo: Any, hi: Any,
-                         margin: float = RCM_REACH_MARGIN) -> Any:
+def reachable_rcm_target(
+    Jr: Any, vr: Any, lo: Any, hi: Any, margin: float = RCM_REACH_MARGIN
+) -> Any:
     """The RCM rows' target ``vr`` limited to RCM rates that a ``qdot`` of the box reaches.
 
     The rates ``Jr qdot`` of the box ``lo <= qdot <= hi`` form the zonotope
@@ -221,7 +259,9 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     Jr, vr = (J_rcm, v_rcm) if formulation == "paper" else (N.T @ J_rcm, N.T @ v_rcm)
     P11 = h1 * ca.SX.eye(nq) + h2 * J.T @ J + h3 * Jr.T @ Jr
     q1 = -h2 * J.T @ v_d - h3 * Jr.T @ vr
-    lo, hi = acceleration_box(*merged_box(q, q_min, q_max, qd_max, alpha), qdot_prev, p["qdd_max"], p["dt"])
+    lo, hi = acceleration_box(
+        *merged_box(q, q_min, q_max, qd_max, alpha), qdot_prev, p["qdd_max"], p["dt"]
+    )
     if formulation == "hierarchy":
         grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
         P, lin = (h1 + HIERARCHY_EPS) * ca.SX.eye(nq), -h0 * grad_log_mu
@@ -239,18 +279,51 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
         vec_I = ca.DM(np.eye(N_TASK).ravel(order="F"))
         P = ca.blockcat([[P11, -h0 * JdH], [-h0 * JdH.T, h4 * K.T @ K]])
         lin = ca.vertcat(q1, -h4 * K.T @ vec_I)
-        A = ca.blockcat([[J, ca.SX(N_TASK, N_PSI)], [Jr, ca.SX(Jr.shape[0], N_PSI)], [ca.SX(N_PSI, nq), K]])
+        A = ca.blockcat(
+            [[J, ca.SX(N_TASK, N_PSI)], [Jr, ca.SX(Jr.shape[0], N_PSI)], [ca.SX(N_PSI, nq), K]]
+        )
         b = ca.vertcat(v_d, vr, vec_I)
         inf = ca.DM.inf(N_PSI)
         lb, ub = ca.vertcat(lo, -inf), ca.vertcat(hi, inf)
     checksum = ca.sum1(ca.vertcat(ca.vec(P), lin, ca.vec(A), b, lo, hi))
-    outputs = [P, lin, A, b, lb, ub, tip, wrist, E_rcm, J, J_rcm, JdH, mu, N, v_d, v_rcm, X_d, Xd_dot,
-               checksum, convexity_margin(P)]
-    return ca.Function(f"qp_{formulation}", [q, qdot_prev, t, params], outputs, list(QP_INPUTS), list(QP_OUTPUTS))
+    outputs = [
+        P,
+        lin,
+        A,
+        b,
+        lb,
+        ub,
+        tip,
+        wrist,
+        E_rcm,
+        J,
+        J_rcm,
+        JdH,
+        mu,
+        N,
+        v_d,
+        v_rcm,
+        X_d,
+        Xd_dot,
+        checksum,
+        convexity_margin(P),
+    ]
+    return ca.Function(
+        f"qp_{formulation}", [q, qdot_prev, t, params], outputs, list(QP_INPUTS), list(QP_OUTPUTS)
+    )
 
 
-def _tip_slack(P: ca.SX, lin: ca.SX, J: ca.SX, Jr: ca.SX, v_d: ca.SX, vr: ca.SX, lo: ca.SX, hi: ca.SX,
-               w_tip: ca.SX) -> tuple[ca.SX, ...]:
+def _tip_slack(
+    P: ca.SX,
+    lin: ca.SX,
+    J: ca.SX,
+    Jr: ca.SX,
+    v_d: ca.SX,
+    vr: ca.SX,
+    lo: ca.SX,
+    hi: ca.SX,
+    w_tip: ca.SX,
+) -> tuple[ca.SX, ...]:
     """``soft``: the condensed QP with a slack s on the tip rows, weighted by ``w_tip``.
 
     ``x = [qdot; s]``, cost ``1/2 qdot^T P qdot + lin^T qdot + w_tip/2 |s|^2``,
@@ -262,7 +335,14 @@ def _tip_slack(P: ca.SX, lin: ca.SX, J: ca.SX, Jr: ca.SX, v_d: ca.SX, vr: ca.SX,
     P = ca.blockcat([[P, ca.SX(nq, n_tip)], [ca.SX(n_tip, nq), w_tip * ca.SX.eye(n_tip)]])
     A = ca.blockcat([[J, -ca.SX.eye(n_tip)], [Jr, ca.SX(Jr.shape[0], n_tip)]])
     inf = ca.DM.inf(n_tip)
-    return P, ca.vertcat(lin, ca.SX(n_tip, 1)), A, ca.vertcat(v_d, vr), ca.vertcat(lo, -inf), ca.vertcat(hi, inf)
+    return (
+        P,
+        ca.vertcat(lin, ca.SX(n_tip, 1)),
+        A,
+        ca.vertcat(v_d, vr),
+        ca.vertcat(lo, -inf),
+        ca.vertcat(hi, inf),
+    )
 
 
 def _rotate(T: Any, v: Any, i: int, j: int, angle: Any) -> tuple[Any, Any]:
@@ -337,7 +417,17 @@ def build_residual_function(n: int, m: int) -> ca.Function:
     r_d = ca.norm_inf(Px + q + A.T @ y + z)
     finite_lb = ca.if_else(lb > -1e300, lb, 0)
     finite_ub = ca.if_else(ub < 1e300, ub, 0)
-    gap = ca.fabs(ca.dot(x, Px) + ca.dot(q, x) + ca.dot(b, y) + ca.dot(finite_lb, ca.fmin(z, 0))
-                  + ca.dot(finite_ub, ca.fmax(z, 0)))
-    return ca.Function(f"residuals_{n}_{m}", [P, q, A, b, lb, ub, x, y, z], [r_p, r_d, gap],
-                       ["P", "q", "A", "b", "lb", "ub", "x", "y", "z_box"], ["r_p", "r_d", "gap"])
+    gap = ca.fabs(
+        ca.dot(x, Px)
+        + ca.dot(q, x)
+        + ca.dot(b, y)
+        + ca.dot(finite_lb, ca.fmin(z, 0))
+        + ca.dot(finite_ub, ca.fmax(z, 0))
+    )
+    return ca.Function(
+        f"residuals_{n}_{m}",
+        [P, q, A, b, lb, ub, x, y, z],
+        [r_p, r_d, gap],
+        ["P", "q", "A", "b", "lb", "ub", "x", "y", "z_box"],
+        ["r_p", "r_d", "gap"],
+    )

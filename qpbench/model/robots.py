@@ -98,7 +98,9 @@ def resolve_robot(spec: str, base: Path, where: str) -> Robot:
         return load_robot_data(path) if path.suffix == ".toml" else Robot(name=path.stem, urdf=path)
     data = robots_dir() / f"{spec}.toml"
     if not data.exists():
-        raise ScenarioError(f"{where}: unknown robot {spec!r}; shipped: {', '.join(list_robots())} (or give a path)")
+        raise ScenarioError(
+            f"{where}: unknown robot {spec!r}; shipped: {', '.join(list_robots())} (or give a path)"
+        )
     return load_robot_data(data)
 
 
@@ -114,14 +116,19 @@ def load_robot_data(path: Path) -> Robot:
     urdf = (path.parent / raw["urdf"]).resolve()
     if not urdf.exists():
         raise ScenarioError(f"{path}: urdf: no such file {urdf}")
-    frames = {**DEFAULT_FRAMES, **{k: _string(v, f"{path}: [frames] {k}") for k, v in raw.get("frames", {}).items()}}
+    frames = {
+        **DEFAULT_FRAMES,
+        **{k: _string(v, f"{path}: [frames] {k}") for k, v in raw.get("frames", {}).items()},
+    }
     limits, controller = raw.get("limits", {}), raw.get("controller", {})
     acceleration = limits.get("acceleration")
     return Robot(
         name=path.stem,
         urdf=urdf,
         frames=frames,
-        acceleration=None if acceleration is None else np.array(_numbers(acceleration, f"{path}: [limits] acceleration")),
+        acceleration=None
+        if acceleration is None
+        else np.array(_numbers(acceleration, f"{path}: [limits] acceleration")),
         controller={k: _numbers(v, f"{path}: [controller] {k}") for k, v in controller.items()},
         description=_string(raw.get("description", ""), f"{path}: description"),
     )
@@ -146,13 +153,17 @@ def _string(value: Any, where: str) -> str:
 
 
 def _numbers(value: Any, where: str) -> list[float]:
-    ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ok = isinstance(value, list) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    )
     if not ok or not all(math.isfinite(v) for v in value):
         raise ScenarioError(f"{where}: expected a list of finite numbers, got {value!r}")
     return [float(v) for v in value]
 
 
-def torque_acceleration_limit(urdf: Path, margin: float = 0.5, samples: int = 2000, seed: int = 0) -> float:
+def torque_acceleration_limit(
+    urdf: Path, margin: float = 0.5, samples: int = 2000, seed: int = 0
+) -> float:
     """A joint acceleration limit (rad/s^2, the same for every joint) that the torque limits can always produce.
 
     For any acceleration with ``|qdd_j| <= a`` the torque ``M(q) qdd + g(q)``

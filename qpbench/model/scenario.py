@@ -16,18 +16,29 @@ from typing import Any
 from qpbench.model import trajectories
 from qpbench.model.schema import Key, ScenarioError, check_value
 
-__all__ = ["FORMULATIONS", "FORMULATIONS_OF_22", "SCHEMA", "Key", "ScenarioError", "read_scenario", "validate"]
+__all__ = [
+    "FORMULATIONS",
+    "FORMULATIONS_OF_22",
+    "SCHEMA",
+    "Key",
+    "ScenarioError",
+    "read_scenario",
+    "validate",
+]
 
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
-#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of the
+#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of
+#: the
 #: strict hierarchy as one QP's data (docs/problem.md).
 FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
 #: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
 CONDENSED_FORMS = ("condensed", "soft", "hierarchy")
-#: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail numerically).
+#: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail
+#: numerically).
 DEFAULT_TIP_WEIGHT = 1e7
-#: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds`` says otherwise.
+#: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds``
+#: says otherwise.
 ACCELERATION_BOUNDED = ("soft",)
 
 
@@ -35,7 +46,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "": {
         "name": Key("str"),
         "description": Key("str", default=""),
-        "robot": Key("str", required=True, help="a shipped robot name (qpbench.model.robots) or a path"),
+        "robot": Key(
+            "str", required=True, help="a shipped robot name (qpbench.model.robots) or a path"
+        ),
         "formulation": Key("str", default="projected", choices=FORMULATIONS),
         "duration": Key("positive", required=True),
         "dt": Key("positive", required=True),
@@ -55,18 +68,36 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "k1": Key("positive", required=True),
         "k2": Key("positive", required=True),
         "alpha": Key("positive", required=True),
-        "w_tip": Key("positive", default=DEFAULT_TIP_WEIGHT, help="weight of the tip slack of formulation soft"),
+        "w_tip": Key(
+            "positive",
+            default=DEFAULT_TIP_WEIGHT,
+            help="weight of the tip slack of formulation soft",
+        ),
     },
     "limits": {
-        "acceleration": Key("vec", help="joint acceleration limits (rad/s^2), one per joint; default: the robot data's"),
-        "acceleration_bounds": Key("bool", help="bound |qdot - qdot_prev| by acceleration * dt; default: on for soft only"),
+        "acceleration": Key(
+            "vec",
+            help="joint acceleration limits (rad/s^2), one per joint; default: the robot data's",
+        ),
+        "acceleration_bounds": Key(
+            "bool", help="bound |qdot - qdot_prev| by acceleration * dt; default: on for soft only"
+        ),
     },
     "safety": {
-        "rcm_mm": Key("positive", default=1.0, help="RCM error (mm) above which a run breaches the trocar"),
-        "tip_mm": Key("positive", default=5.0, help="tip error (mm) above which a run breaches the tracking bound"),
-        "measured_limit_pct": Key("nonnegative", default=1.0,
-                                  help="% of a joint's limit (its range for an angle) by which the "
-                                       "measured state may exceed it before it counts"),
+        "rcm_mm": Key(
+            "positive", default=1.0, help="RCM error (mm) above which a run breaches the trocar"
+        ),
+        "tip_mm": Key(
+            "positive",
+            default=5.0,
+            help="tip error (mm) above which a run breaches the tracking bound",
+        ),
+        "measured_limit_pct": Key(
+            "nonnegative",
+            default=1.0,
+            help="% of a joint's limit (its range for an angle) by which the "
+            "measured state may exceed it before it counts",
+        ),
     },
     "initial": {
         "tip_offset": Key("vec3", default=[0.0, 0.0, 0.0]),
@@ -91,7 +122,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kd": Key("vec", help="joint damping (Nm s/rad), one per joint; default: the robot data's"),
         "physics_dt": Key("positive", default=0.0005),
     },
-    # Plant effects (qpbench.model.effects): no defaults here, so that an absent section stays empty.
+    # Plant effects (qpbench.model.effects): no defaults here, so that an absent section stays
+    # empty.
     "disturbance": {
         "body": Key("str", help="the body the force acts on (default tool_tip)"),
         "step_force": Key("vec3", help="N, base frame (default 0)"),
@@ -104,10 +136,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "sensor": {
         "noise_std": Key("nonnegative", help="rad, Gaussian per joint (default 0)"),
         "quantization": Key("nonnegative", help="rad, resolution of the reading (default 0: none)"),
-        "seed": Key("nonnegative_int", help="the noise stream, default 0 (not combined with the run's seed)"),
+        "seed": Key(
+            "nonnegative_int", help="the noise stream, default 0 (not combined with the run's seed)"
+        ),
     },
     "model_error": {
-        "tool_mass": Key("nonnegative", help="kg added to the tool tip body of the simulated robot"),
+        "tool_mass": Key(
+            "nonnegative", help="kg added to the tool tip body of the simulated robot"
+        ),
         "friction": Key("joints", help="Nm, Coulomb joint friction (MuJoCo frictionloss)"),
         "damping": Key("joints", help="Nm s/rad, viscous joint damping (MuJoCo damping)"),
     },
@@ -159,5 +195,3 @@ def read_scenario(path: Path) -> dict[str, dict[str, Any]]:
     if ("insertion" in trocar) == ("point" in trocar):
         raise ScenarioError(f"{path}: [trocar]: give exactly one of 'insertion' or 'point'")
     return sections
-
-

@@ -21,7 +21,8 @@ class ScenarioError(ValueError):
 class Key:
     """One allowed key: its kind, whether it is required, and its default.
 
-    Kinds: ``float``, ``positive``, ``nonnegative``, ``int``, ``nonnegative_int``, ``str``, ``bool``,
+    Kinds: ``float``, ``positive``, ``nonnegative``, ``int``, ``nonnegative_int``, ``str``,
+    ``bool``,
     ``vec3`` (3 finite numbers), ``vec`` (a list of finite numbers, its length
     checked where it is known, e.g. one per joint), ``table`` (a list of
     3-vectors, checked by its user), ``joints`` (a non-negative number for
@@ -58,7 +59,9 @@ def check_value(key: Key, value: Any, where: str) -> Any:
         return check_value(Key("nonnegative"), value, where)
     if key.kind == "table":
         if not isinstance(value, list) or not value:
-            raise ScenarioError(f"{where}: expected a non-empty list of [x, y, z] points, got {value!r}")
+            raise ScenarioError(
+                f"{where}: expected a non-empty list of [x, y, z] points, got {value!r}"
+            )
         return [_vector(row, 3, f"{where}[{i}]") for i, row in enumerate(value)]
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
@@ -76,9 +79,13 @@ def check_value(key: Key, value: Any, where: str) -> Any:
 
 
 def _vector(value: Any, size: int | None, where: str) -> list[float]:
-    numbers = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    numbers = isinstance(value, list) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    )
     if not numbers or (size is not None and len(value) != size) or not value:
-        expected = f"a list of {size} numbers" if size is not None else "a non-empty list of numbers"
+        expected = (
+            f"a list of {size} numbers" if size is not None else "a non-empty list of numbers"
+        )
         raise ScenarioError(f"{where}: expected {expected}, got {value!r}")
     if not all(math.isfinite(v) for v in value):
         raise ScenarioError(f"{where}: every entry must be finite, got {value!r}")

@@ -98,7 +98,9 @@ class Sections:
             safety=_typed(SafetySection, file_sections.get("safety", {})),
             initial=_typed(InitialSection, file_sections.get("initial", {})),
             disturbance=Disturbance.from_settings(dict(file_sections.get("disturbance", {}))),
-            sensor=_typed(SensorSection, file_sections["sensor"]) if file_sections.get("sensor") else None,
+            sensor=_typed(SensorSection, file_sections["sensor"])
+            if file_sections.get("sensor")
+            else None,
             model_error=ModelError.from_settings(dict(file_sections.get("model_error", {}))),
         )
 
@@ -116,18 +118,26 @@ def check_plant(sections: Sections, plant: str, source: str) -> None:
         return
     for name in sections.dynamic_only():
         value = getattr(sections, name)
-        key = next((f.name for f in fields(value) if getattr(value, f.name) != f.default), fields(value)[0].name)
-        raise ValueError(f"{source}: [{name}] {key}: only the dynamic and stiff (MuJoCo) plants simulate it, "
-                         f"not the {plant} plant; run with --plant dynamic or remove the section")
+        key = next(
+            (f.name for f in fields(value) if getattr(value, f.name) != f.default),
+            fields(value)[0].name,
+        )
+        raise ValueError(
+            f"{source}: [{name}] {key}: only the dynamic and stiff (MuJoCo) plants simulate it, "
+            f"not the {plant} plant; run with --plant dynamic or remove the section"
+        )
 
 
 def _typed(kind: type, spec: Mapping[str, Any]) -> Any:
     """``kind(**spec)`` for the keys ``kind`` has, lists as tuples."""
     names = {f.name for f in fields(kind)}
-    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items() if k in names})
+    return kind(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items() if k in names}
+    )
 
 
-def without(file_sections: Mapping[str, Mapping[str, Any]], names: tuple[str, ...]) -> dict[str, Any]:
+def without(
+    file_sections: Mapping[str, Mapping[str, Any]], names: tuple[str, ...]
+) -> dict[str, Any]:
     """The file sections without the sections ``names`` (a robot that tracks perfectly, say)."""
     return {k: v for k, v in file_sections.items() if k not in names}
-

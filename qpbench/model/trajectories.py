@@ -43,7 +43,8 @@ from scipy.interpolate import CubicSpline
 
 from qpbench.model.schema import Key, ScenarioError, check_value
 
-#: A load-time check of a sampled tip motion: ``(times, velocities, accelerations, where)``, raises ScenarioError.
+#: A load-time check of a sampled tip motion: ``(times, velocities, accelerations, where)``, raises
+#: ScenarioError.
 LimitCheck = Callable[[np.ndarray, np.ndarray, np.ndarray, str], None]
 
 
@@ -72,7 +73,8 @@ class Trajectory:
     center: np.ndarray
     #: The ``[trajectory] type`` of this class.
     kind: ClassVar[str] = ""
-    #: Scenario keys of this type (besides ``type``), validated with :func:`qpbench.model.schema.check_value`.
+    #: Scenario keys of this type (besides ``type``), validated with
+    #: :func:`qpbench.model.schema.check_value`.
     keys: ClassVar[dict[str, Key]] = {}
 
     def parameters(self) -> np.ndarray:  # pragma: no cover - abstract
@@ -84,12 +86,16 @@ class Trajectory:
         return (self.kind, self.parameters().size)
 
     @staticmethod
-    def expression(t: ca.SX, p: ca.SX, structure: tuple) -> tuple[ca.SX, ca.SX]:  # pragma: no cover - abstract
+    def expression(
+        t: ca.SX, p: ca.SX, structure: tuple
+    ) -> tuple[ca.SX, ca.SX]:  # pragma: no cover - abstract
         """X_d(t) and dX_d/dt (3 each) of the parameters ``p``, for a trajectory of ``structure``."""
         raise NotImplementedError
 
     @classmethod
-    def from_spec(cls, spec: dict[str, Any], context: Context) -> "Trajectory":  # pragma: no cover - abstract
+    def from_spec(
+        cls, spec: dict[str, Any], context: Context
+    ) -> "Trajectory":  # pragma: no cover - abstract
         """The trajectory of a validated ``[trajectory]`` table."""
         raise NotImplementedError
 
@@ -101,7 +107,9 @@ class Trajectory:
     def function(self) -> ca.Function:
         """``(t, p) -> (X_d, dX_d/dt)``, the expression as a CasADi function."""
         t, p = ca.SX.sym("t"), ca.SX.sym("p", self.parameters().size)
-        return ca.Function(f"trajectory_{self.kind}", [t, p], list(self.expression(t, p, self.structure())))
+        return ca.Function(
+            f"trajectory_{self.kind}", [t, p], list(self.expression(t, p, self.structure()))
+        )
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(X_d(t), dX_d/dt(t))`` in metres and metres per second."""
@@ -141,7 +149,9 @@ class Sinusoid(Trajectory):
     phase: np.ndarray = field(default_factory=lambda: np.zeros(3))
     kind: ClassVar[str] = "sinusoid"
     keys: ClassVar[dict[str, Key]] = {
-        "center": Key("vec3"), "amplitude": Key("vec3", required=True), "frequency": Key("nonnegative", required=True),
+        "center": Key("vec3"),
+        "amplitude": Key("vec3", required=True),
+        "frequency": Key("nonnegative", required=True),
         "phase": Key("vec3", default=[0.0, 0.0, 0.0]),
     }
 
@@ -157,8 +167,12 @@ class Sinusoid(Trajectory):
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any], context: Context) -> "Sinusoid":
-        return cls(center=np.array(spec.get("center", context.start_tip), float), amplitude=np.array(spec["amplitude"]),
-                   frequency=spec["frequency"], phase=np.array(spec["phase"]))
+        return cls(
+            center=np.array(spec.get("center", context.start_tip), float),
+            amplitude=np.array(spec["amplitude"]),
+            frequency=spec["frequency"],
+            phase=np.array(spec["phase"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -170,7 +184,9 @@ class Circle(Trajectory):
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     kind: ClassVar[str] = "circle"
     keys: ClassVar[dict[str, Key]] = {
-        "center": Key("vec3"), "radius": Key("positive", required=True), "frequency": Key("nonnegative", required=True),
+        "center": Key("vec3"),
+        "radius": Key("positive", required=True),
+        "frequency": Key("nonnegative", required=True),
         "normal": Key("vec3", default=[0.0, 0.0, 1.0]),
     }
 
@@ -178,7 +194,9 @@ class Circle(Trajectory):
         """``[c - r e1; r e2; r e1; w]``: ``X = c + r ((cos(w t) - 1) e1 + sin(w t) e2)``."""
         e1, e2 = plane_basis(self.normal)
         w = 2 * math.pi * self.frequency
-        return np.concatenate([self.center - self.radius * e1, self.radius * e2, self.radius * e1, [w]]).astype(float)
+        return np.concatenate(
+            [self.center - self.radius * e1, self.radius * e2, self.radius * e1, [w]]
+        ).astype(float)
 
     @staticmethod
     def expression(t: ca.SX, p: ca.SX, structure: tuple) -> tuple[ca.SX, ca.SX]:
@@ -188,8 +206,12 @@ class Circle(Trajectory):
     def from_spec(cls, spec: dict[str, Any], context: Context) -> "Circle":
         if np.linalg.norm(spec["normal"]) == 0:
             raise ScenarioError(f"{context.where('normal')}: must be a non-zero vector")
-        return cls(center=np.array(spec.get("center", context.start_tip), float), radius=spec["radius"],
-                   frequency=spec["frequency"], normal=np.array(spec["normal"]))
+        return cls(
+            center=np.array(spec.get("center", context.start_tip), float),
+            radius=spec["radius"],
+            frequency=spec["frequency"],
+            normal=np.array(spec["normal"]),
+        )
 
 
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -229,7 +251,9 @@ class PiecewisePolynomial(Trajectory):
         X, V = ca.SX.zeros(3), ca.SX.zeros(3)
         for i in range(segments):
             last = i == segments - 1
-            inside = (clamped >= breaks[i]) * (clamped <= breaks[i + 1] if last else clamped < breaks[i + 1])
+            inside = (clamped >= breaks[i]) * (
+                clamped <= breaks[i + 1] if last else clamped < breaks[i + 1]
+            )
             tau = clamped - breaks[i]
             rows = [C[(i * order + j) * 3 : (i * order + j) * 3 + 3] for j in range(order)]
             position, velocity = rows[-1], ca.SX.zeros(3)
@@ -245,8 +269,12 @@ class PiecewisePolynomial(Trajectory):
         """Raise unless the tip's speed and acceleration along the path are within the robot's limits."""
         if context.check_limits is None:
             return
-        times = np.concatenate([np.linspace(a, b, samples_per_segment, endpoint=False)
-                                for a, b in zip(self.breaks[:-1], self.breaks[1:])])
+        times = np.concatenate(
+            [
+                np.linspace(a, b, samples_per_segment, endpoint=False)
+                for a, b in zip(self.breaks[:-1], self.breaks[1:])
+            ]
+        )
         context.check_limits(times, *self.derivatives(times), context.where(key))
 
 
@@ -259,7 +287,8 @@ def min_jerk_segments(times: np.ndarray, points: np.ndarray) -> np.ndarray:
     durations = np.diff(times)
     scale = durations[:, None] ** -np.arange(6)  # s(τ / T) in powers of τ
     return (MIN_JERK * scale)[:, :, None] * np.diff(points, axis=0)[:, None, :] + np.pad(
-        points[:-1, None, :], ((0, 0), (0, 5), (0, 0)))
+        points[:-1, None, :], ((0, 0), (0, 5), (0, 0))
+    )
 
 
 def spline_segments(times: np.ndarray, points: np.ndarray, rest: bool) -> np.ndarray:
@@ -288,7 +317,9 @@ def read_waypoints(path: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if t[0] < 0 or bad.size:
         row = 2 if t[0] < 0 else int(bad[0]) + 3
-        raise ScenarioError(f"{where}: {path} line {row}: times must be non-negative and strictly increasing")
+        raise ScenarioError(
+            f"{where}: {path} line {row}: times must be non-negative and strictly increasing"
+        )
     return t, table[:, 1:]
 
 
@@ -305,9 +336,12 @@ class Waypoints(PiecewisePolynomial):
 
     kind: ClassVar[str] = "waypoints"
     keys: ClassVar[dict[str, Key]] = {
-        "file": Key("str", required=True), "relative": Key("bool", default=True),
+        "file": Key("str", required=True),
+        "relative": Key("bool", default=True),
         "interpolation": Key("str", default="spline", choices=("spline", "min_jerk")),
-        "rest": Key("bool", default=True), "check_limits": Key("bool", default=True), "center": Key("vec3"),
+        "rest": Key("bool", default=True),
+        "check_limits": Key("bool", default=True),
+        "center": Key("vec3"),
     }
 
     @classmethod
@@ -315,7 +349,11 @@ class Waypoints(PiecewisePolynomial):
         path = Path(spec["file"])
         path = path if path.is_absolute() else context.source.parent / path
         times, points = read_waypoints(path, context.where("file"))
-        center = np.array(spec.get("center", context.start_tip), float) if spec["relative"] else np.zeros(3)
+        center = (
+            np.array(spec.get("center", context.start_tip), float)
+            if spec["relative"]
+            else np.zeros(3)
+        )
         if spec["interpolation"] == "min_jerk":
             coefficients = min_jerk_segments(times, points)
         else:
@@ -336,15 +374,20 @@ class MinJerk(PiecewisePolynomial):
 
     kind: ClassVar[str] = "min_jerk"
     keys: ClassVar[dict[str, Key]] = {
-        "points": Key("table", required=True), "durations": Key("vec", required=True),
-        "start": Key("nonnegative", default=0.0), "check_limits": Key("bool", default=True), "center": Key("vec3"),
+        "points": Key("table", required=True),
+        "durations": Key("vec", required=True),
+        "start": Key("nonnegative", default=0.0),
+        "check_limits": Key("bool", default=True),
+        "center": Key("vec3"),
     }
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any], context: Context) -> "MinJerk":
         points, durations = np.array(spec["points"]), np.array(spec["durations"])
         if durations.shape != (len(points),) or np.any(durations <= 0):
-            raise ScenarioError(f"{context.where('durations')}: expected {len(points)} positive durations, one per point")
+            raise ScenarioError(
+                f"{context.where('durations')}: expected {len(points)} positive durations, one per point"
+            )
         times = spec["start"] + np.concatenate([[0.0], np.cumsum(durations)])
         path = np.vstack([np.zeros(3), points])
         center = np.array(spec.get("center", context.start_tip), float)
@@ -355,14 +398,18 @@ class MinJerk(PiecewisePolynomial):
 
 
 #: Trajectory types by their ``[trajectory] type``.
-TRAJECTORIES: dict[str, type[Trajectory]] = {cls.kind: cls for cls in (Sinusoid, Circle, Waypoints, MinJerk)}
+TRAJECTORIES: dict[str, type[Trajectory]] = {
+    cls.kind: cls for cls in (Sinusoid, Circle, Waypoints, MinJerk)
+}
 
 
 def all_keys() -> dict[str, Key]:
     """``type`` and every type's keys: the ``[trajectory]`` table of the scenario schema (defaults per type)."""
     keys = {"type": Key("str", required=True, choices=tuple(TRAJECTORIES))}
     for cls in TRAJECTORIES.values():
-        keys.update({name: replace(key, required=False, default=None) for name, key in cls.keys.items()})
+        keys.update(
+            {name: replace(key, required=False, default=None) for name, key in cls.keys.items()}
+        )
     return keys
 
 
@@ -375,8 +422,10 @@ def make_trajectory(spec: dict[str, Any], context: Context) -> Trajectory:
     cls = TRAJECTORIES[spec["type"]]
     for name in spec:
         if name != "type" and name not in cls.keys:
-            raise ScenarioError(f"{context.where(name)}: not a key of type {cls.kind!r} "
-                                f"(its keys: {', '.join(cls.keys)})")
+            raise ScenarioError(
+                f"{context.where(name)}: not a key of type {cls.kind!r} "
+                f"(its keys: {', '.join(cls.keys)})"
+            )
     values = {}
     for name, key in cls.keys.items():
         if name in spec:

@@ -9,10 +9,19 @@ from typing import Any
 
 from qpbench.common.files import write_atomic, write_json
 from qpbench.experiments.bench import MODES
-from qpbench.experiments.bench_stats import (GEOMETRIC_SHIFT_S, TIME_LIMIT_S, aggregate, qpbenchmark_view,
-                                             rows_to_csv)
+from qpbench.experiments.bench_stats import (
+    GEOMETRIC_SHIFT_S,
+    TIME_LIMIT_S,
+    aggregate,
+    qpbenchmark_view,
+    rows_to_csv,
+)
 from qpbench.experiments.test_set import TestInstance
-from qpbench.experiments.bench_export import diagnostics_summary, export_test_set, write_qpbenchmark_modules
+from qpbench.experiments.bench_export import (
+    diagnostics_summary,
+    export_test_set,
+    write_qpbenchmark_modules,
+)
 
 
 def _fmt(value: Any, spec: str) -> str:
@@ -43,31 +52,45 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
     """The Markdown report: test set, qpbenchmark's view of it, then one table per formulation and mode."""
     sets = test_set_summary.get("qpbenchmark", {})
     lines = [
-        f"# Instance benchmark: {test_set_summary['problem']}", "",
+        f"# Instance benchmark: {test_set_summary['problem']}",
+        "",
         f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), seed "
-        f"{test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times (median).", "",
+        f"{test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times (median).",
+        "",
         *[f"{paragraph}\n" for paragraph in DIFFERENCES],
-        "Instance diagnostics per formulation (see `diagnostics.csv`): " + test_set_summary["diagnostics"], "",
+        "Instance diagnostics per formulation (see `diagnostics.csv`): "
+        + test_set_summary["diagnostics"],
+        "",
     ]
     view = qpbenchmark_view(rows)
     if view:
         lines += [
-            "## qpbenchmark test set", "",
+            "## qpbenchmark test set",
+            "",
             f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} instances with a "
             f"reference solution; `{sets.get('no_reference', '?')}` holds the {sets.get('no_reference_count', '?')} "
             "without). What `qpbenchmark` reports for it (cold solves through qpsolvers, its tolerances: 1 at "
-            "`default`), from the rows of this benchmark:", "",
-            "| solver | settings | problems | success [%] | SGM ratio |", "|---|---|---|---|---|",
-            *[f"| {v['solver']} | {v['settings']} | {v['problems']} | {_fmt(v['success_rate'], '.1f')} | "
-              f"{v['runtime_sgm_ratio']:.1f} |" for v in view],
+            "`default`), from the rows of this benchmark:",
+            "",
+            "| solver | settings | problems | success [%] | SGM ratio |",
+            "|---|---|---|---|---|",
+            *[
+                f"| {v['solver']} | {v['settings']} | {v['problems']} | {_fmt(v['success_rate'], '.1f')} | "
+                f"{v['runtime_sgm_ratio']:.1f} |"
+                for v in view
+            ],
             "",
         ]
-    header = ("| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
-              "primal res. p50 | p95 | qdot err. p95 |")
+    header = (
+        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
+        "primal res. p50 | p95 | qdot err. p95 |"
+    )
     for formulation in sorted({r["formulation"] for r in rows}):
         for mode in MODES:
             lines += [f"## {formulation}, {mode}", "", header, "|" + "---|" * 11]
-            for a in aggregate([r for r in rows if r["formulation"] == formulation and r["mode"] == mode]):
+            for a in aggregate(
+                [r for r in rows if r["formulation"] == formulation and r["mode"] == mode]
+            ):
                 lines.append(
                     f"| {a['backend']} | {a['preset']} | {_fmt(a['success_rate'], '.1f')} | "
                     f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
@@ -79,17 +102,22 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, rows: list[dict[str, Any]], test_set: list[TestInstance], meta: dict[str, Any]) -> None:
+def write_outputs(
+    out: Path, rows: list[dict[str, Any]], test_set: list[TestInstance], meta: dict[str, Any]
+) -> None:
     """``bench.csv``, ``aggregate.json``, ``report.md`` and the exported instances in ``out``."""
     tags = {}
     for t in test_set:
         tags[t.state.tag] = tags.get(t.state.tag, 0) + 1
     n_form = len({t.instance.formulation for t in test_set}) or 1
     export_test_set(test_set, out / "instances")
-    summary = {**meta, "instances": len(test_set) // n_form,
-               "tags": ", ".join(f"{k} {v // n_form}" for k, v in tags.items()),
-               "diagnostics": diagnostics_summary(test_set),
-               "qpbenchmark": write_qpbenchmark_modules(out, meta["problem"], test_set)}
+    summary = {
+        **meta,
+        "instances": len(test_set) // n_form,
+        "tags": ", ".join(f"{k} {v // n_form}" for k, v in tags.items()),
+        "diagnostics": diagnostics_summary(test_set),
+        "qpbenchmark": write_qpbenchmark_modules(out, meta["problem"], test_set),
+    }
     write_atomic(out / "bench.csv", rows_to_csv(rows))
     write_json(out / "aggregate.json", aggregate(rows))
     write_atomic(out / "report.md", report_markdown(rows, summary))

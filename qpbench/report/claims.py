@@ -35,7 +35,11 @@ def within(value: float | None, bound: float, what: str) -> Verdict:
     """``value <= bound`` (mm); a missing value disagrees."""
     if value is None:
         return Verdict(False, f"no {what}", f"no {what}")
-    return Verdict(value <= bound, f"{value:.3g} mm", f"{what} {value:.4g} mm {'<=' if value <= bound else '>'} {bound:g} mm")
+    return Verdict(
+        value <= bound,
+        f"{value:.3g} mm",
+        f"{what} {value:.4g} mm {'<=' if value <= bound else '>'} {bound:g} mm",
+    )
 
 
 def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: bool) -> str:
@@ -48,22 +52,37 @@ def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: b
 
 
 def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
-    """"VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
+    """ "VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
 
     Agree when VPRNN is better on at least one of tip RMS, RCM RMS (lower)
     and mean mu (higher), and worse on none; equal counts as not better.
     """
-    keys = (("tip_rms_mm", "tip RMS", True), ("rcm_rms_mm", "RCM RMS", True), ("mu_mean", "mean mu", False))
-    outcomes = {label: _compare_metric(vprnn.get(k), other.get(k), lower) for k, label, lower in keys}
-    agree = "better" in outcomes.values() and "worse" not in outcomes.values() and "n/a" not in outcomes.values()
-    reason = ", ".join(f"{label.split()[0 if 'RMS' in label else 1]} {outcome}" for label, outcome in outcomes.items())
-    detail = ", ".join(f"{label} {_fmt(vprnn.get(k))} vs {_fmt(other.get(k))}: {outcomes[label]}"
-                       for k, label, _ in keys)
+    keys = (
+        ("tip_rms_mm", "tip RMS", True),
+        ("rcm_rms_mm", "RCM RMS", True),
+        ("mu_mean", "mean mu", False),
+    )
+    outcomes = {
+        label: _compare_metric(vprnn.get(k), other.get(k), lower) for k, label, lower in keys
+    }
+    agree = (
+        "better" in outcomes.values()
+        and "worse" not in outcomes.values()
+        and "n/a" not in outcomes.values()
+    )
+    reason = ", ".join(
+        f"{label.split()[0 if 'RMS' in label else 1]} {outcome}"
+        for label, outcome in outcomes.items()
+    )
+    detail = ", ".join(
+        f"{label} {_fmt(vprnn.get(k))} vs {_fmt(other.get(k))}: {outcomes[label]}"
+        for k, label, _ in keys
+    )
     return Verdict(agree, reason, detail)
 
 
 def convergence_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
-    """"VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``, None: never).
+    """ "VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``, None: never).
 
     Agree when VPRNN converges and ``other`` converges later (by more than
     :data:`CONVERGENCE_TOL_S`) or never.
@@ -106,11 +125,13 @@ def check_claims(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     table = []
     for r in rows:
         other = vprnn is not None and r["backend"] != vprnn["backend"]
-        table.append({
-            "backend": r["backend"],
-            "tip": within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
-            "rcm": within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
-            "best": best_verdict(vprnn, r) if other else None,
-            "convergence": convergence_verdict(vprnn, r) if other else None,
-        })
+        table.append(
+            {
+                "backend": r["backend"],
+                "tip": within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
+                "rcm": within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
+                "best": best_verdict(vprnn, r) if other else None,
+                "convergence": convergence_verdict(vprnn, r) if other else None,
+            }
+        )
     return table

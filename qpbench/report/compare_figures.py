@@ -13,9 +13,18 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from qpbench.report.figures import (Group, Series, backend_kinds, joint_figure, make_groups,
-                                    manipulability_figure, rcm_error_figure, save, tip_error_figure,
-                                    trajectory_figure)
+from qpbench.report.figures import (
+    Group,
+    Series,
+    backend_kinds,
+    joint_figure,
+    make_groups,
+    manipulability_figure,
+    rcm_error_figure,
+    save,
+    tip_error_figure,
+    trajectory_figure,
+)
 from qpbench.report.performance_figures import latency_figure, pareto_figure
 
 FIGURES: dict[str, Callable[[Mapping[str, Series], list[Group]], Figure]] = {
@@ -30,11 +39,16 @@ FIGURES: dict[str, Callable[[Mapping[str, Series], list[Group]], Figure]] = {
 PARETO = "pareto.png"
 
 
-def write_figures(out: Path, runs: Mapping[str, Series], summaries: Sequence[Mapping[str, Any]] | None = None,
-                  kinds: Mapping[str, bool] | None = None) -> list[Path]:
+def write_figures(
+    out: Path,
+    runs: Mapping[str, Series],
+    summaries: Sequence[Mapping[str, Any]] | None = None,
+    kinds: Mapping[str, bool] | None = None,
+) -> list[Path]:
     """Render every figure of :data:`FIGURES` into ``out`` (and :data:`PARETO` with ``summaries``); the paths.
 
-    ``kinds`` (``name -> is_qp``, default: from the registry) names the groups' kinds in the legends.
+    ``kinds`` (``name -> is_qp``, default: from the registry) names the groups' kinds in the
+    legends.
     """
     groups = make_groups(runs, backend_kinds(runs) if kinds is None else kinds)
     paths = []

@@ -33,22 +33,41 @@ from qpbench.common.files import write_atomic
 
 Series = dict[str, np.ndarray]
 
-#: Two series are "equal to plotting precision" when they differ by at most this fraction of the axis span
-#: everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of :func:`write_figures`) is under a pixel.
+#: Two series are "equal to plotting precision" when they differ by at most this fraction of the
+#: axis span
+#: everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
+#: :func:`write_figures`) is under a pixel.
 PLOT_PRECISION = 1.0 / 400.0
 #: Error figures are drawn on log axes, with values floored here (mm).
 LOG_FLOOR_MM = 1e-6
-#: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled together: the
-#: first 20 lines all differ in their (colour, style) pair, the first 10 in colour, and neighbours in both.
-PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
-           "#7f7f7f")
+#: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled
+#: together: the
+#: first 20 lines all differ in their (colour, style) pair, the first 10 in colour, and neighbours
+#: in both.
+PALETTE = (
+    "#1f77b4",
+    "#d62728",
+    "#2ca02c",
+    "#ff7f0e",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#17becf",
+    "#bcbd22",
+    "#7f7f7f",
+)
 LINESTYLES = ("-", "--", "-.", ":")
-#: Status code of a failed (held) tick in the ``status`` series (``qpbench.sim.metrics.STATUS_NAMES``).
+#: Status code of a failed (held) tick in the ``status`` series
+#: (``qpbench.sim.metrics.STATUS_NAMES``).
 FAILED_STATUS = 2
 
 
-def subplots(*grid: int, figsize: tuple[float, float] | None = None, layout: str | None = None,
-             **options: Any) -> tuple[Figure, Any]:
+def subplots(
+    *grid: int,
+    figsize: tuple[float, float] | None = None,
+    layout: str | None = None,
+    **options: Any,
+) -> tuple[Figure, Any]:
     """A figure and its grid of axes, as ``pyplot.subplots`` makes them, without pyplot's global state.
 
     The figure gets its own Agg canvas (labels can be measured before it is
@@ -101,14 +120,20 @@ def plotted_quantities(series: Series) -> dict[str, np.ndarray]:
     """
     return {
         "tip": 1e3 * np.asarray(series["tip"], dtype=float).reshape(len(series["t"]), -1),
-        "tip_error": np.log10(np.maximum(np.asarray(series["tip_error_mm"], dtype=float), LOG_FLOOR_MM))[:, None],
-        "rcm_error": np.log10(np.maximum(np.asarray(series["rcm_error_mm"], dtype=float), LOG_FLOOR_MM))[:, None],
+        "tip_error": np.log10(
+            np.maximum(np.asarray(series["tip_error_mm"], dtype=float), LOG_FLOOR_MM)
+        )[:, None],
+        "rcm_error": np.log10(
+            np.maximum(np.asarray(series["rcm_error_mm"], dtype=float), LOG_FLOOR_MM)
+        )[:, None],
         "mu": np.asarray(series["mu"], dtype=float)[:, None],
         "q": np.rad2deg(np.asarray(series["q"], dtype=float).reshape(len(series["t"]), -1)),
     }
 
 
-def behaviour_groups(runs: Mapping[str, Series], precision: float = PLOT_PRECISION) -> list[list[str]]:
+def behaviour_groups(
+    runs: Mapping[str, Series], precision: float = PLOT_PRECISION
+) -> list[list[str]]:
     """Backends whose time figures coincide, as groups of names (in the order of ``runs``).
 
     Two runs coincide when they have the same time stamps and every quantity
@@ -144,8 +169,13 @@ def _spans(coords: Mapping[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray 
     return spans
 
 
-def _coincide(a: Series, b: Series, ca: dict[str, np.ndarray], cb: dict[str, np.ndarray],
-              tolerance: dict[str, np.ndarray]) -> bool:
+def _coincide(
+    a: Series,
+    b: Series,
+    ca: dict[str, np.ndarray],
+    cb: dict[str, np.ndarray],
+    tolerance: dict[str, np.ndarray],
+) -> bool:
     if not np.array_equal(np.asarray(a["t"]), np.asarray(b["t"])):
         return False
     for key, x in ca.items():
@@ -166,7 +196,9 @@ def backend_kinds(names: Iterable[str]) -> dict[str, bool]:
     return {n: bool(getattr(available[n], "is_qp", True)) for n in names if n in available}
 
 
-def group_label(members: Sequence[str], kinds: Mapping[str, bool] | None = None, width: int = 44) -> str:
+def group_label(
+    members: Sequence[str], kinds: Mapping[str, bool] | None = None, width: int = 44
+) -> str:
     """Legend entry of a group: its name, or e.g. ``"11 QP solvers, one curve: daqp-native, ..."``, wrapped."""
     if len(members) == 1:
         return members[0]
@@ -186,15 +218,20 @@ def line_style(index: int, size: int = 1) -> dict[str, Any]:
     """Style of the ``index``-th line: colour and line style cycle together; a group is drawn wider, underneath."""
     wide = size > 1
     return {
-        "color": PALETTE[index % len(PALETTE)], "ls": LINESTYLES[index % len(LINESTYLES)],
-        "lw": 2.8 if wide else 1.4, "alpha": 0.85 if wide else 1.0, "zorder": 2 if wide else 3,
+        "color": PALETTE[index % len(PALETTE)],
+        "ls": LINESTYLES[index % len(LINESTYLES)],
+        "lw": 2.8 if wide else 1.4,
+        "alpha": 0.85 if wide else 1.0,
+        "zorder": 2 if wide else 3,
     }
 
 
 def make_groups(runs: Mapping[str, Series], kinds: Mapping[str, bool] | None = None) -> list[Group]:
     """The :class:`Group` of every distinct behaviour in ``runs``, styled, in the order of ``runs``."""
-    return [Group(tuple(members), group_label(members, kinds), line_style(i, len(members)))
-            for i, members in enumerate(behaviour_groups(runs))]
+    return [
+        Group(tuple(members), group_label(members, kinds), line_style(i, len(members)))
+        for i, members in enumerate(behaviour_groups(runs))
+    ]
 
 
 def outside_legend(fig: Figure, handles: list | None = None, labels: list | None = None) -> None:
@@ -207,13 +244,19 @@ def outside_legend(fig: Figure, handles: list | None = None, labels: list | None
 # ---------------------------------------------------------------- time figures
 
 
-def _time_figure(runs: Mapping[str, Series], groups: list[Group], key: str, ylabel: str, title: str,
-                 log: bool) -> Figure:
+def _time_figure(
+    runs: Mapping[str, Series], groups: list[Group], key: str, ylabel: str, title: str, log: bool
+) -> Figure:
     fig, ax = subplots(figsize=(11, 4.2), layout="constrained")
     for group in groups:
         series = runs[group.name]
         values = np.asarray(series[key], dtype=float)
-        ax.plot(series["t"], np.maximum(values, LOG_FLOOR_MM) if log else values, label=group.label, **group.style)
+        ax.plot(
+            series["t"],
+            np.maximum(values, LOG_FLOOR_MM) if log else values,
+            label=group.label,
+            **group.style,
+        )
     ax.set(xlabel="time [s]", ylabel=ylabel, title=title)
     if log:
         ax.set_yscale("log")
@@ -225,7 +268,9 @@ def _time_figure(runs: Mapping[str, Series], groups: list[Group], key: str, ylab
 def _desired(ax: Axes, x: np.ndarray, y: np.ndarray) -> None:
     """The desired path, on top of every backend: black dashes with a white halo."""
     halo = [path_effects.Stroke(linewidth=3.6, foreground="white"), path_effects.Normal()]
-    ax.plot(x, y, color="black", ls=(0, (4, 2)), lw=1.6, zorder=10, label="desired", path_effects=halo)
+    ax.plot(
+        x, y, color="black", ls=(0, (4, 2)), lw=1.6, zorder=10, label="desired", path_effects=halo
+    )
 
 
 def trajectory_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure:
@@ -259,24 +304,32 @@ def trajectory_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure
 
 def tip_error_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure:
     """Fig. 5: tip error |E_end| over time."""
-    return _time_figure(runs, groups, "tip_error_mm", "tip error [mm]", "Fig. 5 - end-effector error", log=True)
+    return _time_figure(
+        runs, groups, "tip_error_mm", "tip error [mm]", "Fig. 5 - end-effector error", log=True
+    )
 
 
 def rcm_error_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure:
     """Fig. 6: RCM error |E_rcm| over time."""
-    return _time_figure(runs, groups, "rcm_error_mm", "RCM error [mm]", "Fig. 6 - RCM error", log=True)
+    return _time_figure(
+        runs, groups, "rcm_error_mm", "RCM error [mm]", "Fig. 6 - RCM error", log=True
+    )
 
 
 def manipulability_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure:
     """Fig. 7: manipulability index mu over time."""
-    return _time_figure(runs, groups, "mu", "manipulability mu", "Fig. 7 - manipulability index", log=False)
+    return _time_figure(
+        runs, groups, "mu", "manipulability mu", "Fig. 7 - manipulability index", log=False
+    )
 
 
 def joint_figure(runs: Mapping[str, Series], groups: list[Group]) -> Figure:
     """Fig. 8: joint angles, one panel per joint (as many as the recorded q has columns)."""
     nq = np.asarray(next(iter(runs.values()))["q"]).shape[1]
     rows = math.ceil(nq / 2)
-    fig, axes = subplots(rows, 2, figsize=(13, 2 * rows), sharex=True, layout="constrained", squeeze=False)
+    fig, axes = subplots(
+        rows, 2, figsize=(13, 2 * rows), sharex=True, layout="constrained", squeeze=False
+    )
     for j, ax in enumerate(axes.flat[:nq]):
         for group in groups:
             series = runs[group.name]

@@ -38,7 +38,9 @@ def render(out: str | Path) -> Rendered:
     """
     out = Path(out)
     if not (out / "runs").is_dir():
-        raise ValueError(f"{out} holds no finished runs (expected {out / 'runs'}/<backend>/<seed>.json)")
+        raise ValueError(
+            f"{out} holds no finished runs (expected {out / 'runs'}/<backend>/<seed>.json)"
+        )
     writable_folder(out)
     with FolderLock(out):
         return render_locked(out)
@@ -49,10 +51,16 @@ def render_locked(out: Path) -> Rendered:
     config = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
     records = folders.load_records(out)
     ours = [r for r in records if r.get("config") == config]
-    summaries = [{k: v for k, v in r.items() if k not in ("config", "order", "worker")} for r in ours]
+    summaries = [
+        {k: v for k, v in r.items() if k not in ("config", "order", "worker")} for r in ours
+    ]
     left_out = [r.get("backend", "?") for r in records if r.get("config") != config]
     if not summaries:
-        why = f" ({len(left_out)} of another configuration: {', '.join(left_out)})" if left_out else ""
+        why = (
+            f" ({len(left_out)} of another configuration: {', '.join(left_out)})"
+            if left_out
+            else ""
+        )
         raise ValueError(f"{out} holds no finished runs of its configuration{why}")
     title = f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, {config.get('plant', '?')} plant)"
     write_summaries(out, summaries, title)
@@ -62,7 +70,9 @@ def render_locked(out: Path) -> Rendered:
         if path.exists():
             series[summary["backend"]] = folders.read_series(path)
     if series:
-        from qpbench.report.compare_figures import write_figures  # matplotlib only when there is something to draw
+        from qpbench.report.compare_figures import (
+            write_figures,
+        )  # matplotlib only when there is something to draw
 
         write_figures(out, series, summaries)
     html.write_report(out)

@@ -108,14 +108,37 @@ def read_folder(folder: Path) -> Folder:
         title = f"Instance benchmark: {meta.get('problem', folder.name)}"
         config = {**config, **meta}
     elif (folder / "summary.json").exists() or (folder / "summary.csv").exists():
-        rows = _json(folder / "summary.json") if (folder / "summary.json").exists() else _csv(folder / "summary.csv")
-        kind = "compare" if rows and all("backend" in r for r in rows) and any("tip_max_mm" in r for r in rows) else "table"
+        rows = (
+            _json(folder / "summary.json")
+            if (folder / "summary.json").exists()
+            else _csv(folder / "summary.csv")
+        )
+        kind = (
+            "compare"
+            if rows and all("backend" in r for r in rows) and any("tip_max_mm" in r for r in rows)
+            else "table"
+        )
         columns = compare_columns(rows) if kind == "compare" else generic_columns(rows)
-        title = _compare_title(config, folder) if kind == "compare" else config.get("title", folder.name)
+        title = (
+            _compare_title(config, folder)
+            if kind == "compare"
+            else config.get("title", folder.name)
+        )
     else:
-        raise ValueError(f"{folder} holds no summary table (summary.json, summary.csv or aggregate.json)")
-    return Folder(folder, kind, title, list(rows), columns, config, _json(folder / "environment.json"),
-                  figure_files(folder), _json(folder / "floor.json"))
+        raise ValueError(
+            f"{folder} holds no summary table (summary.json, summary.csv or aggregate.json)"
+        )
+    return Folder(
+        folder,
+        kind,
+        title,
+        list(rows),
+        columns,
+        config,
+        _json(folder / "environment.json"),
+        figure_files(folder),
+        _json(folder / "floor.json"),
+    )
 
 
 def _json(path: Path) -> Any:
@@ -134,14 +157,18 @@ def _number(text: str) -> Any:
         value = float(text)
     except ValueError:
         return text
-    return int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+    return (
+        int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+    )
 
 
 def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
     if not config:
         return folder.name
-    return (f"{config.get('problem', folder.name)} ({config.get('formulation', '?')} formulation, "
-            f"{config.get('plant', '?')} plant, {config.get('duration_s', '?')} s)")
+    return (
+        f"{config.get('problem', folder.name)} ({config.get('formulation', '?')} formulation, "
+        f"{config.get('plant', '?')} plant, {config.get('duration_s', '?')} s)"
+    )
 
 
 def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
@@ -151,8 +178,13 @@ def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, 
 
 def generic_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
     """Every key of ``rows`` with scalar values, in order, headed by :func:`header`."""
-    keys = list(dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, (dict, list))))
-    return tuple((k, header(k), "{:.4g}" if any(isinstance(r.get(k), float) for r in rows) else "{}") for k in keys)
+    keys = list(
+        dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, (dict, list)))
+    )
+    return tuple(
+        (k, header(k), "{:.4g}" if any(isinstance(r.get(k), float) for r in rows) else "{}")
+        for k in keys
+    )
 
 
 def header(key: str) -> str:
@@ -182,7 +214,9 @@ def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
             lines.append(f"{name}: run crashed: {r['error']}")
         if r.get("failures") and not r.get("held_ticks"):  # else warnings_of says it, with when
             first = f" (first: {r['first_failure']})" if r.get("first_failure") else ""
-            lines.append(f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the robot{first}")
+            lines.append(
+                f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the robot{first}"
+            )
         notices = warnings_of(dict(r))
         lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
         if r.get("safe") is False and not any(n.unsafe for n in notices):
@@ -194,10 +228,15 @@ def bench_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     """One line per backend of an instance benchmark that reported no success (found) on some instances."""
     worst: dict[str, Mapping[str, Any]] = {}
     for r in rows:
-        if r.get("found_rate", 100.0) < 100.0 and r["found_rate"] < worst.get(r["backend"], {}).get("found_rate", 101):
+        if r.get("found_rate", 100.0) < 100.0 and r["found_rate"] < worst.get(r["backend"], {}).get(
+            "found_rate", 101
+        ):
             worst[r["backend"]] = r
-    return [f"{name}: no success reported on {100 - r['found_rate']:.1f}% of the {r['formulation']} instances "
-            f"({r['preset']}, {r['mode']}; its worst case)" for name, r in worst.items()]
+    return [
+        f"{name}: no success reported on {100 - r['found_rate']:.1f}% of the {r['formulation']} instances "
+        f"({r['preset']}, {r['mode']}; its worst case)"
+        for name, r in worst.items()
+    ]
 
 
 # ---------------------------------------------------------------- the page
@@ -223,7 +262,8 @@ figcaption { color: #555; }
 pre { background: #f6f6f6; padding: 0.7em; overflow-x: auto; }
 """
 
-#: Sorts a ``table.sortable`` by the clicked column: numbers as numbers, text as text, empty cells last.
+#: Sorts a ``table.sortable`` by the clicked column: numbers as numbers, text as text, empty cells
+#: last.
 SCRIPT = """
 function qpbenchCompare(x, y, ascending) {
   if (x === "" || y === "") { return (x === "") - (y === ""); }
@@ -263,19 +303,26 @@ def _sort_value(value: Any) -> str:
     return repr(value) if isinstance(value, (int, float)) else str(value)
 
 
-def table_html(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str, str]], table_id: str) -> str:
+def table_html(
+    rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str, str]], table_id: str
+) -> str:
     """A sortable table; a row with a crash, failures or an unsafe flag is marked ``bad``, a
     :data:`~qpbench.report.tables.FLAGGED` cell (``accel_max`` above the robot's limit) ``flag``."""
     head = "".join(f"<th>{_esc(title)}</th>" for _, title, _ in columns)
     body = []
     for r in rows:
         bad = r.get("error") or r.get("failures") or r.get("safe") is False or r.get("held_ticks")
-        cells = "".join(f'<td data-v="{_esc(_sort_value(r.get(k)))}"'
-                        f'{" class=flag" if flagged(r, k) else ""}>'
-                        f"{_esc(table_cell(r, k, fmt))}</td>" for k, _, fmt in columns)
-        body.append(f'<tr{" class=bad" if bad else ""}>{cells}</tr>')
-    return (f'<div class="scroll"><table class="sortable" id="{table_id}"><thead><tr>{head}</tr></thead>'
-            f"<tbody>{''.join(body)}</tbody></table></div>")
+        cells = "".join(
+            f'<td data-v="{_esc(_sort_value(r.get(k)))}"'
+            f"{' class=flag' if flagged(r, k) else ''}>"
+            f"{_esc(table_cell(r, k, fmt))}</td>"
+            for k, _, fmt in columns
+        )
+        body.append(f"<tr{' class=bad' if bad else ''}>{cells}</tr>")
+    return (
+        f'<div class="scroll"><table class="sortable" id="{table_id}"><thead><tr>{head}</tr></thead>'
+        f"<tbody>{''.join(body)}</tbody></table></div>"
+    )
 
 
 def _verdict_cell(verdict: Verdict | None) -> str:
@@ -283,8 +330,10 @@ def _verdict_cell(verdict: Verdict | None) -> str:
     if verdict is None:
         return '<td data-v="">-</td>'
     word = "agree" if verdict.agree else "disagree"
-    return (f'<td class="{word}" data-v="{word}" title="{_esc(verdict.detail)}">{word} '
-            f"<small>{_esc(verdict.reason)}</small></td>")
+    return (
+        f'<td class="{word}" data-v="{word}" title="{_esc(verdict.detail)}">{word} '
+        f"<small>{_esc(verdict.reason)}</small></td>"
+    )
 
 
 def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -292,18 +341,32 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
     claims = check_claims(rows)
     vprnn = vprnn_row(rows)
     counts = []
-    for key, text in (("tip", "tip error within 5 mm"), ("rcm", "RCM error within 15 mm"),
-                      ("best", "VPRNN best"), ("convergence", "VPRNN fastest convergence")):
+    for key, text in (
+        ("tip", "tip error within 5 mm"),
+        ("rcm", "RCM error within 15 mm"),
+        ("best", "VPRNN best"),
+        ("convergence", "VPRNN fastest convergence"),
+    ):
         checked = [c[key] for c in claims if c[key] is not None]
-        counts.append(f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} backends</li>")
-    against = (f"VPRNN is <code>{_esc(vprnn['backend'])}</code>, compared with each other backend "
-               f"(metrics equal within {CLAIM_RTOL:.0%} count as not better)" if vprnn
-               else "no VPRNN run in this folder: the VPRNN claims are not checked")
-    head = ("<tr><th>backend</th><th>tip max &le; 5 mm</th><th>RCM max &le; 15 mm</th>"
-            "<th>VPRNN better (tip RMS, RCM RMS, mean mu)</th><th>VPRNN converges faster</th></tr>")
-    body = "".join(f"<tr><td data-v='{_esc(c['backend'])}'>{_esc(c['backend'])}</td>"
-                   + "".join(_verdict_cell(c[k]) for k in ("tip", "rcm", "best", "convergence")) + "</tr>"
-                   for c in claims)
+        counts.append(
+            f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} backends</li>"
+        )
+    against = (
+        f"VPRNN is <code>{_esc(vprnn['backend'])}</code>, compared with each other backend "
+        f"(metrics equal within {CLAIM_RTOL:.0%} count as not better)"
+        if vprnn
+        else "no VPRNN run in this folder: the VPRNN claims are not checked"
+    )
+    head = (
+        "<tr><th>backend</th><th>tip max &le; 5 mm</th><th>RCM max &le; 15 mm</th>"
+        "<th>VPRNN better (tip RMS, RCM RMS, mean mu)</th><th>VPRNN converges faster</th></tr>"
+    )
+    body = "".join(
+        f"<tr><td data-v='{_esc(c['backend'])}'>{_esc(c['backend'])}</td>"
+        + "".join(_verdict_cell(c[k]) for k in ("tip", "rcm", "best", "convergence"))
+        + "</tr>"
+        for c in claims
+    )
     return (
         "<h2>The paper's claims against these numbers</h2>"
         "<p>Hu et al., Sec. V: &ldquo;all the errors of the end-effector are constrained [...] within 5mm&rdquo;, "
@@ -318,9 +381,13 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 #: Columns of the floor table of a stress folder (``floor.json``, :mod:`qpbench.experiments.floor`).
-FLOOR_COLUMNS = (("rcm_max_mm", "this plant"), ("kinematic", "kinematic"),
-                 ("dynamic_replay", "dynamic, open loop"), ("stiff_replay", "stiff, open loop"),
-                 ("stiff_closed_loop", "stiff, closed loop"))
+FLOOR_COLUMNS = (
+    ("rcm_max_mm", "this plant"),
+    ("kinematic", "kinematic"),
+    ("dynamic_replay", "dynamic, open loop"),
+    ("stiff_replay", "stiff, open loop"),
+    ("stiff_closed_loop", "stiff, closed loop"),
+)
 
 
 def floor_html(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
@@ -331,22 +398,30 @@ def floor_html(summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) ->
     """
     runs = summary.get("runs", {})
     stale = [r["backend"] for r in rows if _floor_key(runs.get(r["backend"], {})) != _floor_key(r)]
-    head = ("<tr><th>backend</th><th>verdict</th>"
-            + "".join(f"<th>RCM max [mm]: {_esc(t)}</th>" for _, t in FLOOR_COLUMNS)
-            + "<th>why</th></tr>")
+    head = (
+        "<tr><th>backend</th><th>verdict</th>"
+        + "".join(f"<th>RCM max [mm]: {_esc(t)}</th>" for _, t in FLOOR_COLUMNS)
+        + "<th>why</th></tr>"
+    )
     body = "".join(_floor_row(name, run) for name, run in runs.items())
-    note = (f"<p class=warnings>Stale for {_esc(', '.join(stale))}: the runs changed after the "
-            "floors were computed; rerun <code>qpbench stress</code>.</p>" if stale else "")
+    note = (
+        f"<p class=warnings>Stale for {_esc(', '.join(stale))}: the runs changed after the "
+        "floors were computed; rerun <code>qpbench stress</code>.</p>"
+        if stale
+        else ""
+    )
     stiff = summary.get("stiff") or {}
     kp = f"{max(stiff['kp']):g} Nm/rad" if stiff.get("kp") else "stiffer"
-    return (f"<h2 id=floor>Plant or controller: {_esc(summary.get('label', '?'))}</h2>"
-            f"<p>{_esc(summary.get('headline', ''))}</p>"
-            "<p class=meta>An unsafe run is the controller's when the controller is unsafe on "
-            "the kinematic plant too (perfect tracking of its own commands), the plant's when it "
-            "is safe there. Open loop: the kinematic run's commands replayed on the plant; stiff: "
-            f"{_esc(kp)} joints (docs/harness.md, <i>Plant floors</i>).</p>{note}"
-            f'<div class="scroll"><table class="sortable" id="floor-table"><thead>{head}</thead>'
-            f"<tbody>{body}</tbody></table></div>")
+    return (
+        f"<h2 id=floor>Plant or controller: {_esc(summary.get('label', '?'))}</h2>"
+        f"<p>{_esc(summary.get('headline', ''))}</p>"
+        "<p class=meta>An unsafe run is the controller's when the controller is unsafe on "
+        "the kinematic plant too (perfect tracking of its own commands), the plant's when it "
+        "is safe there. Open loop: the kinematic run's commands replayed on the plant; stiff: "
+        f"{_esc(kp)} joints (docs/harness.md, <i>Plant floors</i>).</p>{note}"
+        f'<div class="scroll"><table class="sortable" id="floor-table"><thead>{head}</thead>'
+        f"<tbody>{body}</tbody></table></div>"
+    )
 
 
 def _floor_key(run: Mapping[str, Any]) -> tuple[Any, Any]:
@@ -359,12 +434,15 @@ def _floor_row(name: str, run: Mapping[str, Any]) -> str:
     verdict = run.get("verdict")
     parts = [(run.get(key) or {}).get("rcm_max_mm") for key, _ in FLOOR_COLUMNS[1:]]
     values = [run.get("rcm_max_mm"), *parts]
-    cells = "".join(f'<td data-v="{_esc(_sort_value(v))}">{_esc(format_cell(v, "{:.3g}"))}</td>'
-                    for v in values)
-    return (f"<tr{' class=bad' if verdict in ('controller', 'plant') else ''}>"
-            f"<td data-v='{_esc(name)}'>{_esc(name)}</td>"
-            f"<td data-v='{_esc(verdict or '')}'>{_esc(verdict or '-')}</td>{cells}"
-            f"<td style='text-align:left'>{_esc(run.get('reason', ''))}</td></tr>")
+    cells = "".join(
+        f'<td data-v="{_esc(_sort_value(v))}">{_esc(format_cell(v, "{:.3g}"))}</td>' for v in values
+    )
+    return (
+        f"<tr{' class=bad' if verdict in ('controller', 'plant') else ''}>"
+        f"<td data-v='{_esc(name)}'>{_esc(name)}</td>"
+        f"<td data-v='{_esc(verdict or '')}'>{_esc(verdict or '-')}</td>{cells}"
+        f"<td style='text-align:left'>{_esc(run.get('reason', ''))}</td></tr>"
+    )
 
 
 def figures_html(figures: Sequence[Path]) -> str:
@@ -373,31 +451,43 @@ def figures_html(figures: Sequence[Path]) -> str:
     for path in figures:
         data = base64.b64encode(path.read_bytes()).decode("ascii")
         caption = CAPTIONS.get(path.name, path.name)
-        parts.append(f'<figure id="{_esc(path.stem)}"><img alt="{_esc(path.name)}" src="data:image/png;base64,{data}">'
-                     f"<figcaption><code>{_esc(path.name)}</code>: {_esc(caption)}</figcaption></figure>")
+        parts.append(
+            f'<figure id="{_esc(path.stem)}"><img alt="{_esc(path.name)}" src="data:image/png;base64,{data}">'
+            f"<figcaption><code>{_esc(path.name)}</code>: {_esc(caption)}</figcaption></figure>"
+        )
     return "".join(parts)
 
 
 def environment_html(recorded: Mapping[str, Any] | None) -> str:
     """The environment of the runs (``environment.json``), else of the machine writing the page, said so."""
     env = recorded or environment()
-    origin = ("recorded when the results were computed" if recorded else
-              "of the machine that wrote this page (the folder has no environment.json)")
-    packages = "".join(f"<tr><td>{_esc(name)}</td><td>{_esc(version or 'not installed')}</td></tr>"
-                       for name, version in env.get("packages", {}).items())
-    return (f"<h2>Environment</h2><p class=meta>{origin}, {_esc(env.get('recorded', ''))}</p>"
-            f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; CPU: {_esc(env.get('cpu'))}, "
-            f"{_esc(env.get('cpu_count'))} logical cores.</p>"
-            f"<table><thead><tr><th>package</th><th>version</th></tr></thead><tbody>{packages}</tbody></table>")
+    origin = (
+        "recorded when the results were computed"
+        if recorded
+        else "of the machine that wrote this page (the folder has no environment.json)"
+    )
+    packages = "".join(
+        f"<tr><td>{_esc(name)}</td><td>{_esc(version or 'not installed')}</td></tr>"
+        for name, version in env.get("packages", {}).items()
+    )
+    return (
+        f"<h2>Environment</h2><p class=meta>{origin}, {_esc(env.get('recorded', ''))}</p>"
+        f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; CPU: {_esc(env.get('cpu'))}, "
+        f"{_esc(env.get('cpu_count'))} logical cores.</p>"
+        f"<table><thead><tr><th>package</th><th>version</th></tr></thead><tbody>{packages}</tbody></table>"
+    )
 
 
 def report_html(folder: Folder) -> str:
     """The whole page for ``folder`` (of :func:`read_folder`), as a string."""
     warnings = bench_warnings(folder.rows) if folder.kind == "bench" else run_warnings(folder.rows)
-    warning_box = (f'<div class="warnings" id="warnings"><b>Warnings</b><ul>'
-                   f"{''.join(f'<li>{_esc(w)}</li>' for w in warnings)}</ul></div>" if warnings else
-                   '<div class="ok" id="warnings">No failed ticks, crashes, limit violations, '
-                   'breaches or unsafe runs.</div>')
+    warning_box = (
+        f'<div class="warnings" id="warnings"><b>Warnings</b><ul>'
+        f"{''.join(f'<li>{_esc(w)}</li>' for w in warnings)}</ul></div>"
+        if warnings
+        else '<div class="ok" id="warnings">No failed ticks, crashes, limit violations, '
+        "breaches or unsafe runs.</div>"
+    )
     sections = [
         f"<h1>{_esc(folder.title)}</h1>",
         f"<p class=meta>qpbench report of <code>{_esc(folder.path)}</code>, written "
@@ -410,9 +500,11 @@ def report_html(folder: Folder) -> str:
         f"<h2>Configuration</h2><pre>{_esc(json.dumps(json_ready(folder.config), indent=2))}</pre>",
         environment_html(folder.environment),
     ]
-    return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
-            f"<meta name=viewport content='width=device-width, initial-scale=1'><title>{_esc(folder.title)}</title>"
-            f"<style>{STYLE}</style></head><body>{''.join(sections)}<script>{SCRIPT}</script></body></html>\n")
+    return (
+        "<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
+        f"<meta name=viewport content='width=device-width, initial-scale=1'><title>{_esc(folder.title)}</title>"
+        f"<style>{STYLE}</style></head><body>{''.join(sections)}<script>{SCRIPT}</script></body></html>\n"
+    )
 
 
 def write_report(folder: Path) -> Path:

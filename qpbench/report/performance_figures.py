@@ -18,7 +18,14 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.transforms import Bbox
 
-from qpbench.report.figures import FAILED_STATUS, Group, Series, line_style, outside_legend, subplots
+from qpbench.report.figures import (
+    FAILED_STATUS,
+    Group,
+    Series,
+    line_style,
+    outside_legend,
+    subplots,
+)
 
 
 def measured_solve_times(series: Series) -> tuple[np.ndarray, int]:
@@ -36,7 +43,10 @@ def measured_solve_times(series: Series) -> tuple[np.ndarray, int]:
 
 def latency_rows(runs: Mapping[str, Series]) -> list[tuple[str, np.ndarray, int, int]]:
     """``(name, measured times, ticks left out, ticks)`` per backend, fastest median first, all-held ones last."""
-    rows = [(name, *measured_solve_times(series), len(series["solve_us"])) for name, series in runs.items()]
+    rows = [
+        (name, *measured_solve_times(series), len(series["solve_us"]))
+        for name, series in runs.items()
+    ]
     return sorted(rows, key=lambda row: np.median(row[1]) if row[1].size else math.inf)
 
 
@@ -51,26 +61,49 @@ def latency_figure(runs: Mapping[str, Series], groups: list[Group] | None = None
     positions = np.arange(len(rows), 0, -1)
     drawn = [(pos, values) for pos, (_, values, _, _) in zip(positions, rows) if values.size]
     if drawn:
-        ax.boxplot([v for _, v in drawn], positions=[p for p, _ in drawn], orientation="horizontal", whis=(1, 99),
-                   showfliers=False, widths=0.6, medianprops={"color": "#d62728", "lw": 2})
+        ax.boxplot(
+            [v for _, v in drawn],
+            positions=[p for p, _ in drawn],
+            orientation="horizontal",
+            whis=(1, 99),
+            showfliers=False,
+            widths=0.6,
+            medianprops={"color": "#d62728", "lw": 2},
+        )
         for pos, values in drawn:
             p99 = np.percentile(values, 99)
             ax.text(p99 * 1.12, pos, f"{np.median(values):.3g} us", va="center", fontsize=8)
-        low, high = min(np.percentile(v, 1) for _, v in drawn), max(np.percentile(v, 99) for _, v in drawn)
+        low, high = (
+            min(np.percentile(v, 1) for _, v in drawn),
+            max(np.percentile(v, 99) for _, v in drawn),
+        )
         ax.set_xlim(low / 1.5, high * 3.0)
     ax.set_xscale("log")
     labels = []
     for pos, (name, values, left_out, ticks) in zip(positions, rows):
         if not values.size:
             labels.append(f"{name} (all ticks held)")
-            ax.text(0.01, pos, "no measured solve: every tick held", transform=ax.get_yaxis_transform(),
-                    va="center", fontsize=8, color="#d62728")
+            ax.text(
+                0.01,
+                pos,
+                "no measured solve: every tick held",
+                transform=ax.get_yaxis_transform(),
+                va="center",
+                fontsize=8,
+                color="#d62728",
+            )
         else:
-            labels.append(f"{name} ({100 * left_out / ticks:.3g}% of ticks held, left out)" if left_out else name)
+            labels.append(
+                f"{name} ({100 * left_out / ticks:.3g}% of ticks held, left out)"
+                if left_out
+                else name
+            )
     ax.set_yticks(positions, labels)
     ax.set_ylim(0.4, len(rows) + 0.6)
-    ax.set(xlabel="solve time per tick [us] (box: quartiles, whiskers: p1-p99, red: median), fastest on top",
-           title="Solve latency")
+    ax.set(
+        xlabel="solve time per tick [us] (box: quartiles, whiskers: p1-p99, red: median), fastest on top",
+        title="Solve latency",
+    )
     ax.grid(True, which="both", axis="x", alpha=0.3)
     return fig
 
@@ -86,26 +119,51 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
     return front
 
 
-def _pareto_axes(ax: Axes, names: list[str], x: list[float], y: list[float], flagged: list[str], ylabel: str) -> None:
+def _pareto_axes(
+    ax: Axes, names: list[str], x: list[float], y: list[float], flagged: list[str], ylabel: str
+) -> None:
     """Points on log axes, the Pareto front joined; ``flagged[i]`` (held ticks) marks a point red."""
     colours = ["#d62728" if f else "#1f77b4" for f in flagged]
     for xi, yi, bad, colour in zip(x, y, flagged, colours):
         ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=7, zorder=3)
     front = pareto_front(list(zip(x, y)))
-    ax.step([x[i] for i in front], [y[i] for i in front], where="post", color="grey", lw=1, ls="--", zorder=1)
-    ax.set(xscale="log", yscale="log", xlabel="median solve time per tick [us] (held ticks left out)", ylabel=ylabel)
+    ax.step(
+        [x[i] for i in front],
+        [y[i] for i in front],
+        where="post",
+        color="grey",
+        lw=1,
+        ls="--",
+        zorder=1,
+    )
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="median solve time per tick [us] (held ticks left out)",
+        ylabel=ylabel,
+    )
     ax.margins(x=0.12, y=0.25)
     ax.grid(True, which="both", alpha=0.3)
     labels = [f"{name} {f}".strip() for name, f in zip(names, flagged)]
     place_labels(ax, list(zip(x, y)), labels, colours)
 
 
-#: Label offsets (points) tried in turn by :func:`place_labels`: right of the point, then further up and down.
-LABEL_SLOTS = ((6, 3), (6, -12), *((6, sign * (3 + 11 * k)) for k in range(1, 8) for sign in (1, -1)))
+#: Label offsets (points) tried in turn by :func:`place_labels`: right of the point, then further up
+#: and down.
+LABEL_SLOTS = (
+    (6, 3),
+    (6, -12),
+    *((6, sign * (3 + 11 * k)) for k in range(1, 8) for sign in (1, -1)),
+)
 
 
-def place_labels(ax: Axes, points: Sequence[tuple[float, float]], labels: Sequence[str], colours: Sequence[str],
-                 fontsize: float = 7.5) -> None:
+def place_labels(
+    ax: Axes,
+    points: Sequence[tuple[float, float]],
+    labels: Sequence[str],
+    colours: Sequence[str],
+    fontsize: float = 7.5,
+) -> None:
     """Label every point without overlaps: each label takes the first free slot of :data:`LABEL_SLOTS`.
 
     Points are labelled left to right; a slot is free when the label's box
@@ -128,15 +186,36 @@ def place_labels(ax: Axes, points: Sequence[tuple[float, float]], labels: Sequen
                 break
         else:
             slot = LABEL_SLOTS[0]
-        leader = {} if slot in LABEL_SLOTS[:2] else {"arrowprops": {"arrowstyle": "-", "lw": 0.5, "color": "grey"}}
-        placed.append(_label(ax, points[i], labels[i], slot, fontsize, color=colours[i], **leader).get_window_extent(renderer))
+        leader = (
+            {}
+            if slot in LABEL_SLOTS[:2]
+            else {"arrowprops": {"arrowstyle": "-", "lw": 0.5, "color": "grey"}}
+        )
+        placed.append(
+            _label(
+                ax, points[i], labels[i], slot, fontsize, color=colours[i], **leader
+            ).get_window_extent(renderer)
+        )
 
 
-def _label(ax: Axes, point: tuple[float, float], text: str, slot: tuple[float, float], fontsize: float,
-           **kwargs: Any) -> Any:
+def _label(
+    ax: Axes,
+    point: tuple[float, float],
+    text: str,
+    slot: tuple[float, float],
+    fontsize: float,
+    **kwargs: Any,
+) -> Any:
     """An annotation at ``slot`` points from ``point``, left out of the layout (it stays inside the axes)."""
-    annotation = ax.annotate(text, point, xytext=slot, textcoords="offset points", fontsize=fontsize, va="bottom",
-                             **kwargs)
+    annotation = ax.annotate(
+        text,
+        point,
+        xytext=slot,
+        textcoords="offset points",
+        fontsize=fontsize,
+        va="bottom",
+        **kwargs,
+    )
     annotation.set_in_layout(False)
     return annotation
 
@@ -145,7 +224,9 @@ def _box_around(xy: np.ndarray, radius: float) -> Bbox:
     return Bbox.from_extents(xy[0] - radius, xy[1] - radius, xy[0] + radius, xy[1] + radius)
 
 
-def pareto_figure(summaries: Sequence[Mapping[str, Any]], runs: Mapping[str, Series] | None = None) -> Figure:
+def pareto_figure(
+    summaries: Sequence[Mapping[str, Any]], runs: Mapping[str, Series] | None = None
+) -> Figure:
     """Accuracy against median solve latency, one labelled point per backend, log axes.
 
     Left: tip RMS [mm]; right: RCM RMS [mm] (summary keys).  Latency is the
@@ -175,7 +256,9 @@ def pareto_figure(summaries: Sequence[Mapping[str, Any]], runs: Mapping[str, Ser
     axes[0].set_title("tip tracking against speed")
     axes[1].set_title("RCM against speed")
     if skipped:
-        fig.supxlabel(f"not drawn (no measured solve time or no error): {', '.join(skipped)}", fontsize=8)
+        fig.supxlabel(
+            f"not drawn (no measured solve time or no error): {', '.join(skipped)}", fontsize=8
+        )
     fig.suptitle("Pareto: accuracy against median solve latency (lower left is better)")
     return fig
 
@@ -204,31 +287,62 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
     formulations = sorted({r["formulation"] for r in rows})
     backends = list(dict.fromkeys(r["backend"] for r in rows))
     markers = dict(zip(dict.fromkeys(r["preset"] for r in rows), "osD^vP*"))
-    metrics = (("primal_residual_p95", "primal residual p95"), ("qdot_error_p95", "qdot error p95 [rad/s]"))
-    fig, axes = subplots(2, len(formulations), figsize=(5 * len(formulations) + 3, 8), layout="constrained",
-                             squeeze=False, sharey="row")
+    metrics = (
+        ("primal_residual_p95", "primal residual p95"),
+        ("qdot_error_p95", "qdot error p95 [rad/s]"),
+    )
+    fig, axes = subplots(
+        2,
+        len(formulations),
+        figsize=(5 * len(formulations) + 3, 8),
+        layout="constrained",
+        squeeze=False,
+        sharey="row",
+    )
     for col, formulation in enumerate(formulations):
         for row, (key, label) in enumerate(metrics):
             ax = axes[row, col]
             for i, backend in enumerate(backends):
                 style = line_style(i)
-                points = {r["preset"]: (r["runtime_median_us"], float(np.clip(r[key], *BENCH_ACCURACY_RANGE)))
-                          for r in rows if r["formulation"] == formulation and r["backend"] == backend
-                          and r.get(key) is not None}
+                points = {
+                    r["preset"]: (
+                        r["runtime_median_us"],
+                        float(np.clip(r[key], *BENCH_ACCURACY_RANGE)),
+                    )
+                    for r in rows
+                    if r["formulation"] == formulation
+                    and r["backend"] == backend
+                    and r.get(key) is not None
+                }
                 joined = [points[p] for p in ("low", "mid", "high") if p in points]
-                ax.plot([p[0] for p in joined], [p[1] for p in joined], color=style["color"], ls=style["ls"], lw=1,
-                        label=backend if col == 0 and row == 0 else None)
+                ax.plot(
+                    [p[0] for p in joined],
+                    [p[1] for p in joined],
+                    color=style["color"],
+                    ls=style["ls"],
+                    lw=1,
+                    label=backend if col == 0 and row == 0 else None,
+                )
                 for preset, (x, y) in points.items():
                     ax.plot(x, y, markers[preset], color=style["color"], ms=6)
-            ax.set(xscale="log", yscale="log", title=f"{formulation}, {mode}", xlabel="median runtime [us]")
+            ax.set(
+                xscale="log",
+                yscale="log",
+                title=f"{formulation}, {mode}",
+                xlabel="median runtime [us]",
+            )
             ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             ax.grid(True, which="both", alpha=0.3)
             if col == 0:
-                ax.set_ylabel(f"{label}\n(clipped to {BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})")
+                ax.set_ylabel(
+                    f"{label}\n(clipped to {BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})"
+                )
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles += [Line2D([], [], marker=m, color="grey", ls="none") for m in markers.values()]
     labels += [f"preset {p}" for p in markers]
     outside_legend(fig, handles, labels)
-    fig.suptitle("Instance benchmark: accuracy against median runtime per preset, lines join low, mid, high "
-                 "(lower left is better)")
+    fig.suptitle(
+        "Instance benchmark: accuracy against median runtime per preset, lines join low, mid, high "
+        "(lower left is better)"
+    )
     return fig

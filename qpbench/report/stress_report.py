@@ -47,8 +47,9 @@ def cell(summary: dict[str, Any] | None) -> str:
     return f"**{text} UNSAFE**" + (f" ({fault})" if fault in ("plant", "controller") else "")
 
 
-def collect(out: Path, scenarios: Sequence[str],
-            formulations: Sequence[str]) -> dict[str, dict[str, dict[str, Any]]]:
+def collect(
+    out: Path, scenarios: Sequence[str], formulations: Sequence[str]
+) -> dict[str, dict[str, dict[str, Any]]]:
     """``formulation -> scenario -> backend -> summary`` of the finished folders under ``out``.
 
     Each summary gets the ``verdict`` of the folder's ``floor.json`` where it has one.
@@ -72,8 +73,9 @@ def _floor_summary(path: Path) -> dict[str, Any]:
     return json.loads(file.read_text()) if file.exists() else {}
 
 
-def floors(out: Path,
-           table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
+def floors(
+    out: Path, table: dict[str, dict[str, dict[str, Any]]]
+) -> dict[str, dict[str, dict[str, Any]]]:
     """``formulation -> scenario ->`` floor summary (``floor.json``) of the folders of ``table``."""
     found: dict[str, dict[str, dict[str, Any]]] = {}
     for formulation, scenarios in table.items():
@@ -86,27 +88,48 @@ def floors(out: Path,
 
 def markdown(table: dict[str, dict[str, dict[str, Any]]]) -> str:
     """``stress.md``: per formulation, a row per backend and a column per scenario (:func:`cell`)."""
-    lines = ["# Stress suite: RCM max [mm] / held ticks per run (UNSAFE: RCM breach, limit violation or held tick)", ""]
+    lines = [
+        "# Stress suite: RCM max [mm] / held ticks per run (UNSAFE: RCM breach, limit violation or held tick)",
+        "",
+    ]
     for formulation, scenarios in table.items():
         backends = list(dict.fromkeys(name for rows in scenarios.values() for name in rows))
-        lines += [f"## {formulation}", "", "| backend | " + " | ".join(scenarios) + " | safe in |",
-                  "|---|" + "---|" * (len(scenarios) + 1)]
+        lines += [
+            f"## {formulation}",
+            "",
+            "| backend | " + " | ".join(scenarios) + " | safe in |",
+            "|---|" + "---|" * (len(scenarios) + 1),
+        ]
         for name in backends:
             runs = [rows.get(name) for rows in scenarios.values()]
             safe = sum(1 for s in runs if s and s.get("safe"))
-            lines.append(f"| {name} | " + " | ".join(cell(s) for s in runs) + f" | {safe}/{len(runs)} |")
+            lines.append(
+                f"| {name} | " + " | ".join(cell(s) for s in runs) + f" | {safe}/{len(runs)} |"
+            )
         lines.append("")
     return "\n".join(lines)
 
 
 def floor_markdown(found: dict[str, dict[str, dict[str, Any]]]) -> str:
     """Per formulation, what limits each scenario (plant or controllers), and its floors."""
-    headers = ["scenario", "verdict", "unsafe: plant / controller", "kinematic", "this plant",
-               "this plant, open loop", "stiff, open loop", "stiff, closed loop"]
+    headers = [
+        "scenario",
+        "verdict",
+        "unsafe: plant / controller",
+        "kinematic",
+        "this plant",
+        "this plant, open loop",
+        "stiff, open loop",
+        "stiff, closed loop",
+    ]
     lines = ["# Plant or controller", "", FLOOR_INTRO, ""]
     for formulation, scenarios in found.items():
-        lines += [f"## {formulation}", "", "| " + " | ".join(headers) + " |",
-                  "|---" * len(headers) + "|"]
+        lines += [
+            f"## {formulation}",
+            "",
+            "| " + " | ".join(headers) + " |",
+            "|---" * len(headers) + "|",
+        ]
         lines += [_floor_line(scenario, summary) for scenario, summary in scenarios.items()]
         lines += [""] + [f"- {name}: {summary['headline']}" for name, summary in scenarios.items()]
         lines.append("")
@@ -133,8 +156,11 @@ def _floor_line(scenario: str, summary: dict[str, Any]) -> str:
     return f"| {scenario} | {label} | {counts} | {floors_} |"
 
 
-def write_stress_report(out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
-                        formulations: Sequence[str] = STRESS_FORMULATIONS) -> list[Path]:
+def write_stress_report(
+    out: Path,
+    scenarios: Sequence[str] = STRESS_SCENARIOS,
+    formulations: Sequence[str] = STRESS_FORMULATIONS,
+) -> list[Path]:
     """``stress.md``, ``stress.json``, ``floor.json`` and ``stress-<formulation>.png`` in ``out``.
 
     Returns the paths written.
@@ -142,7 +168,9 @@ def write_stress_report(out: Path, scenarios: Sequence[str] = STRESS_SCENARIOS,
     out = Path(out)
     table = collect(out, scenarios, formulations)
     if not table:
-        raise ValueError(f"{out}: no finished stress folder (<scenario>-<formulation>/summary.json) to report")
+        raise ValueError(
+            f"{out}: no finished stress folder (<scenario>-<formulation>/summary.json) to report"
+        )
     found = floors(out, table)
     text = markdown(table) + ("\n" + floor_markdown(found) if found else "")
     write_atomic(out / "stress.md", text)
@@ -167,11 +195,23 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
     names = list(dict.fromkeys(s["backend"] for rows in scenarios.values() for s in rows))
     ypos = {name: len(names) - i for i, name in enumerate(names)}
     first = next((s for rows in scenarios.values() for s in rows), {})
-    rcm_mm, tip_mm = first.get("rcm_safety_mm", DEFAULT_RCM_MM), first.get("tip_safety_mm", DEFAULT_TIP_MM)
-    metrics = (("rcm_max_mm", "RCM max [mm]", rcm_mm), ("tip_max_mm", "tip max [mm]", tip_mm),
-               ("held_ticks", "held ticks", None))
-    fig, axes = subplots(len(scenarios), 3, figsize=(13, 0.3 * len(names) * len(scenarios) + 1.5),
-                         layout="constrained", squeeze=False, sharey=True)
+    rcm_mm, tip_mm = (
+        first.get("rcm_safety_mm", DEFAULT_RCM_MM),
+        first.get("tip_safety_mm", DEFAULT_TIP_MM),
+    )
+    metrics = (
+        ("rcm_max_mm", "RCM max [mm]", rcm_mm),
+        ("tip_max_mm", "tip max [mm]", tip_mm),
+        ("held_ticks", "held ticks", None),
+    )
+    fig, axes = subplots(
+        len(scenarios),
+        3,
+        figsize=(13, 0.3 * len(names) * len(scenarios) + 1.5),
+        layout="constrained",
+        squeeze=False,
+        sharey=True,
+    )
     for row, (title, summaries) in enumerate(scenarios.items()):
         for col, (key, label, bound) in enumerate(metrics):
             ax = axes[row, col]
@@ -181,8 +221,15 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
                 bad = value > bound if bound is not None else value > 0
                 ax.plot(value, ypos[name], "o", color="#d62728" if bad else "#2ca02c", ms=6)
                 if bound is None and value > 0:
-                    ax.annotate(f"{value:.0f}", (value, ypos[name]), xytext=(-6, 0), textcoords="offset points",
-                                ha="right", va="center", fontsize=7)
+                    ax.annotate(
+                        f"{value:.0f}",
+                        (value, ypos[name]),
+                        xytext=(-6, 0),
+                        textcoords="offset points",
+                        ha="right",
+                        va="center",
+                        fontsize=7,
+                    )
             if bound is not None:
                 ax.axvline(bound, color="black", ls="--", lw=1)
                 span = [*values.values(), bound]
@@ -192,8 +239,10 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
             ax.set_title(f"{title}: {label}", fontsize=9)
             ax.grid(True, which="both", axis="x", alpha=0.3)
             ax.set_yticks(list(ypos.values()), list(ypos))
-    fig.suptitle(f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and {tip_mm:g} mm) "
-                 "and held ticks")
+    fig.suptitle(
+        f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and {tip_mm:g} mm) "
+        "and held ticks"
+    )
     return fig
 
 
@@ -208,7 +257,11 @@ def _stress_value(summary: Mapping[str, Any], key: str) -> float | None:
 def read_summaries(folder: Path) -> tuple[str, list[dict[str, Any]]]:
     """Title (problem and formulation from ``config.json``) and summaries of a compare folder."""
     folder = Path(folder)
-    config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").exists() else {}
+    config = (
+        json.loads((folder / "config.json").read_text())
+        if (folder / "config.json").exists()
+        else {}
+    )
     title = f"{config.get('problem', folder.name)} ({config.get('formulation', '?')})"
     return title, json.loads((folder / "summary.json").read_text())
 

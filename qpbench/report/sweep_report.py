@@ -70,7 +70,9 @@ def backend_stats(rows: list[Row]) -> list[Row]:
     for name, group in by_backend(rows).items():
         n = len(group)
         line: Row = {
-            "backend": name, "runs": n, "crashed": sum(bool(r.get("error")) for r in group),
+            "backend": name,
+            "runs": n,
+            "crashed": sum(bool(r.get("error")) for r in group),
             "converged_pct": 100.0 * sum(map(converged, group)) / n,
             "safe_pct": _rate(group, "safe"),
             "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
@@ -78,10 +80,17 @@ def backend_stats(rows: list[Row]) -> list[Row]:
         }
         if line["crashed"]:  # what report.html warns about
             line["error"] = f"{line['crashed']} of {n} runs crashed (report.md lists them)"
-        for key, stat, q in (("convergence_time_s", "median", 50), ("convergence_time_s", "p90", 90),
-                             ("convergence_time_s", "max", 100), ("tip_max_mm", "median", 50),
-                             ("tip_max_mm", "max", 100), ("rcm_max_mm", "median", 50), ("rcm_max_mm", "max", 100),
-                             ("tip_rms_steady_mm", "p95", 95), ("rcm_rms_steady_mm", "p95", 95)):
+        for key, stat, q in (
+            ("convergence_time_s", "median", 50),
+            ("convergence_time_s", "p90", 90),
+            ("convergence_time_s", "max", 100),
+            ("tip_max_mm", "median", 50),
+            ("tip_max_mm", "max", 100),
+            ("rcm_max_mm", "median", 50),
+            ("rcm_max_mm", "max", 100),
+            ("tip_rms_steady_mm", "p95", 95),
+            ("rcm_rms_steady_mm", "p95", 95),
+        ):
             data = values(group, key)
             line[f"{key}_{stat}"] = float(np.percentile(data, q)) if data.size else None
         lines.append(line)
@@ -106,24 +115,42 @@ STAT_COLUMNS = (
 def badness(row: Row) -> tuple:
     """Sort key, worst first when reversed: crashed, not converged, failed ticks, late, large RCM excursion."""
     late = row.get("convergence_time_s")
-    return (bool(row.get("error")), late is None, row.get("failures") or 0, late or 0.0, row.get("rcm_max_mm") or 0.0)
+    return (
+        bool(row.get("error")),
+        late is None,
+        row.get("failures") or 0,
+        late or 0.0,
+        row.get("rcm_max_mm") or 0.0,
+    )
 
 
 def worst(rows: list[Row], count: int = WORST) -> list[Row]:
     """The ``count`` worst rows of each backend (:func:`badness`)."""
-    return [row for group in by_backend(rows).values() for row in sorted(group, key=badness, reverse=True)[:count]]
+    return [
+        row
+        for group in by_backend(rows).values()
+        for row in sorted(group, key=badness, reverse=True)[:count]
+    ]
 
 
 def reproduce_command(config: Row, row: Row) -> str:
     """The ``qpbench run`` command that repeats the run of ``row`` (same start, backend, plant, duration)."""
-    return (f"qpbench run {config['scenario']} --solver {row['backend']} --seed {row['seed']} "
-            f"--duration {config['duration_s']:g} --plant {config['plant']} --formulation {config['formulation']}")
+    return (
+        f"qpbench run {config['scenario']} --solver {row['backend']} --seed {row['seed']} "
+        f"--duration {config['duration_s']:g} --plant {config['plant']} --formulation {config['formulation']}"
+    )
 
 
 def markdown(lines: list[Row], columns: tuple[tuple[str, str, str], ...]) -> str:
     """A GitHub Markdown table of ``lines`` (null cells as ``-``)."""
-    out = ["| " + " | ".join(h for _, h, _ in columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
-    out += ["| " + " | ".join(format_cell(line.get(k), f) for k, _, f in columns) + " |" for line in lines]
+    out = [
+        "| " + " | ".join(h for _, h, _ in columns) + " |",
+        "|" + "|".join("---" for _ in columns) + "|",
+    ]
+    out += [
+        "| " + " | ".join(format_cell(line.get(k), f) for k, _, f in columns) + " |"
+        for line in lines
+    ]
     return "\n".join(out) + "\n"
 
 
@@ -147,14 +174,23 @@ def report_text(rows: list[Row], config: Row) -> str:
         "",
     ]
     for row in worst(rows):
-        outcome = row.get("error") or row.get("first_failure") or (
-            "not converged" if row.get("convergence_time_s") is None else f"converged at {row['convergence_time_s']:.3f} s")
-        lines.append(f"- {row['backend']}, seed {row['seed']}: start tip {format_cell(row.get('start_tip_mm'), '{:.1f}')} mm, "
-                     f"RCM {format_cell(row.get('start_rcm_mm'), '{:.1f}')} mm; {outcome}; "
-                     f"tip max {format_cell(row.get('tip_max_mm'), '{:.2f}')} mm, "
-                     f"RCM max {format_cell(row.get('rcm_max_mm'), '{:.2f}')} mm, "
-                     f"failed ticks {format_cell(row.get('failures'), '{}')}  \n"
-                     f"  `{reproduce_command(config, row)}`")
+        outcome = (
+            row.get("error")
+            or row.get("first_failure")
+            or (
+                "not converged"
+                if row.get("convergence_time_s") is None
+                else f"converged at {row['convergence_time_s']:.3f} s"
+            )
+        )
+        lines.append(
+            f"- {row['backend']}, seed {row['seed']}: start tip {format_cell(row.get('start_tip_mm'), '{:.1f}')} mm, "
+            f"RCM {format_cell(row.get('start_rcm_mm'), '{:.1f}')} mm; {outcome}; "
+            f"tip max {format_cell(row.get('tip_max_mm'), '{:.2f}')} mm, "
+            f"RCM max {format_cell(row.get('rcm_max_mm'), '{:.2f}')} mm, "
+            f"failed ticks {format_cell(row.get('failures'), '{}')}  \n"
+            f"  `{reproduce_command(config, row)}`"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -164,13 +200,17 @@ def success_figure(rows: list[Row]) -> Figure:
     bars = [("converged", [s["converged_pct"] for s in stats])]
     if any(s["safe_pct"] is not None for s in stats):
         bars.append(("safe", [s["safe_pct"] or 0.0 for s in stats]))
-    bars.append(("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats]))
+    bars.append(
+        ("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats])
+    )
     bars.append(("RCM did not grow", [100.0 - s["rcm_grew_pct"] for s in stats]))
     fig, ax = subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
     x, width = np.arange(len(stats)), 0.8 / len(bars)
     for i, (label, heights) in enumerate(bars):
         ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
-    ax.set_xticks(x, [f"{s['backend']}\n({s['runs']} starts)" for s in stats], rotation=20, ha="right")
+    ax.set_xticks(
+        x, [f"{s['backend']}\n({s['runs']} starts)" for s in stats], rotation=20, ha="right"
+    )
     ax.set(ylabel="% of runs", ylim=(0, 105), title="Success over each backend's starts")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
@@ -182,9 +222,18 @@ def convergence_figure(rows: list[Row]) -> Figure:
     fig, ax = subplots(figsize=(7, 4), layout="constrained")
     for name, group in by_backend(rows).items():
         times = np.sort(values(group, "convergence_time_s"))
-        ax.step(np.concatenate([[0.0], times]), np.arange(times.size + 1) / len(group), where="post", label=name)
-    ax.set(xlabel="convergence time [s]", ylabel="fraction of runs converged", ylim=(0, 1.02),
-           title="Convergence time (CDF over all runs)")
+        ax.step(
+            np.concatenate([[0.0], times]),
+            np.arange(times.size + 1) / len(group),
+            where="post",
+            label=name,
+        )
+    ax.set(
+        xlabel="convergence time [s]",
+        ylabel="fraction of runs converged",
+        ylim=(0, 1.02),
+        title="Convergence time (CDF over all runs)",
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return fig
@@ -199,7 +248,9 @@ def errors_figure(rows: list[Row]) -> Figure:
             if data.size:
                 ax.step(data, np.arange(1, data.size + 1) / len(group), where="post", label=name)
         ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # labelled minor ticks overlap within a decade
+        ax.xaxis.set_minor_formatter(
+            NullFormatter()
+        )  # labelled minor ticks overlap within a decade
         ax.set(xlabel=label, ylabel="fraction of runs", ylim=(0, 1.02))
         ax.grid(True, which="both", alpha=0.3)
     axes.flat[0].legend(fontsize=8)
@@ -215,11 +266,22 @@ def start_figure(rows: list[Row]) -> Figure:
         color = matplotlib.colormaps["tab10"](i % 10)
         ok = [r for r in group if converged(r)]
         bad = [r for r in group if not converged(r) and r.get("start_tip_mm") is not None]
-        ax.scatter(values(ok, "start_tip_mm"), values(ok, "convergence_time_s"), s=6, color=color, label=name)
-        ax.scatter(values(bad, "start_tip_mm"), np.full(len(bad), top), s=18, marker="x", color=color)
+        ax.scatter(
+            values(ok, "start_tip_mm"),
+            values(ok, "convergence_time_s"),
+            s=6,
+            color=color,
+            label=name,
+        )
+        ax.scatter(
+            values(bad, "start_tip_mm"), np.full(len(bad), top), s=18, marker="x", color=color
+        )
     ax.axhline(top, color="grey", lw=0.5)
-    ax.set(xlabel="initial tip error [mm]", ylabel="convergence time [s]",
-           title=f"Start against convergence (x at {top:g} s: not converged)")
+    ax.set(
+        xlabel="initial tip error [mm]",
+        ylabel="convergence time [s]",
+        title=f"Start against convergence (x at {top:g} s: not converged)",
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, markerscale=2)
     return fig
@@ -243,12 +305,15 @@ def write_report(out: Path, rows: list[Row], config: Row) -> list[Path]:
     for filename, make in FIGURES.items():
         save(make(rows), out / filename)
     write_json(out / "summary.json", backend_stats(rows))
-    return [out / "report.md", *(out / filename for filename in FIGURES), out / "summary.json",
-            html_report.write_report(out)]
+    return [
+        out / "report.md",
+        *(out / filename for filename in FIGURES),
+        out / "summary.json",
+        html_report.write_report(out),
+    ]
 
 
 def _rate(rows: list[Row], key: str) -> float | None:
     """% of ``rows`` whose ``key`` is true; None if no row has the key."""
     flags = [row[key] for row in rows if row.get(key) is not None]
     return 100.0 * sum(map(bool, flags)) / len(rows) if flags else None
-

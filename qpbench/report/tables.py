@@ -39,7 +39,8 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: Cells marked where the run's summary says so: key -> (the summary key that flags it, the mark
 #: appended to the cell).
 FLAGGED: dict[str, tuple[str, str]] = {"accel_max": ("accel_violations", " > limit")}
-#: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired columns,
+#: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired
+#: columns,
 #: with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
 TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("backend", ("backend",)),
@@ -52,6 +53,8 @@ TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
 #: The terminal's marks (as :data:`FLAGGED`), explained under the table by :data:`TERMINAL_NOTES`.
 TERMINAL_FLAGGED: dict[str, tuple[str, str]] = {"safe": ("accel_violations", "*")}
 TERMINAL_NOTES = {"accel_violations": "*: commanded acceleration above the robot's limit"}
+
+
 def format_cell(value: Any, fmt: str) -> str:
     """A table cell: ``-`` for a missing value."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
@@ -59,8 +62,7 @@ def format_cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
-def flagged(summary: dict[str, Any], key: str,
-            marks: dict[str, tuple[str, str]] = FLAGGED) -> bool:
+def flagged(summary: dict[str, Any], key: str, marks: dict[str, tuple[str, str]] = FLAGGED) -> bool:
     """Whether the cell ``key`` of ``summary`` carries its mark of ``marks`` (:data:`FLAGGED`:
     ``accel_max`` above the robot's acceleration limit, ``accel_violations`` > 0; never for a
     summary without the flag's key)."""
@@ -78,7 +80,13 @@ def terminal_cell(key: str, value: Any) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if key.endswith("_mm"):
-        return f"{value:.3f}" if abs(value) < 10 else f"{value:.1f}" if abs(value) < 1000 else f"{value:.0f}"
+        return (
+            f"{value:.3f}"
+            if abs(value) < 10
+            else f"{value:.1f}"
+            if abs(value) < 1000
+            else f"{value:.0f}"
+        )
     if key.startswith("solve_us"):
         return f"{value:.1f}" if abs(value) < 100 else f"{value:.0f}"
     if key == "mu_mean":
@@ -93,8 +101,10 @@ def terminal_cell(key: str, value: Any) -> str:
 def terminal_rows(summaries: Iterable[dict[str, Any]]) -> list[list[str]]:
     """The terminal table (:data:`TERMINAL_COLUMNS`) as strings, one row per backend; pairs as
     ``a/b``; the :data:`TERMINAL_FLAGGED` marks appended."""
-    return [["/".join(_terminal_text(s, k) for k in keys) for _, keys in TERMINAL_COLUMNS]
-            for s in summaries]
+    return [
+        ["/".join(_terminal_text(s, k) for k in keys) for _, keys in TERMINAL_COLUMNS]
+        for s in summaries
+    ]
 
 
 def terminal_notes(summaries: Iterable[dict[str, Any]]) -> list[str]:
@@ -133,5 +143,3 @@ def write_summaries(out: Path, summaries: list[dict[str, Any]], title: str) -> N
     write_atomic(out / "summary.csv", summary_csv(summaries))
     write_json(out / "summary.json", summaries)
     write_atomic(out / "summary.md", f"# {title}\n\n" + markdown_table(summaries))
-
-

@@ -8,7 +8,14 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 from rich.text import Text
 
@@ -25,8 +32,13 @@ out_console = Console(width=None if sys.stdout.isatty() else 200)
 def progress_bar() -> Progress:
     """The progress bar used by every long command."""
     return Progress(
-        TextColumn("{task.description:<28}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-        TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False,
+        TextColumn("{task.description:<28}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
     )
 
 
@@ -54,22 +66,32 @@ def comparison_progress(bar: Progress, parallel: bool) -> Callable[[str, float, 
     return update
 
 
-def show_folder(out: Path, summaries: list[dict[str, Any]], title: str, left_out: list[str]) -> None:
+def show_folder(
+    out: Path, summaries: list[dict[str, Any]], title: str, left_out: list[str]
+) -> None:
     """Print the table of a rendered result folder, its warnings, and what was left out."""
     out_console.print(comparison_table(summaries, title))
     print_warnings(summaries)
     if left_out:
-        console.print(f"[yellow]left out of the summary, recorded with another configuration than {out}/config.json: "
-                      f"{', '.join(left_out)} (redo them, or choose another --out)[/yellow]")
-    console.print(f"results in {out}/ (full table: {out / 'summary.md'}, report: {out / 'report.html'})")
+        console.print(
+            f"[yellow]left out of the summary, recorded with another configuration than {out}/config.json: "
+            f"{', '.join(left_out)} (redo them, or choose another --out)[/yellow]"
+        )
+    console.print(
+        f"results in {out}/ (full table: {out / 'summary.md'}, report: {out / 'report.html'})"
+    )
 
 
 def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
     """The terminal's comparison table (:data:`qpbench.report.tables.TERMINAL_COLUMNS`), readable at 80 columns."""
     notes = "\n".join(tables.terminal_notes(summaries)) or None
-    table = Table(title=title, caption=notes, box=None, pad_edge=False, header_style="bold")  # 2 spaces apart
+    table = Table(
+        title=title, caption=notes, box=None, pad_edge=False, header_style="bold"
+    )  # 2 spaces apart
     for index, (header, _) in enumerate(tables.TERMINAL_COLUMNS):
-        table.add_column(Text(header), justify="left" if index == 0 else "right", no_wrap=True)  # Text: "[mm]" is no markup
+        table.add_column(
+            Text(header), justify="left" if index == 0 else "right", no_wrap=True
+        )  # Text: "[mm]" is no markup
     for row, summary in zip(tables.terminal_rows(summaries), summaries):
         bad = summary.get("error") or summary.get("failures") or summary.get("safe") is False
         table.add_row(*map(Text, row), style="red" if bad else None)
@@ -85,5 +107,6 @@ def print_warnings(summaries: list[dict[str, Any]]) -> None:
             console.print(f"[red]{summary['backend']}: run crashed: {summary['error']}[/red]")
         for notice in warnings_of(summary):
             label = warning_label(summary["backend"], notice)
-            console.print(Text(f"warning: {label}: {notice.text}",
-                               style="red" if notice.unsafe else "yellow"))
+            console.print(
+                Text(f"warning: {label}: {notice.text}", style="red" if notice.unsafe else "yellow")
+            )

@@ -2,7 +2,8 @@
 
 :func:`make_video` runs each backend with :func:`qpbench.run`, then draws the
 recorded joint angles: the arm and the tool (the model's geoms), the trocar
-(a cyan sphere at r_rcm in a translucent disc, the body wall), the desired path (green line, with the current
+(a cyan sphere at r_rcm in a translucent disc, the body wall), the desired path (green line, with
+the current
 target as a green dot) and the tool tip's trace so far (red line), with the
 time, the tip error |E_end| and the RCM error |E_rcm| written on each frame
 and "HELD" where the backend failed and the robot held.  Two or more
@@ -51,8 +52,11 @@ TRACE_RGBA = (0.9, 0.1, 0.1, 1.0)
 
 
 #: Font scale of the text by panel height (pixels): the first whose height the panel reaches.
-FONT_SCALES = ((400, mujoco.mjtFontScale.mjFONTSCALE_150), (240, mujoco.mjtFontScale.mjFONTSCALE_100),
-               (0, mujoco.mjtFontScale.mjFONTSCALE_50))
+FONT_SCALES = (
+    (400, mujoco.mjtFontScale.mjFONTSCALE_150),
+    (240, mujoco.mjtFontScale.mjFONTSCALE_100),
+    (0, mujoco.mjtFontScale.mjFONTSCALE_50),
+)
 
 
 class RenderingUnavailable(RuntimeError):
@@ -93,12 +97,16 @@ def gl_context(width: int, height: int) -> Any:
         elif backend == "glfw":
             from mujoco.glfw import GLContext
         else:
-            raise RenderingUnavailable(f"MUJOCO_GL={backend!r}: qpbench video renders with egl, osmesa or glfw")
+            raise RenderingUnavailable(
+                f"MUJOCO_GL={backend!r}: qpbench video renders with egl, osmesa or glfw"
+            )
         return GLContext(width, height)
     except RenderingUnavailable:
         raise
     except Exception as exc:  # noqa: BLE001 - ImportError, OSError, EGL/GLFW errors: all mean "no context"
-        raise RenderingUnavailable(f"no OpenGL context ({backend}): {type(exc).__name__}: {exc}") from None
+        raise RenderingUnavailable(
+            f"no OpenGL context ({backend}): {type(exc).__name__}: {exc}"
+        ) from None
 
 
 def scene_model(problem: Problem, width: int, height: int) -> mujoco.MjModel:
@@ -109,13 +117,27 @@ def scene_model(problem: Problem, width: int, height: int) -> mujoco.MjModel:
     off-screen buffer sized for ``width`` x ``height`` panels.
     """
     spec = mujoco.MjSpec.from_file(str(problem.robot_file))
-    spec.add_texture(name="tiles", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.95, 0.95, 0.95], rgb2=[0.82, 0.82, 0.85], width=256, height=256)
+    spec.add_texture(
+        name="tiles",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.95, 0.95, 0.95],
+        rgb2=[0.82, 0.82, 0.85],
+        width=256,
+        height=256,
+    )
     floor = spec.add_material(name="floor", texrepeat=[8, 8])
     floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tiles"
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.5, 1.5, 0.05], material="floor",
-                            contype=0, conaffinity=0)
-    spec.worldbody.add_light(pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[1.5, 1.5, 0.05],
+        material="floor",
+        contype=0,
+        conaffinity=0,
+    )
+    spec.worldbody.add_light(
+        pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=False
+    )
     model = spec.compile()
     model.vis.global_.offwidth, model.vis.global_.offheight = width, height
     model.vis.headlight.ambient[:], model.vis.headlight.diffuse[:] = 0.45, 0.5
@@ -134,7 +156,9 @@ def sky_gradient(width: int, height: int) -> np.ndarray:
     """
     bottom, top = np.array([0.93, 0.95, 0.98]), np.array([0.55, 0.65, 0.8])
     rows = np.linspace(0.0, 1.0, height)[:, None] * (top - bottom) + bottom
-    return np.ascontiguousarray(np.broadcast_to((255 * rows)[:, None, :], (height, width, 3)).astype(np.uint8))
+    return np.ascontiguousarray(
+        np.broadcast_to((255 * rows)[:, None, :], (height, width, 3)).astype(np.uint8)
+    )
 
 
 def default_camera(problem: Problem) -> mujoco.MjvCamera:
@@ -175,16 +199,29 @@ class PanelRenderer:
         self.context = gl_context(width, height)
         self.context.make_current()
         self.scene = mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + 2 * MAX_SEGMENTS + 16)
-        self.option, self.camera, self.close_up = mujoco.MjvOption(), default_camera(problem), close_up_camera(problem)
+        self.option, self.camera, self.close_up = (
+            mujoco.MjvOption(),
+            default_camera(problem),
+            close_up_camera(problem),
+        )
         scale = next(s for h, s in FONT_SCALES if height >= h)
         self.mjr = mujoco.MjrContext(self.model, scale)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
         self.rect = mujoco.MjrRect(0, 0, width, height)
-        self.pixels, self.depth = np.empty((height, width, 3), dtype=np.uint8), np.empty((height, width), np.float32)
+        self.pixels, self.depth = (
+            np.empty((height, width, 3), dtype=np.uint8),
+            np.empty((height, width), np.float32),
+        )
         self.sky = sky_gradient(width, height)
 
-    def render(self, q: np.ndarray, extras: Callable[[mujoco.MjvScene], None] | None = None,
-               text: tuple[str, str] | None = None, title: str = "", alert: str = "") -> np.ndarray:
+    def render(
+        self,
+        q: np.ndarray,
+        extras: Callable[[mujoco.MjvScene], None] | None = None,
+        text: tuple[str, str] | None = None,
+        title: str = "",
+        alert: str = "",
+    ) -> np.ndarray:
         """One image (height x width x 3, uint8) of the robot at ``q``, with a close-up of the tip.
 
         ``extras`` adds geoms to the scene after MuJoCo's (called once per
@@ -197,8 +234,15 @@ class PanelRenderer:
         mujoco.mj_kinematics(self.model, self.data)
         inset = mujoco.MjrRect(self.width - self.width // 3, 0, self.width // 3, self.height // 3)
         for camera, rect in ((self.camera, self.rect), (self.close_up, inset)):
-            mujoco.mjv_updateScene(self.model, self.data, self.option, None, camera, mujoco.mjtCatBit.mjCAT_ALL,
-                                   self.scene)
+            mujoco.mjv_updateScene(
+                self.model,
+                self.data,
+                self.option,
+                None,
+                camera,
+                mujoco.mjtCatBit.mjCAT_ALL,
+                self.scene,
+            )
             if extras is not None:
                 extras(self.scene)
             mujoco.mjr_render(rect, self.scene, self.mjr)
@@ -206,13 +250,31 @@ class PanelRenderer:
         mujoco.mjr_readPixels(self.pixels, self.depth, self.rect, self.mjr)
         np.copyto(self.pixels, self.sky, where=(self.depth >= 1.0)[:, :, None])
         mujoco.mjr_drawPixels(self.pixels.reshape(-1), None, self.rect, self.mjr)
-        mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, inset, "close-up", "",
-                           self.mjr)
+        mujoco.mjr_overlay(
+            mujoco.mjtFont.mjFONT_NORMAL,
+            mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
+            inset,
+            "close-up",
+            "",
+            self.mjr,
+        )
         if text:
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self.rect, *text, self.mjr)
+            mujoco.mjr_overlay(
+                mujoco.mjtFont.mjFONT_NORMAL,
+                mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                self.rect,
+                *text,
+                self.mjr,
+            )
         if title:
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_BIG, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, self.rect, title, "",
-                               self.mjr)
+            mujoco.mjr_overlay(
+                mujoco.mjtFont.mjFONT_BIG,
+                mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
+                self.rect,
+                title,
+                "",
+                self.mjr,
+            )
         if alert:
             mujoco.mjr_text(mujoco.mjtFont.mjFONT_BIG, alert, self.mjr, 0.02, 0.8, 1.0, 0.1, 0.1)
         mujoco.mjr_readPixels(self.pixels, None, self.rect, self.mjr)
@@ -224,32 +286,52 @@ class PanelRenderer:
         self.context.free()
 
 
-def add_sphere(scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: Sequence[float]) -> None:
+def add_sphere(
+    scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: Sequence[float]
+) -> None:
     """Append a sphere to ``scene`` (if it has room)."""
     if scene.ngeom >= scene.maxgeom:
         return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
-                        np.asarray(centre, dtype=float), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+    mujoco.mjv_initGeom(
+        scene.geoms[scene.ngeom],
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        np.full(3, radius),
+        np.asarray(centre, dtype=float),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+    )
     scene.ngeom += 1
 
 
-def add_disc(scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: Sequence[float]) -> None:
+def add_disc(
+    scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: Sequence[float]
+) -> None:
     """Append a thin horizontal disc (the body wall around the trocar) to ``scene`` (if it has room)."""
     if scene.ngeom >= scene.maxgeom:
         return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_ELLIPSOID, np.array([radius, radius, 0.001]),
-                        np.asarray(centre, dtype=float), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+    mujoco.mjv_initGeom(
+        scene.geoms[scene.ngeom],
+        mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+        np.array([radius, radius, 0.001]),
+        np.asarray(centre, dtype=float),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+    )
     scene.ngeom += 1
 
 
-def add_polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[float], width: float = 3.0) -> None:
+def add_polyline(
+    scene: mujoco.MjvScene, points: np.ndarray, rgba: Sequence[float], width: float = 3.0
+) -> None:
     """Append line segments joining consecutive ``points`` (n x 3) to ``scene``, as room allows."""
     colour = np.asarray(rgba, dtype=np.float32)
     for start, end in zip(points[:-1], points[1:]):
         if scene.ngeom >= scene.maxgeom:
             return
         geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), colour)
+        mujoco.mjv_initGeom(
+            geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), colour
+        )
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, start, end)
         scene.ngeom += 1
 
@@ -269,15 +351,26 @@ def panel(renderer: PanelRenderer, clip: Clip, k: int, path_step: int) -> np.nda
         add_disc(scene, rcm, 0.04, WALL_RGBA)
         add_polyline(scene, clip.X_d[::path_step], PATH_RGBA, 5.0)
         add_sphere(scene, clip.X_d[k], 0.005, PATH_RGBA)
-        add_polyline(scene, np.vstack([clip.tip[: k + 1 : path_step], clip.tip[k]]), TRACE_RGBA, 2.0)
+        add_polyline(
+            scene, np.vstack([clip.tip[: k + 1 : path_step], clip.tip[k]]), TRACE_RGBA, 2.0
+        )
 
     values = f"{clip.t[k]:.2f} s\n{clip.tip_error_mm[k]:.3g} mm\n{clip.rcm_error_mm[k]:.3g} mm"
     held = "HELD (solver failed)" if clip.status[k] == FAILED_STATUS else ""
-    return renderer.render(clip.q[k], extras, ("time\ntip error\nRCM error", values), clip.name, held)
+    return renderer.render(
+        clip.q[k], extras, ("time\ntip error\nRCM error", values), clip.name, held
+    )
 
 
-def render_frames(problem: Problem, clips: Sequence[Clip], fps: float, duration: float, width: int, height: int,
-                  progress: Callable[[float], None] | None = None) -> Iterator[np.ndarray]:
+def render_frames(
+    problem: Problem,
+    clips: Sequence[Clip],
+    fps: float,
+    duration: float,
+    width: int,
+    height: int,
+    progress: Callable[[float], None] | None = None,
+) -> Iterator[np.ndarray]:
     """The video's frames: the clips' panels side by side (height x (len(clips) width) x 3, uint8)."""
     renderer = PanelRenderer(problem, width, height)
     try:
@@ -297,7 +390,9 @@ def parse_size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--size {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 640x480") from None
+        raise ValueError(
+            f"--size {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 640x480"
+        ) from None
     if width % 2 or height % 2 or width < 16 or height < 16:
         raise ValueError(f"--size {text}: width and height must be even and at least 16 pixels")
     return width, height
@@ -342,9 +437,17 @@ def _write_mp4(path: Path, frames: Iterator[np.ndarray], fps: float) -> None:
         for frame in frames:
             if writer is None:
                 height, width = frame.shape[:2]
-                writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, codec="libx264",
-                                                     pix_fmt_in="rgb24", pix_fmt_out="yuv420p", quality=7,
-                                                     macro_block_size=2, ffmpeg_log_level="error")
+                writer = imageio_ffmpeg.write_frames(
+                    str(path),
+                    (width, height),
+                    fps=fps,
+                    codec="libx264",
+                    pix_fmt_in="rgb24",
+                    pix_fmt_out="yuv420p",
+                    quality=7,
+                    macro_block_size=2,
+                    ffmpeg_log_level="error",
+                )
                 writer.send(None)
             writer.send(np.ascontiguousarray(frame))
     finally:
@@ -355,14 +458,31 @@ def _write_mp4(path: Path, frames: Iterator[np.ndarray], fps: float) -> None:
 def _write_gif(path: Path, frames: Iterator[np.ndarray], fps: float) -> None:
     from PIL import Image
 
-    images = [Image.fromarray(frame).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for frame in frames]
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
-                   optimize=True)
+    images = [
+        Image.fromarray(frame).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+        for frame in frames
+    ]
+    images[0].save(
+        path,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000 / fps),
+        loop=0,
+        optimize=True,
+    )
 
 
-def make_video(problem: Problem, backends: Sequence[str], out: Path, duration: float | None = None,
-               plant: str = "dynamic", fps: float = 30.0, size: tuple[int, int] = (640, 480),
-               progress: Callable[[str, float], None] | None = None) -> Path:
+def make_video(
+    problem: Problem,
+    backends: Sequence[str],
+    out: Path,
+    duration: float | None = None,
+    plant: str = "dynamic",
+    fps: float = 30.0,
+    size: tuple[int, int] = (640, 480),
+    progress: Callable[[str, float], None] | None = None,
+) -> Path:
     """Run every backend on ``problem`` and write the video of the runs to ``out``; return its path.
 
     Parameters
@@ -392,6 +512,13 @@ def make_video(problem: Problem, backends: Sequence[str], out: Path, duration: f
         stage = (lambda f, name=name: progress(name, f)) if progress else None
         result = harness.run(problem, name, plant=plant, duration=duration, progress=stage)
         clips.append(Clip.of(name, result.series))
-    frames = render_frames(problem, clips, fps, duration, width, height,
-                           (lambda f: progress("rendering", f)) if progress else None)
+    frames = render_frames(
+        problem,
+        clips,
+        fps,
+        duration,
+        width,
+        height,
+        (lambda f: progress("rendering", f)) if progress else None,
+    )
     return write_video(out, frames, fps)

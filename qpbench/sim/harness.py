@@ -50,8 +50,21 @@ _PROGRESS_CALLS = 100
 #: (about 3.8 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
 #: series need about as much again).
 MAX_SERIES_BYTES = 2**30
-SERIES_KEYS = ("t", "q", "qdot", "qdot_cmd", "tip", "wrist", "X_d", "mu", "solve_us", "tick_us", "plant_us", "status",
-               "torque_saturated")
+SERIES_KEYS = (
+    "t",
+    "q",
+    "qdot",
+    "qdot_cmd",
+    "tip",
+    "wrist",
+    "X_d",
+    "mu",
+    "solve_us",
+    "tick_us",
+    "plant_us",
+    "status",
+    "torque_saturated",
+)
 
 
 @dataclass
@@ -103,7 +116,9 @@ class _Series:
     def bytes_per_tick(nq: int) -> int:
         """Bytes that one tick of a run of ``nq`` joints allocates in the series (views not counted)."""
         one = _Series(1, nq, 1.0)
-        return sum(a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray) and a.base is None)
+        return sum(
+            a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray) and a.base is None
+        )
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The series of :data:`SERIES_KEYS`, each a contiguous array."""
@@ -155,7 +170,9 @@ def run(
     series, failures = simulate(problem, backend, plant, n, _scaled(progress, 0.0, split))
     baseline = None
     if mu_baseline:
-        baseline = baseline_mu_mean(problem, backend, plant, n * problem.dt, progress=_scaled(progress, 0.5, 0.5))
+        baseline = baseline_mu_mean(
+            problem, backend, plant, n * problem.dt, progress=_scaled(progress, 0.5, 0.5)
+        )
     summary = {
         "problem": problem.name,
         "backend": getattr(backend, "name", "") or type(backend).__name__,
@@ -169,9 +186,13 @@ def run(
     return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
 
 
-def baseline_mu_mean(problem: Problem, backend: str | Backend, plant: str | Plant = "dynamic",
-                     duration: float | None = None,
-                     progress: Callable[[float], None] | None = None) -> float | None:
+def baseline_mu_mean(
+    problem: Problem,
+    backend: str | Backend,
+    plant: str | Plant = "dynamic",
+    duration: float | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> float | None:
     """Mean manipulability of ``backend`` on ``problem`` with h0 = 0: the reference of ``mu_gain_pct``.
 
     The closed loop of :func:`run` on :func:`without_manipulability` of the
@@ -218,15 +239,24 @@ def simulate(
     dt, bound = problem.dt, COMMAND_LIMIT * problem.qd_max
     limits = bound.tolist()
     every = max(1, n // _PROGRESS_CALLS)
-    clock, read_state, apply, measure = time.perf_counter_ns, plant.read_state, plant.apply, plant.measure
+    clock, read_state, apply, measure = (
+        time.perf_counter_ns,
+        plant.read_state,
+        plant.apply,
+        plant.measure,
+    )
     saturated = rec.torque_saturated
-    previous = np.zeros(problem.q0.size)  # then the previous tick's row of qdot_cmd: the command applied last
+    previous = np.zeros(
+        problem.q0.size
+    )  # then the previous tick's row of qdot_cmd: the command applied last
     t0 = clock()  # then the end of the previous tick: plant_us covers the loop's own work too
     for k, (state, q, command) in enumerate(zip(rec.state, rec.q, rec.qdot_cmd)):
         t = k * dt
         read_state(state)  # q is a view of it: the instance may keep it, it never changes again
         t1 = clock()
-        step, mu = _solve(problem, backend, measure(q), t, dt, previous)  # the controller reads the sensor's q
+        step, mu = _solve(
+            problem, backend, measure(q), t, dt, previous
+        )  # the controller reads the sensor's q
         t2 = clock()
         step = _checked(step, bound, limits)
         if step.ok:
@@ -276,9 +306,16 @@ def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
         plant.apply(command)
         rec.torque_saturated[k] = plant.saturated
     _positions(rec, problem, plant)
-    summary = {"problem": problem.name, "backend": "replay", "formulation": problem.formulation,
-               "plant": plant.name, "duration_s": n * problem.dt, "seed": None, "ticks": n,
-               **metrics(rec, problem, [])}
+    summary = {
+        "problem": problem.name,
+        "backend": "replay",
+        "formulation": problem.formulation,
+        "plant": plant.name,
+        "duration_s": n * problem.dt,
+        "seed": None,
+        "ticks": n,
+        **metrics(rec, problem, []),
+    }
     return RunResult(summary=summary, series=_series_dict(rec, problem))
 
 
@@ -288,8 +325,9 @@ def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
     rec.X_d[:] = problem.trajectory.sample(rec.t)
 
 
-def _solve(problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float,
-           qdot_prev: np.ndarray) -> tuple[StepResult, float | None]:
+def _solve(
+    problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float, qdot_prev: np.ndarray
+) -> tuple[StepResult, float | None]:
     """The backend's tick at the state (:meth:`~qpbench.backends.base.Backend.tick`): the step and mu.
 
     ``qdot_prev`` is the command applied last period (the acceleration bounds
@@ -324,7 +362,9 @@ def _refusal(step: StepResult, bound: np.ndarray) -> StepResult:
     """:func:`_checked` in numpy, for any qdot: a failed step saying why, or ``step`` if it is fine."""
     nq = bound.size
     if np.shape(step.qdot) != (nq,):
-        return failed(f"qdot has shape {np.shape(step.qdot)}, expected ({nq},)", step.solve_time_us, nq)
+        return failed(
+            f"qdot has shape {np.shape(step.qdot)}, expected ({nq},)", step.solve_time_us, nq
+        )
     if (np.abs(step.qdot) <= bound).all():  # False for NaN too
         return step
     if not np.isfinite(step.qdot).all():
@@ -364,7 +404,9 @@ def run_ticks(problem: Problem, duration: float | None = None) -> int:
         raise ValueError(f"{where}: expected a finite number of seconds, got {duration!r}")
     n = round(float(duration) / problem.dt)
     if n < 1:
-        raise ValueError(f"{where}: must be at least one control period ({problem.dt:g} s), got {duration!r}")
+        raise ValueError(
+            f"{where}: must be at least one control period ({problem.dt:g} s), got {duration!r}"
+        )
     per_tick = _Series.bytes_per_tick(problem.q0.size)
     if n * per_tick > MAX_SERIES_BYTES:
         most = MAX_SERIES_BYTES // per_tick
@@ -376,7 +418,9 @@ def run_ticks(problem: Problem, duration: float | None = None) -> int:
     return n
 
 
-def _scaled(progress: Callable[[float], None] | None, start: float, span: float) -> Callable[[float], None] | None:
+def _scaled(
+    progress: Callable[[float], None] | None, start: float, span: float
+) -> Callable[[float], None] | None:
     if progress is None:
         return None
     return lambda fraction: progress(start + span * fraction)
@@ -386,5 +430,3 @@ def _series_dict(rec: _Series, problem: Problem) -> dict[str, np.ndarray]:
     out = rec.arrays()
     out["tip_error_mm"], out["rcm_error_mm"] = tip_error_mm(rec), rcm_error_mm(rec, problem)
     return out
-
-

@@ -32,7 +32,14 @@ STATUS_CODE = {Status.SOLVED: 0, Status.INACCURATE: 1, Status.FAILED: 2}
 
 
 #: Summary keys whose values are wall-clock timings (they differ between identical runs).
-TIMING_KEYS = ("solve_us_median", "solve_us_p95", "solve_us_p99", "solve_us_max", "tick_us_median", "tick_us_p99")
+TIMING_KEYS = (
+    "solve_us_median",
+    "solve_us_p95",
+    "solve_us_p99",
+    "solve_us_max",
+    "tick_us_median",
+    "tick_us_p99",
+)
 
 
 #: The metric keys of ``RunResult.summary``, stable and documented in ``docs/harness.md``.
@@ -77,8 +84,18 @@ def metrics(
     thresholds = dataclasses.asdict(problem.sections.safety)
     limits = JointLimits(problem.q_min, problem.q_max, problem.qd_max, problem.qdd_max)
     held = rec.status == STATUS_CODE[Status.FAILED]
-    safety = safety_metrics(tip_err, rcm_err, held, rec.torque_saturated, rec.q, rec.qdot,
-                            rec.qdot_cmd, limits, problem.dt, **thresholds)
+    safety = safety_metrics(
+        tip_err,
+        rcm_err,
+        held,
+        rec.torque_saturated,
+        rec.q,
+        rec.qdot,
+        rec.qdot_cmd,
+        limits,
+        problem.dt,
+        **thresholds,
+    )
     out = {
         "tip_rms_mm": _rms(tip_err),
         "tip_max_mm": float(tip_err.max()),
@@ -93,7 +110,11 @@ def metrics(
         "mu_min": float(mu.min()) if mu.size else None,
         "mu_gain_pct": mu_gain_pct(mu_mean, mu_baseline),
         "convergence_time_s": float(rec.t[start]) if converged else None,
-        **_named("solve_us", ("median", "p95", "p99", "max"), percentiles(rec.solve_us, (50, 95, 99, 100))),
+        **_named(
+            "solve_us",
+            ("median", "p95", "p99", "max"),
+            percentiles(rec.solve_us, (50, 95, 99, 100)),
+        ),
         **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
         "failures": len(failures),
         "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
@@ -109,7 +130,11 @@ def tip_error_mm(rec: _Series) -> np.ndarray:
 
 def rcm_error_mm(rec: _Series, problem: Problem) -> np.ndarray:
     """``|E_rcm|`` of (2) (:func:`qpbench.model.kinematics.rcm_cross` over d) at the measured wrist and tip, per tick, in mm."""
-    return 1e3 * np.linalg.norm(rcm_cross(problem.rcm, rec.wrist, rec.tip, xp=np), axis=1) / problem.kinematics.d
+    return (
+        1e3
+        * np.linalg.norm(rcm_cross(problem.rcm, rec.wrist, rec.tip, xp=np), axis=1)
+        / problem.kinematics.d
+    )
 
 
 def convergence_index(*within: np.ndarray) -> int | None:
@@ -131,5 +156,7 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-def _named(prefix: str, names: tuple[str, ...], values: list[float | None]) -> dict[str, float | None]:
+def _named(
+    prefix: str, names: tuple[str, ...], values: list[float | None]
+) -> dict[str, float | None]:
     return {f"{prefix}_{name}": value for name, value in zip(names, values)}

@@ -53,7 +53,9 @@ _RATIO_TOL = 1e-9
 _STATE = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 
 
-def build_model(robot_file: Path, physics_dt: float, model_error: ModelError | None = None) -> mujoco.MjModel:
+def build_model(
+    robot_file: Path, physics_dt: float, model_error: ModelError | None = None
+) -> mujoco.MjModel:
     """MuJoCo model of the URDF with one torque motor per joint.
 
     MuJoCo's URDF import keeps the joint position limits (enforced as
@@ -72,10 +74,14 @@ def build_model(robot_file: Path, physics_dt: float, model_error: ModelError | N
     spec = mujoco.MjSpec.from_file(str(robot_file))
     spec.option.timestep = physics_dt
     for joint in spec.joints:
-        spec.add_actuator(name=f"{joint.name}_motor", target=joint.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        spec.add_actuator(
+            name=f"{joint.name}_motor", target=joint.name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
     if model_error is not None:
         joints = list(spec.joints)
-        friction, damping = (model_error.per_joint(name, len(joints)) for name in ("friction", "damping"))
+        friction, damping = (
+            model_error.per_joint(name, len(joints)) for name in ("friction", "damping")
+        )
         for joint, f, c in zip(joints, friction, damping):
             viscous = np.array(joint.damping)  # [linear, polynomial terms] in MuJoCo >= 3.4
             viscous[0] = c
@@ -124,7 +130,9 @@ class Plant:
 
     name = ""
 
-    def __init__(self, problem: Problem, physics_dt: float, model_error: ModelError | None = None) -> None:
+    def __init__(
+        self, problem: Problem, physics_dt: float, model_error: ModelError | None = None
+    ) -> None:
         check_plant(problem.sections, self.name, str(problem.source))
         self.dt = problem.dt
         self.model = build_model(problem.robot_file, physics_dt, model_error)
@@ -187,7 +195,9 @@ class KinematicPlant(Plant):
     name = "kinematic"
 
     def __init__(self, problem: Problem) -> None:
-        super().__init__(problem, physics_dt=min(problem.dt, 1e-3))  # refuses [disturbance], [model_error]
+        super().__init__(
+            problem, physics_dt=min(problem.dt, 1e-3)
+        )  # refuses [disturbance], [model_error]
         self._step = np.zeros(problem.q0.shape)
 
     def apply(self, qdot_cmd: np.ndarray) -> None:
@@ -323,26 +333,36 @@ class MujocoPlant(Plant):
 def _body_id(model: mujoco.MjModel, name: str) -> int:
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
     if body < 0:
-        raise ValueError(f"robot model has no body {name!r} (is fusestatic off in the URDF's <mujoco> tag?)")
+        raise ValueError(
+            f"robot model has no body {name!r} (is fusestatic off in the URDF's <mujoco> tag?)"
+        )
     return body
 
 
 def _check_joints(model: mujoco.MjModel, problem: Problem) -> None:
     """MuJoCo's joints must be the problem's, in the same order (compared by their limits)."""
     if model.nq != problem.q0.size or model.nv != model.nq:
-        raise ValueError(f"{problem.robot_file.name}: MuJoCo sees {model.nq} joint coordinates, "
-                         f"expected {problem.q0.size} hinges")
+        raise ValueError(
+            f"{problem.robot_file.name}: MuJoCo sees {model.nq} joint coordinates, "
+            f"expected {problem.q0.size} hinges"
+        )
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
     if not (np.allclose(lo, problem.q_min) and np.allclose(hi, problem.q_max)):
-        raise ValueError(f"{problem.robot_file.name}: MuJoCo's joint limits differ from Pinocchio's")
+        raise ValueError(
+            f"{problem.robot_file.name}: MuJoCo's joint limits differ from Pinocchio's"
+        )
 
 
 def joint_gains(values: object, n: int, key: str) -> np.ndarray:
     """``[controller] key`` as ``n`` finite non-negative joint gains; ``ValueError`` naming the key otherwise."""
     if values is None:
-        raise ValueError(f"[controller] {key}: the dynamic plant needs joint gains; the robot data gives none, "
-                         "so set them in the scenario")
+        raise ValueError(
+            f"[controller] {key}: the dynamic plant needs joint gains; the robot data gives none, "
+            "so set them in the scenario"
+        )
     gains = np.asarray(values, dtype=float)
     if gains.shape != (n,) or not np.all(np.isfinite(gains)) or np.any(gains < 0):
-        raise ValueError(f"[controller] {key} must be {n} finite non-negative gains, got {values!r}")
+        raise ValueError(
+            f"[controller] {key} must be {n} finite non-negative gains, got {values!r}"
+        )
     return gains

@@ -97,8 +97,9 @@ def command_acceleration(qdot_cmd: np.ndarray, dt: float) -> np.ndarray:
     return command_steps(qdot_cmd).max(axis=1) / dt
 
 
-def command_excess(q: np.ndarray, qdot_cmd: np.ndarray, limits: JointLimits,
-                   dt: float) -> np.ndarray:
+def command_excess(
+    q: np.ndarray, qdot_cmd: np.ndarray, limits: JointLimits, dt: float
+) -> np.ndarray:
     """Worst excess per tick of the command over a joint limit (rad/s or rad; negative: within).
 
     Velocity: ``|qdot_cmd| - qd_max``.  Position: the commanded motion of the
@@ -201,8 +202,9 @@ def safety_metrics(
     }
 
 
-def acceleration_metrics(qdot_cmd: np.ndarray, held: np.ndarray, limits: JointLimits,
-                         dt: float) -> dict[str, Any]:
+def acceleration_metrics(
+    qdot_cmd: np.ndarray, held: np.ndarray, limits: JointLimits, dt: float
+) -> dict[str, Any]:
     """The ``accel_*`` keys of a run: ``accel_max``, ``accel_max_ratio``, ``accel_violations``
     and ``accel_violation_first_s``.
 
@@ -285,8 +287,10 @@ def _other_lines(s: dict[str, Any]) -> list[Notice]:
             f"{_measured_cause(s)}; the run is not unsafe for it"
         )
     if s.get("tip_breach_s"):
-        lines.append(_error_breach(s, "tip", "tip", DEFAULT_TIP_MM)
-                     + ": the tip lags, the run is not unsafe for it")
+        lines.append(
+            _error_breach(s, "tip", "tip", DEFAULT_TIP_MM)
+            + ": the tip lags, the run is not unsafe for it"
+        )
     if s.get("accel_violations"):
         lines.append(
             f"commanded acceleration above the robot's limit on {_ticks(s['accel_violations'])}"
@@ -299,9 +303,11 @@ def _other_lines(s: dict[str, Any]) -> list[Notice]:
 
 def _error_breach(s: dict[str, Any], what: str, key: str, default_mm: float) -> str:
     """``WHAT error above T mm for S s from t = F s (max M mm)`` of the ``KEY_*`` keys."""
-    return (f"{what} error above {s.get(f'{key}_safety_mm', default_mm):g} mm for "
-            f"{s[f'{key}_breach_s']:.3f} s{_since(s, f'{key}_breach_first_s')} "
-            f"(max {s[f'{key}_max_mm']:.3g} mm)")
+    return (
+        f"{what} error above {s.get(f'{key}_safety_mm', default_mm):g} mm for "
+        f"{s[f'{key}_breach_s']:.3f} s{_since(s, f'{key}_breach_first_s')} "
+        f"(max {s[f'{key}_max_mm']:.3g} mm)"
+    )
 
 
 def _ticks(n: int) -> str:

@@ -59,8 +59,13 @@ def joint_inertia(model: mujoco.MjModel, q: np.ndarray) -> np.ndarray:
     return inertia
 
 
-def inner_steps(dt: float, inertia: np.ndarray, kp: np.ndarray, kd: np.ndarray,
-                margin: float = STIFF_STEP_MARGIN) -> int:
+def inner_steps(
+    dt: float,
+    inertia: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    margin: float = STIFF_STEP_MARGIN,
+) -> int:
     """Inner control steps per period ``dt`` that keep the held impedance law stable.
 
     The smallest n with ``(dt / n) sqrt(max eig(M^-1 K)) <= margin`` and

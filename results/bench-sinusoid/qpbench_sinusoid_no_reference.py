@@ -5,7 +5,8 @@ formulation, without a reference solution (mostly infeasible: the paper
 formulation off the trocar): 197 of 600.
 
     pip install "qpbench[qpbenchmark]"
-    qpbenchmark qpbench_sinusoid_no_reference.py --results-path results.csv run --solver daqp --settings default --author NAME
+    qpbenchmark qpbench_sinusoid_no_reference.py --results-path results.csv run --solver daqp
+    --settings default --author NAME
 
 The instances are qpsolvers Problem files in instances/ beside this file.
 """

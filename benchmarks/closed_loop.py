@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> None:
                 )
     first = next(iter(summaries.values()))
     print(
-        f"{first['problem']}, {first['formulation']}, {first['duration_s']:g} s, seed {first['seed']}\n"
+        f"{first['problem']}, {first['formulation']}, {first['duration_s']:g} s, seed "
+        f"{first['seed']}\n"
     )
     print(table(summaries, plant_us))
     if args.json:

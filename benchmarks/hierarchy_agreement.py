@@ -1,4 +1,6 @@
-"""How close DAQP's hierarchical QP (``daqp-hqp``) comes to the cascade ``lex:daqp-native``, per ``rho_soft``.
+"""How close DAQP's hierarchical QP (``daqp-hqp``) comes to the cascade ``lex:daqp-native``.
+
+Measured per ``rho_soft``.
 
 Along a closed loop of the cascade (preset ``high``) on each scenario, every
 instance is solved again by ``daqp.solve`` with the hierarchy's data
@@ -43,7 +45,10 @@ SCENARIOS = (
 
 
 def reference_states(spec: str, ticks: int) -> tuple[qpbench.Problem, list]:
-    """The cascade's closed loop on ``spec`` (``name`` or ``name:seed``): its instances and steps."""
+    """The cascade's closed loop on ``spec``: its instances and steps.
+
+    ``spec`` is ``name`` or ``name:seed``.
+    """
     name, _, seed = spec.partition(":")
     problem = qpbench.load_problem(name, seed=int(seed or 0))
     cascade = qpbench.backend("lex:daqp-native", preset="high")
@@ -80,7 +85,10 @@ def agreement(problem: qpbench.Problem, states: list, rho: float) -> str:
 
 
 def warm_start(name: str, ticks: int) -> str:
-    """Cold ``daqp.solve`` against a persistent ``daqp.Model`` along ``daqp-hqp``'s own closed loop."""
+    """Cold ``daqp.solve`` against a persistent ``daqp.Model``.
+
+    Along ``daqp-hqp``'s own closed loop.
+    """
     problem = qpbench.load_problem(name, formulation="hierarchy")
     backend = qpbench.backend("daqp-hqp")
     states, solve = [], backend.solve
@@ -101,7 +109,10 @@ def warm_start(name: str, ticks: int) -> str:
         _, _, _, info = model.solve()
         warm.append((info["iterations"], 1e6 * info["solve_time"]))
     (ci, cu), (wi, wu) = np.median(cold, axis=0), np.median(warm, axis=0)
-    return f"{name}: iterations median cold {ci:g}, warm {wi:g}; DAQP us median cold {cu:.2f}, warm {wu:.2f}"
+    return (
+        f"{name}: iterations median cold {ci:g}, warm {wi:g}; DAQP us median cold {cu:.2f}, warm "
+        f"{wu:.2f}"
+    )
 
 
 def main() -> None:

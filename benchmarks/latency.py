@@ -107,8 +107,8 @@ def row(label: str, result: dict) -> str:
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(result["statuses"].items())) or "-"
     its = "-" if np.isnan(result["iterations"]) else f"{result['iterations']:.1f}"
     return (
-        f"| {label} | {med:.1f} | {p95:.1f} | {p99:.1f} | {worst:.0f} | {np.median(result['step']):.1f} "
-        f"| {its} | {statuses} |"
+        f"| {label} | {med:.1f} | {p95:.1f} | {p99:.1f} | {worst:.0f} | "
+        f"{np.median(result['step']):.1f} | {its} | {statuses} |"
     )
 
 
@@ -122,11 +122,12 @@ def main() -> None:
     names = qp if args.backends == "all" else args.backends.split(",")
     print(
         f"problem {problem.name}, formulation {problem.formulation}, preset {args.preset}, "
-        f"{args.ticks} consecutive ticks x {args.repeats} repeats; Python {platform.python_version()}, "
-        f"{platform.machine()}, qpsolvers {qpsolvers.__version__}\n"
+        f"{args.ticks} consecutive ticks x {args.repeats} repeats; Python "
+        f"{platform.python_version()}, {platform.machine()}, qpsolvers {qpsolvers.__version__}\n"
     )
     print(
-        "| backend | median µs | p95 µs | p99 µs | max µs | step median µs | iterations | statuses |"
+        "| backend | median µs | p95 µs | p99 µs | max µs | step median µs | iterations "
+        "| statuses |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for name in sorted(names, key=lambda n: (n.replace("-native", ""), n)):

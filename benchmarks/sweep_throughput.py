@@ -1,4 +1,6 @@
-"""Throughput of ``qpbench sweep`` (docs/performance.md, "Sweeps"): runs per minute on 1 and 2 workers.
+"""Throughput of ``qpbench sweep``: runs per minute on 1 and 2 workers.
+
+docs/performance.md, "Sweeps".
 
 On the same (backend, seed) tasks, in one process and one sitting::
 
@@ -85,7 +87,9 @@ def task_loop(args: argparse.Namespace) -> float:
 
 
 def dask_sweep(args: argparse.Namespace, workers: int) -> tuple[float, float, float]:
-    """(start-up s, task phase s, CPU share) of the tasks as ``qpbench.sweep`` on ``workers`` local workers.
+    """(start-up s, task phase s, CPU share) of the tasks on ``workers`` local workers.
+
+    The tasks run as ``qpbench.sweep`` runs them.
 
     The CPU share is the workers' CPU time in the tasks over ``workers`` x the
     task phase: what of their cores the workers actually got (1 on a quiet machine).
@@ -117,7 +121,10 @@ def dask_sweep(args: argparse.Namespace, workers: int) -> tuple[float, float, fl
 
 
 def round_trip_ms(count: int = 1000) -> float:
-    """Milliseconds per task of ``count`` no-op tasks through a 1-worker local cluster: Dask's own cost."""
+    """Milliseconds per task of ``count`` no-op tasks through a 1-worker local cluster.
+
+    Dask's own cost.
+    """
     from distributed import as_completed
 
     from qpbench.experiments.executors import DaskCluster
@@ -132,7 +139,10 @@ def round_trip_ms(count: int = 1000) -> float:
 
 
 def backend_seconds(args: argparse.Namespace) -> dict[str, float]:
-    """Wall seconds of one run of the scenario's duration per available backend (scaled from a shorter run)."""
+    """Wall seconds of one run of the scenario's duration per available backend.
+
+    Scaled from a shorter run.
+    """
     duration = qpbench.load_problem(args.problem).duration
     seconds = {}
     for name in qpbench.registry().names():
@@ -198,23 +208,27 @@ def markdown(figures: dict[str, Any]) -> str:
     """The figures as the tables of docs/performance.md."""
     s, r, p = figures["seconds"], figures["runs_per_minute"], figures["projection"]
     lines = [
-        f"{figures['tasks']} runs of {figures['problem']} / {figures['backend']}, {figures['duration_s']:g} s each, "
-        f"median of {figures['repeats']}:",
+        f"{figures['tasks']} runs of {figures['problem']} / {figures['backend']}, "
+        f"{figures['duration_s']:g} s each, median of {figures['repeats']}:",
         "",
         "| | wall [s] | runs per minute |",
         "|---|---|---|",
         f"| plain loop of qpbench.run (1 process) | {s['loop']:.1f} | {r['loop']:.1f} |",
-        f"| loop of the sweep's task function (1 process, no Dask) | {s['task_loop']:.1f} | {r['task_loop']:.1f} |",
-        f"| sweep, 1 worker (task phase; start-up {s['startup_1']:.1f} s) | {s['tasks_1']:.1f} | {r['tasks_1']:.1f} |",
-        f"| sweep, 2 workers (task phase; start-up {s['startup_2']:.1f} s) | {s['tasks_2']:.1f} | {r['tasks_2']:.1f} |",
+        f"| loop of the sweep's task function (1 process, no Dask) | {s['task_loop']:.1f} | "
+        f"{r['task_loop']:.1f} |",
+        f"| sweep, 1 worker (task phase; start-up {s['startup_1']:.1f} s) | {s['tasks_1']:.1f} | "
+        f"{r['tasks_1']:.1f} |",
+        f"| sweep, 2 workers (task phase; start-up {s['startup_2']:.1f} s) | {s['tasks_2']:.1f} | "
+        f"{r['tasks_2']:.1f} |",
         "",
         f"CPU share the workers got: {s['cpu_1']:.2f} (1 worker), {s['cpu_2']:.2f} (2 workers); "
-        f"1-minute load average along the measurement: {', '.join(f'{x:.1f}' for x in figures['load_average_1min'])}",
+        "1-minute load average along the measurement: "
+        f"{', '.join(f'{x:.1f}' for x in figures['load_average_1min'])}",
         "",
-        f"scaling ratio 2/1 workers: {figures['scaling_ratio']:.2f}; "
-        f"Dask cost per task (1 worker - task loop): {figures['dask_cost_per_task_ms']:+.1f} ms; "
-        f"reloading the scenario per run (loop - task loop): {figures['reload_per_task_ms']:+.1f} ms; "
-        f"a no-op task through the cluster: {figures['noop_round_trip_ms']:.2f} ms",
+        f"scaling ratio 2/1 workers: {figures['scaling_ratio']:.2f}; Dask cost per task (1 worker "
+        f"- task loop): {figures['dask_cost_per_task_ms']:+.1f} ms; reloading the scenario per run "
+        f"(loop - task loop): {figures['reload_per_task_ms']:+.1f} ms; a no-op task through the "
+        f"cluster: {figures['noop_round_trip_ms']:.2f} ms",
         "",
         "| backend | s per run of the scenario's duration |",
         "|---|---|",
@@ -223,8 +237,8 @@ def markdown(figures: dict[str, Any]) -> str:
             for name, sec in sorted(figures["backend_run_s"].items(), key=lambda kv: kv[1])
         ],
         "",
-        f"projection: {p['starts']} starts x {p['backends']} backends on {p['cores']} cores, "
-        f"mean run {figures['mean_run_s']:.2f} s, per-core efficiency {p['per_core_efficiency']:.2f}: "
+        f"projection: {p['starts']} starts x {p['backends']} backends on {p['cores']} cores, mean "
+        f"run {figures['mean_run_s']:.2f} s, per-core efficiency {p['per_core_efficiency']:.2f}: "
         f"{p['wall_h']:.1f} h",
     ]
     return "\n".join(lines)

@@ -1,1 +1,4 @@
-"""The shipped scenarios (``*.toml``, ``docs/scenarios.md``) and robots (``robots/``), installed as ``qpbench.problems``."""
+"""The shipped scenarios and robots, installed as ``qpbench.problems``.
+
+Scenarios: ``*.toml`` (``docs/scenarios.md``); robots: ``robots/``.
+"""

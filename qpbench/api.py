@@ -33,7 +33,9 @@ def compare(
     render_folder: bool = True,
     **options: Any,
 ) -> Comparison:
-    """:func:`qpbench.experiments.compare.compare`, then (``render_folder``) :func:`qpbench.report.folder.render`.
+    """:func:`qpbench.experiments.compare.compare`, then :func:`qpbench.report.folder.render`.
+
+    The folder is rendered when ``render_folder``.
 
     The returned comparison then has the folder's ``summaries``, ``title``
     and ``left_out``.
@@ -58,7 +60,10 @@ def sweep(
     report: bool = True,
     **options: Any,
 ) -> SweepResult:
-    """:func:`qpbench.experiments.sweep.sweep`, then (``report``) its report (``report.md``, figures, page)."""
+    """:func:`qpbench.experiments.sweep.sweep`, then (``report``) its report.
+
+    The report: ``report.md``, figures, page.
+    """
     result = run_sweep(problem, backends, seeds, out, **options)
     if report and result.rows:
         write_sweep_report(result.out, result.rows, result.config)
@@ -76,7 +81,9 @@ def stress(
     floor_progress: floor.FloorProgress | None = None,
     **options: Any,
 ) -> list[Path]:
-    """The stress suite: its comparisons rendered, the floors (unless ``floors`` is None), the report.
+    """The stress suite: its comparisons rendered, the floors, the report.
+
+    The floors unless ``floors`` is None.
 
     ``options`` go to :func:`qpbench.experiments.stress.run_suite`.  Returns
     the files of the suite's report.

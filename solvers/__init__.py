@@ -1,4 +1,6 @@
-"""Backend plugins, one module per file, installed as ``qpbench.solvers`` (``docs/adding-a-backend.md``).
+"""Backend plugins, one module per file, installed as ``qpbench.solvers``.
+
+See ``docs/adding-a-backend.md``.
 
 Each module declares ``PROVIDES`` (and optionally ``ALIASES``) as literals and
 defines ``BACKENDS``; :mod:`qpbench.backends.registry` reads the declarations

@@ -1,4 +1,6 @@
-"""``daqp-compiled``: the whole control tick in C (:mod:`qpbench.backends.compiled_tick`), DAQP warm-started in C.
+"""``daqp-compiled``: the whole control tick in C, DAQP warm-started in C.
+
+The tick: :mod:`qpbench.backends.compiled_tick`.
 
 A *fused* backend (:attr:`qpbench.backends.base.Backend.fused`): the harness calls
 :meth:`DaqpCompiled.tick` with the state, and one C call evaluates the
@@ -44,7 +46,10 @@ _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 
 
 class DaqpCompiled(CompiledBackend):
-    """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C, residuals and status in C."""
+    """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C.
+
+    Residuals and status in C.
+    """
 
     name = "daqp-compiled"
     flavour: ClassVar[c_sources.Flavour] = c_sources.QP_TICK
@@ -77,7 +82,10 @@ class DaqpCompiled(CompiledBackend):
         return step, info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
-        """The StepResult of a tick the C code classified as inaccurate or failed, with the Python path's words."""
+        """The StepResult of a tick the C code classified as inaccurate or failed.
+
+        Worded as the Python path words it.
+        """
         tick = self._tick
         n, m = tick.n, tick.m
         if info.reason in ct.BEFORE_DAQP:
@@ -133,8 +141,8 @@ class DaqpCompiled(CompiledBackend):
             return failed(f"{self.name}: {reason}")
         if inst.P.shape[0] != self._tick.n or inst.qp_data().size != self._tick.data.size:
             return failed(
-                f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} rows, "
-                f"not those of the compiled {self.problem.formulation} tick"
+                f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} "
+                f"rows, not those of the compiled {self.problem.formulation} tick"
             )
         status = self._tick.solve(inst.qp_data(), certified=True)
         return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())

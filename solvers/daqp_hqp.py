@@ -73,7 +73,10 @@ class DaqpHqp(Backend):
         self._H = hierarchy.objective_matrix(problem.nq, problem.weights["h1"])
 
     def levels(self, inst: "Instance") -> tuple[np.ndarray, ...]:
-        """``H, f, A, b, lo, hi`` of the hierarchy at ``inst`` (rows in the instance's order, tip first)."""
+        """``H, f, A, b, lo, hi`` of the hierarchy at ``inst``.
+
+        Rows in the instance's order, tip first.
+        """
         problem = self.problem
         if problem is None:
             raise RuntimeError(

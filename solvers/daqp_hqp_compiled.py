@@ -44,7 +44,10 @@ _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 
 
 class DaqpHqpCompiled(CompiledBackend):
-    """RCM > tip > manipulability by the compiled tick: generated levels, DAQP's hierarchical QP in C."""
+    """RCM > tip > manipulability by the compiled tick.
+
+    Generated levels, DAQP's hierarchical QP in C.
+    """
 
     name = "daqp-hqp-compiled"
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
@@ -62,7 +65,10 @@ class DaqpHqpCompiled(CompiledBackend):
         self.options = {**hierarchy.DAQP_TUNED, **self.options}
 
     def tick_problem(self, problem: "Problem") -> "Problem":
-        """``problem``'s ``hierarchy`` formulation (:func:`qpbench.backends.compiled_tick.hierarchy_problem`)."""
+        """``problem``'s ``hierarchy`` formulation.
+
+        See :func:`qpbench.backends.compiled_tick.hierarchy_problem`.
+        """
         return ct.hierarchy_problem(problem, self.settings["acceleration_bounds"])
 
     def fallback_settings(self) -> dict[str, Any]:
@@ -73,7 +79,10 @@ class DaqpHqpCompiled(CompiledBackend):
         }
 
     def _solved(self) -> tuple[StepResult, float]:
-        """The StepResult of a solved tick, read from the controller's buffers (C's rule), and mu."""
+        """The StepResult of a solved tick, read from the controller's buffers, and mu.
+
+        Read by C's rule.
+        """
         tick = self._tick
         info = tick.info()
         x = tick.x.copy()
@@ -100,7 +109,10 @@ class DaqpHqpCompiled(CompiledBackend):
         ), info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
-        """A tick C did not solve, classified again by :func:`qpbench.backends.hierarchy.step_result` (they must agree)."""
+        """A tick C did not solve, classified again.
+
+        By :func:`qpbench.backends.hierarchy.step_result` (they must agree).
+        """
         tick = self._tick
         inst = tick.instance()
         if info.reason in ct.BEFORE_DAQP:
@@ -131,7 +143,10 @@ class DaqpHqpCompiled(CompiledBackend):
         return step
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
-        """The compiled solve of an instance: its ``hierarchy`` formulation's data at the same state."""
+        """The compiled solve of an instance.
+
+        Its ``hierarchy`` formulation's data at the same state.
+        """
         if self._tick is None:
             return self._fallback.solve(inst, dt)
         if inst.formulation != "hierarchy" or inst.P.shape[0] != self._tick.n:

@@ -1,4 +1,6 @@
-"""``daqp-native``: one persistent DAQP workspace (dual active set), warm-started with the last active set.
+"""``daqp-native``: one persistent DAQP workspace (dual active set).
+
+Warm-started with the last active set.
 
 ``daqp.Model`` keeps a DAQP workspace: ``setup(H, f, A, bupper, blower,
 sense)`` at the first step after reset allocates it, and each later tick is
@@ -61,7 +63,10 @@ class DaqpNative(PersistentBackend):
 
     @classmethod
     def solver_settings(cls) -> Any:
-        """DAQP's settings dict with its defaults (``daqp.Model().settings``; DAQP ignores unknown keys silently)."""
+        """DAQP's settings dict with its defaults (``daqp.Model().settings``).
+
+        DAQP ignores unknown keys silently.
+        """
         return daqp.Model().settings
 
     def _setup(self, inst: "Instance") -> None:

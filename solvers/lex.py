@@ -1,4 +1,6 @@
-"""``lex:NAME``: the strict-priority cascade RCM > tip > manipulability, each level solved by QP backend NAME.
+"""``lex:NAME``: the strict-priority cascade RCM > tip > manipulability.
+
+Each level solved by QP backend NAME.
 
 The engine is :mod:`qpbench.backends.lexicographic` (the three level QPs and the
 cascade, with the equations); this module makes a backend of it for any QP
@@ -45,7 +47,10 @@ OWN: dict[str, Any] = {"eps": DEFAULT_EPS, "acceleration_bounds": True}
 
 
 class Lexicographic(Backend):
-    """The cascade of :mod:`qpbench.backends.lexicographic`, one instance of the QP backend :attr:`inner` per level."""
+    """The cascade of :mod:`qpbench.backends.lexicographic`.
+
+    One instance of the QP backend :attr:`inner` per level.
+    """
 
     kind: ClassVar[str] = "lexicographic"
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
@@ -93,15 +98,20 @@ class Lexicographic(Backend):
 
 
 def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:
-    """The backend class ``lex:inner_name`` over the QP backend factory ``inner``; ``ValueError`` if it cannot be one."""
+    """The backend class ``lex:inner_name`` over the QP backend factory ``inner``.
+
+    ``ValueError`` if it cannot be one.
+    """
     name = f"lex:{inner_name}"
     if not getattr(inner, "is_qp", True):
         raise ValueError(
-            f"backend {name!r}: {inner_name!r} is not a QP backend, so it cannot solve the cascade's levels"
+            f"backend {name!r}: {inner_name!r} is not a QP backend, so it cannot solve the "
+            "cascade's levels"
         )
     if getattr(inner, "fused", False):
         raise ValueError(
-            f"backend {name!r}: {inner_name!r} is a compiled tick of (22) and solves only (22)'s instances"
+            f"backend {name!r}: {inner_name!r} is a compiled tick of (22) and solves only (22)'s "
+            "instances"
         )
     inner_defaults = getattr(inner, "defaults", {})
     clash = sorted(set(OWN) & set(inner_defaults))
@@ -114,7 +124,10 @@ def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:
         "inner": staticmethod(inner),
         "defaults": {**OWN, **inner_defaults},
         "default_accuracy": getattr(inner, "default_accuracy", Backend.default_accuracy),
-        "__doc__": f"RCM > tip > manipulability, each level solved by {inner_name!r} (qpbench.backends.lexicographic).",
+        "__doc__": (
+            f"RCM > tip > manipulability, each level solved by {inner_name!r} "
+            "(qpbench.backends.lexicographic)."
+        ),
     }
     return type(f"Lex_{inner_name}", (Lexicographic,), attributes)
 

@@ -42,7 +42,10 @@ class OsqpNative(PersistentBackend):
 
     @classmethod
     def solver_settings(cls) -> Any:
-        """OSQP's settings (``OSQPSettings``: every name ``OSQP.setup`` takes but the renamed ones)."""
+        """OSQP's settings (``OSQPSettings``).
+
+        Every name ``OSQP.setup`` takes but the renamed ones.
+        """
         return osqp.OSQP().ext.OSQPSettings()
 
     def _setup(self, inst: "Instance") -> None:

@@ -59,7 +59,10 @@ ALIASES = {
 
 
 class QpsolversBackend(Backend):
-    """Problem (22) solved by ``qpsolvers.solve_problem(problem, solver)``, one fresh solve per tick."""
+    """Problem (22) solved by ``qpsolvers.solve_problem(problem, solver)``.
+
+    One fresh solve per tick.
+    """
 
     solver: ClassVar[str] = ""
     kind: ClassVar[str] = "qpsolvers"
@@ -134,7 +137,9 @@ BACKENDS = {
 #: Why an alias's solver is missing here (qpbench.backends.registry reports it under the backend
 #: name).
 MISSING = {
-    target: f"qpsolvers finds no solver {target.partition(':')[2]!r} here (is its package installed?)"
+    target: (
+        f"qpsolvers finds no solver {target.partition(':')[2]!r} here (is its package installed?)"
+    )
     for target in ALIASES.values()
     if target not in BACKENDS
 }

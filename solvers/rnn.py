@@ -67,7 +67,9 @@ CHUNK = 64
 
 
 def euler_step(n: int, m: int) -> ca.Function:
-    """One forward-Euler step of the network, y + h gamma (-y + P(y - (W y - l))) (module docstring).
+    """One forward-Euler step of the network, y + h gamma (-y + P(y - (W y - l))).
+
+    See the module docstring.
 
     ``(y, W, l, lb, ub, h, gamma) -> y_next`` on the KKT system (25) with ``n``
     primal and ``m`` dual unknowns: ``W`` row-major (``W.ravel()``), its
@@ -99,7 +101,10 @@ def euler_step(n: int, m: int) -> ca.Function:
 
 
 def euler_function(n: int, m: int, chunk: int) -> ca.Function:
-    """``chunk`` steps of :func:`euler_step`, ``gamma`` a vector of one gain per step (0: no step)."""
+    """``chunk`` steps of :func:`euler_step`.
+
+    ``gamma`` a vector of one gain per step (0: no step).
+    """
     step = euler_step(n, m)
     inputs = [*step.sx_in()[:6], ca.SX.sym("gamma", chunk)]
     y = inputs[0]
@@ -111,7 +116,9 @@ def euler_function(n: int, m: int, chunk: int) -> ca.Function:
 
 
 class CompiledEuler:
-    """Forward Euler of the network in generated C (:func:`euler_function`), ``chunk`` substeps per call.
+    """Forward Euler of the network in generated C, ``chunk`` substeps per call.
+
+    See :func:`euler_function`.
 
     ``compile=False`` evaluates the same graph in CasADi's SX virtual machine
     (``QPBENCH_NO_CODEGEN``, as for problem (22)).  The iterates are the numpy
@@ -133,7 +140,10 @@ class CompiledEuler:
         h: float,
         gamma: np.ndarray,
     ) -> np.ndarray:
-        """The state after ``len(gamma)`` steps of length ``h`` from ``y``, step k with gain ``gamma[k]``."""
+        """The state after ``len(gamma)`` steps of length ``h`` from ``y``.
+
+        Step k with gain ``gamma[k]``.
+        """
         K = self.chunk
         padded = np.zeros(
             -(-gamma.size // K) * K
@@ -146,7 +156,10 @@ class CompiledEuler:
 
 
 def table1_weights(weights: dict[str, float]) -> dict[str, float]:
-    """``weights`` with Table I's RNN column (:data:`RNN_WEIGHTS`); h0 stays 0 where it is 0 (the mu-gain baseline)."""
+    """``weights`` with Table I's RNN column (:data:`RNN_WEIGHTS`).
+
+    h0 stays 0 where it is 0 (the mu-gain baseline).
+    """
     return {**weights, **RNN_WEIGHTS, **({"h0": 0.0} if weights["h0"] == 0.0 else {})}
 
 
@@ -190,7 +203,10 @@ class RNN(neural.NeuralBackend):
             self._compiled_euler(n, m)
 
     def _system(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """W, l of (25) and the bounds lo = [lb; -inf], hi = [ub; +inf] of the state, per instance."""
+        """W, l of (25) and the bounds of the state, per instance.
+
+        lo = [lb; -inf], hi = [ub; +inf].
+        """
         if self._system_of[0] is not inst:
             solved = inst
             if self.settings["weights"] == "table1":
@@ -214,7 +230,10 @@ class RNN(neural.NeuralBackend):
         return float(np.linalg.norm(self._system(inst)[0]))
 
     def _advance(self, inst: "Instance", dt: float, y: np.ndarray) -> network.Integration:
-        """One period: compiled forward Euler (:class:`CompiledEuler`), else the numpy right-hand side."""
+        """One period: compiled forward Euler, else the numpy right-hand side.
+
+        The compiled one: :class:`CompiledEuler`.
+        """
         if self.settings["integrator"] != "euler":
             return self._integrate(inst, dt, y, *self._dynamics(*self._system(inst)))
         W, l, lo, hi = self._system(inst)
@@ -225,7 +244,10 @@ class RNN(neural.NeuralBackend):
         return network.Integration(y, substeps, substeps)
 
     def _compiled_euler(self, n: int, m: int) -> CompiledEuler:
-        """The compiled Euler loop for n primal, m dual unknowns (SX evaluation if ``QPBENCH_NO_CODEGEN`` is set)."""
+        """The compiled Euler loop for n primal, m dual unknowns.
+
+        SX evaluation if ``QPBENCH_NO_CODEGEN`` is set.
+        """
         if self._euler is None or self._euler.shape != (n, m):
             self._euler = CompiledEuler(n, m, compile=not os.environ.get("QPBENCH_NO_CODEGEN"))
         return self._euler

@@ -53,7 +53,10 @@ LINEAR_SOLVES = ("auto", "lu", "lstsq")
 
 
 def lu_solve(W: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """W x = r by LU with partial pivoting (LAPACK ``gesv``); a singular W raises ``LinAlgError``."""
+    """W x = r by LU with partial pivoting (LAPACK ``gesv``).
+
+    A singular W raises ``LinAlgError``.
+    """
     x, info = dgesv(W, r)[2:]
     if info > 0:
         raise np.linalg.LinAlgError(

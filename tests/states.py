@@ -20,7 +20,9 @@ if TYPE_CHECKING:
 def project_to_trocar(
     problem: "Problem", q: np.ndarray, tol: float = 1e-13, max_iter: int = 30
 ) -> np.ndarray:
-    """Joint angles near ``q`` with E_rcm(q) = 0 (2) (:func:`qpbench.model.initial.solve_onto`, tip free).
+    """Joint angles near ``q`` with E_rcm(q) = 0 (2), tip free.
+
+    By :func:`qpbench.model.initial.solve_onto`.
 
     Raises ``RuntimeError`` if ``|E_rcm|`` does not fall below ``tol`` (m).
     """

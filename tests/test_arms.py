@@ -27,7 +27,10 @@ ARMS = {
 
 
 def scenario(tmp_path: Path, nq: int) -> Path:
-    """The default sinusoid on the ``nq``-joint arm, written next to nothing (the robot given by absolute path)."""
+    """The default sinusoid on the ``nq``-joint arm, written next to nothing.
+
+    The robot is given by absolute path.
+    """
     urdf, q0, gains = ARMS[nq]
     text = (problems_dir() / "sinusoid.toml").read_text()
     lines = [line for line in text.splitlines() if not line.startswith(("robot =", "q0 ="))]

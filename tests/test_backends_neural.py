@@ -44,13 +44,19 @@ def make(name, problem, **settings):
 
 
 def path(problem, ticks, start=0.3, dt=DT):
-    """Instances along a smooth joint path q(t) = q0 + (t - start) v (v the reference qdot at q0)."""
+    """Instances along a smooth joint path q(t) = q0 + (t - start) v.
+
+    v is the reference qdot at q0.
+    """
     v = reference(problem.instance(problem.q0, start))
     return [problem.instance(problem.q0 + k * dt * v, start + k * dt) for k in range(ticks)]
 
 
 def box_active(problem):
-    """The instance at (q0, 0.3 s) with joint 1's lower bound at half its unconstrained qdot (feasible, active)."""
+    """The instance at (q0, 0.3 s) with joint 1's lower bound at half its unconstrained qdot.
+
+    Feasible, and the bound is active.
+    """
     inst = problem.instance(problem.q0, 0.3)
     x_eq = np.linalg.lstsq(inst.W, inst.l, rcond=1e-10)[0][:7]
     assert x_eq[0] < -0.01  # the bound cuts the equality-constrained solution
@@ -154,7 +160,10 @@ def test_vprnn_matches_reference_off_the_trocar(off_trocar, problems_by_formulat
 
 
 def test_vprnn_paper_off_the_trocar_is_never_solved(problems_by_formulation, off_trocar):
-    """The paper's equalities are inconsistent there: least squares leaves a residual, flagged inaccurate."""
+    """The paper's equalities are inconsistent there.
+
+    Least squares leaves a residual, flagged inaccurate.
+    """
     paper = problems_by_formulation["paper"]
     inst = paper.instance(off_trocar["projected"].q_state, 0.3)
     steps = run(make("vprnn", paper), [inst] * 40)
@@ -168,7 +177,10 @@ def test_vprnn_paper_off_the_trocar_is_never_solved(problems_by_formulation, off
     "settings", [{"integrator": "exact"}, {"integrator": "RK45", "rtol": 1e-9, "atol": 1e-12}]
 )
 def test_vprnn_tracks_a_moving_instance(problems_by_formulation, settings):
-    """Once converged, qdot follows the reference tick by tick (RK45's residual floor is set by its rtol)."""
+    """Once converged, qdot follows the reference tick by tick.
+
+    RK45's residual floor is set by its rtol.
+    """
     problem = problems_by_formulation["projected"]
     instances = path(problem, 60)
     b = make("vprnn", problem, **settings)
@@ -178,7 +190,9 @@ def test_vprnn_tracks_a_moving_instance(problems_by_formulation, settings):
 
 
 def test_ode_of_29_reproduces_the_exact_flow(problems_by_formulation):
-    """(29) integrated by RK45 with the finite-difference Wdot, ldot lands where the closed-form flow of (27) does.
+    """(29) integrated by RK45 lands where the closed-form flow of (27) does.
+
+    With the finite-difference Wdot, ldot.
 
     Were the -Wdot z + ldot terms wrong, the residual would lag the moving
     instance by about |Wdot z - ldot| / gamma and the states would differ.
@@ -196,7 +210,10 @@ def test_ode_of_29_reproduces_the_exact_flow(problems_by_formulation):
 
 
 def test_finite_difference_derivatives_match_central_differences(problems_by_formulation):
-    """Wdot = (W_k - W_{k-1}) / dt against a central difference of problem.instance along the motion."""
+    """Wdot = (W_k - W_{k-1}) / dt against a central difference of problem.instance.
+
+    Along the motion.
+    """
     problem = problems_by_formulation["projected"]
     q, t, dt, eps = problem.q0, 0.3, 1e-5, 1e-6
     qdot = reference(problem.instance(q, t))
@@ -213,7 +230,10 @@ def test_finite_difference_derivatives_match_central_differences(problems_by_for
 
 
 def convergence_time(problem, inst, ticks, dt, **settings):
-    """Neural time after which |W z - l| stays below 1e-9, from a seeded random z0 on a frozen instance."""
+    """Neural time after which |W z - l| stays below 1e-9.
+
+    From a seeded random z0 on a frozen instance.
+    """
     b = make("vprnn", problem, init="random", seed=3, preset="high", **settings)
     residuals = [s.info["kkt_residual"] for s in run(b, [inst] * ticks, dt)]
     assert residuals[0] > 1.0 and residuals[-1] < 1e-9
@@ -242,7 +262,10 @@ def test_vprnn_converges_from_random_z0_faster_than_fixed_gain(problems_by_formu
 
 @pytest.mark.parametrize("bounds", [(-10.0, 10.0), (-np.inf, np.inf)])
 def test_fixed_step_exp_schedule_divergence_is_a_failed_step(problems_by_formulation, bounds):
-    """Forward Euler of (29) with tau = dt is unstable once tau beta exp(t) > 2 (t > ln 2): detected, held."""
+    """Forward Euler of (29) with tau = dt is unstable once tau beta exp(t) > 2.
+
+    That is t > ln 2: detected, held.
+    """
     problem = problems_by_formulation["projected"]
     instances = path(problem, 1500)
     lo, hi = bounds
@@ -271,7 +294,9 @@ def test_fixed_step_exp_schedule_divergence_is_a_failed_step(problems_by_formula
 
 
 def test_vprnn_singular_W_least_squares(problems_by_formulation):
-    """paper on the trocar: W is singular; z (exact) and zdot (euler) are minimum-norm least-squares solutions.
+    """paper on the trocar: W is singular.
+
+    z (exact) and zdot (euler) are minimum-norm least-squares solutions.
 
     The exact flow's z = W^+ (l + delta) has no component along the null space
     of W; forward Euler's zdot = W^+ r has none either, so the random z0's
@@ -318,7 +343,10 @@ def test_projection_off_counts_violations(problems_by_formulation):
 
 
 def converged_rnn(problem, inst, name="rnn-shared", **settings):
-    """The RNN after 200 s of neural time on a frozen instance (its slowest mode has a ~6.5 s time constant)."""
+    """The RNN after 200 s of neural time on a frozen instance.
+
+    Its slowest mode has a ~6.5 s time constant.
+    """
     b = make(name, problem, integrator="LSODA", rtol=1e-10, atol=1e-13, **settings)
     return b, run(b, [inst] * 40, 5.0)[-1]
 
@@ -364,7 +392,10 @@ def test_rnn_table1_weights_solve_the_reweighted_problem(problems_by_formulation
 def test_rnn_table1_weights_are_table_1s_rnn_column_and_keep_the_h0_0_baseline(
     problems_by_formulation,
 ):
-    """h0 = 0.01, h1 = 0.01, h2 = 1, h4 = 1, k1 = 5, lambda = 0.5 (as alpha); h3, k2 the scenario's; h0 = 0 stays 0."""
+    """h0 = 0.01, h1 = 0.01, h2 = 1, h4 = 1, k1 = 5, lambda = 0.5 (as alpha).
+
+    h3, k2 the scenario's; h0 = 0 stays 0.
+    """
     from qpbench.sim.harness import without_manipulability
     from qpbench.solvers.rnn import table1_weights
 
@@ -385,7 +416,10 @@ def test_rnn_table1_weights_are_table_1s_rnn_column_and_keep_the_h0_0_baseline(
 
 
 def test_rnn_default_euler_is_the_same_network_as_lsoda(problems_by_formulation):
-    """The default fixed-step RNN (substeps from |W|_F) follows the adaptive solution of the same ODE."""
+    """The default fixed-step RNN follows the adaptive solution of the same ODE.
+
+    Its substeps come from |W|_F.
+    """
     problem = problems_by_formulation["projected"]
     inst = problem.instance(problem.q0, 0.3)
     euler = make("rnn-shared", problem)
@@ -400,7 +434,9 @@ def test_rnn_default_euler_is_the_same_network_as_lsoda(problems_by_formulation)
 
 
 def random_network(n, m, seed):
-    """A random KKT pair W = [[P, -A^T], [A, 0]], l of (25), a box with infinite entries, and a state y0.
+    """A random KKT pair W = [[P, -A^T], [A, 0]], l of (25), a box, and a state y0.
+
+    The box has infinite entries.
 
     The box is tight, so that the projection clips entries from the first step on.
     """
@@ -425,7 +461,10 @@ def numpy_euler(backend, W, l, lb, ub, y0, t0, dt, substeps):
 @pytest.mark.parametrize("compile", [True, False])
 @pytest.mark.parametrize("substeps", [1, CHUNK - 1, CHUNK, CHUNK + 1, 3 * CHUNK + 5])
 def test_compiled_euler_is_the_numpy_euler(substeps, compile):
-    """The generated-C Euler loop (and its SX fallback) lands on the numpy iterates, clipped bounds included."""
+    """The generated-C Euler loop (and its SX fallback) lands on the numpy iterates.
+
+    Clipped bounds included.
+    """
     n, m = 9, 5
     W, l, lb, ub, y0 = random_network(n, m, seed=substeps)
     backend = RNN()
@@ -441,7 +480,10 @@ def test_compiled_euler_is_the_numpy_euler(substeps, compile):
 
 @pytest.mark.parametrize("kind", ["exp", "power"])
 def test_compiled_euler_follows_a_varying_gain(kind):
-    """gamma(t) sampled at the Euler times (Gain.sampled) is the gain the numpy right-hand side sees."""
+    """gamma(t) sampled at the Euler times is the gain the numpy right-hand side sees.
+
+    Sampled by Gain.sampled.
+    """
     n, m, substeps, t0 = 6, 4, 2 * CHUNK + 3, 0.7
     W, l, lb, ub, y0 = random_network(n, m, seed=7)
     backend = RNN(gain=kind, beta=10.0)
@@ -456,7 +498,9 @@ def test_compiled_euler_follows_a_varying_gain(kind):
 
 @pytest.mark.parametrize("codegen", [True, False])
 def test_rnn_ticks_are_the_numpy_euler_network(problems_by_formulation, monkeypatch, codegen):
-    """The rnn backend's state, tick after tick with active bounds, is the numpy forward-Euler network's.
+    """The rnn backend's state is the numpy forward-Euler network's.
+
+    Tick after tick, with active bounds.
 
     ``QPBENCH_NO_CODEGEN`` switches it to the SX evaluation, with the same states.
     """

@@ -127,7 +127,9 @@ def reference(inst: qpbench.Instance) -> tuple[np.ndarray, int] | None:
 
 
 def inconsistency(inst: qpbench.Instance) -> float:
-    """Lower bound of ``|A x - b|_inf`` over every x: ``|w^T b| / |w|_1`` for w in the left null space of A.
+    """Lower bound of ``|A x - b|_inf`` over every x.
+
+    ``|w^T b| / |w|_1`` for w in the left null space of A.
 
     For any x, ``|w^T b| = |w^T (b - A x)| <= |w|_1 |A x - b|_inf``.
     """
@@ -149,7 +151,9 @@ def off_trocar(
 
 
 def limit_ahead(problem: qpbench.Problem, q: np.ndarray, free: np.ndarray) -> qpbench.Problem:
-    """``problem`` with a joint limit just ahead of the motion ``free``, so that alpha (q_lim - q) binds.
+    """``problem`` with a joint limit just ahead of the motion ``free``.
+
+    So that alpha (q_lim - q) binds.
 
     The joint is the fastest of joints 1-6 in ``free`` (qdot without that
     limit); the limit is put where the box allows half of its speed.
@@ -170,7 +174,10 @@ def far_target(
 
 
 def limit_cases(base: qpbench.Problem, states: list, count: int) -> list[tuple]:
-    """The first ``count`` states where a joint limit put ahead of the motion binds and (22) stays feasible."""
+    """The first ``count`` states where a joint limit put ahead of the motion binds.
+
+    And where (22) stays feasible.
+    """
     condensed = base.with_formulation("condensed")
     found = []
     for q, t in states:
@@ -301,7 +308,9 @@ def test_reference_solves_the_kkt_system_25(cases):
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 @pytest.mark.parametrize("name", QP_BACKENDS)
 def test_qdot_and_residual_within_tolerance(cases, name, formulation, preset):
-    """Every instance with a solution: qdot within the backend's tolerance, primal residual within its accuracy.
+    """Every instance with a solution: qdot within the backend's tolerance.
+
+    And the primal residual within its accuracy.
 
     The tolerance is ``backend.tolerance`` (100 x accuracy) for every step
     that did not fail, and ``SOLVED_FACTOR`` x accuracy for the steps
@@ -351,14 +360,20 @@ def test_qdot_and_residual_within_tolerance(cases, name, formulation, preset):
 @pytest.mark.parametrize("preset", list(PRESETS))
 @pytest.mark.parametrize("name", QP_BACKENDS)
 def test_instances_without_solution_are_never_solved(cases, name, preset):
-    """paper off the trocar (inconsistent equalities) and tasks beyond the joint box: failed or flagged."""
+    """paper off the trocar and tasks beyond the joint box: failed or flagged.
+
+    Off the trocar the equalities are inconsistent.
+    """
     for formulation, group in cases.items():
         for k, c in enumerate(group):
             if c.ref is not None:
                 continue
             backend = fresh(name, c, preset=preset)
             s = backend.step(c.inst, DT)
-            where = f"{name} {preset} {formulation} case {k} ({c.label}, inconsistency {c.inconsistency:.1e})"
+            where = (
+                f"{name} {preset} {formulation} case {k} ({c.label}, inconsistency "
+                f"{c.inconsistency:.1e})"
+            )
             assert s.status is Status.SOLVED or s.reason, where
             if s.status is Status.FAILED:
                 assert not s.qdot.any(), where
@@ -370,7 +385,8 @@ def test_instances_without_solution_are_never_solved(cases, name, preset):
                 assert s.status in PAPER_OFF.get(name, PAPER_OFF_DEFAULT), (
                     f"{where}: {s.status.value} {s.reason}"
                 )
-            else:  # inconsistent by less than the accuracy: "solved" must mean solved to that accuracy
+            else:
+                # inconsistent by less than the accuracy: "solved" must mean solved to that accuracy
                 assert s.status is not Status.SOLVED or s.primal_residual <= backend.accuracy, where
 
 
@@ -493,7 +509,10 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 @pytest.mark.parametrize("name", NATIVES)
 def test_persistent_solvers_along_a_run(name, formulation, preset):
-    """Created once, then updated in place each tick; every tick within tolerance of the reference."""
+    """Created once, then updated in place each tick.
+
+    Every tick within tolerance of the reference.
+    """
     for run in build_trajectories()[formulation]:
         backend = fresh(name, run[0], preset=preset)
         steps = [backend.step(c.inst, DT) for c in run]
@@ -576,7 +595,10 @@ def test_manipulability_gradient_is_the_derivative_of_log_mu_17(cases):
 
 
 def expected_nullspace(c: Case, gain: float) -> np.ndarray:
-    """The task-priority answer computed independently: minimum-norm solution of both tasks + projected gradient."""
+    """The task-priority answer computed independently.
+
+    Minimum-norm solution of both tasks + projected gradient.
+    """
     i = c.inst
     J_r, v_r = i.A[3 : 3 + i.n_rcm, :7], i.b[3 : 3 + i.n_rcm]
     stacked, target = np.vstack([i.J, J_r]), np.concatenate([i.v_d, v_r])
@@ -587,7 +609,10 @@ def expected_nullspace(c: Case, gain: float) -> np.ndarray:
 
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
 def test_nullspace_meets_both_tasks_and_climbs_mu(cases, formulation):
-    """Where both tasks are consistent: J_T qdot = v_d, J_r qdot = v_r, and the rest is the projected gradient."""
+    """Where both tasks are consistent: J_T qdot = v_d, J_r qdot = v_r.
+
+    And the rest is the projected gradient.
+    """
     checked = 0
     for c in cases[formulation]:
         if c.ref is None or c.label == "limit":
@@ -605,7 +630,10 @@ def test_nullspace_meets_both_tasks_and_climbs_mu(cases, formulation):
 
 
 def test_nullspace_keeps_the_tip_task_when_the_rcm_rows_are_inconsistent(cases):
-    """paper off the trocar: the tip task exactly, the RCM rows in least squares within its null space."""
+    """paper off the trocar: the tip task exactly.
+
+    The RCM rows in least squares within its null space.
+    """
     for c in (c for c in cases["paper"] if c.label == "off"):
         s = fresh("nullspace", c).step(c.inst, DT)
         i = c.inst
@@ -663,7 +691,10 @@ def test_residuals_match_qpsolvers_solution(problems_by_formulation):
 
 
 def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_formulation):
-    """On ``paper`` (15 equality rows, rank 14) a warm-started DAQP update needs ``eq_reduction`` forced on (TUNED)."""
+    """On ``paper`` a warm-started DAQP update needs ``eq_reduction`` forced on (TUNED).
+
+    ``paper`` has 15 equality rows, rank 14.
+    """
     paper = problems_by_formulation["paper"]
     tuned = qpbench.run(paper, "daqp-native", plant="dynamic", duration=0.05).summary
     assert tuned["failures"] == 0 and tuned["tip_max_mm"] < 0.1
@@ -677,7 +708,10 @@ def test_daqp_native_reduces_the_rank_deficient_paper_equalities(problems_by_for
 
 
 def test_fixed_patterns_gather_the_right_values(sinusoid):
-    """CscPattern, RowStack and gather (the per-tick data of OSQP and Clarabel) against dense numpy."""
+    """CscPattern, RowStack and gather against dense numpy.
+
+    They are the per-tick data of OSQP and Clarabel.
+    """
     inst = sinusoid.instance(sinusoid.q0 + 0.03, 0.2)
     layout = inst.layout()
     upper = sparsity.CscPattern.upper(layout.P_mask())

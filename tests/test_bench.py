@@ -70,7 +70,9 @@ def test_paper_instances_off_the_trocar_have_no_reference(small_benchmark):
 
 
 def test_metrics_equal_qpsolvers_own(small_benchmark):
-    """Residuals of the qpsolvers-backed rows are what qpsolvers' Solution computes for the same call.
+    """Residuals of the qpsolvers-backed rows are what qpsolvers' Solution computes.
+
+    For the same call.
 
     Where the solver reports no success, qpsolvers defines no residual (inf);
     the benchmark still measures the returned x, and such a row is a success
@@ -107,7 +109,10 @@ def test_metrics_equal_qpsolvers_own(small_benchmark):
 
 
 def test_success_follows_the_qpbenchmark_rule(small_benchmark):
-    """Found (the solver's own success, qpsolvers' Solution.found) and every residual strictly below the tolerance."""
+    """Found and every residual strictly below the tolerance.
+
+    Found: the solver's own success, qpsolvers' Solution.found.
+    """
     _, _, test_set, rows, _ = small_benchmark
     by_name = {i.name: i for i in test_set}
     for row in rows:
@@ -213,13 +218,18 @@ def test_shifted_geometric_mean_is_qpbenchmarks():
 QPBENCHMARK_RUN = """
 import sys
 from qpbenchmark.benchmark import main
-sys.argv = ["qpbenchmark", sys.argv[1], "--results-path", sys.argv[2], "run", "--author", "qpbench-tests"]
+sys.argv = [
+    "qpbenchmark", sys.argv[1], "--results-path", sys.argv[2], "run", "--author", "qpbench-tests"
+]
 main()
 """
 
 
 def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark, tmp_path):
-    """qpbenchmark 2.7 itself (a subprocess, offline) on the exported test set: its success rates are report.md's."""
+    """qpbenchmark 2.7 itself on the exported test set: its success rates are report.md's.
+
+    Run as a subprocess, offline.
+    """
     pytest.importorskip(
         "qpbenchmark", reason="qpbenchmark is an extra: pip install 'qpbench[qpbenchmark]'"
     )
@@ -265,7 +275,10 @@ def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark,
 
 
 def test_every_qp_backend_says_whether_its_solver_found_a_solution(sinusoid):
-    """``info["found"]`` (qpbenchmark's found) on a solved step of every QP backend; bench rows depend on it."""
+    """``info["found"]`` on a solved step of every QP backend; bench rows depend on it.
+
+    It is qpbenchmark's found.
+    """
     inst = sinusoid.instance(sinusoid.q0, 0.0)
     for name, factory in bench.qp_backends().items():
         backend = factory(preset="mid")

@@ -189,7 +189,10 @@ def test_malformed_scenario_file_is_one_line(tmp_path):
 
 
 def crashing_for(name, real, message):
-    """``real`` (``qpbench.run`` or ``harness.baseline_mu_mean``), raising ``RuntimeError(message)`` for backend ``name``."""
+    """``real``, raising ``RuntimeError(message)`` for backend ``name``.
+
+    ``real`` is ``qpbench.run`` or ``harness.baseline_mu_mean``.
+    """
 
     def flaky(problem, backend, **kwargs):
         if getattr(backend, "name", backend) == name:
@@ -326,7 +329,10 @@ def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
 
 
 def test_longest_tasks_go_first(tmp_path):
-    """Expected duration: ticks x tick_us_median of the previous run in --out; unknown runs first."""
+    """Expected duration: ticks x tick_us_median of the previous run in --out.
+
+    Unknown runs first.
+    """
 
     for name, tick_us in (("fast", 50.0), ("slow", 900.0), ("medium", 120.0)):
         files.write_json(
@@ -343,9 +349,13 @@ def test_longest_tasks_go_first(tmp_path):
 
 
 def test_series_csv_format_and_text_columns(tmp_path):
-    """Numbers as ``%.10g`` on every path; a text column falls back to the csv module on both ends."""
+    """Numbers as ``%.10g`` on every path.
 
-    numeric = {"t": np.array([0.1, np.nan, -0.0]), "q": np.array([[1 / 3, 2.0], [np.inf, 5.0], [7.0, 1e-12]]),
+    A text column falls back to the csv module on both ends.
+    """
+
+    numeric = {"t": np.array([0.1, np.nan, -0.0]),
+               "q": np.array([[1 / 3, 2.0], [np.inf, 5.0], [7.0, 1e-12]]),
                "status": np.array([0, 2, 1], dtype=np.int8)}  # fmt: skip
     expected = "t,q_1,q_2,status\r\n0.1,0.3333333333,2,0\r\nnan,inf,5,2\r\n-0,7,1e-12,1\r\n"
     assert folders.series_to_csv(numeric) == expected
@@ -431,7 +441,10 @@ def test_compare_table_is_readable_at_80_columns(compared):
 
 
 def test_a_failing_backend_is_data_exit_0(tmp_path):
-    """vprnn-paper diverges at t ~ 0.85 s and holds the robot: recorded, exit status 0, for run and compare."""
+    """vprnn-paper diverges at t ~ 0.85 s and holds the robot.
+
+    Recorded, exit status 0, for run and compare.
+    """
     path = tmp_path / "run.json"
     result = invoke(
         "run",
@@ -470,7 +483,10 @@ def test_a_failing_backend_is_data_exit_0(tmp_path):
 
 
 def test_an_unsafe_run_is_reported_on_screen_and_exits_0(tmp_path):
-    """`projected` on `fast`: (22) infeasible from t = 0, held ticks, a red warning per breach; the table says so."""
+    """`projected` on `fast`: (22) infeasible from t = 0, held ticks.
+
+    A red warning per breach; the table says so.
+    """
     result = invoke("run", "fast", "--solver", "daqp-native", "--duration", "0.3")
     assert result.exit_code == 0
     assert (

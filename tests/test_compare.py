@@ -50,7 +50,10 @@ def test_compare_in_worker_processes_gives_the_same_summaries(tmp_path):
 
 
 def test_a_worker_process_that_dies_is_a_crash_of_its_run_and_is_replaced(tmp_path, monkeypatch):
-    """A backend killing its process (a solver's segfault, say) is recorded; the other runs go on."""
+    """A backend killing its process is recorded; the other runs go on.
+
+    A solver's segfault, say.
+    """
     import os
 
     from qpbench.sim import harness

@@ -1,4 +1,6 @@
-"""The compiled control tick (issue 17): ``daqp-compiled``, ``qpbench.controller`` and the exported C controller.
+"""The compiled control tick (issue 17).
+
+``daqp-compiled``, ``qpbench.controller`` and the exported C controller.
 
 The reference is ``daqp-native`` (the ``daqp`` package through Python) on the
 same closed loops: every command equal to 1e-9 and every status equal, on a
@@ -161,7 +163,10 @@ def test_soft_s_status_differences_are_the_duality_gap_of_casadi_s_daqp(off_troc
 
 @pytest.mark.parametrize("nq", [6, 8])
 def test_other_arms_give_the_same_commands(tmp_path, nq):
-    """The 6- and 8-joint arms of tests/test_arms.py: sizes from the model, the same commands as daqp-native."""
+    """The 6- and 8-joint arms of tests/test_arms.py.
+
+    Sizes from the model, the same commands as daqp-native.
+    """
     from test_arms import scenario
 
     problem = qpbench.load_problem(scenario(tmp_path, nq))
@@ -179,7 +184,10 @@ def test_other_arms_give_the_same_commands(tmp_path, nq):
 
 
 def test_the_warm_start_is_kept_and_dropped_after_a_failure(stressed):
-    """Set up once, warm afterwards (one iteration); set up from scratch again after each failed tick."""
+    """Set up once, warm afterwards (one iteration).
+
+    Set up from scratch again after each failed tick.
+    """
     problem = stressed["projected"]
     ctrl = qpbench.controller(problem)
     assert ctrl.compiled
@@ -201,7 +209,10 @@ def test_the_warm_start_is_kept_and_dropped_after_a_failure(stressed):
 
 
 def test_instances_give_the_same_answers_as_daqp_native(sinusoid):
-    """``step(inst)`` (the instance benchmark's path) solves a given instance with the compiled code."""
+    """``step(inst)`` solves a given instance with the compiled code.
+
+    The instance benchmark's path.
+    """
     compiled, native = (
         qpbench.backend("daqp-compiled", preset="high"),
         qpbench.backend("daqp-native", preset="high"),
@@ -217,7 +228,10 @@ def test_instances_give_the_same_answers_as_daqp_native(sinusoid):
 
 
 def test_paper_fails_every_tick_with_the_reason(problems_by_formulation):
-    """casadi's DAQP has no eq_reduction: paper's 15 equality rows of rank 14 are refused at every setup."""
+    """casadi's DAQP has no eq_reduction.
+
+    paper's 15 equality rows of rank 14 are refused at every setup.
+    """
     result = qpbench.run(
         problems_by_formulation["paper"], "daqp-compiled", plant="dynamic", duration=0.02
     )
@@ -241,7 +255,10 @@ class _DaqpSettings(ctypes.Structure):
 
 
 def test_settings_are_those_of_the_daqp_package():
-    """casadi's DAQP defaults, with DAQP_SETTINGS applied, equal daqp.Model()'s for every setting they share."""
+    """casadi's DAQP defaults, with DAQP_SETTINGS applied, equal daqp.Model()'s.
+
+    For every setting they share.
+    """
     library = ctypes.CDLL(str(c_sources.daqp_location().lib / "libdaqp.so"))
     settings = _DaqpSettings()
     library.daqp_default_settings(ctypes.byref(settings))
@@ -276,7 +293,10 @@ def test_failure_flags_follow_the_status_rule():
 
 
 def test_the_c_checks_and_status_rule_are_the_python_ones(sinusoid):
-    """Uncertified data: the C checks refuse what check_instance refuses; inaccurate answers are worded alike."""
+    """Uncertified data: the C checks refuse what check_instance refuses.
+
+    Inaccurate answers are worded alike.
+    """
     tick = ct.load_tick(sinusoid)
     data = sinusoid.instance(sinusoid.q0, 0.0).qp_data()
     lb = qp_data_layout(tick.n, tick.m)["lb"][
@@ -317,7 +337,10 @@ def test_the_c_checks_and_status_rule_are_the_python_ones(sinusoid):
 
 # ------------------------------------------------------------------ inputs by name
 def test_the_generator_reads_the_inputs_by_name(sinusoid):
-    """The QP function's inputs are found by name: in another order, or without ``qdot_prev``, the same ticks."""
+    """The QP function's inputs are found by name.
+
+    In another order, or without ``qdot_prev``, the same ticks.
+    """
     f = sinusoid.qp.function
     assert ct._inputs(f) == {"q_state": 0, "qdot_prev": 1, "t": 2, "params": 3}
     q, qdot_prev, t, params = f.sx_in()
@@ -603,7 +626,10 @@ int main(void) {
     shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler"
 )
 def test_the_exported_tick_allocates_nothing(sinusoid, tmp_path):
-    """malloc, calloc and realloc wrapped at link time (DAQP linked statically): calls in new, none in 500 ticks."""
+    """malloc, calloc and realloc wrapped at link time: calls in new, none in 500 ticks.
+
+    DAQP is linked statically.
+    """
     export.export_controller(sinusoid, tmp_path)
     assert (
         subprocess.run(

@@ -1,4 +1,6 @@
-"""Bad input is one line naming it, exit status 2, before any work, and nothing written (issue 14.1).
+"""Bad input is one line naming it, exit status 2, before any work, nothing written.
+
+Issue 14.1.
 
 The named cases first (a run too long to allocate, a non-finite duration,
 an output that cannot be written or lies below a file, click's own usage
@@ -29,7 +31,10 @@ SCRIPT = shutil.which(
 
 
 def unwritable(tmp_path: Path) -> Path:
-    """A folder nobody here can create files in: read-only for a user, a kernel file system for root."""
+    """A folder nobody here can create files in.
+
+    Read-only for a user, a kernel file system for root.
+    """
     if os.geteuid() == 0:
         return Path("/sys/qpbench-cannot-write")
     folder = tmp_path / "read-only"
@@ -39,7 +44,10 @@ def unwritable(tmp_path: Path) -> Path:
 
 
 def one_line_error(args: list[str], cwd: Path) -> str:
-    """Invoke the CLI in ``cwd``; assert exit 2, one line, no traceback, nothing written; return the line."""
+    """Invoke the CLI in ``cwd``; assert exit 2, one line, no traceback, nothing written.
+
+    Return the line.
+    """
     before = sorted(cwd.rglob("*"))
     old = os.getcwd()
     os.chdir(cwd)

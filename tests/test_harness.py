@@ -216,7 +216,10 @@ def test_dynamic_plant_tracks_a_velocity_ramp(sinusoid):
 
 
 def test_dynamic_plant_torque_is_the_documented_law(sinusoid):
-    """tau = M qdd_ref + bias + K_N2 (q_ref - q) + K_D2 (qd_ref - qd), clipped, recomputed in numpy."""
+    """tau = M qdd_ref + bias + K_N2 (q_ref - q) + K_D2 (qd_ref - qd), clipped.
+
+    Recomputed in numpy.
+    """
     plant = MujocoPlant(sinusoid)
     plant.reset(sinusoid.q0)
     first, second = (
@@ -328,7 +331,10 @@ def test_summary_has_the_documented_keys_in_plain_json(sinusoid):
 
 @pytest.mark.parametrize("plant_class", [KinematicPlant, MujocoPlant])
 def test_recorded_state_and_positions_are_the_plants_own(sinusoid, plant_class):
-    """q, qdot, tip and wrist of each tick are what the plant held then (tip, wrist computed after the loop)."""
+    """q, qdot, tip and wrist of each tick are what the plant held then.
+
+    tip, wrist computed after the loop.
+    """
 
     class Watched(plant_class):
         def apply(self, qdot_cmd):
@@ -376,8 +382,8 @@ def test_command_check_fast_path_agrees_with_numpy(sinusoid):
         bound,
         bound.tolist(),
     ).ok
-    assert "joint 3" in _checked(StepResult(qdot=over, status=Status.SOLVED, solve_time_us=1.0), bound,
-                                 bound.tolist()).reason  # fmt: skip
+    over_step = StepResult(qdot=over, status=Status.SOLVED, solve_time_us=1.0)
+    assert "joint 3" in _checked(over_step, bound, bound.tolist()).reason
 
 
 def test_metrics_are_the_series_statistics(sinusoid):
@@ -408,7 +414,10 @@ def test_convergence_index():
 
 
 def test_offset_start_converges_at_the_rate_k1():
-    """Kinematic loop, exact QP: |E_end| decays by (1 - k1 dt) per tick, so it crosses 1 mm on time."""
+    """Kinematic loop, exact QP: |E_end| decays by (1 - k1 dt) per tick.
+
+    So it crosses 1 mm on time.
+    """
     result = run("sinusoid_offset", ExactQP(), plant="kinematic", duration=1.0)
     s = result.summary
     problem = qpbench.load_problem("sinusoid_offset")
@@ -462,7 +471,10 @@ def test_mu_gain_against_the_h0_zero_run(sinusoid):
 
 
 def test_mu_baseline_run_alone_gives_the_same_summary(sinusoid):
-    """``baseline_mu_mean`` + ``with_mu_gain`` (how ``compare`` runs it in parallel) = ``run(mu_baseline=True)``."""
+    """``baseline_mu_mean`` + ``with_mu_gain`` = ``run(mu_baseline=True)``.
+
+    The former is how ``compare`` runs it in parallel.
+    """
     combined = run(sinusoid, ExactQP(), plant="dynamic", duration=0.2, mu_baseline=True).summary
     alone = run(sinusoid, ExactQP(), plant="dynamic", duration=0.2).summary
     baseline = baseline_mu_mean(sinusoid, ExactQP(), plant="dynamic", duration=0.2)
@@ -492,7 +504,10 @@ def test_mu_baseline_run_alone_gives_the_same_summary(sinusoid):
 
 
 def test_velocity_limit_violations_are_counted(sinusoid):
-    """Joint 7 commanded 10 % over its velocity limit on every tick (kinematic: measured = commanded)."""
+    """Joint 7 commanded 10 % over its velocity limit on every tick.
+
+    Kinematic: measured = commanded.
+    """
     qdot = np.zeros(7)
     qdot[6] = 1.1 * sinusoid.qd_max[6]
     s = run(sinusoid, Constant(qdot), plant="kinematic", duration=0.2).summary
@@ -521,9 +536,16 @@ def test_the_dynamic_plants_overshoot_is_not_the_controllers(sinusoid):
 
 
 @pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
-@pytest.mark.parametrize("backend, reason", [(Raising(), "injected solver crash"), (NaNBackend(), "non-finite"),
-                                             (NaNBypass(), "non-finite"), (Huge(), "10x the velocity limit"),
-                                             (StepRaises(), "tick raised RuntimeError")])  # fmt: skip
+@pytest.mark.parametrize(
+    "backend, reason",
+    [
+        (Raising(), "injected solver crash"),
+        (NaNBackend(), "non-finite"),
+        (NaNBypass(), "non-finite"),
+        (Huge(), "10x the velocity limit"),
+        (StepRaises(), "tick raised RuntimeError"),
+    ],
+)
 def test_failing_backend_holds_and_is_reported(sinusoid, plant, backend, reason):
     result = run(sinusoid, backend, plant=plant, duration=0.2)
     s = result.summary

@@ -1,4 +1,6 @@
-"""The strict hierarchy in one DAQP call (qpbench.backends.hierarchy; daqp-hqp, daqp-hqp-compiled; issue 21).
+"""The strict hierarchy in one DAQP call (qpbench.backends.hierarchy; issue 21).
+
+Backends daqp-hqp, daqp-hqp-compiled.
 
 - the rows of a level turned to equal norms keep its least squares (any x) and have equal norms;
 - the ``hierarchy`` formulation, solved as a QP, is ``condensed``'s optimum;

@@ -1,4 +1,7 @@
-"""Seeded initial states of ``[initial]`` (qpbench.model.initial): geometry checked with Pinocchio, seeding, bad keys."""
+"""Seeded initial states of ``[initial]`` (qpbench.model.initial).
+
+Geometry checked with Pinocchio, seeding, bad keys.
+"""
 
 from __future__ import annotations
 
@@ -26,7 +29,10 @@ def scenario(tmp_path: Path, initial_lines: str, name: str = "start") -> Path:
 
 
 def pinocchio_points(problem: qpbench.Problem, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Tool tip and wrist of ``q`` by Pinocchio's forward kinematics (independent of the CasADi graph)."""
+    """Tool tip and wrist of ``q`` by Pinocchio's forward kinematics.
+
+    Independent of the CasADi graph.
+    """
     model = pin.buildModelFromUrdf(str(problem.robot_file))
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)

@@ -56,7 +56,10 @@ pytestmark = [
 
 
 def start(args: list[str], cwd: Path) -> subprocess.Popen:
-    """The console script in a process group of its own (so that a signal reaches it and its workers)."""
+    """The console script in a process group of its own.
+
+    So that a signal reaches it and its workers.
+    """
     return subprocess.Popen(
         [SCRIPT, *args],
         cwd=cwd,

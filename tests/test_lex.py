@@ -1,4 +1,6 @@
-"""The strict-priority cascade ``lex:NAME`` (qpbench.backends.lexicographic, solvers/lex.py; issue 12, part 2b).
+"""The strict-priority cascade ``lex:NAME`` (issue 12, part 2b).
+
+qpbench.backends.lexicographic, solvers/lex.py.
 
 - level 1 attains the least RCM residual inside the box, checked against an
   independent qpsolvers solve (quadprog) of the same task written without a
@@ -36,7 +38,10 @@ NATIVE = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
 def cascade_backend(
     problem: qpbench.Problem, name: str = "lex:daqp-native", **settings
 ) -> qpbench.Backend:
-    """The cascade on the instance's own box (no acceleration bounds, which single-tick tests start from rest)."""
+    """The cascade on the instance's own box.
+
+    No acceleration bounds, which single-tick tests start from rest.
+    """
     backend = qpbench.backend(name, **{"acceleration_bounds": False, **settings})
     backend.reset(problem, problem.q0)
     return backend
@@ -51,7 +56,10 @@ def off_trocar_state(problem: qpbench.Problem) -> qpbench.Instance:
 
 
 def with_box(inst: qpbench.Instance, scale: float) -> qpbench.Instance:
-    """``inst`` with its joint box scaled by ``scale`` about zero (an ordinary, uncertified instance)."""
+    """``inst`` with its joint box scaled by ``scale`` about zero.
+
+    An ordinary, uncertified instance.
+    """
     nq = inst.nq
     lb, ub = inst.lb.copy(), inst.ub.copy()
     lb[:nq] *= scale
@@ -67,7 +75,10 @@ def with_tip_speed(inst: qpbench.Instance, factor: float) -> qpbench.Instance:
 
 
 def least_rcm_residual(inst: qpbench.Instance, eps: float) -> np.ndarray:
-    """Level 1 without its slack: ``min 1/2 |Jr qdot - vr|^2 + eps/2 |qdot|^2`` over the box, by quadprog."""
+    """Level 1 without its slack, by quadprog.
+
+    ``min 1/2 |Jr qdot - vr|^2 + eps/2 |qdot|^2`` over the box.
+    """
     Jr, vr, nq = inst.N.T @ inst.J_rcm, inst.N.T @ inst.v_rcm, inst.nq
     P = Jr.T @ Jr + eps * np.eye(nq)
     return qpsolvers.solve_qp(P, -Jr.T @ vr, lb=inst.lb[:nq], ub=inst.ub[:nq], solver="quadprog")
@@ -76,7 +87,8 @@ def least_rcm_residual(inst: qpbench.Instance, eps: float) -> np.ndarray:
 # ------------------------------------------------------------------ level 1
 @pytest.mark.parametrize("case", ["nominal", "off the trocar, box too small"])
 def test_level_one_attains_the_least_rcm_residual(sinusoid, case):
-    eps = 1e-6  # so that quadprog's P = Jr^T Jr + eps I is well enough conditioned to compare the minimizers
+    # so that quadprog's P = Jr^T Jr + eps I is well enough conditioned to compare the minimizers
+    eps = 1e-6
     inst = (
         sinusoid.instance(sinusoid.q0, 0.3)
         if case == "nominal"
@@ -150,7 +162,10 @@ def level_qdot(inst: qpbench.Instance, level: str, eps: float = lex.DEFAULT_EPS)
 
 
 class FailingAt(qpbench.Backend):
-    """quadprog, except on the level named ``level``, where its box is crossed (so that it fails)."""
+    """quadprog, except on the level named ``level``.
+
+    There its box is crossed (so that it fails).
+    """
 
     name = "failing"
     level = ""
@@ -216,8 +231,11 @@ def largest_difference_from_condensed(condensed: qpbench.Problem, states, eps: f
 
 
 def test_where_both_tasks_hold_the_cascade_is_the_condensed_optimum(sinusoid, nominal_states):
-    """The difference is the bias that eps gives w2* (~ eps |qdot| / sigma_min(J_T)^2): measured 52 eps rad/s
-    along the path (|qdot| <= 0.22 rad/s), so at most 1e3 eps is asserted, and it scales with eps."""
+    """The difference is the bias that eps gives w2*, ~ eps |qdot| / sigma_min(J_T)^2.
+
+    Measured 52 eps rad/s along the path (|qdot| <= 0.22 rad/s), so at most
+    1e3 eps is asserted, and it scales with eps.
+    """
     condensed = sinusoid.with_formulation("condensed")
     worst = largest_difference_from_condensed(condensed, nominal_states, lex.DEFAULT_EPS)
     assert worst <= 1e3 * lex.DEFAULT_EPS
@@ -283,7 +301,10 @@ def test_settings_go_to_the_levels_and_unknown_ones_are_refused(sinusoid):
     assert all(b.preset == "high" and b.options["iter_limit"] == 1 for b in backend.levels)
     with pytest.raises(
         ValueError,
-        match=r"backend 'lex:daqp-native': unknown settings \['bogus'\]; known: acceleration_bounds, eps, options",
+        match=(
+            r"backend 'lex:daqp-native': unknown settings \['bogus'\]; "
+            r"known: acceleration_bounds, eps, options"
+        ),
     ):
         qpbench.backend("lex:daqp-native", bogus=1)
     with pytest.raises(
@@ -314,8 +335,11 @@ def test_list_shows_the_cascades_in_their_group():
 
 # ------------------------------------------------------------------ closed loops
 def test_the_nominal_sinusoid_runs_as_with_daqp_native(sinusoid):
-    """Both tasks hold along the nominal sinusoid, so the cascade's command is (22)'s up to ~1e-6 rad/s a tick
-    (test above); over 1000 ticks of 1 ms that moves the tip by < 1e-6 rad/s x 1 s x ~1 m = 1 µm."""
+    """Both tasks hold along the nominal sinusoid, so the cascade's command is (22)'s.
+
+    Up to ~1e-6 rad/s a tick (test above); over 1000 ticks of 1 ms that
+    moves the tip by < 1e-6 rad/s x 1 s x ~1 m = 1 µm.
+    """
     lex_alone = qpbench.backend("lex:daqp-native", acceleration_bounds=False)
     cascade = qpbench.run(sinusoid, lex_alone, plant="dynamic", duration=1.0).summary
     plain = qpbench.run(sinusoid, "daqp-native", plant="dynamic", duration=1.0).summary
@@ -337,7 +361,10 @@ def held_ticks(result) -> int:
 def test_on_the_fast_sinusoid_the_cascade_never_holds_and_keeps_the_rcm_where_the_plant_follows(
     fast,
 ):
-    """Kinematic plant (the joints do what is commanded): RCM max <= 1 mm with no held tick; daqp-native holds."""
+    """Kinematic plant: RCM max <= 1 mm with no held tick; daqp-native holds.
+
+    The kinematic plant: the joints do what is commanded.
+    """
     cascade = qpbench.run(fast, "lex:daqp-native", plant="kinematic", duration=2.0)
     plain = qpbench.run(fast, "daqp-native", plant="kinematic", duration=2.0)
     assert held_ticks(cascade) == 0 and cascade.summary["rcm_max_mm"] <= 1.0
@@ -347,7 +374,10 @@ def test_on_the_fast_sinusoid_the_cascade_never_holds_and_keeps_the_rcm_where_th
 
 
 def test_on_the_fast_sinusoid_the_dynamic_plant_never_holds(fast):
-    """The dynamic plant: no held tick either, and a smaller RCM error than daqp-native's (docs/backends.md)."""
+    """The dynamic plant: no held tick either.
+
+    And a smaller RCM error than daqp-native's (docs/backends.md).
+    """
     cascade = qpbench.run(fast, "lex:daqp-native", plant="dynamic", duration=2.0)
     plain = qpbench.run(fast, "daqp-native", plant="dynamic", duration=2.0)
     assert held_ticks(cascade) == 0 and held_ticks(plain) > 100
@@ -355,7 +385,10 @@ def test_on_the_fast_sinusoid_the_dynamic_plant_never_holds(fast):
 
 
 def test_issue_acceptance_rcm_within_1_mm_on_the_fast_sinusoid_dynamic_plant(fast):
-    """With its default acceleration bounds the cascade keeps the trocar on the dynamic plant too."""
+    """With its default acceleration bounds the cascade keeps the trocar.
+
+    On the dynamic plant too.
+    """
     cascade = qpbench.run(fast, "lex:daqp-native", plant="dynamic", duration=2.0)
     assert (
         held_ticks(cascade) == 0
@@ -368,7 +401,10 @@ def test_issue_acceptance_rcm_within_1_mm_on_the_fast_sinusoid_dynamic_plant(fas
 
 
 def test_without_acceleration_bounds_the_plant_lags_and_the_shaft_leaves_the_trocar(fast):
-    """The failure mode the bounds remove: commands jumping by up to ~43 rad/s^2, joints lagging (docs/backends.md)."""
+    """The failure mode the bounds remove.
+
+    Commands jumping by up to ~43 rad/s^2, joints lagging (docs/backends.md).
+    """
     alone = qpbench.run(
         fast,
         qpbench.backend("lex:daqp-native", acceleration_bounds=False),

@@ -39,7 +39,10 @@ def test_model_evaluator_is_the_kinematics(sinusoid):
 
 
 def test_breakdown_rows(sinusoid):
-    """Every piece is timed for a backend; the naive rows leave the plant out; ratios use the fastest naive tick."""
+    """Every piece is timed for a backend; the naive rows leave the plant out.
+
+    Ratios use the fastest naive tick.
+    """
     rows, plant = perf.run_perf(sinusoid, ["daqp-native", "vprnn-paper"], ticks=20)
     by_name = {row["backend"]: row for row in rows}
     native = by_name["daqp-native"]

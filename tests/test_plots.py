@@ -1,4 +1,7 @@
-"""Figures that rank: grouping of identical behaviours, styles, latency order and exclusions, Pareto, stress."""
+"""Figures that rank: grouping of identical behaviours, styles, latency order.
+
+Also exclusions, Pareto, stress.
+"""
 
 from __future__ import annotations
 

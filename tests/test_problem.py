@@ -99,7 +99,10 @@ def test_v_d_and_v_rcm_are_equation_20(sinusoid):
 
 
 def test_kkt_solution_satisfies_W_z_equals_l(problems_by_formulation):
-    """At the solution of the equality-constrained QP, W z = l with lambda = -y (qpsolvers' sign)."""
+    """At the solution of the equality-constrained QP, W z = l with lambda = -y.
+
+    qpsolvers' sign.
+    """
     for formulation, problem in problems_by_formulation.items():
         problem = on_trocar(problem, problem.q0) if formulation == "paper" else problem
         inst = (
@@ -237,7 +240,10 @@ def test_instance_rejects_bad_state(sinusoid):
 
 
 def test_compiled_target_is_the_scenario_trajectory():
-    """X_d(t), dX_d/dt evaluated in the compiled graph equal :class:`Trajectory` in numpy (both kinds)."""
+    """X_d(t), dX_d/dt evaluated in the compiled graph equal :class:`Trajectory` in numpy.
+
+    Both kinds.
+    """
     for name in ("sinusoid", "circle", "sinusoid_offset"):
         problem = qpbench.load_problem(name)
         for t in (0.0, 0.37, 4.1, 9.99):
@@ -248,7 +254,10 @@ def test_compiled_target_is_the_scenario_trajectory():
 
 
 def test_certified_exactly_when_P_is_positive_definite(problems_by_formulation):
-    """The compiled convexity margin (LDL^T pivots) against numpy's eigenvalues, with h0 up to non-convexity."""
+    """The compiled convexity margin (LDL^T pivots) against numpy's eigenvalues.
+
+    With h0 up to non-convexity.
+    """
     rng = np.random.default_rng(41)
     seen = set()
     for formulation in ("paper", "projected"):
@@ -267,7 +276,10 @@ def test_certified_exactly_when_P_is_positive_definite(problems_by_formulation):
 
 
 def test_replaced_instance_is_not_certified(sinusoid):
-    """``dataclasses.replace`` drops the certificate: the backends check such an instance themselves."""
+    """``dataclasses.replace`` drops the certificate.
+
+    The backends check such an instance themselves.
+    """
     inst = sinusoid.instance(sinusoid.q0, 0.0)
     assert inst.certified() and check_instance(inst) == ""
     bad = replace(inst, P=-inst.P)
@@ -279,7 +291,10 @@ def test_replaced_instance_is_not_certified(sinusoid):
 
 
 def test_layout_patterns_hold_every_nonzero(problems_by_formulation):
-    """The structural patterns of P and A (CasADi's sparsity) cover every nonzero at random states."""
+    """The structural patterns of P and A cover every nonzero at random states.
+
+    CasADi's sparsity.
+    """
     for problem in problems_by_formulation.values():
         layout = problem.instance(problem.q0, 0.0).layout()
         assert not layout.A_mask().all()  # (22) has structural zeros: the zero blocks of A

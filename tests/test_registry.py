@@ -47,7 +47,10 @@ BACKENDS = {{"{name}": Good}}
 
 
 def plugins(tmp_path, files: dict[str, str]):
-    """Discover a plugin folder of ``files``: an importable package of its own under ``tmp_path``."""
+    """Discover a plugin folder of ``files``.
+
+    An importable package of its own under ``tmp_path``.
+    """
     folder = tmp_path / f"qpbench_test_plugins_{uuid.uuid4().hex[:8]}"
     folder.mkdir()
     (folder / "__init__.py").write_text("")
@@ -119,8 +122,8 @@ PROVIDES = ("twice:*",)
 
 def factory_for(name, registry):
     inner = registry.factory(name.removeprefix("twice:"))  # a ValueError here is the user's error
-    return type("Twice", (Backend,), {"name": "twice:" + registry.resolve(name.removeprefix("twice:")),
-                                      "kind": inner.kind})
+    target = registry.resolve(name.removeprefix("twice:"))
+    return type("Twice", (Backend,), {"name": "twice:" + target, "kind": inner.kind})
 
 
 BACKENDS = {"twice:good": None, "twice:missing": None}
@@ -266,7 +269,10 @@ def test_a_native_option_of_the_wrong_type_is_an_error(name, option):
     ],
 )
 def test_a_valid_native_option_reaches_the_solver(sinusoid, name, option):
-    """One iteration allowed: the first (cold) solve of a fresh instance cannot be a converged one."""
+    """One iteration allowed.
+
+    The first (cold) solve of a fresh instance cannot be a converged one.
+    """
     inst = sinusoid.instance(sinusoid.q0, 0.3)
     backend = qpbench.backend(name, preset="high", options={option: 1})
     backend.reset(sinusoid, sinusoid.q0)

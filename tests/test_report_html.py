@@ -218,7 +218,10 @@ def test_report_command_renders_a_bench_like_and_a_generic_folder(tmp_path, comp
 
 
 def chromium_driver(profile: Path, width: int = 1280, height: int = 1600):
-    """A selenium driver of Debian's headless Chromium, or ``pytest.skip``/``fail`` saying what is missing."""
+    """A selenium driver of Debian's headless Chromium.
+
+    Or ``pytest.skip``/``fail`` saying what is missing.
+    """
     missing = [path for path in (CHROMIUM, CHROMEDRIVER) if not os.access(path, os.X_OK)]
     reason = (
         f"missing {', '.join(missing)} (apt-get install chromium chromium-driver)"

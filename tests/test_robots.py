@@ -162,7 +162,10 @@ def _skew(a: np.ndarray) -> np.ndarray:
 def _rcm_jacobian(
     tip: np.ndarray, wrist: np.ndarray, J_tip: np.ndarray, J_wrist: np.ndarray, d: float
 ) -> np.ndarray:
-    """d E_rcm / dq for E_rcm = (r - w) x (t - w) / d (2), by the product rule, from point Jacobians."""
+    """d E_rcm / dq for E_rcm = (r - w) x (t - w) / d (2), by the product rule.
+
+    From point Jacobians.
+    """
     a, b = R_RCM - wrist, tip - wrist
     return (_skew(b) @ J_wrist + _skew(a) @ (J_tip - J_wrist)) / d
 
@@ -174,7 +177,10 @@ def test_committed_urdf_is_what_the_generator_writes(name):
 
 
 def test_casadi_pinocchio_and_mujoco_agree_on_tip_wrist_and_jacobians(arm):
-    """tip, wrist, J_T, J_rcm and the shaft-normal basis N (flange x, y) from three implementations."""
+    """tip, wrist, J_T, J_rcm and the shaft-normal basis N (flange x, y).
+
+    From three implementations.
+    """
     for q in arm.qs:
         out = arm.kin(q, R_RCM)
         for point in (arm.pinocchio_point, arm.mujoco_point):
@@ -202,7 +208,10 @@ def test_mujoco_mass_matrix_is_pinocchio_crba(arm):
 
 
 def test_wrist_flange_and_tip_are_collinear_on_the_flange_z_axis(arm):
-    """The tool is straight: d = |tip - wrist| is constant and the flange z axis points from wrist to tip."""
+    """The tool is straight.
+
+    d = |tip - wrist| is constant and the flange z axis points from wrist to tip.
+    """
     for q in arm.qs:
         tip, _, _ = arm.pinocchio_point(q, "tool_tip")
         wrist, _, _ = arm.pinocchio_point(q, "wrist")
@@ -238,7 +247,10 @@ def test_inertias_satisfy_the_triangle_inequality(arm):
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_urdf_limits_are_the_cited_numbers(name):
-    """Pinocchio and the plant's MuJoCo model read the makers' position, velocity and torque limits."""
+    """Pinocchio and the plant's MuJoCo model read the makers' limits.
+
+    Position, velocity and torque limits.
+    """
     urdf = ARMS[name][0]
     lower, upper, velocity, torque = CITED_LIMITS[name]
     model = pin.buildModelFromUrdf(str(urdf))
@@ -254,7 +266,9 @@ def test_urdf_limits_are_the_cited_numbers(name):
 
 
 def test_iiwa14_link_lengths_are_the_data_sheet_s():
-    """Shoulder 0.36 m above the base; shoulder-elbow 0.42, elbow-wrist 0.40, wrist-flange 0.126 m, at any q.
+    """Shoulder 0.36 m above the base, at any q.
+
+    Shoulder-elbow 0.42, elbow-wrist 0.40, wrist-flange 0.126 m.
 
     The shoulder, elbow and wrist centres are the origins of joints 2, 4 and 6
     (where axes 1-2-3, 3-4-5 and 5-6-7 meet).
@@ -277,7 +291,10 @@ def test_iiwa14_link_lengths_are_the_data_sheet_s():
 
 
 def _craig_dh(q: np.ndarray) -> np.ndarray:
-    """Flange pose of the Panda from Franka's modified DH table, written out independently of the generator."""
+    """Flange pose of the Panda from Franka's modified DH table.
+
+    Written out independently of the generator.
+    """
     rows = [
         (0, 0, 0.333),
         (0, -np.pi / 2, 0),
@@ -315,7 +332,10 @@ def test_panda_flange_is_franka_s_modified_dh_chain():
 
 
 def test_test_arms_are_the_lwr4_with_a_locked_and_an_added_joint():
-    """6 joints: the LWR4+ with q7 = 0; 8 joints: the LWR4+ turned by theta about z at (0.1, 0, 0.05)."""
+    """6 joints: the LWR4+ with q7 = 0; 8 joints: the LWR4+ turned.
+
+    Turned by theta about z at (0.1, 0, 0.05).
+    """
     kin7, kin6, kin8 = (build_kinematics(ARMS[n][0]) for n in ("lwr4", "lwr4_6dof", "lwr4_8dof"))
     assert (kin6.nq, kin8.nq) == (6, 8)
     rng = np.random.default_rng(5)
@@ -342,7 +362,10 @@ def _robot_data(name: str) -> dict:
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_robot_data_file(name):
-    """The format the loader reads: URDF next to it, frames in it, gains per joint, accelerations only where published."""
+    """The format the loader reads: URDF next to it, frames in it.
+
+    Gains per joint, accelerations only where published.
+    """
     data = _robot_data(name)
     assert (
         set(data) <= {"description", "urdf", "frames", "limits", "controller"}
@@ -383,7 +406,9 @@ def _mass_matrix_at(name: str, q: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_controller_gains_meet_the_design_rule(name):
-    """At q0: natural frequencies of M^-1 K_N above the task gains, dt eig(M^-1 K_D) below 2 (docs/harness.md).
+    """At q0: natural frequencies of M^-1 K_N above the task gains.
+
+    And dt eig(M^-1 K_D) below 2 (docs/harness.md).
 
     The LWR4+'s Table I gains meet it as written (5.5 rad/s against k = 5 /s,
     1.0 against 2); the other arms' gains are :func:`qpbench.problems.robots.gains.impedance_gains`
@@ -416,7 +441,10 @@ def test_designed_gains_keep_the_torque_hold_stable_across_the_joint_range(name)
 
 
 def test_impedance_gains_formula():
-    """K_N = omega^2 m, K_D = 2 zeta omega m with m = sqrt(M_ii / (M^-1)_ii); a decoupled M gives m = M_ii."""
+    """K_N = omega^2 m, K_D = 2 zeta omega m with m = sqrt(M_ii / (M^-1)_ii).
+
+    A decoupled M gives m = M_ii.
+    """
     M = np.diag([2.0, 0.5])
     kp, kd = impedance_gains(M, omega=10.0, zeta=0.5)
     np.testing.assert_array_equal(kp, [200.0, 50.0])
@@ -428,7 +456,10 @@ def test_impedance_gains_formula():
 
 @pytest.mark.parametrize("name", ["iiwa14", "panda"])
 def test_scenario_starts_with_the_tool_down_through_the_trocar(name):
-    """q0 inside the limits with margin, shaft within 15 degrees of the vertical, trocar on the shaft."""
+    """q0 inside the limits with margin, shaft within 15 degrees of the vertical.
+
+    And the trocar on the shaft.
+    """
     problem = qpbench.load_problem(SCENARIOS[name])
     frac = (problem.q0 - problem.q_min) / (problem.q_max - problem.q_min)
     assert frac.min() > 0.1 and frac.max() < 0.9
@@ -442,7 +473,10 @@ def test_scenario_starts_with_the_tool_down_through_the_trocar(name):
 
 @pytest.mark.parametrize("name", ["iiwa14", "panda"])
 def test_sinusoid_is_tracked_in_the_kinematic_loop(name):
-    """Issue 15's acceptance: tip RMS <= 0.05 mm and RCM max <= 0.05 mm with daqp-native, the whole 10 s."""
+    """Issue 15's acceptance: tip RMS <= 0.05 mm and RCM max <= 0.05 mm.
+
+    With daqp-native, the whole 10 s.
+    """
     summary = qpbench.run(SCENARIOS[name], "daqp-native", plant="kinematic").summary
     assert summary["failures"] == 0
     assert summary["tip_rms_mm"] <= 0.05
@@ -500,7 +534,10 @@ def test_writer_rejects_an_unphysical_inertia_and_a_broken_chain():
 
 @pytest.mark.parametrize("name", ["lwr4", "iiwa14"])
 def test_torque_derived_acceleration_limits_are_what_the_derivation_gives(name):
-    """Robots without the maker's acceleration limits ship torque-derived ones, rounded down (docs/robots.md)."""
+    """Robots without the maker's acceleration limits ship torque-derived ones.
+
+    Rounded down (docs/robots.md).
+    """
     from qpbench.model.robots import resolve_robot, torque_acceleration_limit
 
     robot = resolve_robot(name, problems_dir(), "test")

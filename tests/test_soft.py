@@ -36,7 +36,10 @@ SOFT_GAP_PER_INVERSE_WEIGHT = 5e4
 
 
 def fast_problem(formulation: str, **changes):
-    """The nominal sinusoid made 2.5 times larger and 15 times faster (the tip outruns the velocity box)."""
+    """The nominal sinusoid made 2.5 times larger and 15 times faster.
+
+    The tip outruns the velocity box.
+    """
     problem = qpbench.load_problem("sinusoid", formulation=formulation)
     trajectory = replace(problem.trajectory, amplitude=np.array([0.04, 0.03, 0.0]), frequency=1.5)
     return replace(problem, trajectory=trajectory, **changes)
@@ -143,7 +146,10 @@ def test_soft_converges_to_projected_where_projected_is_feasible(w_tip):
 
 
 def test_closed_loop_commands_respect_the_acceleration_bounds():
-    """The harness passes the applied command as qdot_prev: every change of command is within qdd_max dt."""
+    """The harness passes the applied command as qdot_prev.
+
+    Every change of command is within qdd_max dt.
+    """
     problem = fast_problem("soft")
     result = qpbench.run(problem, "daqp-native", plant="kinematic", duration=0.5)
     step = np.abs(np.diff(np.vstack([np.zeros(problem.nq), result.series["qdot_cmd"]]), axis=0))
@@ -153,7 +159,10 @@ def test_closed_loop_commands_respect_the_acceleration_bounds():
 
 
 def test_forward_euler_refuses_soft_s_stiff_network_instead_of_running_for_hours():
-    """W holds w_tip = 1e7: the RNN's stable Euler step would need ~1e7 substeps per period; the step fails at once."""
+    """W holds w_tip = 1e7.
+
+    The RNN's stable Euler step would need ~1e7 substeps per period; the step fails at once.
+    """
     problem = fast_problem("soft")
     backend = qpbench.backend("rnn")
     backend.reset(problem, problem.q0)

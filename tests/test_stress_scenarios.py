@@ -1,4 +1,6 @@
-"""Plant effects of issue 12 ([disturbance], [sensor], [model_error], torque saturation) and the stress scenarios.
+"""Plant effects of issue 12 and the stress scenarios.
+
+[disturbance], [sensor], [model_error], torque saturation.
 
 Keys: every bad value is one ScenarioError naming the file and the key.
 Effects: each is checked in closed loop against a property that can fail

@@ -1,4 +1,7 @@
-"""`qpbench stress`: the stress scenarios in each formulation, and the side-by-side report (qpbench.experiments.stress)."""
+"""`qpbench stress`: the stress scenarios in each formulation, and the side-by-side report.
+
+See qpbench.experiments.stress.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Sweeps on dask.distributed: equal to serial runs bit for bit, resumable, robust to killed workers, bad input."""
+"""Sweeps on dask.distributed.
+
+Equal to serial runs bit for bit, resumable, robust to killed workers, bad input.
+"""
 
 from __future__ import annotations
 
@@ -188,10 +191,14 @@ def invoke(*args):
 @pytest.mark.parametrize(("args", "message"), [
     (["--seeds", "0", "--solvers", "daqp-native"], "seeds must be at least 1"),
     (["--seeds", "3", "--solvers", "daqp-native,no-such"], "unknown backend 'no-such'"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "0"], "workers must be at least 1"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "not both"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"], "at least one control period"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--scheduler", "tcp://127.0.0.1:9"],
+     "cannot reach the Dask scheduler"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "0"],
+     "workers must be at least 1"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"],
+     "not both"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"],
+     "at least one control period"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_exit_2_and_no_work(args, message, tmp_path, monkeypatch):
     monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1)

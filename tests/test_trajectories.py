@@ -54,7 +54,10 @@ def test_velocity_is_the_derivative_of_the_position(problems, kind):
 
 
 def test_waypoints_spline_is_scipy_clamped_cubic_through_the_csv(problems):
-    """Against an independent CubicSpline of the CSV: same positions everywhere, at rest at both ends, C2."""
+    """Against an independent CubicSpline of the CSV.
+
+    Same positions everywhere, at rest at both ends, C2.
+    """
     problem = problems["waypoints"]
     table = np.loadtxt(problems_dir() / "waypoints.csv", delimiter=",", skiprows=1)
     start = problem.kinematics(problem.q0, problem.rcm)["tip"]
@@ -72,7 +75,10 @@ def test_waypoints_spline_is_scipy_clamped_cubic_through_the_csv(problems):
 
 
 def test_min_jerk_moves_follow_the_closed_form_profile(problems):
-    """X = P_i + (P_{i+1} - P_i)(10 s^3 - 15 s^4 + 6 s^5), s = (t - t_i) / T_i; at rest at every point."""
+    """X = P_i + (P_{i+1} - P_i)(10 s^3 - 15 s^4 + 6 s^5), s = (t - t_i) / T_i.
+
+    At rest at every point.
+    """
     trajectory = problems["min_jerk"].trajectory
     start = trajectory.center
     points = np.array([[0, 0, 0], [0.02, 0, 0], [0.02, 0.015, 0], [0, 0, 0]], float)

@@ -39,7 +39,9 @@ def _two_digits(values: np.ndarray) -> np.ndarray:
 def impedance_gains(
     M: np.ndarray, omega: float = OMEGA, zeta: float = ZETA
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonal gains ``(K_N, K_D)`` (Nm/rad, Nm s/rad) for the joint-space inertia ``M``, two significant digits.
+    """Diagonal gains ``(K_N, K_D)`` for the joint-space inertia ``M``, two significant digits.
+
+    Units: Nm/rad, Nm s/rad.
 
     ``K_N,i = omega^2 m_i`` and ``K_D,i = 2 zeta omega m_i`` with
     ``m_i = sqrt(M_ii / (M^-1)_ii)``.
@@ -52,7 +54,10 @@ def impedance_gains(
 def impedance_modes(
     M: np.ndarray, kp: np.ndarray, kd: np.ndarray, dt: float
 ) -> tuple[np.ndarray, float]:
-    """Natural frequencies ``sqrt(eig(M^-1 K_N))`` (rad/s, ascending) and ``dt * max eig(M^-1 K_D)``."""
+    """Natural frequencies ``sqrt(eig(M^-1 K_N))`` and ``dt * max eig(M^-1 K_D)``.
+
+    The frequencies in rad/s, ascending.
+    """
     M = np.asarray(M, dtype=float)
     stiffness = scipy.linalg.eigh(np.diag(kp), M, eigvals_only=True)
     damping = scipy.linalg.eigh(np.diag(kd), M, eigvals_only=True)

@@ -99,7 +99,10 @@ def urdf_link_frames_at_zero() -> list[np.ndarray]:
 
 
 def link(i: int) -> Link:
-    """URDF link ``i`` (0-based): the DH-frame inertial of Gaz et al. re-expressed in its frame, and a visual."""
+    """URDF link ``i`` (0-based): the DH-frame inertial of Gaz et al. and a visual.
+
+    The inertial is re-expressed in the link's frame.
+    """
     T_dh = standard_dh_frames(DH_D, [0.0] * 7, DH_ALPHA)[i]
     inertial = Inertial.diagonal(MASS[i], COM_DH[i], INERTIA_DH[i]).re_expressed(
         T_dh, urdf_link_frames_at_zero()[i]

@@ -101,7 +101,10 @@ def origins() -> list[tuple[list[float], list[float]]]:
 
 
 def visual(i: int) -> Cylinder | None:
-    """A cylinder from the origin of link ``i`` to the next joint (or flange), None where they coincide."""
+    """A cylinder from the origin of link ``i`` to the next joint (or flange).
+
+    None where they coincide.
+    """
     end = np.asarray(origins()[i][0])
     return Cylinder.between((0, 0, 0), end, LINK_RADIUS) if np.linalg.norm(end) > 1e-9 else None
 

@@ -43,7 +43,11 @@ import numpy as np
 from qpbench.common.files import write_atomic
 
 #: ``balanceinertia="false"``: MuJoCo must read the inertias as written (and reject bad ones).
-MUJOCO_TAG = '  <mujoco>\n    <compiler fusestatic="false" discardvisual="false" balanceinertia="false"/>\n  </mujoco>\n'
+MUJOCO_TAG = (
+    "  <mujoco>\n"
+    '    <compiler fusestatic="false" discardvisual="false" balanceinertia="false"/>\n'
+    "  </mujoco>\n"
+)
 #: Names of the fixed frames of every arm (the defaults of a robot data file's ``[frames]``).
 WRIST, FLANGE, TOOL, TIP = "wrist", "flange", "tool", "tool_tip"
 #: Relative tolerance of the triangle inequality (MuJoCo's own check is exact).
@@ -51,7 +55,10 @@ _TRIANGLE_TOL = 1e-12
 
 
 def clean(value: float) -> float:
-    """``value`` rounded to 12 decimals: drops the 1e-17 residue of rotations, and negative zeros."""
+    """``value`` rounded to 12 decimals.
+
+    Drops the 1e-17 residue of rotations, and negative zeros.
+    """
     return float(np.round(value, 12)) + 0.0
 
 
@@ -195,7 +202,9 @@ class Limits:
 
 @dataclass(frozen=True)
 class Joint:
-    """A URDF joint into ``child``: revolute about ``axis`` (in the child frame) with ``limits``, or fixed.
+    """A URDF joint into ``child``: revolute about ``axis`` with ``limits``, or fixed.
+
+    ``axis`` is in the child frame.
 
     ``xyz`` and ``rpy`` place the child frame in the parent frame at q = 0.
     """
@@ -211,7 +220,8 @@ class Joint:
     def __post_init__(self) -> None:
         if (self.axis is None) != (self.limits is None):
             raise ValueError(
-                f"joint {self.name}: a revolute joint needs both an axis and limits, a fixed one neither"
+                f"joint {self.name}: a revolute joint needs both an axis and limits, a fixed one "
+                "neither"
             )
 
     @property
@@ -279,10 +289,10 @@ def check_inertia(name: str, inertial: Inertial) -> None:
 def _inertial_xml(inertial: Inertial) -> str:
     I = inertial.inertia
     return (
-        f'    <inertial>\n      <origin xyz="{fmt(inertial.com)}" rpy="0 0 0"/>\n'
-        f'      <mass value="{inertial.mass:.10g}"/>\n'
-        f'      <inertia ixx="{clean(I[0, 0]):.10g}" ixy="{clean(I[0, 1]):.10g}" ixz="{clean(I[0, 2]):.10g}" '
-        f'iyy="{clean(I[1, 1]):.10g}" iyz="{clean(I[1, 2]):.10g}" izz="{clean(I[2, 2]):.10g}"/>\n    </inertial>\n'
+        f'    <inertial>\n      <origin xyz="{fmt(inertial.com)}" rpy="0 0 0"/>\n      <mass '
+        f'value="{inertial.mass:.10g}"/>\n      <inertia ixx="{clean(I[0, 0]):.10g}" '
+        f'ixy="{clean(I[0, 1]):.10g}" ixz="{clean(I[0, 2]):.10g}" iyy="{clean(I[1, 1]):.10g}" '
+        f'iyz="{clean(I[1, 2]):.10g}" izz="{clean(I[2, 2]):.10g}"/>\n    </inertial>\n'
     )
 
 
@@ -290,7 +300,8 @@ def _visual_xml(visual: Cylinder) -> str:
     rpy = "" if visual.rpy is None else f' rpy="{fmt(visual.rpy, 6)}"'
     return (
         f'    <visual>\n      <origin xyz="{fmt(visual.xyz, 6)}"{rpy}/>\n'
-        f'      <geometry><cylinder radius="{visual.radius:.6g}" length="{visual.length:.6g}"/></geometry>\n'
+        f'      <geometry><cylinder radius="{visual.radius:.6g}" '
+        f'length="{visual.length:.6g}"/></geometry>\n'
         "    </visual>\n"
     )
 
@@ -307,13 +318,15 @@ def joint_xml(joint: Joint) -> str:
     kind = "revolute" if joint.revolute else "fixed"
     parts = [
         f'  <joint name="{joint.name}" type="{kind}">\n    <parent link="{joint.parent}"/>\n',
-        f'    <child link="{joint.child}"/>\n    <origin xyz="{fmt(joint.xyz)}" rpy="{fmt(joint.rpy, 13)}"/>\n',
+        f'    <child link="{joint.child}"/>\n    <origin xyz="{fmt(joint.xyz)}" '
+        f'rpy="{fmt(joint.rpy, 13)}"/>\n',
     ]
     if joint.revolute:
         lim = joint.limits
         parts.append(f'    <axis xyz="{fmt(joint.axis)}"/>\n')
         parts.append(
-            f'    <limit lower="{lim.lower:.12g}" upper="{lim.upper:.12g}" velocity="{lim.velocity:.12g}" effort="{lim.effort:.10g}"/>\n'
+            f'    <limit lower="{lim.lower:.12g}" upper="{lim.upper:.12g}" '
+            f'velocity="{lim.velocity:.12g}" effort="{lim.effort:.10g}"/>\n'
         )
     parts.append("  </joint>\n")
     return "".join(parts)
@@ -353,7 +366,8 @@ def write_arm_urdf(
     for joint, link in chain:
         if joint.parent != parent or joint.child != link.name:
             raise ValueError(
-                f"joint {joint.name} must join {parent} to {link.name}, got {joint.parent} -> {joint.child}"
+                f"joint {joint.name} must join {parent} to {link.name}, got {joint.parent} -> "
+                f"{joint.child}"
             )
         parent = link.name
     parts = [

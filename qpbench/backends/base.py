@@ -227,7 +227,8 @@ def parse_settings(assignments: Iterable[str]) -> dict[str, Any]:
         key = key.strip()
         if not sep or not _KEY.fullmatch(key):
             raise ValueError(
-                f"--set {text!r}: expected KEY=VALUE, KEY a setting name (options.NAME for a solver option)"
+                f"--set {text!r}: expected KEY=VALUE, KEY a setting name (options.NAME for a "
+                "solver option)"
             )
         *parents, leaf = key.split(".")
         target = settings

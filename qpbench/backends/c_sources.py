@@ -75,7 +75,7 @@ DAQP_HQP_VERSION = "0.11."
 
 @dataclass(frozen=True)
 class DaqpLocation:
-    """A DAQP to link: compiler flags (the rpath included) and what identifies it in the cache key."""
+    """A DAQP to link: compiler flags (the rpath included), what identifies it in the cache key."""
 
     flags: tuple[str, ...]
     identity: str
@@ -84,7 +84,10 @@ class DaqpLocation:
 
 
 def daqp_location() -> DaqpLocation:
-    """casadi's DAQP: ``casadi/include/daqp`` and ``casadi/libdaqp.so``; FileNotFoundError if missing."""
+    """casadi's DAQP: ``casadi/include/daqp`` and ``casadi/libdaqp.so``.
+
+    FileNotFoundError if missing.
+    """
     root = Path(ca.__file__).resolve().parent
     include = root / "include" / "daqp"
     if not (include / "api.h").exists() or not (root / "libdaqp.so").exists():
@@ -109,7 +112,8 @@ def daqp_module_location() -> DaqpLocation:
     version = importlib.metadata.version("daqp")
     if not version.startswith(DAQP_HQP_VERSION):
         raise ValueError(
-            f"daqp {version} is installed; the hierarchy's tick declares DAQP {DAQP_HQP_VERSION}x's C API"
+            f"daqp {version} is installed; the hierarchy's tick declares DAQP "
+            f"{DAQP_HQP_VERSION}x's C API"
         )
     module = Path(daqp.__file__).resolve()
     flags = (str(module), f"-Wl,-rpath,{module.parent}", "-lm")
@@ -118,7 +122,7 @@ def daqp_module_location() -> DaqpLocation:
 
 @dataclass(frozen=True)
 class Flavour:
-    """A kind of compiled tick: its template in ``qpbench/c``, the DAQP it links, the settings it takes."""
+    """A kind of compiled tick: its template in ``qpbench/c``, the DAQP it links, its settings."""
 
     name: str
     template: tuple[str, ...]

@@ -48,8 +48,8 @@ class CompiledBackend(Backend):
         unknown = sorted(set(self.options) - set(self.flavour.settable))
         if unknown:
             raise ValueError(
-                f"backend {self.name!r}: DAQP settings {unknown} are not in the {self.flavour.name} "
-                f"tick's DAQP; known: {', '.join(self.flavour.settable)}"
+                f"backend {self.name!r}: DAQP settings {unknown} are not in the "
+                f"{self.flavour.name} tick's DAQP; known: {', '.join(self.flavour.settable)}"
             )
         self._tick: ct.CController | None = None
         self._built_for: Any = None  # the problem's QP evaluator the tick was built for
@@ -66,7 +66,10 @@ class CompiledBackend(Backend):
         return {"options": dict(self.options)}
 
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
-        """Build (or reuse) the compiled tick of ``problem``, set its constants, drop the warm start."""
+        """Build (or reuse) the compiled tick of ``problem``.
+
+        Set its constants, drop the warm start.
+        """
         super().reset(problem, q)
         if self._source is not problem:
             self._source, self._target = problem, self.tick_problem(problem)
@@ -131,7 +134,10 @@ class CompiledBackend(Backend):
     def _not_solved(
         self, problem: "Problem", q: np.ndarray, t: float, qdot_prev: np.ndarray | None
     ) -> tuple[StepResult, float | None]:
-        """A tick that is not solved, worded by the Python path that would have reached the same verdict."""
+        """A tick that is not solved.
+
+        Worded by the Python path that would have reached the same verdict.
+        """
         info = self._tick.info()
         if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
             try:
@@ -149,7 +155,10 @@ class CompiledBackend(Backend):
         raise NotImplementedError
 
     def _classified(self, info: ct.TickInfo) -> StepResult:  # pragma: no cover - abstract
-        """The StepResult of a tick the C code classified as inaccurate or failed, with the Python path's words."""
+        """The StepResult of a tick the C code classified as inaccurate or failed.
+
+        Worded as the Python path words it.
+        """
         raise NotImplementedError
 
     def _compiled_solve(self, inst: "Instance") -> StepResult:

@@ -1,4 +1,6 @@
-"""``qpbench.controller(problem)``: the controller of (22) as one object called once per control tick.
+"""``qpbench.controller(problem)``: the controller of (22) as one object.
+
+Called once per control tick.
 
 ::
 

@@ -1,4 +1,6 @@
-"""DAQP's exit flags in words, shared by ``daqp-native`` and the compiled tick (:mod:`qpbench.backends.compiled_tick`).
+"""DAQP's exit flags in words, shared by ``daqp-native`` and the compiled tick.
+
+The compiled tick: :mod:`qpbench.backends.compiled_tick`.
 
 The words are matched against :data:`qpbench.backends.solution.FAILURE_WORDS` by the
 status rule: a flag whose word names a failure makes a failed step, any
@@ -34,5 +36,8 @@ def status_text(flag: int) -> str:
 
 
 def failure_message(stage: str, flag: int) -> str:
-    """Why DAQP refused to set up or update (``stage``), from its exit flag: ``daqp setup failed: ...``."""
+    """Why DAQP refused to set up or update (``stage``), from its exit flag.
+
+    Worded ``daqp setup failed: ...``.
+    """
     return f"daqp {stage} failed: {EXIT_FLAGS.get(flag, flag)}"

@@ -1,4 +1,7 @@
-"""``qpbench export-controller``: a compiled tick as standalone C, for a loop without Python (``docs/deploy.md``)."""
+"""``qpbench export-controller``: a compiled tick as standalone C, for a loop without Python.
+
+See ``docs/deploy.md``.
+"""
 
 from __future__ import annotations
 
@@ -28,7 +31,9 @@ EXPORTS = {"daqp": QP_TICK, "daqp-hqp": HIERARCHY_TICK}
 def export_controller(
     problem: "Problem", out: Path, solver: str = "daqp", accuracy: float | None = None
 ) -> list[Path]:
-    """Write the standalone controller of ``problem`` into ``out``: sources, header, driver, Makefile.
+    """Write the standalone controller of ``problem`` into ``out``.
+
+    Sources, header, driver, Makefile.
 
     ``solver`` is ``daqp`` (the QP of ``problem``'s formulation, casadi's
     DAQP) or ``daqp-hqp`` (the strict hierarchy: the ``hierarchy`` formulation
@@ -53,8 +58,8 @@ def export_controller(
     elif problem.formulation == "paper":
         raise ValueError(
             "formulation 'paper': its equality rows are linearly dependent (rank 14 of 15), which "
-            "the DAQP the controller links cannot reduce, so every tick would fail; export 'projected' "
-            "or 'condensed' (docs/deploy.md)"
+            "the DAQP the controller links cannot reduce, so every tick would fail; export "
+            "'projected' or 'condensed' (docs/deploy.md)"
         )
     daqp = flavour.locate()
     sources = {
@@ -85,8 +90,8 @@ def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
         libpython = f"python{sysconfig.get_config_var('LDVERSION')}"
         include, lib = ".", daqp.lib
         ldlibs = (
-            f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} -l{libpython} "
-            f"-Wl,-rpath,{libdir}"
+            f"$(DAQP_LIB)/{Path(daqp.flags[0]).name} -Wl,-rpath,$(DAQP_LIB) -L{libdir} "
+            f"-l{libpython} -Wl,-rpath,{libdir}"
         )
         release, origin = f"DAQP {DAQP_HQP_VERSION}x", daqp.identity
     headers = " ".join(name for name in flavour.template if name.endswith(".h"))

@@ -75,7 +75,9 @@ OPTIMAL, SOFT_OPTIMAL, CONSTRAINED_POINT = 1, 2, 3
 
 @lru_cache(maxsize=4)
 def levels_function(nq: int) -> FlatEvaluator:
-    """The hierarchy's ``f, A, b`` from an instance's kinematic fields, compiled for nq joints (one C call).
+    """The hierarchy's ``f, A, b`` from an instance's kinematic fields, compiled for nq joints.
+
+    One C call.
 
     ``(J, v_d, J_rcm, N, v_rcm, JdH, h0) -> f = -h0 (J◇h) vec((J J^T)^-1)`` ((17)-(18)),
     ``A, b`` (:func:`hierarchy_rows` of ``J, v_d`` and ``N^T J_rcm, N^T v_rcm``):
@@ -106,7 +108,10 @@ def levels_function(nq: int) -> FlatEvaluator:
 
 
 def daqp_options(name: str, preset: str, settings: Mapping[str, Any]) -> dict[str, Any]:
-    """The DAQP settings of a hierarchy backend: ``DAQP_TUNED``, the preset's, then ``options``; checked."""
+    """The DAQP settings of a hierarchy backend, checked.
+
+    ``DAQP_TUNED``, then the preset's, then ``options``.
+    """
     given = settings["options"] or {}
     if not isinstance(given, Mapping):
         raise ValueError(
@@ -123,7 +128,10 @@ def daqp_options(name: str, preset: str, settings: Mapping[str, Any]) -> dict[st
 
 
 class DaqpData(NamedTuple):
-    """The hierarchical QP in DAQP's form: ``blower <= [qdot; A qdot] <= bupper``, levels at ``break_points``."""
+    """The hierarchical QP in DAQP's form: ``blower <= [qdot; A qdot] <= bupper``.
+
+    Levels at ``break_points``.
+    """
 
     H: np.ndarray
     f: np.ndarray
@@ -141,7 +149,10 @@ def break_points(nq: int) -> np.ndarray:
 def daqp_data(
     H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
 ) -> DaqpData:
-    """DAQP's data from the rows ``A = [tip (3); RCM (2)]`` of the instance's order: the RCM level first."""
+    """DAQP's data from the rows ``A = [tip (3); RCM (2)]`` of the instance's order.
+
+    The RCM level first.
+    """
     rows = np.ascontiguousarray(np.vstack([A[N_TIP:], A[:N_TIP]]))
     targets = np.concatenate([b[N_TIP:], b[:N_TIP]])
     return DaqpData(
@@ -176,7 +187,10 @@ def objective_matrix(nq: int, h1: float) -> np.ndarray:
 
 
 def task_residuals(A: np.ndarray, b: np.ndarray, qdot: np.ndarray) -> tuple[float, float]:
-    """``|J_T qdot - v_d|`` and ``|N^T (J_rcm qdot - v_rcm)|`` from the rows (rotation-invariant norms)."""
+    """``|J_T qdot - v_d|`` and ``|N^T (J_rcm qdot - v_rcm)|`` from the rows.
+
+    Rotation-invariant norms.
+    """
     w = A @ qdot - b
     return float(np.linalg.norm(w[:N_TIP])), float(np.linalg.norm(w[N_TIP:]))
 

@@ -142,7 +142,9 @@ def level_problem(
 def slack_level(
     t: Tasks, kept: tuple[np.ndarray, np.ndarray], task: tuple[np.ndarray, np.ndarray], eps: float
 ) -> LevelQP:
-    """``min 1/2 |w|^2 + eps/2 |qdot|^2`` s.t. ``K qdot = k``, ``T qdot - w = v``, box; x = [qdot; w], w free.
+    """``min 1/2 |w|^2 + eps/2 |qdot|^2`` s.t. ``K qdot = k``, ``T qdot - w = v``, box.
+
+    x = [qdot; w], w free.
 
     Parameters
     ----------
@@ -177,12 +179,17 @@ def rcm_level(t: Tasks, eps: float) -> LevelQP:
 
 
 def tip_level(t: Tasks, x1: np.ndarray, eps: float) -> LevelQP:
-    """Level 2: the least tip residual ``w2 = J qdot - v_d`` keeping ``Jr qdot = Jr x1 = vr + w1*``."""
+    """Level 2: the least tip residual ``w2 = J qdot - v_d``.
+
+    Keeping ``Jr qdot = Jr x1 = vr + w1*``.
+    """
     return slack_level(t, (t.Jr, t.Jr @ x1), (t.J, t.v_d), eps)
 
 
 def manipulability_level(t: Tasks, x2: np.ndarray, h0: float, h1: float, eps: float) -> LevelQP:
-    """Level 3: ``min 1/2 (h1 + eps) |qdot|^2 - h0 (grad log mu)^T qdot`` (17), (21) keeping both tasks at ``x2``.
+    """Level 3: ``min 1/2 (h1 + eps) |qdot|^2 - h0 (grad log mu)^T qdot`` (17), (21).
+
+    Keeping both tasks at ``x2``.
 
     The equalities are ``[Jr; J] qdot = [Jr; J] x2 = [vr + w1*; v_d + w2*]``;
     eps keeps P positive definite where h1 = 0.  Where both tasks hold
@@ -226,7 +233,10 @@ def level_instance(inst: Instance, qp: LevelQP, level: str) -> Instance:
 
 
 def level_record(level: str, step: StepResult, residual: float) -> dict[str, Any]:
-    """What ``info["levels"]`` says about one level: its status, task residual |w*| and its QP's residuals."""
+    """What ``info["levels"]`` says about one level.
+
+    Its status, task residual |w*| and its QP's residuals.
+    """
     return {
         "level": level,
         "status": step.status.value,
@@ -281,7 +291,10 @@ def cascade(
 
 
 def task_residual(t: Tasks, level: str, x: np.ndarray) -> float:
-    """|w| of ``level``'s task at qdot = ``x``: |Jr x - vr| (rcm), |J x - v_d| (tip); NaN for manipulability."""
+    """|w| of ``level``'s task at qdot = ``x``.
+
+    |Jr x - vr| (rcm), |J x - v_d| (tip); NaN for manipulability.
+    """
     if level == "rcm":
         return float(np.linalg.norm(t.Jr @ x - t.vr))
     if level == "tip":
@@ -292,7 +305,10 @@ def task_residual(t: Tasks, level: str, x: np.ndarray) -> float:
 def level_qp(
     t: Tasks, level: str, anchor: np.ndarray | None, weights: Mapping[str, float], eps: float
 ) -> LevelQP:
-    """The QP of ``level`` given the previous level's box-clipped qdot ``anchor`` (None for the first)."""
+    """The QP of ``level`` given the previous level's box-clipped qdot ``anchor``.
+
+    ``anchor`` is None for the first level.
+    """
     if level == "rcm":
         return rcm_level(t, eps)
     if level == "tip":
@@ -308,7 +324,10 @@ def combine(
     nq: int,
     name: str,
 ) -> StepResult:
-    """The cascade's :class:`StepResult` from its levels' steps (see :func:`cascade` for the rules)."""
+    """The cascade's :class:`StepResult` from its levels' steps.
+
+    See :func:`cascade` for the rules.
+    """
     time_us = float(sum(s.solve_time_us for s in steps))
     iterations = int(sum(s.iterations for s in steps))
     internal = [s.info.get("internal_us", math.nan) for s in steps]

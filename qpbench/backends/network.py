@@ -72,7 +72,8 @@ class Gain:
         check_positive("power", self.power)
         if not (isinstance(self.cap, (int, float)) and 1.0 <= self.cap < math.inf):
             raise ValueError(
-                f"setting cap={self.cap!r}: must be a finite number >= 1 (gamma = beta min(e^t, cap))"
+                f"setting cap={self.cap!r}: must be a finite number >= 1 (gamma = beta min(e^t, "
+                "cap))"
             )
 
     def __call__(self, t: float) -> float:

@@ -130,7 +130,7 @@ class NeuralBackend(Backend):
 
     @property
     def converged_at(self) -> float | None:
-        """Neural time (s since reset) after which the residual has stayed below :attr:`accuracy`."""
+        """Neural time (s since reset) after which the residual stayed below :attr:`accuracy`."""
         return self._convergence.at
 
     def _initial_state(self, size: int) -> np.ndarray:
@@ -168,8 +168,8 @@ class NeuralBackend(Backend):
         substeps = max(1, math.ceil(dt * fastest)) if math.isfinite(fastest) else 1
         if substeps > MAX_SUBSTEPS:
             raise ValueError(
-                f"forward Euler would need {substeps:.3g} substeps per period for stability (gain x |W|_F "
-                f"= {fastest:.3g} /s), more than {MAX_SUBSTEPS}: use integrator = 'Radau'"
+                f"forward Euler would need {substeps:.3g} substeps per period for stability (gain "
+                f"x |W|_F = {fastest:.3g} /s), more than {MAX_SUBSTEPS}: use integrator = 'Radau'"
             )
         return substeps
 
@@ -219,7 +219,10 @@ class NeuralBackend(Backend):
             run.y, self._res, res, self.settings["divergence_floor"], self.growth_limit
         )
         if reason:
-            self._failure = f"neural state diverged: {reason} (t = {self.t:.4g} s, gamma = {self.gain(self.t):.3g})"
+            self._failure = (
+                f"neural state diverged: {reason} (t = {self.t:.4g} s, gamma = "
+                f"{self.gain(self.t):.3g})"
+            )
             return self._failure
         y, n = run.y, inst.n
         nq = inst.nq  # joint velocities lead every state vector
@@ -278,7 +281,10 @@ class NeuralBackend(Backend):
 
 @dataclass
 class NetworkPeriod:
-    """What one period of the network produced: output x, residual vector and norm, work, box violation."""
+    """What one period of the network produced.
+
+    Output x, residual vector and norm, work, box violation.
+    """
 
     x: np.ndarray
     r: np.ndarray

@@ -38,7 +38,8 @@ class PersistentBackend(Backend):
         given = self.settings["options"] or {}
         if not isinstance(given, Mapping):
             raise ValueError(
-                f"backend {self.name!r}: setting options must be a table of solver options, got {given!r}"
+                f"backend {self.name!r}: setting options must be a table of solver options, got "
+                f"{given!r}"
             )
         self.options = {**solver_options(self.solver, preset), **given}
         check_options(self.name, self.options, self.solver_settings())
@@ -47,7 +48,9 @@ class PersistentBackend(Backend):
 
     @classmethod
     def solver_settings(cls) -> Any:
-        """A fresh settings object of the solver (its attributes are the options), or a dict of its defaults.
+        """A fresh settings object of the solver, or a dict of its defaults.
+
+        A settings object's attributes are the options.
 
         :func:`check_options` validates ``options`` against it when the
         backend is created, so that a misspelt option fails up front instead
@@ -94,7 +97,10 @@ class PersistentBackend(Backend):
 
 
 def option_names(settings: Any) -> list[str]:
-    """The option names of a solver settings object (public non-callable attributes) or dict (its keys)."""
+    """The option names of a solver settings object or dict.
+
+    An object's public non-callable attributes, a dict's keys.
+    """
     if isinstance(settings, Mapping):
         return sorted(settings)
     return sorted(
@@ -103,7 +109,9 @@ def option_names(settings: Any) -> list[str]:
 
 
 def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> None:
-    """Raise ``ValueError`` for an option that ``settings`` (:meth:`PersistentBackend.solver_settings`) does not take.
+    """Raise ``ValueError`` for an option that ``settings`` does not take.
+
+    ``settings`` as :meth:`PersistentBackend.solver_settings` makes it.
 
     An unknown name is named with the known ones; a value is tried on the
     settings object (``setattr``, which the solvers' bindings type-check),
@@ -121,7 +129,8 @@ def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> No
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not number or (isinstance(default, int) and not isinstance(value, int)):
                 raise ValueError(
-                    f"backend {backend!r}: option {key}={value!r}: expected {type(default).__name__}"
+                    f"backend {backend!r}: option {key}={value!r}: expected "
+                    f"{type(default).__name__}"
                 )
             continue
         expected = type(getattr(settings, key)).__name__
@@ -129,5 +138,6 @@ def check_options(backend: str, options: Mapping[str, Any], settings: Any) -> No
             setattr(settings, key, value)
         except (TypeError, ValueError, AttributeError, OverflowError):
             raise ValueError(
-                f"backend {backend!r}: option {key}={value!r}: the solver takes a value of type {expected}"
+                f"backend {backend!r}: option {key}={value!r}: the solver takes a value of type "
+                f"{expected}"
             ) from None

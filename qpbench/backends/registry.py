@@ -66,7 +66,10 @@ ENTRY_POINTS = "qpbench.backends"
 
 
 class RegistryError(ValueError):
-    """A solver module is inconsistent: an undeclared backend, a name defined twice, an unreadable ``PROVIDES``."""
+    """A solver module is inconsistent.
+
+    An undeclared backend, a name defined twice, an unreadable ``PROVIDES``.
+    """
 
 
 @dataclass(frozen=True)
@@ -104,11 +107,17 @@ class Registry:
         return list(self.available)
 
     def resolve(self, name: str) -> str:
-        """The backend name ``name`` stands for (itself, or an alias's target); ``ValueError`` if unavailable."""
+        """The backend name ``name`` stands for (itself, or an alias's target).
+
+        ``ValueError`` if unavailable.
+        """
         return self._lookup(name)[0]
 
     def _lookup(self, name: str) -> tuple[str, Factory]:
-        """The backend name ``name`` stands for and its factory (listed, or made by a module's ``factory_for``)."""
+        """The backend name ``name`` stands for and its factory.
+
+        The factory is listed, or made by a module's ``factory_for``.
+        """
         target = self.aliases.get(name, name)
         if target in self.available:
             return target, self.available[target]
@@ -141,7 +150,10 @@ class Registry:
 
 
 def declaration(path: Path) -> Declaration:
-    """``PROVIDES`` and ``ALIASES`` of the solver module at ``path``, read from its source (no import)."""
+    """``PROVIDES`` and ``ALIASES`` of the solver module at ``path``.
+
+    Read from its source (no import).
+    """
     values: dict[str, Any] = {}
     for node in ast.parse(path.read_text(), filename=str(path)).body:
         targets = (
@@ -161,12 +173,14 @@ def declaration(path: Path) -> Declaration:
                     values[target.id] = ast.literal_eval(node.value)
                 except ValueError:
                     raise RegistryError(
-                        f"{path}: {target.id} must be a literal (discovery reads it without importing)"
+                        f"{path}: {target.id} must be a literal (discovery reads it without "
+                        "importing)"
                     ) from None
     provides, aliases = values.get("PROVIDES"), values.get("ALIASES", {})
     if not (isinstance(provides, tuple) and provides and all(isinstance(n, str) for n in provides)):
         raise RegistryError(
-            f"{path}: PROVIDES must be a non-empty tuple of backend names, e.g. PROVIDES = ('my-solver',)"
+            f"{path}: PROVIDES must be a non-empty tuple of backend names, e.g. PROVIDES = "
+            "('my-solver',)"
         )
     if not (
         isinstance(aliases, dict)
@@ -180,7 +194,10 @@ def declaration(path: Path) -> Declaration:
 
 @dataclass(frozen=True)
 class Source:
-    """A module to import for backends: its declaration (read before importing) and how to import it."""
+    """A module to import for backends.
+
+    Its declaration (read before importing) and how to import it.
+    """
 
     declaration: Declaration
     load: Callable[[], ModuleType]
@@ -198,7 +215,10 @@ def folder_sources(folder: Path, package: str) -> list[Source]:
 
 
 def entry_point_sources(group: str = ENTRY_POINTS) -> list[Source]:
-    """The modules of the entry points of ``group`` installed here, each declared by its entry point's name."""
+    """The modules of the entry points of ``group`` installed here.
+
+    Each declared by its entry point's name.
+    """
     return [
         Source(Declaration(f"{ep.value} (entry point {ep.name!r})", (ep.name,)), ep.load)
         for ep in importlib.metadata.entry_points(group=group)
@@ -206,7 +226,10 @@ def entry_point_sources(group: str = ENTRY_POINTS) -> list[Source]:
 
 
 def loaded_declaration(source: Source, module: ModuleType) -> Declaration:
-    """What an imported module provides: its ``PROVIDES`` and ``ALIASES``, covering its declared names."""
+    """What an imported module provides: its ``PROVIDES`` and ``ALIASES``.
+
+    They cover its declared names.
+    """
     declared = source.declaration
     provides, aliases = (
         getattr(module, "PROVIDES", declared.provides),
@@ -216,13 +239,16 @@ def loaded_declaration(source: Source, module: ModuleType) -> Declaration:
     missing = [name for name in declared.provides if name not in loaded.provides]
     if missing:
         raise RegistryError(
-            f"{declared.module}: declares {missing[0]!r}, which its PROVIDES {loaded.provides} lacks"
+            f"{declared.module}: declares {missing[0]!r}, which its PROVIDES {loaded.provides} "
+            "lacks"
         )
     return loaded
 
 
 def discover_folder(folder: Path, package: str) -> Registry:
-    """Read and import every ``folder/*.py`` (except ``_*.py``) as ``package.<stem>``; collect the backends.
+    """Read and import every ``folder/*.py`` as ``package.<stem>``; collect the backends.
+
+    Files ``_*.py`` are left out.
 
     ``package`` must be importable (``qpbench.solvers``, or a test's folder on ``sys.path``).
     """
@@ -230,7 +256,10 @@ def discover_folder(folder: Path, package: str) -> Registry:
 
 
 def discover_sources(sources: list[Source]) -> Registry:
-    """Import every source and collect its backends (a failed import: its declared names unavailable)."""
+    """Import every source and collect its backends.
+
+    A failed import: its declared names are unavailable.
+    """
     _check_unique([source.declaration for source in sources])
     available: dict[str, Factory] = {}
     unavailable: dict[str, str] = {}
@@ -258,7 +287,8 @@ def discover_sources(sources: list[Source]) -> Registry:
         for name, factory in defined.items():
             if not decl.covers(name):
                 raise RegistryError(
-                    f"{decl.module}: backend {name!r} is not declared in its PROVIDES {decl.provides}"
+                    f"{decl.module}: backend {name!r} is not declared in its PROVIDES "
+                    f"{decl.provides}"
                 )
             if name in available or name in deferred:
                 raise RegistryError(
@@ -266,7 +296,8 @@ def discover_sources(sources: list[Source]) -> Registry:
                 )
             if factory is None and maker is None:
                 raise RegistryError(
-                    f"{decl.module}: backend {name!r} is None in BACKENDS but the module has no factory_for"
+                    f"{decl.module}: backend {name!r} is None in BACKENDS but the module has no "
+                    "factory_for"
                 )
             origin[name] = decl.module
             if factory is None:
@@ -312,7 +343,10 @@ def _check_unique(declarations: list[Declaration]) -> None:
 
 @lru_cache(maxsize=1)
 def discover() -> Registry:
-    """The backends of ``qpbench.solvers`` (``solvers/``) and of the installed entry points, once per process."""
+    """The backends of ``qpbench.solvers`` and of the installed entry points, once per process.
+
+    ``qpbench.solvers`` is ``solvers/``.
+    """
     package = importlib.import_module(PACKAGE)
     folder = Path(next(iter(package.__path__)))
     return discover_sources([*folder_sources(folder, PACKAGE), *entry_point_sources()])
@@ -324,5 +358,8 @@ def registry() -> Registry:
 
 
 def backend(name: str, **settings: Any) -> Backend:
-    """Create backend ``name`` (or an alias of it) with ``settings``; a clear ``ValueError`` for a bad name."""
+    """Create backend ``name`` (or an alias of it) with ``settings``.
+
+    A clear ``ValueError`` for a bad name.
+    """
     return discover().factory(name)(**settings)

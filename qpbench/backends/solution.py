@@ -76,7 +76,10 @@ def check_instance(inst: "Instance", convex: bool = True) -> str:
         shifted.flat[:: n + 1] += 1e-9 * (1.0 + max(max(diagonal), -min(diagonal)))
         if _potrf(shifted, lower=True, clean=False, overwrite_a=True)[1] != 0:
             smallest = float(np.linalg.eigvalsh(P).min())
-            return f"P is not positive semidefinite (smallest eigenvalue {smallest:.3e}): the QP is non-convex"
+            return (
+                f"P is not positive semidefinite (smallest eigenvalue {smallest:.3e}): the QP is "
+                "non-convex"
+            )
     return ""
 
 
@@ -138,7 +141,9 @@ class Residuals:
 
 
 def packed_residual_function(n: int, m: int) -> ca.Function:
-    """:func:`qpbench.model.qp.build_residual_function` with P, q, A, b, lb, ub as one input, :meth:`Instance.qp_data`.
+    """:func:`qpbench.model.qp.build_residual_function` with P, q, A, b, lb, ub as one input.
+
+    The input is :meth:`Instance.qp_data`.
 
     One input buffer to fill per tick instead of six.
     """

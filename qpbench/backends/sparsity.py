@@ -40,7 +40,10 @@ class CscPattern:
 
     @classmethod
     def upper(cls, mask: np.ndarray) -> "CscPattern":
-        """The upper triangle of a symmetric matrix's ``mask`` (OSQP and Clarabel take P this way)."""
+        """The upper triangle of a symmetric matrix's ``mask``.
+
+        OSQP and Clarabel take P this way.
+        """
         return cls(np.triu(mask))
 
     def values(self, M: np.ndarray) -> np.ndarray:
@@ -57,7 +60,9 @@ class CscPattern:
 
 
 class RowStack:
-    """The constraint matrix ``[A; D]``: A (m x n, nonzero where ``A_mask``), D a constant signed selection.
+    """The constraint matrix ``[A; D]``: A (m x n), D a constant signed selection.
+
+    A is nonzero where ``A_mask``.
 
     Solvers without a native box take the bounds as rows: D has one row
     ``sign * e_i`` per entry of ``index``.  The pattern is fixed at creation.
@@ -82,7 +87,10 @@ class RowStack:
         return self._values
 
     def box_duals(self, z_D: np.ndarray) -> np.ndarray:
-        """The duals of the bounds, ``D^T z_D``, from the duals ``z_D`` of the rows of D (qpsolvers' ``z_box``)."""
+        """The duals of the bounds, ``D^T z_D``, from the duals ``z_D`` of the rows of D.
+
+        qpsolvers' ``z_box``.
+        """
         return self.D.T @ z_D
 
     def matrix(self, A: np.ndarray) -> sp.csc_matrix:
@@ -94,7 +102,9 @@ class RowStack:
 
 
 def gather(inst: "Instance", parts: list[tuple[str, np.ndarray | None]]) -> np.ndarray:
-    """Positions in :meth:`~qpbench.model.instance.Instance.qp_data` of the entries ``parts``, concatenated.
+    """Positions in :meth:`~qpbench.model.instance.Instance.qp_data` of the entries ``parts``.
+
+    Concatenated.
 
     ``parts`` is a list of ``(name, index)``, ``name`` one of P, q, A, b, lb,
     ub and ``index`` the entries of that array (None: all of them).  Taking

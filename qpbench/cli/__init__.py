@@ -1,4 +1,6 @@
-"""Command line: ``qpbench list | show | run | compare | report | bench | perf | sweep`` (docs/cli.md).
+"""Command line: ``qpbench list | show | run | compare | report | bench | perf | sweep``.
+
+See docs/cli.md.
 
 Exit status: 0 when the command did its work, a backend that failed during a
 run included (that is data, recorded in the results); 2 for bad input (an
@@ -174,7 +176,10 @@ def compare(
     type=click.Path(path_type=Path),
     default=Path("out/stress"),
     show_default=True,
-    help="Suite folder: one compare folder per scenario and formulation, and the side-by-side report.",
+    help=(
+        "Suite folder: one compare folder per scenario and formulation, and the side-by-side "
+        "report."
+    ),
 )
 @click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
 @click.option(
@@ -229,7 +234,10 @@ def stress_suite(
     floor_closed_loop: bool,
     scheduler: str | None,
 ) -> None:
-    """Compare backends on every stress scenario in every formulation; write stress.md and figures into --out."""
+    """Compare backends on every stress scenario in every formulation.
+
+    Write stress.md and figures into --out.
+    """
     floor_settings = None
     if with_floor:
         floor_settings = FloorSettings(floor_stiffness, closed_loop=floor_closed_loop)
@@ -253,7 +261,7 @@ def stress_suite(
 @cli.command()
 @click.argument("directory", type=click.Path(path_type=Path))
 def report(directory: Path) -> None:
-    """Re-render the tables, plots and report.html of a compare or bench folder without re-running."""
+    """Re-render the tables, plots, report.html of a compare or bench folder without re-running."""
     actions.report(directory)
 
 
@@ -389,7 +397,10 @@ def perf(
 )
 @formulation_option
 def export_controller(problem: str, solver: str, out: Path, formulation: str | None) -> None:
-    """Standalone C controller of PROBLEM (sources, header, driver, Makefile) for a loop without Python."""
+    """Standalone C controller of PROBLEM for a loop without Python.
+
+    Sources, header, driver, Makefile.
+    """
     actions.export_controller(problem, solver, out, formulation)
 
 
@@ -431,7 +442,10 @@ def sweep(
     preset: str,
     assignments: tuple[str, ...],
 ) -> None:
-    """Run every backend from N seeded starts of PROBLEM on a Dask cluster; write sweep.csv and a report."""
+    """Run every backend from N seeded starts of PROBLEM on a Dask cluster.
+
+    Write sweep.csv and a report.
+    """
     actions.sweep(
         problem,
         seeds,

@@ -1,4 +1,6 @@
-"""What each command does, once its options are parsed: the library call, then what the terminal shows.
+"""What each command does, once its options are parsed.
+
+The library call, then what the terminal shows.
 
 Each function here is a command's body (``qpbench/cli/__init__.py`` parses
 the options): every input error it raises is turned into one line and exit
@@ -203,7 +205,8 @@ def compare(
         stop(bar)
         kept = len(list(target.glob("runs/*/*.json")))
         console.print(
-            f"qpbench: interrupted; {kept} finished runs are kept in {target}/: the same command resumes"
+            f"qpbench: interrupted; {kept} finished runs are kept in {target}/: the same command "
+            "resumes"
         )
         sys.exit(INTERRUPTED)
     finally:
@@ -426,7 +429,10 @@ def perf(
         )
     rows = sorted(rows, key=lambda r: r["tick_median_us"])
     for stat, label in (("median", "medians"), ("p99", "99th percentiles")):
-        title = f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control tick, {label}"
+        title = (
+            f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control "
+            f"tick, {label}"
+        )
         table = Table(title=title)
         extra = ["x naive", "failed %"] if stat == "median" else []
         for header in ["backend", *PIECES, *extra]:
@@ -441,8 +447,9 @@ def perf(
             table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
         out_console.print(table)
     out_console.print(
-        f"harness (MuJoCo step + bookkeeping, dynamic plant): median {plant['plant_median_us']:.1f} us, "
-        f"p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick median / fastest naive tick median"
+        "harness (MuJoCo step + bookkeeping, dynamic plant): median "
+        f"{plant['plant_median_us']:.1f} us, p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick "
+        "median / fastest naive tick median"
     )
     for line in fused_summary(rows):
         out_console.print(line)
@@ -497,7 +504,10 @@ def sweep(
         bar.update(
             rows[0],
             completed=done,
-            description=f"{done}/{total} runs, {counts['crashed']} crashed, {counts['failed']} w/ failed ticks",
+            description=(
+                f"{done}/{total} runs, {counts['crashed']} crashed, {counts['failed']} w/ failed "
+                "ticks"
+            ),
         )
 
     try:

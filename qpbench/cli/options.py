@@ -127,7 +127,10 @@ seed_option = click.option(
 
 
 def backend_options(command: Callable) -> Callable:
-    """``--preset`` and ``--set KEY=VALUE`` (repeatable): every backend's accuracy preset and settings."""
+    """``--preset`` and ``--set KEY=VALUE`` (repeatable).
+
+    Every backend's accuracy preset and settings.
+    """
     command = click.option(
         "--set",
         "assignments",
@@ -146,7 +149,10 @@ def backend_options(command: Callable) -> Callable:
 
 
 def scheduler_option(command: Callable) -> Callable:
-    """``--scheduler ADDRESS``: run the tasks on a running Dask scheduler instead of local processes."""
+    """``--scheduler ADDRESS``: run the tasks on a running Dask scheduler.
+
+    Instead of local processes.
+    """
     return click.option(
         "--scheduler",
         default=None,
@@ -155,7 +161,10 @@ def scheduler_option(command: Callable) -> Callable:
 
 
 def parse_solvers(spec: str) -> list[str]:
-    """``all`` or a comma-separated list of backend names or aliases: backend names, each once, each checked."""
+    """``all`` or a comma-separated list of backend names or aliases.
+
+    Returns backend names, each once, each checked.
+    """
     registry = backend_registry()
     if spec == "all":
         return registry.names()

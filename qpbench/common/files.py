@@ -70,7 +70,10 @@ def writable_folder(path: Path, target: Path | None = None) -> Path:
 
 
 def writable_file(path: Path) -> Path:
-    """Check that file ``path`` can be written (its folder by :func:`writable_folder`); ``ValueError`` otherwise."""
+    """Check that file ``path`` can be written; ``ValueError`` otherwise.
+
+    Its folder is checked by :func:`writable_folder`.
+    """
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path}: is a folder, not a file")
@@ -79,7 +82,9 @@ def writable_file(path: Path) -> Path:
 
 
 def remove_partial(folder: Path) -> list[Path]:
-    """Remove the temporary files that interrupted :func:`write_atomic` calls left under ``folder``; return them.
+    """Remove the temporary files that interrupted :func:`write_atomic` calls left.
+
+    Those under ``folder``; return them.
 
     Only for a folder no other process is writing (a locked result folder).
     """
@@ -113,7 +118,10 @@ def file_stem(backend: str) -> str:
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
-    """Every key of ``rows`` a column (in order of first appearance), one line per row; None as empty."""
+    """Every key of ``rows`` a column, one line per row; None as empty.
+
+    Columns in order of first appearance.
+    """
     keys: list[str] = []
     for row in rows:
         keys += [k for k in row if k not in keys]

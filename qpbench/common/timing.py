@@ -15,7 +15,10 @@ import numpy as np
 
 
 class Timer:
-    """Context manager measuring the backend's own work with one clock for all backends (``us``, µs)."""
+    """Context manager measuring the backend's own work with one clock for all backends.
+
+    ``us``, in µs.
+    """
 
     __slots__ = ("start", "us")
 
@@ -28,7 +31,10 @@ class Timer:
 
 
 def percentiles(values: Sequence[float] | np.ndarray, qs: Sequence[float]) -> list[float | None]:
-    """The ``qs``-th percentiles (0-100) of the finite ``values``; None for each if none is finite."""
+    """The ``qs``-th percentiles (0-100) of the finite ``values``.
+
+    None for each if none is finite.
+    """
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if not values.size:

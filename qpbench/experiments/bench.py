@@ -84,14 +84,19 @@ def measure(
 
 
 def sparse_only(solver: str) -> bool:
-    """Whether qpbenchmark hands ``solver`` sparse matrices (qpsolvers knows it only with a sparse API)."""
+    """Whether qpbenchmark hands ``solver`` sparse matrices.
+
+    qpsolvers knows it only with a sparse API.
+    """
     return solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
 
 
 def qpsolvers_residuals(
     inst: Instance, step: Any, sparse: bool = False
 ) -> tuple[float | None, float | None, float | None]:
-    """Primal residual, dual residual and duality gap of a step's x, y, z_box, computed by ``qpsolvers.Solution``.
+    """Primal residual, dual residual and duality gap of a step's x, y, z_box.
+
+    Computed by ``qpsolvers.Solution``.
 
     The very code qpbenchmark uses, on the same matrices (``sparse``: CSC,
     as qpbenchmark converts them for a sparse-only solver, :func:`sparse_only`),
@@ -127,7 +132,10 @@ def qpsolvers_residuals(
 
 
 def succeeded(found: bool, residuals: Iterable[float | None], tolerance: float) -> bool:
-    """qpbenchmark's success: the solver found a solution and every residual is strictly below ``tolerance``."""
+    """qpbenchmark's success: the solver found a solution.
+
+    And every residual is strictly below ``tolerance``.
+    """
     return bool(found) and all(r is not None and r < tolerance for r in residuals)
 
 

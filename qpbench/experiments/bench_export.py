@@ -1,4 +1,6 @@
-"""The instance benchmark's test set as files: ``.npz`` problems, diagnostics, and qpbenchmark test-set modules.
+"""The instance benchmark's test set as files.
+
+``.npz`` problems, diagnostics, and qpbenchmark test-set modules.
 
 ``qpbench bench`` exports every instance of its test set (``docs/bench.md``)
 so that qpbenchmark runs the same problems (:func:`write_qpbenchmark_modules`
@@ -21,7 +23,10 @@ from qpbench.experiments.test_set import TestInstance
 
 
 def diagnostics_csv(test_set: list[TestInstance]) -> str:
-    """One row per instance: tag, formulation, mu, |E_rcm|, min eig P, rank A, cond W, consistency."""
+    """One row per instance.
+
+    Tag, formulation, mu, |E_rcm|, min eig P, rank A, cond W, consistency.
+    """
     buffer = io.StringIO()
     fields = [
         "instance",
@@ -53,7 +58,10 @@ def diagnostics_csv(test_set: list[TestInstance]) -> str:
 
 
 def export_test_set(test_set: list[TestInstance], folder: Path) -> None:
-    """Each instance as ``folder/<name>.npz`` (``qpsolvers.Problem.save``), plus ``diagnostics.csv``."""
+    """Each instance as ``folder/<name>.npz``, plus ``diagnostics.csv``.
+
+    Saved by ``qpsolvers.Problem.save``.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     for item in test_set:
         item.as_qpsolvers().save(str(folder / f"{item.name}.npz"))
@@ -100,18 +108,23 @@ class {class_name}(qpbenchmark.TestSet):
         folder = Path(__file__).resolve().parent / "instances"
         for name in INSTANCES:
             yield qpbenchmark.Problem.load(str(folder / f"{{name}}.npz"))
-'''
+'''  # noqa: E501 (the generated module's shell command is one line, to be copied as is)
 
 
 def qpbenchmark_class_name(stem: str) -> str:
-    """The class qpbenchmark looks for in ``STEM.py``: the stem in TitleCase (its ``load_test_set``)."""
+    """The class qpbenchmark looks for in ``STEM.py`` (its ``load_test_set``).
+
+    The stem in TitleCase.
+    """
     return stem.title().replace("_", "")
 
 
 def write_qpbenchmark_modules(
     out: Path, problem: str, test_set: list[TestInstance]
 ) -> dict[str, Any]:
-    """``out/qpbench_PROBLEM.py`` (instances with a reference solution) and ``out/qpbench_PROBLEM_no_reference.py``.
+    """``out/qpbench_PROBLEM.py`` and ``out/qpbench_PROBLEM_no_reference.py``.
+
+    The first holds the instances with a reference solution.
 
     Each is a ``qpbenchmark.TestSet`` subclass loading ``out/instances/*.npz``.
     Returns the module names and their instance counts (for the report).
@@ -129,13 +142,14 @@ def write_qpbenchmark_modules(
             "no_reference",
             f"{base}_no_reference",
             [t for t in test_set if t.reference is None],
-            "without a reference solution (mostly infeasible: the paper formulation off the trocar)",
+            "without a reference solution (mostly infeasible: the paper formulation off the "
+            "trocar)",
         ),
     ):
         title = f"qpbench {problem}, {what.split(' (')[0]}"
         description = (
-            f"Instances of the QP (22) of Hu et al. on the {problem} scenario, every formulation, {what}: "
-            f"{len(chosen)} of {len(test_set)}."
+            f"Instances of the QP (22) of Hu et al. on the {problem} scenario, every formulation, "
+            f"{what}: {len(chosen)} of {len(test_set)}."
         )
         literal = (
             "(\n"
@@ -171,7 +185,8 @@ def diagnostics_summary(test_set: list[TestInstance]) -> str:
         consistent = 100 * np.mean([d["consistent"] for d in group])
         cond = [d["cond_W"] for d in group]
         parts.append(
-            f"{formulation}: {consistent:.0f}% consistent equalities, cond W {min(cond):.1e}-{max(cond):.1e}, "
-            f"min eig P >= {min(d['min_eig_P'] for d in group):.1e}"
+            f"{formulation}: {consistent:.0f}% consistent equalities, cond W "
+            f"{min(cond):.1e}-{max(cond):.1e}, min eig P >= "
+            f"{min(d['min_eig_P'] for d in group):.1e}"
         )
     return "; ".join(parts)

@@ -91,9 +91,12 @@ def shifted_geometric_mean(values: np.ndarray, shift: float = GEOMETRIC_SHIFT_S)
 
 
 def sgm_ratios(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """qpbenchmark's runtime score of each backend in ``rows`` (one preset): its shifted geometric mean over the
-    solves, runtimes in s, a solve that found no solution counted as :data:`TIME_LIMIT_S`, shift
-    :data:`GEOMETRIC_SHIFT_S`, divided by the best backend's."""
+    """qpbenchmark's runtime score of each backend in ``rows`` (one preset).
+
+    Its shifted geometric mean over the solves, runtimes in s, a solve that
+    found no solution counted as :data:`TIME_LIMIT_S`, shift
+    :data:`GEOMETRIC_SHIFT_S`, divided by the best backend's.
+    """
     means = {}
     for backend in dict.fromkeys(r["backend"] for r in rows):
         runtimes = [

@@ -41,7 +41,9 @@ ProgressCallback = Callable[[str, float, int, int], None]
 
 @dataclass
 class Comparison:
-    """What :func:`compare` did: the folder, its configuration, the backends run and kept, the records.
+    """What :func:`compare` did.
+
+    The folder, its configuration, the backends run and kept, the records.
 
     ``summaries``, ``title`` and ``left_out`` are the rendered folder's
     (:func:`qpbench.report.folder.render`; empty until it is rendered).
@@ -58,7 +60,10 @@ class Comparison:
 
 
 def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[str, Any]:
-    """What a comparison's folder holds results of (``config.json``, and ``config`` of every record)."""
+    """What a comparison's folder holds results of.
+
+    ``config.json``, and ``config`` of every record.
+    """
     return {
         "kind": "compare",
         "problem": name,
@@ -77,7 +82,9 @@ def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[
 def resolve_backends(
     names: Sequence[str], preset: str = "default", settings: dict[str, Any] | None = None
 ) -> list[str]:
-    """``names`` as backend names (aliases resolved, each once, in order), each created once to check it.
+    """``names`` as backend names, each created once to check it.
+
+    Aliases resolved, each once, in order.
 
     Raises ``ValueError`` for an unknown or unavailable backend, a bad preset,
     an unknown setting or solver option: before any run starts.
@@ -184,7 +191,10 @@ def compare(
 
 
 def _previous_order(out: Path, name: str, seed: int, default: int) -> int:
-    """The table row recorded for ``name``'s run in ``out`` (redoing one run keeps its row), else ``default``."""
+    """The table row recorded for ``name``'s run in ``out``, else ``default``.
+
+    Redoing one run keeps its row.
+    """
     record = folders.read_record(out, name, seed)
     try:
         return int(record["order"])
@@ -194,7 +204,10 @@ def _previous_order(out: Path, name: str, seed: int, default: int) -> int:
 
 @contextmanager
 def interrupts_as_keyboard_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does (so workers are stopped alike)."""
+    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does.
+
+    So workers are stopped alike.
+    """
 
     def interrupt(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

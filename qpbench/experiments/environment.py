@@ -48,7 +48,10 @@ def cpu_model() -> str:
 
 
 def environment() -> dict[str, Any]:
-    """Python, platform, CPU and the versions of :data:`PACKAGES` (None where not installed), now."""
+    """Python, platform, CPU and the versions of :data:`PACKAGES`, now.
+
+    None where not installed.
+    """
     versions = {}
     for name in PACKAGES:
         try:
@@ -66,5 +69,8 @@ def environment() -> dict[str, Any]:
 
 
 def record_environment(folder: Path) -> None:
-    """Write :func:`environment` to ``folder/environment.json`` (the runs' machine, for the report)."""
+    """Write :func:`environment` to ``folder/environment.json``.
+
+    The runs' machine, for the report.
+    """
     write_json(Path(folder) / "environment.json", environment())

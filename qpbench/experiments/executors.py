@@ -39,7 +39,10 @@ RunProgress = Callable[[float], None]
 
 
 class ClusterError(RuntimeError):
-    """The cluster could not run a task (not the run's failure): the experiment stops, its records kept."""
+    """The cluster could not run a task (not the run's failure).
+
+    The experiment stops, its records kept.
+    """
 
 
 def first_line(exc: BaseException) -> str:
@@ -56,12 +59,14 @@ class Executor(Protocol):
         items: Iterable[Any],
         progress: Callable[[Any], RunProgress | None] | None = None,
     ) -> Iterator[tuple[Any, Any]]:
-        """``progress(item)`` is the per-run progress callback where the item runs in this process."""
+        """``progress(item)``: the per-run progress callback where the item runs in this process."""
         ...  # pragma: no cover - protocol
 
 
 class LocalPool:
-    """This process (``jobs`` 1) or ``jobs`` forked worker processes with a pipe each (no lock shared).
+    """This process (``jobs`` 1) or ``jobs`` forked worker processes with a pipe each.
+
+    No lock shared.
 
     Workers ignore SIGINT and SIGTERM: an interrupt is the parent's.  On any
     exception in the parent, a ``KeyboardInterrupt`` included, the workers
@@ -167,7 +172,9 @@ class _Worker:
 
 
 def _work(function: Callable[..., Any], conn: Any, inherited: tuple[int, ...]) -> None:
-    """A worker's loop: interrupts are the parent's (ignored here), the inherited descriptors closed.
+    """A worker's loop: interrupts are the parent's, the inherited descriptors closed.
+
+    Interrupts are ignored here.
 
     It dies with its parent (Linux ``PR_SET_PDEATHSIG``): an orphan would wait for items forever.
     """
@@ -190,7 +197,9 @@ def _work(function: Callable[..., Any], conn: Any, inherited: tuple[int, ...]) -
 
 
 class DaskCluster:
-    """A ``distributed`` client: of a new local cluster of ``workers`` single-thread processes, or of ``scheduler``.
+    """A ``distributed`` client of a new local cluster, or of ``scheduler``.
+
+    The cluster of ``workers`` single-thread processes.
 
     Used as a context manager (the cluster lives as long as the block).  A
     task whose workers all died under it (``KilledWorker``) yields a
@@ -249,7 +258,9 @@ class DaskCluster:
 
 
 def dask_key(function: Callable[..., Any], item: Any) -> str:
-    """The Dask key of ``function(item)``: the same for the same function, arguments and item, else distinct.
+    """The Dask key of ``function(item)``.
+
+    The same for the same function, arguments and item, else distinct.
 
     ``function`` is a module function or a ``functools.partial`` of one (its
     bound arguments, an experiment's :class:`Setup`, are part of the key).
@@ -291,7 +302,9 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
 
 @contextmanager
 def _workers_ignore_sigint() -> Iterator[None]:
-    """Worker processes started inside inherit SIGINT ignored: Ctrl-C stops the client, which closes them.
+    """Worker processes started inside inherit SIGINT ignored.
+
+    Ctrl-C stops the client, which closes them.
 
     (They also exit when the client's process dies: ``distributed`` ties
     them to their nanny's.)  Only the main thread can change a handler.
@@ -307,7 +320,9 @@ def _workers_ignore_sigint() -> Iterator[None]:
 
 
 def executor(jobs: int = 1, scheduler: str | None = None, inherited: Iterable[int] = ()) -> Any:
-    """The executor of an experiment: an existing Dask scheduler's, else a :class:`LocalPool` of ``jobs``.
+    """The executor of an experiment.
+
+    An existing Dask scheduler's, else a :class:`LocalPool` of ``jobs``.
 
     A context manager either way (entering a local pool does nothing).
     """

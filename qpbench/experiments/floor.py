@@ -280,12 +280,18 @@ def _execute(task: FloorTask) -> dict[str, Any]:
 
 
 def summaries(folder: Path, config: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """The run records of a compare folder of its configuration ``config`` (what its summary holds)."""
+    """The run records of a compare folder of its configuration ``config``.
+
+    What its summary holds.
+    """
     return [r for r in folders_.load_records(folder) if r.get("config") == config]
 
 
 def write_summary(folder: Path) -> dict[str, Any]:
-    """Write ``FOLDER/floor.json`` (:func:`scenario_summary`); the summary (the report renders the page)."""
+    """Write ``FOLDER/floor.json`` (:func:`scenario_summary`); return the summary.
+
+    The report renders the page.
+    """
     folder = Path(folder)
     runs = summaries(folder, _read_json(folder / "config.json") or {})
     summary = scenario_summary(runs, load_records(folder))

@@ -158,7 +158,9 @@ class FolderBusy(ValueError):
 
 
 class FolderLock:
-    """An exclusive lock on a result folder (``fcntl.flock`` on :data:`LOCK_FILE`), held by one process at a time.
+    """An exclusive lock on a result folder, held by one process at a time.
+
+    ``fcntl.flock`` on :data:`LOCK_FILE`.
 
     Entering raises :class:`FolderBusy` at once, naming the holder's pid,
     if another process holds it.  The kernel releases it when the holder
@@ -207,7 +209,10 @@ class ResultFolder:
 
     @contextmanager
     def open(self, rerun: bool = False) -> Iterator["ResultFolder"]:
-        """Check, lock and write ``config.json``; a folder of another configuration is refused unless ``rerun``."""
+        """Check, lock and write ``config.json``.
+
+        A folder of another configuration is refused unless ``rerun``.
+        """
         writable_folder(self.out).mkdir(parents=True, exist_ok=True)
         with self.lock:
             if not rerun:
@@ -220,7 +225,9 @@ class ResultFolder:
     LOCATION_KEYS = ("scenario", "source")
 
     def check(self) -> None:
-        """``ValueError`` naming the first key whose value differs from ``config.json``'s (reads, writes nothing).
+        """``ValueError`` naming the first key whose value differs from ``config.json``'s.
+
+        Reads, writes nothing.
 
         :data:`LOCATION_KEYS` are not compared: a scenario given by name or by path is the same
         file.
@@ -229,7 +236,8 @@ class ResultFolder:
         if not path.exists():
             if self.out.is_dir() and any(p.name != LOCK_FILE for p in self.out.iterdir()):
                 raise ValueError(
-                    f"{self.out} is not empty and holds no results (no config.json); use another --out"
+                    f"{self.out} is not empty and holds no results (no config.json); use another "
+                    "--out"
                 )
             return
         try:
@@ -239,12 +247,16 @@ class ResultFolder:
         for key in dict.fromkeys([*self.config, *previous]):
             if key not in self.LOCATION_KEYS and previous.get(key) != self.config.get(key):
                 raise ValueError(
-                    f"{self.out} holds results of another configuration ({key}: {previous.get(key)!r} "
-                    f"there, {self.config.get(key)!r} now); pass --rerun or another --out"
+                    f"{self.out} holds results of another configuration ({key}: "
+                    f"{previous.get(key)!r} there, {self.config.get(key)!r} now); pass --rerun or "
+                    "another --out"
                 )
 
     def done(self, backend: str, seed: int = 0) -> bool:
-        """Whether the folder holds a finished (not crashed) run of ``backend`` from ``seed`` of its configuration."""
+        """Whether the folder holds a finished run of ``backend`` from ``seed``.
+
+        Finished: not crashed; of its configuration.
+        """
         record = read_record(self.out, backend, seed)
         return record is not None and not record.get("error") and self.same(record.get("config"))
 

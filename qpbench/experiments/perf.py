@@ -121,7 +121,9 @@ def measure_backend(
     preset: str = "default",
     settings: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
-    """Time ``ticks`` closed-loop ticks of backend ``name`` (``preset``, ``settings``) on the dynamic plant.
+    """Time ``ticks`` closed-loop ticks of backend ``name`` on the dynamic plant.
+
+    With ``preset`` and ``settings``.
 
     Also returns the states.  A failed step holds the robot (qdot = 0), as in the harness.
     """
@@ -189,7 +191,10 @@ def measure_naive(
 
 
 def measure_plant(problem: Problem, ticks: int) -> dict[str, float]:
-    """Median and p99 of the harness's own per-tick time (MuJoCo step + bookkeeping), dynamic plant."""
+    """Median and p99 of the harness's own per-tick time, dynamic plant.
+
+    MuJoCo step + bookkeeping.
+    """
     from qpbench.sim.harness import run
 
     series = run(problem, "proxsuite-native", plant="dynamic", duration=ticks * problem.dt).series
@@ -205,7 +210,10 @@ def run_perf(
     preset: str = "default",
     settings: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, float]]:
-    """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers, plus the plant's figures."""
+    """Breakdown rows for ``names`` and the naive solvers, plus the plant's figures.
+
+    Each of ``names`` with ``preset`` and ``settings``.
+    """
     rows, states, model = [], None, model_evaluator(problem)
     for name in names:
         row, states = measure_backend(problem, name, ticks, model, preset, settings)
@@ -226,7 +234,7 @@ def run_perf(
 
 
 def fused_summary(rows: list[dict[str, Any]]) -> list[str]:
-    """One line per fused backend's row (a compiled tick) with the figures of its targets (issue 17).
+    """One line per fused backend's row (a compiled tick) with its targets' figures (issue 17).
 
     Its tick median and p99; ``model + internal`` (the compiled kinematics
     and DAQP's own update and solve, in the same run) and the tick's ratio
@@ -242,9 +250,9 @@ def fused_summary(rows: list[dict[str, Any]]) -> list[str]:
             continue
         tick, floor = row["tick_median_us"], row["model_median_us"] + row["internal_median_us"]
         line = (
-            f"{row['backend']}: tick median {tick:.1f} us, p99 {row['tick_p99_us']:.1f} us; model + internal "
-            f"{floor:.1f} us (tick / (model + internal) = {tick / floor:.2f}); its QP function in C "
-            f"{row['c_model_median_us']:.1f} us"
+            f"{row['backend']}: tick median {tick:.1f} us, p99 {row['tick_p99_us']:.1f} us; model "
+            f"+ internal {floor:.1f} us (tick / (model + internal) = {tick / floor:.2f}); its QP "
+            f"function in C {row['c_model_median_us']:.1f} us"
         )
         if "naive osqp" in naive:
             line += f"; naive osqp tick / tick = {naive['naive osqp'] / tick:.0f}"

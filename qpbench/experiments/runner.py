@@ -74,7 +74,10 @@ class Setup:
     series_every: int = 0
 
     def problem(self, seed: int) -> Problem:
-        """The scenario from the initial state of ``seed`` (the nominal problem compiled once per process)."""
+        """The scenario from the initial state of ``seed``.
+
+        The nominal problem is compiled once per process.
+        """
         return initial.apply(nominal_problem(self.scenario, self.formulation, self.sha256), seed)
 
     def backend(self, name: str) -> Backend:
@@ -84,7 +87,10 @@ class Setup:
 
 @dataclass(frozen=True)
 class Task:
-    """One closed-loop run: ``backend`` from the start of ``seed``, or (``baseline``) its h0 = 0 run."""
+    """One closed-loop run: ``backend`` from the start of ``seed``.
+
+    Or (``baseline``) its h0 = 0 run.
+    """
 
     backend: str
     seed: int = 0
@@ -99,7 +105,10 @@ class Task:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What :func:`execute` returns: the record (a summary, or ``error``) and the series to store, if any."""
+    """What :func:`execute` returns.
+
+    The record (a summary, or ``error``) and the series to store, if any.
+    """
 
     record: dict[str, Any]
     series: dict[str, Any] | None = None
@@ -115,7 +124,10 @@ def make_setup(
     settings: dict[str, Any] | None = None,
     series_every: int = 0,
 ) -> Setup:
-    """Load the scenario here (every input error surfaces now, before any task) and describe it for the workers."""
+    """Load the scenario here and describe it for the workers.
+
+    Every input error surfaces now, before any task.
+    """
     path = resolve_problem_path(scenario)
     nominal = load_nominal(path, formulation)
     initial.apply(nominal, seed)  # the [initial] section's own checks
@@ -146,7 +158,10 @@ def file_sha256(path: Path) -> str:
 
 @functools.lru_cache(maxsize=4)
 def nominal_problem(ref: str, formulation: str, sha256: str) -> Problem:
-    """The scenario ``ref`` loaded and compiled once per process, checked against the experiment's digest."""
+    """The scenario ``ref`` loaded and compiled once per process.
+
+    Checked against the experiment's digest.
+    """
     path = resolve_problem_path(ref)
     if file_sha256(path) != sha256:
         raise ValueError(f"{path} here differs from the experiment's scenario file (sha256)")
@@ -220,7 +235,9 @@ def _worker_address() -> str | None:
 
 
 def longest_first(tasks: list[Task], out: Path) -> list[Task]:
-    """``tasks`` by decreasing expected duration (longest processing time first), for a parallel pool.
+    """``tasks`` by decreasing expected duration, for a parallel pool.
+
+    Longest processing time first.
 
     A run's expected duration (and its baseline's) is ``ticks x tick_us_median``
     of the backend's previous run recorded in ``out`` (the one ``--rerun``
@@ -295,7 +312,10 @@ def run(
 
 
 def combined(record: dict[str, Any], baseline: Outcome | None) -> dict[str, Any]:
-    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``, or the crash of either."""
+    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``.
+
+    Or the crash of either.
+    """
     if baseline is None or record.get("error"):
         return record
     if baseline.record.get("error"):

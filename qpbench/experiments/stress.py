@@ -88,7 +88,9 @@ def compute_floors(
     jobs: int = 1,
     progress: floor.FloorProgress | None = None,
 ) -> list[dict[str, Any]]:
-    """:func:`qpbench.experiments.floor.compute` (default settings unless ``settings``) on the suite's folders.
+    """:func:`qpbench.experiments.floor.compute` on the suite's folders.
+
+    With default settings unless ``settings``.
 
     Returns the records made now.
     """

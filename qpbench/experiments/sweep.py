@@ -89,7 +89,9 @@ def sweep(
     settings: dict[str, Any] | None = None,
     progress: SweepProgress | None = None,
 ) -> SweepResult:
-    """Run every (backend, seed) pair of ``backends`` x ``seeds`` as one task; record them in ``out``.
+    """Run every (backend, seed) pair of ``backends`` x ``seeds`` as one task.
+
+    Record them in ``out``.
 
     Parameters
     ----------
@@ -177,7 +179,10 @@ def read_rows(folder: folders.ResultFolder) -> list[dict[str, Any]]:
 
 
 def columns(rows: list[dict[str, Any]]) -> list[str]:
-    """Columns of ``sweep.csv``: identification, start offsets, metrics, other summary keys, error, timings."""
+    """Columns of ``sweep.csv``.
+
+    Identification, start offsets, metrics, other summary keys, error, timings.
+    """
     first = [*metrics.ID_KEYS, *initial.START_KEYS, *metrics.METRIC_KEYS]
     last = ["error", *TIMING_KEYS]
     others = [

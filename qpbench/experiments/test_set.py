@@ -1,4 +1,6 @@
-"""The instance benchmark's test set: states along a closed loop and perturbed ones, as (22) instances.
+"""The instance benchmark's test set: states along a closed loop and perturbed ones.
+
+As (22) instances.
 
 :func:`collect_states` takes seeded states (along a closed-loop run, off the
 trocar, near a singularity, against the joint box); :func:`build_test_set`

@@ -1,4 +1,6 @@
-"""The problem: scenario files, robots, trajectories, plant effects, initial states, kinematics, and (22).
+"""The problem: scenario files, robots, trajectories, plant effects, initial states, (22).
+
+Also the kinematics.
 
 A scenario file (:mod:`.scenario`, validated against :mod:`.schema`) names a
 robot (:mod:`.robots`), a trocar, a desired trajectory (:mod:`.trajectories`),

@@ -156,8 +156,8 @@ def compile_function(function: ca.Function, compile: bool = True) -> FlatEvaluat
         compiler = find_compiler()
         if compiler is None:
             warnings.warn(
-                f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual machine "
-                "(slower)",
+                f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual "
+                "machine (slower)",
                 stacklevel=2,
             )
             return SXFunction(function, structure)
@@ -185,7 +185,9 @@ def _build(code: str, library: Path, compiler: str) -> None:
 def build_library(
     files: dict[str, str], library: Path, compiler: str, flags: tuple[str, ...] = ()
 ) -> None:
-    """Compile the C sources ``files`` (name -> text; headers too) into the shared ``library`` atomically.
+    """Compile the C sources ``files`` into the shared ``library`` atomically.
+
+    ``files``: name -> text; headers too.
 
     ``flags`` (include folders, libraries to link) follow the sources on the
     command line.  The library is written in a temporary folder beside it and

@@ -1,4 +1,6 @@
-"""Plant effects of a stress scenario: an external force, encoder errors, a model the controller does not know.
+"""Plant effects of a stress scenario.
+
+An external force, encoder errors, a model the controller does not know.
 
 Three optional scenario sections (``docs/scenarios.md``, *Plant effects*)
 act on the plant only; the controller (problem (22) and its backend) is the
@@ -61,7 +63,10 @@ class Disturbance:
 
     @classmethod
     def from_settings(cls, spec: dict[str, Any]) -> Disturbance | None:
-        """The ``[disturbance]`` section (validated by :data:`qpbench.model.scenario.SCHEMA`); None if it is empty."""
+        """The ``[disturbance]`` section; None if it is empty.
+
+        Validated by :data:`qpbench.model.scenario.SCHEMA`.
+        """
         if not spec:
             return None
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()}
@@ -81,7 +86,9 @@ class Disturbance:
 
 
 class Sensor:
-    """Joint encoders: Gaussian noise of ``noise_std`` rad per joint, then rounding to ``quantization`` rad.
+    """Joint encoders: Gaussian noise of ``noise_std`` rad per joint.
+
+    Then rounding to ``quantization`` rad.
 
     ``q_meas = quantization * round((q + noise_std * n_k) / quantization)``
     with ``n_k`` standard normal, drawn per tick from
@@ -145,7 +152,9 @@ class ModelError:
 
 
 def check(sections: dict[str, dict[str, Any]], nq: int, bodies: set[str], source: str) -> None:
-    """Checks of the three sections that need the robot: lengths per joint, body names, consistent times.
+    """Checks of the three sections that need the robot.
+
+    Lengths per joint, body names, consistent times.
 
     Raises :class:`ScenarioError` naming ``source`` and the key.
     """
@@ -156,7 +165,8 @@ def check(sections: dict[str, dict[str, Any]], nq: int, bodies: set[str], source
             raise ScenarioError(f"{source}: [disturbance] body: the robot has no body {body!r}")
         if "step_end" in dist and dist["step_end"] <= dist.get("step_start", 0.0):
             raise ScenarioError(
-                f"{source}: [disturbance] step_end: must be after step_start, got {dist['step_end']!r}"
+                f"{source}: [disturbance] step_end: must be after step_start, got "
+                f"{dist['step_end']!r}"
             )
         if any(dist.get("sine_amplitude", _ZERO3)) and "sine_frequency" not in dist:
             raise ScenarioError(

@@ -69,7 +69,9 @@ START_KEYS = (
 
 
 def apply(nominal: Problem, seed: int | None) -> Problem:
-    """The problem a run with ``seed`` starts from: ``nominal`` with its ``[initial]`` section drawn.
+    """The problem a run with ``seed`` starts from.
+
+    ``nominal`` with its ``[initial]`` section drawn.
 
     Parameters
     ----------
@@ -113,7 +115,10 @@ def apply(nominal: Problem, seed: int | None) -> Problem:
 def joint_perturbation(
     q0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, spread: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """(c): ``q0 + U(-spread, spread)`` per joint, clipped to :data:`RANDOM_Q0_MARGIN` inside the limits."""
+    """(c): ``q0 + U(-spread, spread)`` per joint, clipped inside the limits.
+
+    Clipped to :data:`RANDOM_Q0_MARGIN` inside them.
+    """
     q = q0 + rng.uniform(-spread, spread, size=q0.shape)
     return np.clip(q, q_min + RANDOM_Q0_MARGIN, q_max - RANDOM_Q0_MARGIN)
 
@@ -121,7 +126,10 @@ def joint_perturbation(
 def trocar_pose(
     nominal: Problem, spec: InitialSection, rng: np.random.Generator, where: str
 ) -> np.ndarray:
-    """(a): a configuration with the shaft through the trocar, another elbow pose and depth (module docstring)."""
+    """(a): a configuration with the shaft through the trocar.
+
+    Another elbow pose and depth (module docstring).
+    """
     kin, rcm, q = nominal.kinematics, nominal.rcm, nominal.q0
     along = kin(q, rcm)["tip"] - rcm
     depth0 = float(np.linalg.norm(along))
@@ -184,7 +192,9 @@ def solve_onto(
     tol: float = 1e-12,
     max_iter: int = 50,
 ) -> np.ndarray | None:
-    """Joint angles near ``q`` with the tip at ``tip`` and E_rcm = 0 (2): Gauss-Newton, minimum-norm steps.
+    """Joint angles near ``q`` with the tip at ``tip`` and E_rcm = 0 (2).
+
+    Gauss-Newton, minimum-norm steps.
 
     The residual is ``[tip(q) - tip; E_rcm(q)]`` with Jacobian ``[J_T; J_rcm]``
     (4), rank 5 (``docs/problem.md``); with ``tip=None`` only ``E_rcm(q)``

@@ -90,7 +90,10 @@ class Layout(NamedTuple):
 
 
 def qp_data_layout(n: int, m: int) -> dict[str, tuple[int, int]]:
-    """``name -> (start, size)`` of each array in :meth:`Instance.qp_data` (n variables, m equalities)."""
+    """``name -> (start, size)`` of each array in :meth:`Instance.qp_data`.
+
+    n variables, m equalities.
+    """
     sizes = dict(zip(QP_FIELDS, (n * n, n, m * n, m, n, n)))
     starts = np.cumsum([0, *sizes.values()])[:-1].tolist()
     return {name: (start, size) for (name, size), start in zip(sizes.items(), starts)}
@@ -204,7 +207,10 @@ class Instance:
         return layout
 
     def qp_data(self) -> np.ndarray:
-        """``[vec(P); q; vec(A); b; lb; ub]`` (matrices column-major) as one vector; do not modify it."""
+        """``[vec(P); q; vec(A); b; lb; ub]`` as one vector; do not modify it.
+
+        Matrices column-major.
+        """
         data = self.__dict__.get("_data")
         if data is None:
             parts = [getattr(self, name).ravel(order="F") for name in QP_FIELDS]
@@ -223,7 +229,10 @@ class Instance:
 
     @property
     def n_rcm(self) -> int:
-        """Number of RCM equality rows (3 for ``paper``, 2 otherwise: projected normal to the shaft)."""
+        """Number of RCM equality rows.
+
+        3 for ``paper``, 2 otherwise: projected normal to the shaft.
+        """
         return N_TASK if self.formulation == "paper" else N_TASK - 1
 
     @cached_property

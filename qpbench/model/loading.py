@@ -85,7 +85,8 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
     weights = dict(s["weights"])
     if weights["alpha"] * top["dt"] > 1.0:
         raise ScenarioError(
-            f"{path}: [weights] alpha: alpha * dt must be <= 1 (got {weights['alpha'] * top['dt']:g})"
+            f"{path}: [weights] alpha: alpha * dt must be <= 1 (got "
+            f"{weights['alpha'] * top['dt']:g})"
         )
     q_nominal = np.array(_per_joint(top["q0"], nq, robot, f"{path}: q0"))
     qdd_max = _acceleration_limits(s["limits"], robot, nq, path)
@@ -121,7 +122,10 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
 
 
 def _robot_model(robot: Robot, frames: dict[str, str], path: Path) -> tuple[pin.Model, Kinematics]:
-    """Pinocchio's model of the robot's URDF and the CasADi kinematics with the scenario's frame names."""
+    """Pinocchio's model of the robot's URDF and the CasADi kinematics.
+
+    With the scenario's frame names.
+    """
     try:
         model = pin.buildModelFromUrdf(str(robot.urdf))
     except (RuntimeError, ValueError) as exc:
@@ -148,13 +152,16 @@ def _per_joint(values: list[float], nq: int, robot: Robot, where: str) -> list[f
     """``values`` if it has one entry per joint, else an error naming ``where``."""
     if len(values) != nq:
         raise ScenarioError(
-            f"{where}: expected a list of {nq} numbers (one per joint of {robot.name}), got {values!r}"
+            f"{where}: expected a list of {nq} numbers (one per joint of {robot.name}), got "
+            f"{values!r}"
         )
     return values
 
 
 def _acceleration_limits(limits: dict[str, Any], robot: Robot, nq: int, path: Path) -> np.ndarray:
-    """Joint acceleration limits (rad/s^2): ``[limits] acceleration``, else the robot data's, else infinite.
+    """Joint acceleration limits (rad/s^2).
+
+    ``[limits] acceleration``, else the robot data's, else infinite.
 
     Bounds switched on (``acceleration_bounds = true``, or formulation ``soft``)
     with no limit known is an error naming the key.
@@ -165,21 +172,25 @@ def _acceleration_limits(limits: dict[str, Any], robot: Robot, nq: int, path: Pa
         )
         if (values <= 0).any():
             raise ScenarioError(
-                f"{path}: [limits] acceleration: every limit must be positive, got {values.tolist()}"
+                f"{path}: [limits] acceleration: every limit must be positive, got "
+                f"{values.tolist()}"
             )
         return values
     if robot.acceleration is not None:
         return np.asarray(robot.acceleration, dtype=float)
     if limits.get("acceleration_bounds"):
         raise ScenarioError(
-            f"{path}: [limits] acceleration_bounds: robot {robot.name!r} has no acceleration limits; "
-            "give [limits] acceleration"
+            f"{path}: [limits] acceleration_bounds: robot {robot.name!r} has no acceleration "
+            "limits; give [limits] acceleration"
         )
     return np.full(nq, np.inf)
 
 
 def _controller_gains(controller: dict[str, Any], robot: Robot, nq: int, path: Path) -> None:
-    """Fill ``[controller] kp, kd`` from the robot data where the scenario gives none; check their lengths."""
+    """Fill ``[controller] kp, kd`` from the robot data where the scenario gives none.
+
+    Check their lengths.
+    """
     for key in ("kp", "kd"):
         if key not in controller and key in robot.controller:
             controller[key] = robot.controller[key]
@@ -194,7 +205,9 @@ def tip_motion_check(
     qd_max: np.ndarray,
     qdd_max: np.ndarray | None,
 ) -> LimitCheck:
-    """A load-time check of a tip path against the joint limits, linearized at the start configuration ``q``.
+    """A load-time check of a tip path against the joint limits.
+
+    Linearized at the start configuration ``q``.
 
     The joint velocities (accelerations) a tip velocity v (acceleration a)
     needs while the shaft stays in the trocar are at least the minimum-norm
@@ -221,9 +234,10 @@ def tip_motion_check(
             k_bad, j_bad = np.unravel_index(np.argmax(ratio), ratio.shape)
             if ratio[k_bad, j_bad] > 1.0:
                 raise ScenarioError(
-                    f"{where}: the tip {what} {np.linalg.norm(tip[k_bad]):.3g} at t = {times[k_bad]:.3f} s needs joint "
-                    f"{j_bad + 1} at {joints[k_bad, j_bad]:.3g} {unit}, beyond its limit {limit[j_bad]:.3g} "
-                    "(checked at q0; set [trajectory] check_limits = false to run it anyway)"
+                    f"{where}: the tip {what} {np.linalg.norm(tip[k_bad]):.3g} at t = "
+                    f"{times[k_bad]:.3f} s needs joint {j_bad + 1} at {joints[k_bad, j_bad]:.3g} "
+                    f"{unit}, beyond its limit {limit[j_bad]:.3g} (checked at q0; set [trajectory] "
+                    "check_limits = false to run it anyway)"
                 )
 
     return check
@@ -234,12 +248,16 @@ def _check_inside(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, where: st
     if outside.size:
         i = int(outside[0])
         raise ScenarioError(
-            f"{where}: joint {i + 1} at {q[i]:.4f} rad is outside its limits [{q_min[i]:.4f}, {q_max[i]:.4f}]"
+            f"{where}: joint {i + 1} at {q[i]:.4f} rad is outside its limits [{q_min[i]:.4f}, "
+            f"{q_max[i]:.4f}]"
         )
 
 
 def _trocar(spec: dict[str, Any], kin: Kinematics, q0: np.ndarray, path: Path) -> np.ndarray:
-    """Trocar point r_rcm: given, or ``insertion`` metres back from the tip along the shaft at q0."""
+    """Trocar point r_rcm.
+
+    Given, or ``insertion`` metres back from the tip along the shaft at q0.
+    """
     k = kin(q0, np.zeros(3))
     axis = (k["tip"] - k["wrist"]) / kin.d
     if "insertion" in spec:

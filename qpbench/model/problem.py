@@ -1,4 +1,6 @@
-"""Problem (22) of Hu et al. for a scenario: robot, trocar, trajectory, weights, formulation, compiled graph.
+"""Problem (22) of Hu et al. for a scenario.
+
+Robot, trocar, trajectory, weights, formulation, compiled graph.
 
 :func:`qpbench.model.loading.load_problem` reads a scenario file, builds the
 CasADi kinematics once and returns a :class:`Problem`; ``Problem.instance(q,
@@ -114,7 +116,10 @@ class Problem:
 
     @property
     def accelerations_bounded(self) -> bool:
-        """Whether the joint box has the acceleration bounds: ``acceleration_bounds``, else the formulation's default."""
+        """Whether the joint box has the acceleration bounds.
+
+        ``acceleration_bounds``, else the formulation's default.
+        """
         if self.acceleration_bounds is None:
             return self.formulation in ACCELERATION_BOUNDED
         return self.acceleration_bounds
@@ -240,7 +245,7 @@ def qp_evaluator(kinematics: Kinematics, formulation: str, trajectory: Trajector
 
 
 def qp_key(formulation: str, trajectory: Trajectory) -> tuple:
-    """What a compiled QP function is specific to: the formulation and the trajectory's structure."""
+    """What a compiled QP function is specific to: the formulation, the trajectory's structure."""
     return (formulation, trajectory.structure())
 
 

@@ -101,7 +101,9 @@ class ParamLayout:
 
 
 def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
-    """The layout of ``params``: trocar, the weights of (20)-(21), alpha and ``soft``'s tip weight, joint limits, trajectory.
+    """The layout of ``params``.
+
+    Trocar, the weights of (20)-(21), alpha and ``soft``'s tip weight, joint limits, trajectory.
 
     ``qdd_max`` is the joint acceleration bound (rad/s^2, infinite where the
     bound is off) and ``dt`` the control period that turns it into a bound on
@@ -138,7 +140,9 @@ def convexity_margin(P: ca.SX) -> ca.SX:
 def merged_box(
     q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: ModuleType = ca
 ) -> tuple[Any, Any]:
-    """Joint box Omega (Section III-B): ``max(-qd_max, alpha (q_min - q)) <= qdot <= min(qd_max, alpha (q_max - q))``.
+    """Joint box Omega (Section III-B).
+
+    ``max(-qd_max, alpha (q_min - q)) <= qdot <= min(qd_max, alpha (q_max - q))``.
 
     Where q is beyond a limit by more than qd_max / alpha the two bounds
     cross; the lower one is then lowered to the upper one, so that the box
@@ -154,7 +158,9 @@ def merged_box(
 def acceleration_box(
     lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp: ModuleType = ca
 ) -> tuple[Any, Any]:
-    """The joint box ``[lo, hi]`` intersected with ``|qdot - qdot_prev| <= qdd_max dt`` (acceleration bounds).
+    """The joint box ``[lo, hi]`` intersected with the acceleration bounds.
+
+    The bounds: ``|qdot - qdot_prev| <= qdd_max dt``.
 
     ``lo2 = min(max(qdot_prev - qdd_max dt, lo), hi)`` and
     ``hi2 = max(min(qdot_prev + qdd_max dt, hi), lo)``: the intersection when
@@ -355,7 +361,9 @@ def _rotate(T: Any, v: Any, i: int, j: int, angle: Any) -> tuple[Any, Any]:
 
 
 def _angle(T: Any, i: int, j: int, target: Any | None) -> Any:
-    """The rotation of rows i, j after which row i has squared norm ``target`` (None: the two equal).
+    """The rotation of rows i, j after which row i has squared norm ``target``.
+
+    ``target`` None: the two equal.
 
     With ``a = |T_i|^2``, ``b = |T_j|^2``, ``g = T_i . T_j``, the rotated row i
     has ``(a + b)/2 + (a - b)/2 cos 2t + g sin 2t``; equal norms need
@@ -371,7 +379,9 @@ def _angle(T: Any, i: int, j: int, target: Any | None) -> Any:
 
 
 def equal_norm_rows(T: Any, v: Any) -> tuple[Any, Any]:
-    """``(U T, U v)`` with U orthogonal and the rows of ``U T`` of equal norm (1 to 3 rows; CasADi SX).
+    """``(U T, U v)`` with U orthogonal and the rows of ``U T`` of equal norm.
+
+    1 to 3 rows; CasADi SX.
 
     Givens rotations without branches (Schur-Horn): for two rows, one
     rotation equalizes them; for three, rows 0 and 1 are equalized, then
@@ -394,14 +404,19 @@ def equal_norm_rows(T: Any, v: Any) -> tuple[Any, Any]:
 
 
 def hierarchy_rows(J: Any, v_d: Any, Jr: Any, vr: Any) -> tuple[Any, Any]:
-    """The instance's rows ``[J_T; N^T J_rcm]`` and targets, each level's rows of equal norm (SX)."""
+    """The instance's rows ``[J_T; N^T J_rcm]`` and targets.
+
+    Each level's rows of equal norm (SX).
+    """
     tip, v_tip = equal_norm_rows(J, v_d)
     rcm, v_rcm = equal_norm_rows(Jr, vr)
     return ca.vertcat(tip, rcm), ca.vertcat(v_tip, v_rcm)
 
 
 def build_residual_function(n: int, m: int) -> ca.Function:
-    """qpsolvers' optimality residuals of ``x, y, z_box`` for a QP with n variables and m equalities.
+    """qpsolvers' optimality residuals of ``x, y, z_box``.
+
+    For a QP with n variables and m equalities.
 
     ``(P, q, A, b, lb, ub, x, y, z_box) -> (r_p, r_d, gap)`` with
     ``r_p = max(0, |A x - b|_inf, max(lb - x), max(x - ub))``,

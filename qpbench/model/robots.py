@@ -164,7 +164,9 @@ def _numbers(value: Any, where: str) -> list[float]:
 def torque_acceleration_limit(
     urdf: Path, margin: float = 0.5, samples: int = 2000, seed: int = 0
 ) -> float:
-    """A joint acceleration limit (rad/s^2, the same for every joint) that the torque limits can always produce.
+    """A joint acceleration limit that the torque limits can always produce.
+
+    In rad/s^2, the same for every joint.
 
     For any acceleration with ``|qdd_j| <= a`` the torque ``M(q) qdd + g(q)``
     stays within the effort limits when ``a <= (tau_max_i - |g_i(q)|) / sum_j

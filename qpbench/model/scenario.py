@@ -58,7 +58,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "insertion": Key("positive"),
         "point": Key("vec3"),
     },
-    "trajectory": trajectories.all_keys(),  # each type's own keys are checked by qpbench.model.trajectories
+    # each type's own keys are checked by qpbench.model.trajectories
+    "trajectory": trajectories.all_keys(),
     "weights": {
         "h0": Key("nonnegative", required=True),
         "h1": Key("positive", required=True),

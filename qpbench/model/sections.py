@@ -1,4 +1,6 @@
-"""The scenario file's sections as typed values: what the plant, the seeded starts and the safety verdict read.
+"""The scenario file's sections as typed values.
+
+What the plant, the seeded starts and the safety verdict read.
 
 A :class:`~qpbench.model.problem.Problem` keeps its scenario file's sections
 as validated (``Problem.file_sections``, :func:`qpbench.model.scenario.read_scenario`,
@@ -20,7 +22,10 @@ from qpbench.model.effects import DYNAMIC_ONLY, MUJOCO_PLANTS, Disturbance, Mode
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """``[controller]``: the joint impedance of the MuJoCo plant (Nm/rad, Nm s/rad, per joint) and its step (s)."""
+    """``[controller]``: the joint impedance of the MuJoCo plant and its step (s).
+
+    The impedance in Nm/rad, Nm s/rad, per joint.
+    """
 
     kp: tuple[float, ...] | None = None
     kd: tuple[float, ...] | None = None
@@ -38,7 +43,10 @@ class SafetySection:
 
 @dataclass(frozen=True)
 class InitialSection:
-    """``[initial]``: what a run's seed draws (:mod:`qpbench.model.initial`, ``docs/scenarios.md``)."""
+    """``[initial]``: what a run's seed draws.
+
+    See :mod:`qpbench.model.initial`, ``docs/scenarios.md``.
+    """
 
     tip_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rcm_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -105,12 +113,17 @@ class Sections:
         )
 
     def dynamic_only(self) -> list[str]:
-        """The sections present that only a MuJoCo plant can simulate (:data:`~qpbench.model.effects.DYNAMIC_ONLY`)."""
+        """The sections present that only a MuJoCo plant can simulate.
+
+        See :data:`~qpbench.model.effects.DYNAMIC_ONLY`.
+        """
         return [name for name in DYNAMIC_ONLY if getattr(self, name) is not None]
 
 
 def check_plant(sections: Sections, plant: str, source: str) -> None:
-    """Refuse ``[disturbance]`` or ``[model_error]`` on a plant not of :data:`~qpbench.model.effects.MUJOCO_PLANTS`.
+    """Refuse ``[disturbance]`` or ``[model_error]`` on a plant that is not MuJoCo's.
+
+    Its plants: :data:`~qpbench.model.effects.MUJOCO_PLANTS`.
 
     Raises ``ValueError`` naming the file, the section's first key set and the plant.
     """

@@ -82,14 +82,20 @@ class Trajectory:
         raise NotImplementedError
 
     def structure(self) -> tuple:
-        """What :meth:`expression` depends on besides the parameters (equal structures share a graph)."""
+        """What :meth:`expression` depends on besides the parameters.
+
+        Equal structures share a graph.
+        """
         return (self.kind, self.parameters().size)
 
     @staticmethod
     def expression(
         t: ca.SX, p: ca.SX, structure: tuple
     ) -> tuple[ca.SX, ca.SX]:  # pragma: no cover - abstract
-        """X_d(t) and dX_d/dt (3 each) of the parameters ``p``, for a trajectory of ``structure``."""
+        """X_d(t) and dX_d/dt (3 each) of the parameters ``p``.
+
+        For a trajectory of ``structure``.
+        """
         raise NotImplementedError
 
     @classmethod
@@ -117,7 +123,10 @@ class Trajectory:
         return np.array(X).ravel(), np.array(V).ravel()
 
     def derivatives(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """dX_d/dt and d2X_d/dt2 (n x 3 each) at ``times``, the expression and its derivative in t."""
+        """dX_d/dt and d2X_d/dt2 (n x 3 each) at ``times``.
+
+        The expression and its derivative in t.
+        """
         t, p = ca.SX.sym("t"), ca.SX.sym("p", self.parameters().size)
         _, V = self.expression(t, p, self.structure())
         motion = ca.Function("motion", [t, p], [V, ca.jacobian(V, t)]).map(len(times))
@@ -134,7 +143,10 @@ class Trajectory:
 
 
 def harmonic(t: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``X = c + u sin(w t) + v cos(w t)`` and its derivative, ``p = [c; u; v; w]`` (sinusoid and circle)."""
+    """``X = c + u sin(w t) + v cos(w t)`` and its derivative, ``p = [c; u; v; w]``.
+
+    For the sinusoid and the circle.
+    """
     c, u, v, w = p[0:3], p[3:6], p[6:9], p[9]
     s, k = ca.sin(w * t), ca.cos(w * t)
     return c + u * s + v * k, w * (u * k - v * s)
@@ -156,7 +168,10 @@ class Sinusoid(Trajectory):
     }
 
     def parameters(self) -> np.ndarray:
-        """``[c; u; v; w]`` with ``a sin(w t + phase) = a cos(phase) sin(w t) + a sin(phase) cos(w t)``."""
+        """``[c; u; v; w]`` of a sine with a phase.
+
+        ``a sin(w t + phase) = a cos(phase) sin(w t) + a sin(phase) cos(w t)``.
+        """
         w = 2 * math.pi * self.frequency
         u, v = self.amplitude * np.cos(self.phase), self.amplitude * np.sin(self.phase)
         return np.concatenate([self.center, u, v, [w]]).astype(float)
@@ -177,7 +192,10 @@ class Sinusoid(Trajectory):
 
 @dataclass(frozen=True)
 class Circle(Trajectory):
-    """A circle of ``radius`` through ``center`` (at t = 0), in the plane normal to ``normal``, at ``frequency``."""
+    """A circle of ``radius`` through ``center`` (at t = 0) at ``frequency``.
+
+    In the plane normal to ``normal``.
+    """
 
     radius: float = 0.0
     frequency: float = 0.0
@@ -225,7 +243,9 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class PiecewisePolynomial(Trajectory):
-    """``X_d(t) = center + sum_j C[i, j] (t - b_i)^j`` on ``[b_i, b_{i+1}]``; held before b_0 and after b_N.
+    """``X_d(t) = center + sum_j C[i, j] (t - b_i)^j`` on ``[b_i, b_{i+1}]``.
+
+    Held before b_0 and after b_N.
 
     ``breaks`` (N + 1, increasing, s) and ``coefficients`` (N, degree + 1, 3;
     m, ascending powers).  The base of ``waypoints`` and ``min_jerk``.
@@ -243,7 +263,10 @@ class PiecewisePolynomial(Trajectory):
 
     @staticmethod
     def expression(t: ca.SX, p: ca.SX, structure: tuple) -> tuple[ca.SX, ca.SX]:
-        """One polynomial per segment, selected by the clamped time; zero velocity outside [b_0, b_N]."""
+        """One polynomial per segment, selected by the clamped time.
+
+        Zero velocity outside [b_0, b_N].
+        """
         _, segments, order = structure
         center, breaks = p[0:3], p[3 : 4 + segments]
         C = p[4 + segments :]
@@ -266,7 +289,10 @@ class PiecewisePolynomial(Trajectory):
         return center + X, moving * V
 
     def check(self, context: Context, key: str, samples_per_segment: int = 50) -> None:
-        """Raise unless the tip's speed and acceleration along the path are within the robot's limits."""
+        """Raise unless the tip's speed and acceleration along the path are within limits.
+
+        The robot's limits.
+        """
         if context.check_limits is None:
             return
         times = np.concatenate(
@@ -283,7 +309,10 @@ MIN_JERK = np.array([0.0, 0.0, 0.0, 10.0, -15.0, 6.0])
 
 
 def min_jerk_segments(times: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Coefficients (N, 6, 3) of minimum-jerk moves between consecutive ``points`` at ``times``, at rest at each."""
+    """Coefficients (N, 6, 3) of minimum-jerk moves between consecutive ``points``.
+
+    At ``times``, at rest at each.
+    """
     durations = np.diff(times)
     scale = durations[:, None] ** -np.arange(6)  # s(τ / T) in powers of τ
     return (MIN_JERK * scale)[:, :, None] * np.diff(points, axis=0)[:, None, :] + np.pad(
@@ -292,13 +321,19 @@ def min_jerk_segments(times: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def spline_segments(times: np.ndarray, points: np.ndarray, rest: bool) -> np.ndarray:
-    """Coefficients (N, 4, 3) of the C2 cubic spline through ``points`` (clamped at rest, or not-a-knot)."""
+    """Coefficients (N, 4, 3) of the C2 cubic spline through ``points``.
+
+    Clamped at rest, or not-a-knot.
+    """
     spline = CubicSpline(times, points, axis=0, bc_type="clamped" if rest else "not-a-knot")
     return spline.c[::-1].transpose(1, 0, 2)  # scipy: (4, N, 3) in descending powers
 
 
 def read_waypoints(path: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times (s) and points (m) of a waypoint CSV with header ``t,x,y,z``; strictly increasing times."""
+    """Times (s) and points (m) of a waypoint CSV with header ``t,x,y,z``.
+
+    Strictly increasing times.
+    """
     try:
         rows = list(csv.reader(path.read_text().splitlines()))
     except (OSError, UnicodeDecodeError) as exc:
@@ -325,7 +360,9 @@ def read_waypoints(path: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class Waypoints(PiecewisePolynomial):
-    """A CSV path ``t,x,y,z``: offsets from the tip at q0 (``relative = true``) or base-frame points.
+    """A CSV path ``t,x,y,z``: offsets from the tip at q0, or base-frame points.
+
+    Offsets with ``relative = true``.
 
     ``interpolation = "spline"`` (C2 cubic, at rest at both ends unless
     ``rest = false``) or ``"min_jerk"`` (one minimum-jerk move per row, at
@@ -386,7 +423,8 @@ class MinJerk(PiecewisePolynomial):
         points, durations = np.array(spec["points"]), np.array(spec["durations"])
         if durations.shape != (len(points),) or np.any(durations <= 0):
             raise ScenarioError(
-                f"{context.where('durations')}: expected {len(points)} positive durations, one per point"
+                f"{context.where('durations')}: expected {len(points)} positive durations, one per "
+                "point"
             )
         times = spec["start"] + np.concatenate([[0.0], np.cumsum(durations)])
         path = np.vstack([np.zeros(3), points])
@@ -404,7 +442,10 @@ TRAJECTORIES: dict[str, type[Trajectory]] = {
 
 
 def all_keys() -> dict[str, Key]:
-    """``type`` and every type's keys: the ``[trajectory]`` table of the scenario schema (defaults per type)."""
+    """``type`` and every type's keys: the ``[trajectory]`` table of the scenario schema.
+
+    Defaults per type.
+    """
     keys = {"type": Key("str", required=True, choices=tuple(TRAJECTORIES))}
     for cls in TRAJECTORIES.values():
         keys.update(

@@ -1,4 +1,7 @@
-"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md`` and the figure (``docs/bench.md``)."""
+"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md``, figure.
+
+See ``docs/bench.md``.
+"""
 
 from __future__ import annotations
 
@@ -32,30 +35,36 @@ def _fmt(value: Any, spec: str) -> str:
 
 #: What the report says of its rules against qpbenchmark's (docs/bench.md).
 DIFFERENCES = (
-    "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual residual and "
-    "duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each strictly below the tolerance. Runtime score (SGM ratio) is "
-    f"qpbenchmark's: the shifted geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve "
-    f"without a solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
-    "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure outweighs "
-    "thousands of solves: read the medians and p95 for speed.",
-    "Where the per-formulation tables differ from qpbenchmark, by design: (1) the tolerance at preset `default` "
-    "is the solver's own default accuracy (docs/backends.md), qpbenchmark's is 1; (2) each table is one "
-    "formulation and mode, and the SGM ratio is among its backends, where qpbenchmark pools the whole test set; "
-    "(3) runtimes are the median of the repeats, qpbenchmark times one solve, and the warm mode has no "
-    "qpbenchmark counterpart; (4) no time limit is set, qpbenchmark sets 10 s where a solver takes one; "
-    "(5) success [%] counts every instance, success w/ ref. [%] those with a reference solution, the only ones "
-    "in qpbenchmark's test set `qpbench_PROBLEM.py`.",
+    "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual "
+    "residual and duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each "
+    "strictly below the tolerance. Runtime score (SGM ratio) is qpbenchmark's: the shifted "
+    f"geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve without a "
+    f"solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
+    "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure "
+    "outweighs thousands of solves: read the medians and p95 for speed.",
+    "Where the per-formulation tables differ from qpbenchmark, by design: (1) the tolerance at "
+    "preset `default` is the solver's own default accuracy (docs/backends.md), qpbenchmark's is 1; "
+    "(2) each table is one formulation and mode, and the SGM ratio is among its backends, where "
+    "qpbenchmark pools the whole test set; (3) runtimes are the median of the repeats, qpbenchmark "
+    "times one solve, and the warm mode has no qpbenchmark counterpart; (4) no time limit is set, "
+    "qpbenchmark sets 10 s where a solver takes one; (5) success [%] counts every instance, "
+    "success w/ ref. [%] those with a reference solution, the only ones in qpbenchmark's test set "
+    "`qpbench_PROBLEM.py`.",
 )
 
 
 def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]) -> str:
-    """The Markdown report: test set, qpbenchmark's view of it, then one table per formulation and mode."""
+    """The Markdown report.
+
+    Test set, qpbenchmark's view of it, then one table per formulation and mode.
+    """
     sets = test_set_summary.get("qpbenchmark", {})
     lines = [
         f"# Instance benchmark: {test_set_summary['problem']}",
         "",
-        f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), seed "
-        f"{test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times (median).",
+        f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), "
+        f"seed {test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times "
+        "(median).",
         "",
         *[f"{paragraph}\n" for paragraph in DIFFERENCES],
         "Instance diagnostics per formulation (see `diagnostics.csv`): "
@@ -67,23 +76,24 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
         lines += [
             "## qpbenchmark test set",
             "",
-            f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} instances with a "
-            f"reference solution; `{sets.get('no_reference', '?')}` holds the {sets.get('no_reference_count', '?')} "
-            "without). What `qpbenchmark` reports for it (cold solves through qpsolvers, its tolerances: 1 at "
-            "`default`), from the rows of this benchmark:",
+            f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} "
+            f"instances with a reference solution; `{sets.get('no_reference', '?')}` holds the "
+            f"{sets.get('no_reference_count', '?')} without). What `qpbenchmark` reports for it "
+            "(cold solves through qpsolvers, its tolerances: 1 at `default`), from the rows of "
+            "this benchmark:",
             "",
             "| solver | settings | problems | success [%] | SGM ratio |",
             "|---|---|---|---|---|",
             *[
-                f"| {v['solver']} | {v['settings']} | {v['problems']} | {_fmt(v['success_rate'], '.1f')} | "
-                f"{v['runtime_sgm_ratio']:.1f} |"
+                f"| {v['solver']} | {v['settings']} | {v['problems']} | "
+                f"{_fmt(v['success_rate'], '.1f')} | {v['runtime_sgm_ratio']:.1f} |"
                 for v in view
             ],
             "",
         ]
     header = (
-        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
-        "primal res. p50 | p95 | qdot err. p95 |"
+        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 "
+        "[us] | SGM ratio | primal res. p50 | p95 | qdot err. p95 |"
     )
     for formulation in sorted({r["formulation"] for r in rows}):
         for mode in MODES:
@@ -94,8 +104,9 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
                 lines.append(
                     f"| {a['backend']} | {a['preset']} | {_fmt(a['success_rate'], '.1f')} | "
                     f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
-                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | {a['runtime_sgm_ratio']:.1f} | "
-                    f"{_fmt(a['primal_residual_p50'], '.1e')} | {_fmt(a['primal_residual_p95'], '.1e')} | "
+                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | "
+                    f"{a['runtime_sgm_ratio']:.1f} | {_fmt(a['primal_residual_p50'], '.1e')} | "
+                    f"{_fmt(a['primal_residual_p95'], '.1e')} | "
                     f"{_fmt(a['qdot_error_p95'], '.1e')} |"
                 )
             lines.append("")

@@ -24,7 +24,10 @@ CONVERGENCE_TOL_S = 1e-3
 
 @dataclass(frozen=True)
 class Verdict:
-    """A claim checked on one backend: ``agree`` or ``disagree``, a short reason and the numbers behind it."""
+    """A claim checked on one backend.
+
+    ``agree`` or ``disagree``, a short reason and the numbers behind it.
+    """
 
     agree: bool
     reason: str
@@ -43,7 +46,10 @@ def within(value: float | None, bound: float, what: str) -> Verdict:
 
 
 def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: bool) -> str:
-    """``better``, ``equal`` (within :data:`CLAIM_RTOL`), ``worse`` or ``n/a`` for VPRNN's value against another's."""
+    """``better``, ``equal``, ``worse`` or ``n/a`` for VPRNN's value against another's.
+
+    ``equal`` within :data:`CLAIM_RTOL`.
+    """
     if ours is None or theirs is None:
         return "n/a"
     if math.isclose(ours, theirs, rel_tol=CLAIM_RTOL, abs_tol=1e-12):
@@ -52,7 +58,9 @@ def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: b
 
 
 def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
-    """ "VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
+    """Claim "VPRNN has the best ability to guarantee task tracking, RCM and manipulability".
+
+    Against ``other``.
 
     Agree when VPRNN is better on at least one of tip RMS, RCM RMS (lower)
     and mean mu (higher), and worse on none; equal counts as not better.
@@ -82,7 +90,9 @@ def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
 
 
 def convergence_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
-    """ "VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``, None: never).
+    """Claim "VPRNN has the fastest convergence rate", against ``other``.
+
+    On ``convergence_time_s`` (None: never).
 
     Agree when VPRNN converges and ``other`` converges later (by more than
     :data:`CONVERGENCE_TOL_S`) or never.

@@ -45,7 +45,9 @@ def write_figures(
     summaries: Sequence[Mapping[str, Any]] | None = None,
     kinds: Mapping[str, bool] | None = None,
 ) -> list[Path]:
-    """Render every figure of :data:`FIGURES` into ``out`` (and :data:`PARETO` with ``summaries``); the paths.
+    """Render every figure of :data:`FIGURES` into ``out``; return the paths.
+
+    And :data:`PARETO` with ``summaries``.
 
     ``kinds`` (``name -> is_qp``, default: from the registry) names the groups' kinds in the
     legends.

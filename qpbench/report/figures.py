@@ -68,7 +68,9 @@ def subplots(
     layout: str | None = None,
     **options: Any,
 ) -> tuple[Figure, Any]:
-    """A figure and its grid of axes, as ``pyplot.subplots`` makes them, without pyplot's global state.
+    """A figure and its grid of axes, as ``pyplot.subplots`` makes them.
+
+    Without pyplot's global state.
 
     The figure gets its own Agg canvas (labels can be measured before it is
     saved, :func:`save`): no backend is selected, nothing happens at import.
@@ -155,7 +157,10 @@ def behaviour_groups(
 
 
 def _spans(coords: Mapping[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray | float]:
-    """Range of each quantity's columns over all runs (0 where none is finite, or where widths differ)."""
+    """Range of each quantity's columns over all runs.
+
+    0 where none is finite, or where widths differ.
+    """
     spans: dict[str, np.ndarray | float] = {}
     for key in next(iter(coords.values()), {}):
         blocks = [c[key] for c in coords.values()]
@@ -199,7 +204,10 @@ def backend_kinds(names: Iterable[str]) -> dict[str, bool]:
 def group_label(
     members: Sequence[str], kinds: Mapping[str, bool] | None = None, width: int = 44
 ) -> str:
-    """Legend entry of a group: its name, or e.g. ``"11 QP solvers, one curve: daqp-native, ..."``, wrapped."""
+    """Legend entry of a group, wrapped.
+
+    Its name, or e.g. ``"11 QP solvers, one curve: daqp-native, ..."``.
+    """
     if len(members) == 1:
         return members[0]
     kinds = kinds or {}
@@ -215,7 +223,10 @@ def group_label(
 
 
 def line_style(index: int, size: int = 1) -> dict[str, Any]:
-    """Style of the ``index``-th line: colour and line style cycle together; a group is drawn wider, underneath."""
+    """Style of the ``index``-th line: colour and line style cycle together.
+
+    A group is drawn wider, underneath.
+    """
     wide = size > 1
     return {
         "color": PALETTE[index % len(PALETTE)],
@@ -227,7 +238,10 @@ def line_style(index: int, size: int = 1) -> dict[str, Any]:
 
 
 def make_groups(runs: Mapping[str, Series], kinds: Mapping[str, bool] | None = None) -> list[Group]:
-    """The :class:`Group` of every distinct behaviour in ``runs``, styled, in the order of ``runs``."""
+    """The :class:`Group` of every distinct behaviour in ``runs``, styled.
+
+    In the order of ``runs``.
+    """
     return [
         Group(tuple(members), group_label(members, kinds), line_style(i, len(members)))
         for i, members in enumerate(behaviour_groups(runs))

@@ -62,7 +62,10 @@ def render_locked(out: Path) -> Rendered:
             else ""
         )
         raise ValueError(f"{out} holds no finished runs of its configuration{why}")
-    title = f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, {config.get('plant', '?')} plant)"
+    title = (
+        f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, "
+        f"{config.get('plant', '?')} plant)"
+    )
     write_summaries(out, summaries, title)
     series = {}
     for summary in summaries:

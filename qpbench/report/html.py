@@ -62,14 +62,23 @@ BENCH_COLUMNS: tuple[tuple[str, str, str], ...] = (
 UNIT_SUFFIXES = {"_mm": "mm", "_us": "us", "_s": "s", "_pct": "%", "_rate": "%", "_rad": "rad"}
 #: Captions of the figures qpbench writes; other PNGs are shown under their file name.
 CAPTIONS = {
-    "fig4_trajectory.png": "Fig. 4: tool-tip position against the desired path (black dashes, on top).",
+    "fig4_trajectory.png": (
+        "Fig. 4: tool-tip position against the desired path (black dashes, on top)."
+    ),
     "fig5_tip_error.png": "Fig. 5: tip error |E_end| over time (the paper bounds it by 5 mm).",
     "fig6_rcm_error.png": "Fig. 6: RCM error |E_rcm| over time (the paper bounds it by 15 mm).",
     "fig7_manipulability.png": "Fig. 7: manipulability index mu over time.",
     "fig8_joint_angles.png": "Fig. 8: joint angles.",
-    "latency.png": "Solve time per tick, fastest median on top; held or failed ticks left out and counted.",
-    "pareto.png": "Accuracy against median solve latency: lower left is better, the dashed line is the Pareto front.",
-    "stress.png": "Stress scenarios: RCM and tip maxima against the paper's bounds, and held ticks.",
+    "latency.png": (
+        "Solve time per tick, fastest median on top; held or failed ticks left out and counted."
+    ),
+    "pareto.png": (
+        "Accuracy against median solve latency: lower left is better, the dashed line is the "
+        "Pareto front."
+    ),
+    "stress.png": (
+        "Stress scenarios: RCM and tip maxima against the paper's bounds, and held ticks."
+    ),
 }
 
 
@@ -172,7 +181,10 @@ def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
 
 
 def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
-    """:data:`~qpbench.report.tables.TABLE_COLUMNS`, plus the :data:`SAFETY_COLUMNS` some row has."""
+    """:data:`~qpbench.report.tables.TABLE_COLUMNS`, plus the safety columns some row has.
+
+    Those of :data:`SAFETY_COLUMNS`.
+    """
     return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if any(c[0] in r for r in rows))
 
 
@@ -196,7 +208,10 @@ def header(key: str) -> str:
 
 
 def figure_files(folder: Path) -> list[Path]:
-    """The folder's PNG figures: qpbench's own in :data:`CAPTIONS` order, then the others by name."""
+    """The folder's PNG figures.
+
+    qpbench's own in :data:`CAPTIONS` order, then the others by name.
+    """
     order = {name: i for i, name in enumerate(CAPTIONS)}
     return sorted(Path(folder).glob("*.png"), key=lambda p: (order.get(p.name, len(order)), p.name))
 
@@ -205,8 +220,11 @@ def figure_files(folder: Path) -> list[Path]:
 
 
 def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """One line per problem of a run: a crash, failed (held) ticks, and the safety warnings of
-    :func:`qpbench.sim.safety.warnings_of` (``BACKEND UNSAFE: ...`` where they make the run unsafe)."""
+    """One line per problem of a run: a crash, failed (held) ticks, and the safety warnings.
+
+    The warnings are those of :func:`qpbench.sim.safety.warnings_of` (``BACKEND UNSAFE: ...``
+    where they make the run unsafe).
+    """
     lines = []
     for r in rows:
         name = r.get("backend", "?")
@@ -215,7 +233,8 @@ def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         if r.get("failures") and not r.get("held_ticks"):  # else warnings_of says it, with when
             first = f" (first: {r['first_failure']})" if r.get("first_failure") else ""
             lines.append(
-                f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the robot{first}"
+                f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the "
+                f"robot{first}"
             )
         notices = warnings_of(dict(r))
         lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
@@ -225,7 +244,10 @@ def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def bench_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """One line per backend of an instance benchmark that reported no success (found) on some instances."""
+    """One line per backend of an instance benchmark that reported no success on some instances.
+
+    No success: not found.
+    """
     worst: dict[str, Mapping[str, Any]] = {}
     for r in rows:
         if r.get("found_rate", 100.0) < 100.0 and r["found_rate"] < worst.get(r["backend"], {}).get(
@@ -233,8 +255,8 @@ def bench_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         ):
             worst[r["backend"]] = r
     return [
-        f"{name}: no success reported on {100 - r['found_rate']:.1f}% of the {r['formulation']} instances "
-        f"({r['preset']}, {r['mode']}; its worst case)"
+        f"{name}: no success reported on {100 - r['found_rate']:.1f}% of the {r['formulation']} "
+        f"instances ({r['preset']}, {r['mode']}; its worst case)"
         for name, r in worst.items()
     ]
 
@@ -260,7 +282,7 @@ td small { color: #666; } .scroll { overflow-x: auto; }
 figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { color: #555; }
 pre { background: #f6f6f6; padding: 0.7em; overflow-x: auto; }
-"""
+"""  # noqa: E501 (CSS kept byte-identical: committed report.html files regenerate unchanged)
 
 #: Sorts a ``table.sortable`` by the clicked column: numbers as numbers, text as text, empty cells
 #: last.
@@ -320,13 +342,17 @@ def table_html(
         )
         body.append(f"<tr{' class=bad' if bad else ''}>{cells}</tr>")
     return (
-        f'<div class="scroll"><table class="sortable" id="{table_id}"><thead><tr>{head}</tr></thead>'
+        f'<div class="scroll"><table class="sortable" id="{table_id}">'
+        f"<thead><tr>{head}</tr></thead>"
         f"<tbody>{''.join(body)}</tbody></table></div>"
     )
 
 
 def _verdict_cell(verdict: Verdict | None) -> str:
-    """``agree``/``disagree`` coloured, the short reason after it, the numbers as the cell's tooltip."""
+    """``agree``/``disagree`` coloured, the short reason after it.
+
+    The numbers as the cell's tooltip.
+    """
     if verdict is None:
         return '<td data-v="">-</td>'
     word = "agree" if verdict.agree else "disagree"
@@ -349,7 +375,8 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
     ):
         checked = [c[key] for c in claims if c[key] is not None]
         counts.append(
-            f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} backends</li>"
+            f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} "
+            "backends</li>"
         )
     against = (
         f"VPRNN is <code>{_esc(vprnn['backend'])}</code>, compared with each other backend "
@@ -369,14 +396,16 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
     )
     return (
         "<h2>The paper's claims against these numbers</h2>"
-        "<p>Hu et al., Sec. V: &ldquo;all the errors of the end-effector are constrained [...] within 5mm&rdquo;, "
-        "&ldquo;the RCM error is also [...] within 15mm&rdquo;, &ldquo;VPRNN has the best ability to guarantee task "
-        "tracking, RCM constraint, manipulability, and has the fastest convergence rate&rdquo;. Bounds are checked "
-        f"on the maxima over the run; {against}; convergence: both errors below 1 mm for good "
+        "<p>Hu et al., Sec. V: &ldquo;all the errors of the end-effector are constrained [...] "
+        "within 5mm&rdquo;, &ldquo;the RCM error is also [...] within 15mm&rdquo;, &ldquo;VPRNN "
+        "has the best ability to guarantee task tracking, RCM constraint, manipulability, and has "
+        "the fastest convergence rate&rdquo;. Bounds are checked on the maxima over the run; "
+        f"{against}; convergence: both errors below 1 mm for good "
         "(<code>convergence_time_s</code>).</p>"
         f"<ul>{''.join(counts)}</ul>"
         "<p class=meta>Hover a verdict for its numbers.</p>"
-        f'<div class="scroll"><table class="sortable" id="claims"><thead>{head}</thead><tbody>{body}</tbody></table></div>'
+        f'<div class="scroll"><table class="sortable" id="claims"><thead>{head}</thead>'
+        f"<tbody>{body}</tbody></table></div>"
     )
 
 
@@ -452,14 +481,18 @@ def figures_html(figures: Sequence[Path]) -> str:
         data = base64.b64encode(path.read_bytes()).decode("ascii")
         caption = CAPTIONS.get(path.name, path.name)
         parts.append(
-            f'<figure id="{_esc(path.stem)}"><img alt="{_esc(path.name)}" src="data:image/png;base64,{data}">'
+            f'<figure id="{_esc(path.stem)}"><img alt="{_esc(path.name)}" '
+            f'src="data:image/png;base64,{data}">'
             f"<figcaption><code>{_esc(path.name)}</code>: {_esc(caption)}</figcaption></figure>"
         )
     return "".join(parts)
 
 
 def environment_html(recorded: Mapping[str, Any] | None) -> str:
-    """The environment of the runs (``environment.json``), else of the machine writing the page, said so."""
+    """The environment of the runs (``environment.json``).
+
+    Else of the machine writing the page, said so.
+    """
     env = recorded or environment()
     origin = (
         "recorded when the results were computed"
@@ -472,9 +505,10 @@ def environment_html(recorded: Mapping[str, Any] | None) -> str:
     )
     return (
         f"<h2>Environment</h2><p class=meta>{origin}, {_esc(env.get('recorded', ''))}</p>"
-        f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; CPU: {_esc(env.get('cpu'))}, "
-        f"{_esc(env.get('cpu_count'))} logical cores.</p>"
-        f"<table><thead><tr><th>package</th><th>version</th></tr></thead><tbody>{packages}</tbody></table>"
+        f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; "
+        f"CPU: {_esc(env.get('cpu'))}, {_esc(env.get('cpu_count'))} logical cores.</p>"
+        "<table><thead><tr><th>package</th><th>version</th></tr></thead>"
+        f"<tbody>{packages}</tbody></table>"
     )
 
 
@@ -502,8 +536,9 @@ def report_html(folder: Folder) -> str:
     ]
     return (
         "<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
-        f"<meta name=viewport content='width=device-width, initial-scale=1'><title>{_esc(folder.title)}</title>"
-        f"<style>{STYLE}</style></head><body>{''.join(sections)}<script>{SCRIPT}</script></body></html>\n"
+        "<meta name=viewport content='width=device-width, initial-scale=1'>"
+        f"<title>{_esc(folder.title)}</title><style>{STYLE}</style></head>"
+        f"<body>{''.join(sections)}<script>{SCRIPT}</script></body></html>\n"
     )
 
 

@@ -1,4 +1,6 @@
-"""Figures that rank the backends by speed: solve-latency distributions and accuracy against latency (Pareto).
+"""Figures that rank the backends by speed.
+
+Solve-latency distributions and accuracy against latency (Pareto).
 
 :func:`latency_figure` (a comparison's solve times per backend),
 :func:`pareto_figure` (tip and RCM accuracy against median solve latency)
@@ -42,7 +44,10 @@ def measured_solve_times(series: Series) -> tuple[np.ndarray, int]:
 
 
 def latency_rows(runs: Mapping[str, Series]) -> list[tuple[str, np.ndarray, int, int]]:
-    """``(name, measured times, ticks left out, ticks)`` per backend, fastest median first, all-held ones last."""
+    """``(name, measured times, ticks left out, ticks)`` per backend.
+
+    Fastest median first, all-held ones last.
+    """
     rows = [
         (name, *measured_solve_times(series), len(series["solve_us"]))
         for name, series in runs.items()
@@ -51,7 +56,9 @@ def latency_rows(runs: Mapping[str, Series]) -> list[tuple[str, np.ndarray, int,
 
 
 def latency_figure(runs: Mapping[str, Series], groups: list[Group] | None = None) -> Figure:
-    """Solve time per tick (log scale), fastest median on top; held or failed ticks left out and counted.
+    """Solve time per tick (log scale), fastest median on top.
+
+    Held or failed ticks left out and counted.
 
     A backend whose every tick held has no box, only its label.  The box
     spans the quartiles, the whiskers p1-p99; the median is written at the right.
@@ -101,7 +108,10 @@ def latency_figure(runs: Mapping[str, Series], groups: list[Group] | None = None
     ax.set_yticks(positions, labels)
     ax.set_ylim(0.4, len(rows) + 0.6)
     ax.set(
-        xlabel="solve time per tick [us] (box: quartiles, whiskers: p1-p99, red: median), fastest on top",
+        xlabel=(
+            "solve time per tick [us] (box: quartiles, whiskers: p1-p99, red: median), fastest on "
+            "top"
+        ),
         title="Solve latency",
     )
     ax.grid(True, which="both", axis="x", alpha=0.3)
@@ -109,7 +119,10 @@ def latency_figure(runs: Mapping[str, Series], groups: list[Group] | None = None
 
 
 def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
-    """Indices of the points no other point beats in both coordinates (smaller is better), by increasing x."""
+    """Indices of the points no other point beats in both coordinates, by increasing x.
+
+    Smaller is better.
+    """
     order = sorted(range(len(points)), key=lambda i: points[i])
     front, best = [], math.inf
     for i in order:
@@ -122,7 +135,10 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
 def _pareto_axes(
     ax: Axes, names: list[str], x: list[float], y: list[float], flagged: list[str], ylabel: str
 ) -> None:
-    """Points on log axes, the Pareto front joined; ``flagged[i]`` (held ticks) marks a point red."""
+    """Points on log axes, the Pareto front joined.
+
+    ``flagged[i]`` (held ticks) marks a point red.
+    """
     colours = ["#d62728" if f else "#1f77b4" for f in flagged]
     for xi, yi, bad, colour in zip(x, y, flagged, colours):
         ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=7, zorder=3)
@@ -164,7 +180,9 @@ def place_labels(
     colours: Sequence[str],
     fontsize: float = 7.5,
 ) -> None:
-    """Label every point without overlaps: each label takes the first free slot of :data:`LABEL_SLOTS`.
+    """Label every point without overlaps.
+
+    Each label takes the first free slot of :data:`LABEL_SLOTS`.
 
     Points are labelled left to right; a slot is free when the label's box
     meets no label placed before and no other point.  A label away from its
@@ -206,7 +224,10 @@ def _label(
     fontsize: float,
     **kwargs: Any,
 ) -> Any:
-    """An annotation at ``slot`` points from ``point``, left out of the layout (it stays inside the axes)."""
+    """An annotation at ``slot`` points from ``point``, left out of the layout.
+
+    It stays inside the axes.
+    """
     annotation = ax.annotate(
         text,
         point,
@@ -335,7 +356,8 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
             ax.grid(True, which="both", alpha=0.3)
             if col == 0:
                 ax.set_ylabel(
-                    f"{label}\n(clipped to {BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})"
+                    f"{label}\n(clipped to "
+                    f"{BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})"
                 )
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles += [Line2D([], [], marker=m, color="grey", ls="none") for m in markers.values()]

@@ -1,4 +1,6 @@
-"""The stress suite's report: ``stress.md``, ``stress.json``, ``floor.json`` and one figure per formulation.
+"""The stress suite's report.
+
+``stress.md``, ``stress.json``, ``floor.json`` and one figure per formulation.
 
 :func:`write_stress_report` reads the suite's compare folders
 (:mod:`qpbench.experiments.stress`) and writes
@@ -87,9 +89,13 @@ def floors(
 
 
 def markdown(table: dict[str, dict[str, dict[str, Any]]]) -> str:
-    """``stress.md``: per formulation, a row per backend and a column per scenario (:func:`cell`)."""
+    """``stress.md``: per formulation, a row per backend and a column per scenario.
+
+    Cells by :func:`cell`.
+    """
     lines = [
-        "# Stress suite: RCM max [mm] / held ticks per run (UNSAFE: RCM breach, limit violation or held tick)",
+        "# Stress suite: RCM max [mm] / held ticks per run (UNSAFE: RCM breach, limit violation or "
+        "held tick)",
         "",
     ]
     for formulation, scenarios in table.items():
@@ -240,14 +246,17 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
             ax.grid(True, which="both", axis="x", alpha=0.3)
             ax.set_yticks(list(ypos.values()), list(ypos))
     fig.suptitle(
-        f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and {tip_mm:g} mm) "
-        "and held ticks"
+        f"Stress scenarios: RCM and tip maxima (dashed: the thresholds {rcm_mm:g} mm and "
+        f"{tip_mm:g} mm) and held ticks"
     )
     return fig
 
 
 def _stress_value(summary: Mapping[str, Any], key: str) -> float | None:
-    """A stress-figure value: ``held_ticks`` falls back on ``failures``; errors are floored for the log axis."""
+    """A stress-figure value: ``held_ticks`` falls back on ``failures``.
+
+    Errors are floored for the log axis.
+    """
     if key == "held_ticks":
         return summary.get("held_ticks", summary.get("failures"))
     value = summary.get(key)

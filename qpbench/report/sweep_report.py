@@ -29,7 +29,8 @@ WORST = 5
 #: Error distributions shown: (row key, label).
 ERROR_KEYS = (
     ("tip_max_mm", "tip error, maximum [mm]"), ("rcm_max_mm", "RCM error, maximum [mm]"),
-    ("tip_rms_steady_mm", "tip error, steady RMS [mm]"), ("rcm_rms_steady_mm", "RCM error, steady RMS [mm]"),
+    ("tip_rms_steady_mm", "tip error, steady RMS [mm]"),
+    ("rcm_rms_steady_mm", "RCM error, steady RMS [mm]"),
 )  # fmt: skip
 
 
@@ -52,7 +53,9 @@ def converged(row: Row) -> bool:
 
 
 def rcm_grew(row: Row) -> bool:
-    """Whether the shaft went further from the trocar than it started, by more than the RCM threshold.
+    """Whether the shaft went further from the trocar than it started.
+
+    By more than the RCM threshold.
 
     ``rcm_max_mm > start_rcm_mm + rcm_safety_mm``: a start off the trocar
     breaches ``safe`` by itself (``docs/harness.md``); this asks whether the
@@ -103,17 +106,23 @@ STAT_COLUMNS = (
     ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
     ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
     ("failed_tick_runs", "runs w/ failed ticks", "{}"),
-    ("convergence_time_s_median", "conv. median [s]", "{:.3f}"), ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
+    ("convergence_time_s_median", "conv. median [s]", "{:.3f}"),
+    ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
     ("convergence_time_s_max", "conv. max [s]", "{:.3f}"),
-    ("tip_max_mm_median", "tip max median [mm]", "{:.2f}"), ("tip_max_mm_max", "tip max max [mm]", "{:.2f}"),
-    ("rcm_max_mm_median", "RCM max median [mm]", "{:.2f}"), ("rcm_max_mm_max", "RCM max max [mm]", "{:.2f}"),
+    ("tip_max_mm_median", "tip max median [mm]", "{:.2f}"),
+    ("tip_max_mm_max", "tip max max [mm]", "{:.2f}"),
+    ("rcm_max_mm_median", "RCM max median [mm]", "{:.2f}"),
+    ("rcm_max_mm_max", "RCM max max [mm]", "{:.2f}"),
     ("tip_rms_steady_mm_p95", "tip steady RMS p95 [mm]", "{:.4f}"),
     ("rcm_rms_steady_mm_p95", "RCM steady RMS p95 [mm]", "{:.4f}"),
 )  # fmt: skip
 
 
 def badness(row: Row) -> tuple:
-    """Sort key, worst first when reversed: crashed, not converged, failed ticks, late, large RCM excursion."""
+    """Sort key, worst first when reversed.
+
+    Crashed, not converged, failed ticks, late, large RCM excursion.
+    """
     late = row.get("convergence_time_s")
     return (
         bool(row.get("error")),
@@ -134,10 +143,14 @@ def worst(rows: list[Row], count: int = WORST) -> list[Row]:
 
 
 def reproduce_command(config: Row, row: Row) -> str:
-    """The ``qpbench run`` command that repeats the run of ``row`` (same start, backend, plant, duration)."""
+    """The ``qpbench run`` command that repeats the run of ``row``.
+
+    Same start, backend, plant, duration.
+    """
     return (
         f"qpbench run {config['scenario']} --solver {row['backend']} --seed {row['seed']} "
-        f"--duration {config['duration_s']:g} --plant {config['plant']} --formulation {config['formulation']}"
+        f"--duration {config['duration_s']:g} --plant {config['plant']} --formulation "
+        f"{config['formulation']}"
     )
 
 
@@ -158,19 +171,21 @@ def report_text(rows: list[Row], config: Row) -> str:
     """``report.md``: the configuration, the per-backend table, the figures and the worst seeds."""
     seeds = sorted({row["seed"] for row in rows})
     lines = [
-        f"# Sweep: {config['problem']} ({config['formulation']}, {config['plant']} plant, {config['duration_s']:g} s)",
+        f"# Sweep: {config['problem']} ({config['formulation']}, {config['plant']} plant, "
+        f"{config['duration_s']:g} s)",
         "",
-        f"{len(rows)} runs: {len(by_backend(rows))} backends x {len(seeds)} seeds "
-        f"({seeds[0]} .. {seeds[-1]}), scenario `{config['scenario']}` (sha256 {config['scenario_sha256'][:12]}).",
-        "A run has converged when the tip and RCM errors stay below 1 mm from some tick to the end; "
-        "steady errors are over those ticks (`docs/harness.md`).",
+        f"{len(rows)} runs: {len(by_backend(rows))} backends x {len(seeds)} seeds ({seeds[0]} .. "
+        f"{seeds[-1]}), scenario `{config['scenario']}` (sha256 {config['scenario_sha256'][:12]}).",
+        "A run has converged when the tip and RCM errors stay below 1 mm from some tick to the "
+        "end; steady errors are over those ticks (`docs/harness.md`).",
         "",
         markdown(backend_stats(rows), STAT_COLUMNS),
         "![success](sweep_success.png)\n![convergence](sweep_convergence_cdf.png)\n"
         "![errors](sweep_errors.png)\n![start](sweep_start.png)\n",
         f"## Worst seeds ({WORST} per backend)",
         "",
-        "Crashed first, then not converged, most failed ticks, latest convergence, largest RCM maximum.",
+        "Crashed first, then not converged, most failed ticks, latest convergence, largest RCM "
+        "maximum.",
         "",
     ]
     for row in worst(rows):
@@ -184,18 +199,21 @@ def report_text(rows: list[Row], config: Row) -> str:
             )
         )
         lines.append(
-            f"- {row['backend']}, seed {row['seed']}: start tip {format_cell(row.get('start_tip_mm'), '{:.1f}')} mm, "
-            f"RCM {format_cell(row.get('start_rcm_mm'), '{:.1f}')} mm; {outcome}; "
-            f"tip max {format_cell(row.get('tip_max_mm'), '{:.2f}')} mm, "
-            f"RCM max {format_cell(row.get('rcm_max_mm'), '{:.2f}')} mm, "
-            f"failed ticks {format_cell(row.get('failures'), '{}')}  \n"
-            f"  `{reproduce_command(config, row)}`"
+            f"- {row['backend']}, seed {row['seed']}: start tip "
+            f"{format_cell(row.get('start_tip_mm'), '{:.1f}')} mm, RCM "
+            f"{format_cell(row.get('start_rcm_mm'), '{:.1f}')} mm; {outcome}; tip max "
+            f"{format_cell(row.get('tip_max_mm'), '{:.2f}')} mm, RCM max "
+            f"{format_cell(row.get('rcm_max_mm'), '{:.2f}')} mm, failed ticks "
+            f"{format_cell(row.get('failures'), '{}')}  \n  `{reproduce_command(config, row)}`"
         )
     return "\n".join(lines) + "\n"
 
 
 def success_figure(rows: list[Row]) -> Figure:
-    """Bars per backend: converged, safe (if recorded), free of failed ticks, RCM not grown (:func:`rcm_grew`), in %."""
+    """Bars per backend, in %.
+
+    Converged, safe (if recorded), free of failed ticks, RCM not grown (:func:`rcm_grew`).
+    """
     stats = backend_stats(rows)
     bars = [("converged", [s["converged_pct"] for s in stats])]
     if any(s["safe_pct"] is not None for s in stats):
@@ -218,7 +236,10 @@ def success_figure(rows: list[Row]) -> Figure:
 
 
 def convergence_figure(rows: list[Row]) -> Figure:
-    """CDF of the convergence time over all runs of a backend (it ends at the converged fraction)."""
+    """CDF of the convergence time over all runs of a backend.
+
+    It ends at the converged fraction.
+    """
     fig, ax = subplots(figsize=(7, 4), layout="constrained")
     for name, group in by_backend(rows).items():
         times = np.sort(values(group, "convergence_time_s"))
@@ -259,7 +280,10 @@ def errors_figure(rows: list[Row]) -> Figure:
 
 
 def start_figure(rows: list[Row]) -> Figure:
-    """Convergence time against the initial tip error; runs that did not converge on the top line."""
+    """Convergence time against the initial tip error.
+
+    Runs that did not converge on the top line.
+    """
     fig, ax = subplots(figsize=(7, 4), layout="constrained")
     top = max([r["duration_s"] for r in rows] + [1.0])
     for i, (name, group) in enumerate(by_backend(rows).items()):
@@ -296,7 +320,9 @@ FIGURES = {
 
 
 def write_report(out: Path, rows: list[Row], config: Row) -> list[Path]:
-    """Write ``report.md``, :data:`FIGURES`, ``summary.json`` (:func:`backend_stats`) and ``report.html``.
+    """Write ``report.md``, :data:`FIGURES`, ``summary.json`` and ``report.html``.
+
+    ``summary.json`` by :func:`backend_stats`.
 
     Every file atomically; ``report.html`` is :func:`qpbench.report.html.write_report` of the folder
     (its summary table is ``summary.json``).  Returns the paths.

@@ -1,4 +1,6 @@
-"""The tables a user reads, defined once: the comparison's columns, formats and marks, and ``summary.*``.
+"""The tables a user reads, defined once.
+
+The comparison's columns, formats and marks, and ``summary.*``.
 
 :data:`TABLE_COLUMNS` is the full table (``summary.md``, ``report.html``),
 :data:`TERMINAL_COLUMNS` the one a terminal shows at 80 columns; cells are

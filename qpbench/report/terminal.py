@@ -1,4 +1,7 @@
-"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings a user must read."""
+"""What the terminal shows.
+
+Progress bars, the comparison table (80 columns), the warnings a user must read.
+"""
 
 from __future__ import annotations
 
@@ -49,7 +52,10 @@ def stop(bar: Progress) -> None:
 
 
 def comparison_progress(bar: Progress, parallel: bool) -> Callable[[str, float, int, int], None]:
-    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``: a row per run, or one row for a pool."""
+    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``.
+
+    A row per run, or one row for a pool.
+    """
     rows: dict[str, TaskID] = {}
 
     def update(label: str, fraction: float, done: int, total: int) -> None:
@@ -74,8 +80,9 @@ def show_folder(
     print_warnings(summaries)
     if left_out:
         console.print(
-            f"[yellow]left out of the summary, recorded with another configuration than {out}/config.json: "
-            f"{', '.join(left_out)} (redo them, or choose another --out)[/yellow]"
+            "[yellow]left out of the summary, recorded with another configuration than "
+            f"{out}/config.json: {', '.join(left_out)} (redo them, or choose another "
+            "--out)[/yellow]"
         )
     console.print(
         f"results in {out}/ (full table: {out / 'summary.md'}, report: {out / 'report.html'})"
@@ -83,7 +90,10 @@ def show_folder(
 
 
 def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
-    """The terminal's comparison table (:data:`qpbench.report.tables.TERMINAL_COLUMNS`), readable at 80 columns."""
+    """The terminal's comparison table, readable at 80 columns.
+
+    Its columns: :data:`qpbench.report.tables.TERMINAL_COLUMNS`.
+    """
     notes = "\n".join(tables.terminal_notes(summaries)) or None
     table = Table(
         title=title, caption=notes, box=None, pad_edge=False, header_style="bold"

@@ -84,7 +84,9 @@ class Clip:
 
 
 def gl_context(width: int, height: int) -> Any:
-    """An OpenGL context for off-screen rendering: EGL, or what ``MUJOCO_GL`` names (``osmesa``, ``glfw``).
+    """An OpenGL context for off-screen rendering.
+
+    EGL, or what ``MUJOCO_GL`` names (``osmesa``, ``glfw``).
 
     Raises :class:`RenderingUnavailable` with the reason if it cannot be made.
     """
@@ -149,7 +151,9 @@ def scene_model(problem: Problem, width: int, height: int) -> mujoco.MjModel:
 
 
 def sky_gradient(width: int, height: int) -> np.ndarray:
-    """A light-blue vertical gradient, bottom row first (OpenGL's order), painted where nothing was drawn.
+    """A light-blue vertical gradient, painted where nothing was drawn.
+
+    Bottom row first (OpenGL's order).
 
     MuJoCo's skybox would do it, but costs several times a frame's
     rendering on a CPU (Mesa llvmpipe); so do shadows and reflections, which are off.
@@ -171,7 +175,10 @@ def default_camera(problem: Problem) -> mujoco.MjvCamera:
 
 
 def close_up_camera(problem: Problem) -> mujoco.MjvCamera:
-    """A free camera close to the desired path (its centre), from above the front: the tracking itself."""
+    """A free camera close to the desired path (its centre), from above the front.
+
+    It shows the tracking itself.
+    """
     X_d = np.array([problem.target(t)[0] for t in np.linspace(0.0, problem.duration, 50)])
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -306,7 +313,10 @@ def add_sphere(
 def add_disc(
     scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: Sequence[float]
 ) -> None:
-    """Append a thin horizontal disc (the body wall around the trocar) to ``scene`` (if it has room)."""
+    """Append a thin horizontal disc to ``scene`` (if it has room).
+
+    The disc is the body wall around the trocar.
+    """
     if scene.ngeom >= scene.maxgeom:
         return
     mujoco.mjv_initGeom(
@@ -343,7 +353,10 @@ def frame_ticks(n_ticks: int, dt: float, fps: float, duration: float) -> np.ndar
 
 
 def panel(renderer: PanelRenderer, clip: Clip, k: int, path_step: int) -> np.ndarray:
-    """The panel of ``clip`` at tick ``k``: robot, trocar, desired path, target, tip trace, errors."""
+    """The panel of ``clip`` at tick ``k``.
+
+    Robot, trocar, desired path, target, tip trace, errors.
+    """
     rcm = renderer.problem.rcm
 
     def extras(scene: mujoco.MjvScene) -> None:
@@ -371,7 +384,10 @@ def render_frames(
     height: int,
     progress: Callable[[float], None] | None = None,
 ) -> Iterator[np.ndarray]:
-    """The video's frames: the clips' panels side by side (height x (len(clips) width) x 3, uint8)."""
+    """The video's frames: the clips' panels side by side.
+
+    height x (len(clips) width) x 3, uint8.
+    """
     renderer = PanelRenderer(problem, width, height)
     try:
         n = min(len(c.t) for c in clips)
@@ -415,7 +431,10 @@ def check_output(path: Path) -> Path:
 
 
 def write_video(path: Path, frames: Iterator[np.ndarray], fps: float) -> Path:
-    """Encode ``frames`` into ``path`` (``.mp4``: H.264 yuv420p by imageio-ffmpeg; ``.gif``: Pillow), atomically."""
+    """Encode ``frames`` into ``path``, atomically.
+
+    ``.mp4``: H.264 yuv420p by imageio-ffmpeg; ``.gif``: Pillow.
+    """
     path = check_output(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)

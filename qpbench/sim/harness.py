@@ -114,7 +114,10 @@ class _Series:
 
     @staticmethod
     def bytes_per_tick(nq: int) -> int:
-        """Bytes that one tick of a run of ``nq`` joints allocates in the series (views not counted)."""
+        """Bytes that one tick of a run of ``nq`` joints allocates in the series.
+
+        Views not counted.
+        """
         one = _Series(1, nq, 1.0)
         return sum(
             a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray) and a.base is None
@@ -193,7 +196,9 @@ def baseline_mu_mean(
     duration: float | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> float | None:
-    """Mean manipulability of ``backend`` on ``problem`` with h0 = 0: the reference of ``mu_gain_pct``.
+    """Mean manipulability of ``backend`` on ``problem`` with h0 = 0.
+
+    The reference of ``mu_gain_pct``.
 
     The closed loop of :func:`run` on :func:`without_manipulability` of the
     problem.  Combine it with the summary of the h0 > 0 run with
@@ -328,7 +333,9 @@ def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
 def _solve(
     problem: Problem, backend: Backend, q: np.ndarray, t: float, dt: float, qdot_prev: np.ndarray
 ) -> tuple[StepResult, float | None]:
-    """The backend's tick at the state (:meth:`~qpbench.backends.base.Backend.tick`): the step and mu.
+    """The backend's tick at the state: the step and mu.
+
+    See :meth:`~qpbench.backends.base.Backend.tick`.
 
     ``qdot_prev`` is the command applied last period (the acceleration bounds
     start from it).  A tick returns its failures; an exception from one is a
@@ -359,7 +366,10 @@ def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepRe
 
 
 def _refusal(step: StepResult, bound: np.ndarray) -> StepResult:
-    """:func:`_checked` in numpy, for any qdot: a failed step saying why, or ``step`` if it is fine."""
+    """:func:`_checked` in numpy, for any qdot.
+
+    A failed step saying why, or ``step`` if it is fine.
+    """
     nq = bound.size
     if np.shape(step.qdot) != (nq,):
         return failed(
@@ -370,7 +380,10 @@ def _refusal(step: StepResult, bound: np.ndarray) -> StepResult:
     if not np.isfinite(step.qdot).all():
         return failed("non-finite qdot", step.solve_time_us, nq)
     j = int(np.argmax(np.abs(step.qdot) / bound))
-    reason = f"qdot beyond {COMMAND_LIMIT:g}x the velocity limit (joint {j + 1}: {step.qdot[j]:.3g} rad/s)"
+    reason = (
+        f"qdot beyond {COMMAND_LIMIT:g}x the velocity limit (joint {j + 1}: {step.qdot[j]:.3g} "
+        "rad/s)"
+    )
     return failed(reason, step.solve_time_us, nq)
 
 
@@ -391,7 +404,9 @@ def _resolve_problem(problem: str | Path | Problem, formulation: str | None, see
 
 
 def run_ticks(problem: Problem, duration: float | None = None) -> int:
-    """Control ticks of a run of ``duration`` s (default: the scenario's), checked before anything is allocated.
+    """Control ticks of a run of ``duration`` s, checked before anything is allocated.
+
+    ``duration`` defaults to the scenario's.
 
     Raises ``ValueError`` naming the duration (the scenario file's key when
     it is the scenario's) if it is not a finite number of at least one
@@ -411,8 +426,8 @@ def run_ticks(problem: Problem, duration: float | None = None) -> int:
     if n * per_tick > MAX_SERIES_BYTES:
         most = MAX_SERIES_BYTES // per_tick
         raise ValueError(
-            f"{where}: {duration:g} s is {n:.3g} ticks of {problem.dt:g} s, whose series would take "
-            f"{n * per_tick / 2**30:.3g} GiB; the limit is {MAX_SERIES_BYTES / 2**30:g} GiB "
+            f"{where}: {duration:g} s is {n:.3g} ticks of {problem.dt:g} s, whose series would "
+            f"take {n * per_tick / 2**30:.3g} GiB; the limit is {MAX_SERIES_BYTES / 2**30:g} GiB "
             f"(qpbench.sim.harness.MAX_SERIES_BYTES), {most} ticks = {most * problem.dt:.0f} s here"
         )
     return n

@@ -1,4 +1,6 @@
-"""The metrics of a closed-loop run, from its per-tick series (``docs/harness.md`` defines every key).
+"""The metrics of a closed-loop run, from its per-tick series.
+
+``docs/harness.md`` defines every key.
 
 :func:`metrics` turns the series that :func:`qpbench.sim.harness.simulate`
 recorded into the summary: tip and RCM errors (|E_end|, |E_rcm| of (2)),
@@ -57,12 +59,18 @@ ID_KEYS = ("problem", "backend", "formulation", "plant", "duration_s", "seed", "
 
 
 def mu_gain_pct(mu_mean: float | None, baseline: float | None) -> float | None:
-    """``100 (mu_mean / baseline - 1)``: the manipulability gained by h0; None without both means."""
+    """``100 (mu_mean / baseline - 1)``: the manipulability gained by h0.
+
+    None without both means.
+    """
     return 100.0 * (mu_mean / baseline - 1.0) if baseline and mu_mean is not None else None
 
 
 def with_mu_gain(summary: dict[str, Any], baseline: float | None) -> dict[str, Any]:
-    """``summary`` (of :func:`run`) with ``mu_gain_pct`` against :func:`baseline_mu_mean`'s ``baseline``."""
+    """``summary`` (of :func:`run`) with ``mu_gain_pct``.
+
+    Against :func:`baseline_mu_mean`'s ``baseline``.
+    """
     return {**summary, "mu_gain_pct": json_ready(mu_gain_pct(summary["mu_mean"], baseline))}
 
 
@@ -129,7 +137,10 @@ def tip_error_mm(rec: _Series) -> np.ndarray:
 
 
 def rcm_error_mm(rec: _Series, problem: Problem) -> np.ndarray:
-    """``|E_rcm|`` of (2) (:func:`qpbench.model.kinematics.rcm_cross` over d) at the measured wrist and tip, per tick, in mm."""
+    """``|E_rcm|`` of (2) at the measured wrist and tip, per tick, in mm.
+
+    :func:`qpbench.model.kinematics.rcm_cross` over d.
+    """
     return (
         1e3
         * np.linalg.norm(rcm_cross(problem.rcm, rec.wrist, rec.tip, xp=np), axis=1)

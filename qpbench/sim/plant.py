@@ -106,8 +106,8 @@ def physics_steps(dt: float, physics_dt: float) -> int:
     steps = round(dt / physics_dt)
     if steps < 1 or abs(steps * physics_dt - dt) > _RATIO_TOL * dt:
         raise ValueError(
-            f"[controller] physics_dt = {physics_dt:g} s must divide the control period dt = {dt:g} s "
-            "into an integer number of physics steps"
+            f"[controller] physics_dt = {physics_dt:g} s must divide the control period dt = "
+            f"{dt:g} s into an integer number of physics steps"
         )
     return steps
 
@@ -154,7 +154,9 @@ class Plant:
             self.sensor.reset()
 
     def measure(self, q: np.ndarray) -> np.ndarray:
-        """What the controller reads of the true joint angles ``q``: ``q`` itself (no copy) without ``[sensor]``.
+        """What the controller reads of the true joint angles ``q``.
+
+        ``q`` itself (no copy) without ``[sensor]``.
 
         With a ``[sensor]`` section, a new array of encoder readings
         (:class:`qpbench.model.effects.Sensor`); call it once per tick, in order:
@@ -167,7 +169,10 @@ class Plant:
         raise NotImplementedError
 
     def read_state(self, out: np.ndarray) -> None:
-        """Copy the measured ``[q; qdot]`` into ``out`` (2 nq floats, contiguous) in one MuJoCo call."""
+        """Copy the measured ``[q; qdot]`` into ``out`` in one MuJoCo call.
+
+        2 nq floats, contiguous.
+        """
         mujoco.mj_getState(self.model, self.data, out, _STATE)
 
     def body_positions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -317,7 +322,10 @@ class MujocoPlant(Plant):
         self.qd_ref[:] = qdot_cmd
 
     def _nominal_state(self) -> None:
-        """M and the bias of the nominal model at the measured state, on the feedforward's ``MjData``."""
+        """M and the bias of the nominal model at the measured state.
+
+        On the feedforward's ``MjData``.
+        """
         model, data = self._nominal
         data.qpos[:], data.qvel[:] = self.q, self.qdot
         mujoco.mj_fwdPosition(model, data)
@@ -354,7 +362,10 @@ def _check_joints(model: mujoco.MjModel, problem: Problem) -> None:
 
 
 def joint_gains(values: object, n: int, key: str) -> np.ndarray:
-    """``[controller] key`` as ``n`` finite non-negative joint gains; ``ValueError`` naming the key otherwise."""
+    """``[controller] key`` as ``n`` finite non-negative joint gains.
+
+    ``ValueError`` naming the key otherwise.
+    """
     if values is None:
         raise ValueError(
             f"[controller] {key}: the dynamic plant needs joint gains; the robot data gives none, "

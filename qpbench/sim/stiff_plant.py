@@ -1,4 +1,6 @@
-"""The stiff plant: the LWR4+'s stiffest joint impedance, for the plant floors (``docs/harness.md``, *Stiff plant*).
+"""The stiff plant: the LWR4+'s stiffest joint impedance, for the plant floors.
+
+See ``docs/harness.md``, *Stiff plant*.
 
 :class:`StiffPlant` is the MuJoCo plant (:class:`qpbench.sim.plant.MujocoPlant`)
 with every joint at :data:`STIFF_KP` (5000 Nm/rad, ``max_stiffness`` of the

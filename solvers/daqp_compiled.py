@@ -58,6 +58,7 @@ class DaqpCompiled(CompiledBackend):
     def _solved(self) -> tuple[StepResult, float]:
         """The StepResult of a solved tick, read from the controller's buffers, and mu."""
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         info = tick.info()
         x = tick.x.copy()
         extras: dict[str, Any] = {
@@ -87,6 +88,7 @@ class DaqpCompiled(CompiledBackend):
         Worded as the Python path words it.
         """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         n, m = tick.n, tick.m
         if info.reason in ct.BEFORE_DAQP:
             reason = (
@@ -135,11 +137,13 @@ class DaqpCompiled(CompiledBackend):
     def solve(self, inst: "Instance", dt: float) -> StepResult:
         """The compiled solve of a given instance (same checks, warm start and status rule)."""
         if self._tick is None:
+            assert self._fallback is not None  # reset() makes it wherever the tick is None
             return self._fallback.solve(inst, dt)
         reason = solution.check_instance(inst)
         if reason:
             return failed(f"{self.name}: {reason}")
         if inst.P.shape[0] != self._tick.n or inst.qp_data().size != self._tick.data.size:
+            assert self.problem is not None  # the tick was built at reset()
             return failed(
                 f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} "
                 f"rows, not those of the compiled {self.problem.formulation} tick"

@@ -84,6 +84,7 @@ class DaqpHqpCompiled(CompiledBackend):
         Read by C's rule.
         """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         info = tick.info()
         x = tick.x.copy()
         extras = {
@@ -114,6 +115,7 @@ class DaqpHqpCompiled(CompiledBackend):
         By :func:`qpbench.backends.hierarchy.step_result` (they must agree).
         """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         inst = tick.instance()
         if info.reason in ct.BEFORE_DAQP:
             reason = check_instance(inst) or f"data refused (reason {info.reason})"
@@ -148,8 +150,10 @@ class DaqpHqpCompiled(CompiledBackend):
         Its ``hierarchy`` formulation's data at the same state.
         """
         if self._tick is None:
+            assert self._fallback is not None  # reset() makes it wherever the tick is None
             return self._fallback.solve(inst, dt)
         if inst.formulation != "hierarchy" or inst.P.shape[0] != self._tick.n:
+            assert self._target is not None  # the tick was built at reset()
             inst = self._target.instance(inst.q_state, inst.t, inst.qdot_prev)
         reason = check_instance(inst)
         if reason:

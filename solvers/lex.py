@@ -119,7 +119,7 @@ def lex_class(inner_name: str, inner: "Factory") -> type[Lexicographic]:
         raise ValueError(
             f"backend {name!r}: {inner_name!r} has a setting {clash[0]!r} of the cascade's own"
         )
-    attributes = {
+    attributes: dict[str, Any] = {
         "name": name,
         "inner": staticmethod(inner),
         "defaults": {**OWN, **inner_defaults},

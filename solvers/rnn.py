@@ -199,7 +199,9 @@ class RNN(neural.NeuralBackend):
         if self.settings["weights"] == "table1":
             self._table1 = replace(problem, weights=table1_weights(problem.weights))
         if self.settings["integrator"] == "euler":
-            m, n = problem.qp.spans["A"][2]
+            shape = problem.qp.spans["A"][2]
+            assert shape is not None  # A is a matrix
+            m, n = shape
             self._compiled_euler(n, m)
 
     def _system(self, inst: "Instance") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

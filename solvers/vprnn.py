@@ -144,6 +144,7 @@ class VPRNN(neural.NeuralBackend):
     ) -> tuple[network.Rhs, network.Rhs]:
         """Right-hand side zdot of (29) along W(t) = W0 + (t - t0) Wdot, and its Jacobian."""
         W_dot, l_dot, gain = self.W_dot, self.l_dot, self.gain
+        assert W_dot is not None and l_dot is not None  # set by _advance before it integrates
         lo, hi = self.settings["delta_minus"], self.settings["delta_plus"]
 
         def rhs(t: float, z: np.ndarray) -> np.ndarray:

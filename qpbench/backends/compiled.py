@@ -71,9 +71,10 @@ class CompiledBackend(Backend):
         Set its constants, drop the warm start.
         """
         super().reset(problem, q)
-        if self._source is not problem:
-            self._source, self._target = problem, self.tick_problem(problem)
         target = self._target
+        if self._source is not problem or target is None:  # target is None only before _source
+            target = self.tick_problem(problem)
+            self._source, self._target = problem, target
         if self._built_for is not target.qp:
             self._tick, self._built_for = ct.load_tick(target, self.flavour), target.qp
             if self._tick is not None:
@@ -109,7 +110,11 @@ class CompiledBackend(Backend):
         A failure is a failed step, never an exception.
         """
         tick = self._tick
-        target = self._target if problem is self._source else self.tick_problem(problem)
+        target = (
+            self._target
+            if problem is self._source and self._target is not None
+            else self.tick_problem(problem)
+        )
         if tick is None:
             return self._python_tick(target, q, t, dt, qdot_prev)
         if getattr(q, "shape", None) != tick.shape and np.shape(q) != tick.shape:
@@ -129,6 +134,7 @@ class CompiledBackend(Backend):
             inst = problem.instance(q, t, qdot_prev)
         except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
             return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
+        assert self._fallback is not None  # reset() makes it wherever the tick is None
         return self._fallback.step(inst, dt), inst.mu
 
     def _not_solved(
@@ -138,15 +144,17 @@ class CompiledBackend(Backend):
 
         Worded by the Python path that would have reached the same verdict.
         """
-        info = self._tick.info()
+        tick = self._tick
+        assert tick is not None  # called after a compiled tick
+        info = tick.info()
         if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
             try:
                 problem.instance(q, t, qdot_prev)
             except Exception as exc:  # noqa: BLE001
-                return failed(f"instance: {type(exc).__name__}: {exc}", nq=self._tick.nq), None
+                return failed(f"instance: {type(exc).__name__}: {exc}", nq=tick.nq), None
             return failed(
                 f"instance: the state is invalid (compiled tick reason {info.reason})",
-                nq=self._tick.nq,
+                nq=tick.nq,
             ), None
         return self._classified(info), info.mu
 
@@ -163,5 +171,7 @@ class CompiledBackend(Backend):
 
     def _compiled_solve(self, inst: "Instance") -> StepResult:
         """The C solve of an instance of the tick's own problem (:meth:`solve` checks it first)."""
-        status = self._tick.solve(inst.qp_data(), certified=inst.certified())
-        return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())
+        tick = self._tick
+        assert tick is not None  # solve() calls it only with a compiled tick
+        status = tick.solve(inst.qp_data(), certified=inst.certified())
+        return self._solved()[0] if status == ct.SOLVED else self._classified(tick.info())

@@ -20,7 +20,7 @@ sources for a loop without Python (``docs/deploy.md``).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from qpbench.backends.base import StepResult
 from qpbench.backends.registry import backend as make_backend
 
 if TYPE_CHECKING:
+    from qpbench.backends.compiled import CompiledBackend
     from qpbench.model.problem import Problem
 
 #: Solvers with a compiled tick, and the backend that runs it (``daqp-hqp``: the strict hierarchy).
@@ -60,7 +61,10 @@ class Controller:
                 f"no compiled tick for solver {solver!r}; available: {', '.join(COMPILED)}"
             )
         self.problem = problem
-        self.backend = make_backend(COMPILED[solver], preset=preset, options=options)
+        # COMPILED names compiled backends only
+        self.backend = cast(
+            "CompiledBackend", make_backend(COMPILED[solver], preset=preset, options=options)
+        )
         self.backend.reset(problem, problem.q0.copy())
         self.mu: float | None = None
         self._command = np.zeros(problem.nq)

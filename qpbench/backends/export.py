@@ -82,6 +82,7 @@ def makefile(template: str, flavour: Flavour, daqp: DaqpLocation) -> str:
     Python are met by linking libpython (``docs/deploy.md``; ``make DAQP_SRC=``
     compiles DAQP's own sources instead).
     """
+    include: Path | str | None
     if flavour is QP_TICK:
         include, lib, ldlibs = daqp.include, daqp.lib, "-L$(DAQP_LIB) -ldaqp -Wl,-rpath,$(DAQP_LIB)"
         release, origin = "casadi's DAQP (0.5)", f"casadi's, {daqp.lib}"

@@ -208,6 +208,8 @@ def level_instance(inst: Instance, qp: LevelQP, level: str) -> Instance:
     The kinematic fields are those of ``inst``; x starts with qdot, so the
     backend's ``qdot = x[:nq]`` is the level's qdot.
     """
+    # level_problem sets all four
+    assert qp.A is not None and qp.b is not None and qp.lb is not None and qp.ub is not None
     return Instance(
         formulation=f"lexicographic:{level}",
         t=inst.t,
@@ -311,6 +313,7 @@ def level_qp(
     """
     if level == "rcm":
         return rcm_level(t, eps)
+    assert anchor is not None  # every level after the first has the previous level's qdot
     if level == "tip":
         return tip_level(t, anchor, eps)
     return manipulability_level(t, anchor, weights["h0"], weights["h1"], eps)

@@ -49,14 +49,14 @@ import fnmatch
 import importlib
 import importlib.metadata
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable
 
 from qpbench.backends.base import Backend
 
-Factory = Callable[..., Backend]
+Factory = type[Backend]
 #: ``factory_for(name, registry)`` of a solver module: the factory of a backend ``name`` made on
 #: demand.
 Maker = Callable[[str, "Registry"], Factory]
@@ -156,13 +156,12 @@ def declaration(path: Path) -> Declaration:
     """
     values: dict[str, Any] = {}
     for node in ast.parse(path.read_text(), filename=str(path)).body:
-        targets = (
-            node.targets
-            if isinstance(node, ast.Assign)
-            else [node.target]
-            if isinstance(node, ast.AnnAssign)
-            else []
-        )
+        if isinstance(node, ast.Assign):
+            targets = node.targets
+        elif isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        else:
+            continue
         for target in targets:
             if (
                 isinstance(target, ast.Name)
@@ -207,9 +206,7 @@ def folder_sources(folder: Path, package: str) -> list[Source]:
     """The modules ``folder/*.py`` (except ``_*.py``) of the importable package ``package``."""
     paths = [path for path in sorted(Path(folder).glob("*.py")) if not path.name.startswith("_")]
     return [
-        Source(
-            declaration(path), lambda stem=path.stem: importlib.import_module(f"{package}.{stem}")
-        )
+        Source(declaration(path), partial(importlib.import_module, f"{package}.{path.stem}"))
         for path in paths
     ]
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -140,6 +140,13 @@ class Residuals:
         return float(out[0]), float(out[1]), float(out[2])
 
 
+#: What :func:`step_result` computes ``(r_p, r_d, gap)`` of an answer with: a :class:`Residuals`,
+#: or a function returning figures measured elsewhere (the compiled tick's).
+ResidualFunction = Callable[
+    ["Instance", np.ndarray, "np.ndarray | None", "np.ndarray | None"], tuple[float, float, float]
+]
+
+
 def packed_residual_function(n: int, m: int) -> ca.Function:
     """:func:`qpbench.model.qp.build_residual_function` with P, q, A, b, lb, ub as one input.
 
@@ -178,7 +185,7 @@ def step_result(
     solve_time_us: float,
     name: str,
     info: dict[str, Any] | None = None,
-    residuals: Residuals | None = None,
+    residuals: ResidualFunction | None = None,
 ) -> StepResult:
     """Residuals and status of a solver's answer, as a :class:`StepResult`.
 

@@ -1,7 +1,5 @@
 """``python -m qpbench.cli``: the ``qpbench`` command."""
 
-import sys
-
 from qpbench.cli import main
 
-sys.exit(main())
+main()  # click exits with the command's status

@@ -490,7 +490,8 @@ def sweep(
     from qpbench.experiments.executors import ClusterError
     from qpbench.report.sweep_report import STAT_COLUMNS, backend_stats
 
-    counts, bar, rows = {"crashed": 0, "failed": 0}, progress_bar(), []
+    counts, bar = {"crashed": 0, "failed": 0}, progress_bar()
+    rows: list[TaskID] = []
 
     def advance(result: dict[str, Any] | None, done: int, total: int) -> None:
         if (

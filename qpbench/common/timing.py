@@ -35,8 +35,8 @@ def percentiles(values: Sequence[float] | np.ndarray, qs: Sequence[float]) -> li
 
     None for each if none is finite.
     """
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if not values.size:
+    array = np.asarray(values, dtype=float)
+    finite = array[np.isfinite(array)]
+    if not finite.size:
         return [None] * len(qs)
-    return [float(v) for v in np.percentile(values, qs)]
+    return [float(v) for v in np.percentile(finite, qs)]

@@ -53,6 +53,7 @@ def reason(run: Mapping[str, Any], record: Mapping[str, Any] | None) -> str:
         return "no floor recorded" if not run.get("error") else "run crashed"
     if what == "safe":
         return f"safe (RCM max {_mm(run.get('rcm_max_mm'))})"
+    assert record is not None  # verdict() says "controller" or "plant" only with a record
     kin = record["kinematic"]
     if what == "controller":
         return "unsafe on the kinematic plant too: " + ", ".join(_faults(kin))
@@ -118,7 +119,7 @@ def scenario_summary(
     ``dynamic`` (the closed-loop runs themselves), and each floor run of
     :data:`PARTS`; ``floor_runs`` says over which runs.
     """
-    rows = {}
+    rows: dict[str, dict[str, Any]] = {}
     for run in runs:
         record = records.get(run["backend"])
         rows[run["backend"]] = {
@@ -136,8 +137,8 @@ def scenario_summary(
     floors = {"dynamic": _smallest(rows[name]["rcm_max_mm"] for name in chosen)}
     for part in PARTS:
         floors[part] = _smallest((rows[name][part] or {}).get("rcm_max_mm") for name in chosen)
-    counts = collections.Counter(row["verdict"] for row in rows.values())
-    counts = {v: counts[v] for v in VERDICTS}
+    tally = collections.Counter(row["verdict"] for row in rows.values())
+    counts = {v: tally[v] for v in VERDICTS}
     stiff = next((r["stiff"] for r in records.values() if r.get("stiff")), None)
     return files.json_ready(
         {

@@ -166,7 +166,9 @@ def compare(
     folder = folders.ResultFolder(out, config_of(setup, title, seed, mu_gain))
     with (
         folder.open(rerun) as opened,
-        executors.executor(jobs, scheduler, [opened.lock.fd]) as pool,
+        executors.executor(
+            jobs, scheduler, [opened.lock.fd] if opened.lock.fd is not None else []
+        ) as pool,
     ):
         record_environment(out)
         outcome = Comparison(out=out, config=folder.config)
@@ -196,6 +198,8 @@ def _previous_order(out: Path, name: str, seed: int, default: int) -> int:
     Redoing one run keeps its row.
     """
     record = folders.read_record(out, name, seed)
+    if record is None:
+        return default
     try:
         return int(record["order"])
     except (KeyError, TypeError, ValueError):

@@ -52,7 +52,7 @@ def environment() -> dict[str, Any]:
 
     None where not installed.
     """
-    versions = {}
+    versions: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
             versions[name] = metadata.version(name)

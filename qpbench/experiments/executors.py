@@ -23,7 +23,7 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 
 #: Seconds to wait for an existing Dask scheduler before giving up.
@@ -107,7 +107,8 @@ class LocalPool:
                 busy[worker.conn] = worker.give(pending.popleft())
             while busy:
                 for conn in multiprocessing.connection.wait(list(busy)):
-                    worker = busy.pop(conn)
+                    # wait() returns some of the connections it is given
+                    worker = busy.pop(cast(multiprocessing.connection.Connection, conn))
                     yield worker.take()
                     if not worker.alive:
                         worker = _Worker(function, self.inherited)

@@ -256,7 +256,8 @@ def compute(
     """
     folders = [Path(f) for f in folders]
     with ExitStack() as locks:
-        fds = [locks.enter_context(FolderLock(folder)).fd for folder in folders]
+        held = [locks.enter_context(FolderLock(folder)) for folder in folders]
+        fds = [lock.fd for lock in held if lock.fd is not None]  # entered: every fd is set
         tasks = [task for folder in folders for task in pending(folder, settings)]
         written = []
         pool = LocalPool(max(1, min(jobs, len(tasks))), fds)

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import qpsolvers
@@ -100,11 +100,11 @@ def model_evaluator(problem: Problem) -> FlatEvaluator:
 def _median_p99(values: list[float] | np.ndarray) -> tuple[float, float]:
     """Median and 99th percentile of the finite ``values`` (NaN, NaN if none is)."""
     median, p99 = percentiles(values, (50, 99))
-    return (math.nan, math.nan) if median is None else (median, p99)
+    return (math.nan, math.nan) if median is None or p99 is None else (median, p99)
 
 
 def _row(
-    name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarray]
+    name: str, failed_pct: float, pieces: Mapping[str, list[float] | np.ndarray]
 ) -> dict[str, Any]:
     """A table row: median and p99 of each timed piece (NaN where a piece was not measured)."""
     row: dict[str, Any] = {"backend": name, "failed_pct": failed_pct}

@@ -254,9 +254,11 @@ def longest_first(tasks: list[Task], out: Path) -> list[Task]:
 def _previous_seconds(out: Path, backend: str, seed: int) -> float:
     """``ticks x tick_us_median`` (s) of the run recorded in ``out``; inf if there is none."""
     record = folders.read_record(out, backend, seed)
+    if record is None:
+        return math.inf
     try:
         return record["ticks"] * record["tick_us_median"] * 1e-6
-    except (KeyError, TypeError):  # no record, a crash record
+    except (KeyError, TypeError):  # a crash record
         return math.inf
 
 

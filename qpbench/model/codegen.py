@@ -65,6 +65,13 @@ class FlatEvaluator:
             name: (start, start + r * c, None if c == 1 else (r, c))
             for name, (r, c), start in zip(self.names, self.shapes, self.offsets)
         }
+        #: Compiled ticks built on this function, by flavour name (set by
+        #: :func:`qpbench.backends.compiled_tick.build`).
+        self.tick_libraries: dict[str, Path] = {}
+
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:  # pragma: no cover - abstract
+        """Evaluate at ``inputs``; returns :attr:`out` (overwritten by the next call)."""
+        raise NotImplementedError
 
 
 def span_view(flat: np.ndarray, span: tuple[int, int, tuple[int, int] | None]) -> np.ndarray:
@@ -106,7 +113,7 @@ class CompiledFunction(FlatEvaluator):
             0,
         )
 
-    def __call__(self, *inputs: np.ndarray) -> np.ndarray:
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:
         """Evaluate; returns :attr:`out` (overwritten by the next call: copy it to keep it)."""
         for buffer, value in zip(self.inputs, inputs):
             buffer[:] = value
@@ -118,7 +125,7 @@ class CompiledFunction(FlatEvaluator):
 class SXFunction(FlatEvaluator):
     """Fallback evaluator in CasADi's virtual machine, with the same interface."""
 
-    def __call__(self, *inputs: np.ndarray) -> np.ndarray:
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:
         values = self.function(*inputs)
         values = values if isinstance(values, (list, tuple)) else [values]
         for v, start, end in zip(values, self.offsets[:-1], self.offsets[1:]):

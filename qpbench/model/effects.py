@@ -69,7 +69,9 @@ class Disturbance:
         """
         if not spec:
             return None
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()}
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()
+        }
         return cls(**values)
 
     def force(self, t: float) -> np.ndarray:
@@ -144,7 +146,10 @@ class ModelError:
         """The ``[model_error]`` section (validated); None if it is empty."""
         if not spec:
             return None
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()
+        }
+        return cls(**values)
 
     def per_joint(self, name: str, nq: int) -> np.ndarray:
         """``friction`` or ``damping`` as ``nq`` values."""

@@ -171,9 +171,10 @@ def self_motion(
     for tip in tips:
         k = kin(q, rcm)
         null = null_space(np.vstack([k["J_T"], k["J_rcm"]]))
-        q = solve_onto(kin, q + null @ (null.T @ delta) / len(tips), rcm, tip)
-        if q is None:
+        moved = solve_onto(kin, q + null @ (null.T @ delta) / len(tips), rcm, tip)
+        if moved is None:
             return None
+        q = moved
     return q
 
 
@@ -247,9 +248,10 @@ def _check(spec: InitialSection, kin: Kinematics, where: str) -> None:
         raise ScenarioError(f"{where} {given[0]}: only used with random_pose = true")
     if len(given) == 1:
         raise ScenarioError(f"{where} {given[0]}: give both insertion_min and insertion_max")
-    if given and spec.insertion_min > spec.insertion_max:
+    low, high = spec.insertion_min, spec.insertion_max  # both given, or neither, from here
+    if low is not None and high is not None and low > high:
         raise ScenarioError(f"{where} insertion_min: larger than insertion_max")
-    if given and spec.insertion_max >= kin.d:
+    if high is not None and high >= kin.d:
         raise ScenarioError(
             f"{where} insertion_max: must be shorter than the shaft ({kin.d:.3f} m)"
         )

@@ -43,10 +43,10 @@ class Kinematics:
     d: float
     nq: int
 
-    def __call__(self, q: np.ndarray, r_rcm: np.ndarray) -> dict[str, np.ndarray]:
-        """Evaluate every output at ``q`` for the trocar ``r_rcm`` (a dict of arrays)."""
+    def __call__(self, q: np.ndarray, r_rcm: np.ndarray) -> dict[str, Any]:
+        """Evaluate every output at ``q`` for the trocar ``r_rcm`` (arrays, ``mu`` a float)."""
         values = self.function(np.asarray(q, float), np.asarray(r_rcm, float))
-        out = {name: np.array(v) for name, v in zip(OUTPUTS, values)}
+        out: dict[str, Any] = {name: np.array(v) for name, v in zip(OUTPUTS, values)}
         for name in ("tip", "wrist", "E_rcm"):
             out[name] = out[name].ravel()
         out["mu"] = float(out["mu"][0, 0])

@@ -117,7 +117,7 @@ def write_outputs(
     out: Path, rows: list[dict[str, Any]], test_set: list[TestInstance], meta: dict[str, Any]
 ) -> None:
     """``bench.csv``, ``aggregate.json``, ``report.md`` and the exported instances in ``out``."""
-    tags = {}
+    tags: dict[str, int] = {}
     for t in test_set:
         tags[t.state.tag] = tags.get(t.state.tag, 0) + 1
     n_form = len({t.instance.formulation for t in test_set}) or 1

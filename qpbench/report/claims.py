@@ -134,14 +134,15 @@ def check_claims(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     vprnn = vprnn_row(rows)
     table = []
     for r in rows:
-        other = vprnn is not None and r["backend"] != vprnn["backend"]
+        # VPRNN's row where this is another backend, else None
+        ours = vprnn if vprnn is not None and r["backend"] != vprnn["backend"] else None
         table.append(
             {
                 "backend": r["backend"],
                 "tip": within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
                 "rcm": within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
-                "best": best_verdict(vprnn, r) if other else None,
-                "convergence": convergence_verdict(vprnn, r) if other else None,
+                "best": best_verdict(ours, r) if ours is not None else None,
+                "convergence": convergence_verdict(ours, r) if ours is not None else None,
             }
         )
     return table

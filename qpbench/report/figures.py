@@ -20,11 +20,12 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 
 import matplotlib.patheffects as path_effects
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -32,6 +33,8 @@ from matplotlib.figure import Figure
 from qpbench.common.files import write_atomic
 
 Series = dict[str, np.ndarray]
+#: The layout engines a :class:`~matplotlib.figure.Figure` takes by name.
+Layout = Literal["constrained", "compressed", "tight"]
 
 #: Two series are "equal to plotting precision" when they differ by at most this fraction of the
 #: axis span
@@ -65,7 +68,7 @@ FAILED_STATUS = 2
 def subplots(
     *grid: int,
     figsize: tuple[float, float] | None = None,
-    layout: str | None = None,
+    layout: Layout | None = None,
     **options: Any,
 ) -> tuple[Figure, Any]:
     """A figure and its grid of axes, as ``pyplot.subplots`` makes them.
@@ -79,7 +82,7 @@ def subplots(
     return fig, fig.subplots(*grid, **options)
 
 
-def new_figure(figsize: tuple[float, float] | None = None, layout: str | None = None) -> Figure:
+def new_figure(figsize: tuple[float, float] | None = None, layout: Layout | None = None) -> Figure:
     """An empty figure on its own Agg canvas (see :func:`subplots`)."""
     fig = Figure(figsize=figsize, layout=layout)
     FigureCanvasAgg(fig)
@@ -179,7 +182,7 @@ def _coincide(
     b: Series,
     ca: dict[str, np.ndarray],
     cb: dict[str, np.ndarray],
-    tolerance: dict[str, np.ndarray],
+    tolerance: Mapping[str, np.ndarray | float],
 ) -> bool:
     if not np.array_equal(np.asarray(a["t"]), np.asarray(b["t"])):
         return False
@@ -248,9 +251,11 @@ def make_groups(runs: Mapping[str, Series], kinds: Mapping[str, bool] | None = N
     ]
 
 
-def outside_legend(fig: Figure, handles: list | None = None, labels: list | None = None) -> None:
+def outside_legend(
+    fig: Figure, handles: list[Artist] | None = None, labels: list[str] | None = None
+) -> None:
     """The figure's legend to the right of every axes (constrained layout makes room)."""
-    if handles is None:
+    if handles is None or labels is None:
         handles, labels = fig.axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
 

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import matplotlib.ticker
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.transforms import Bbox
@@ -189,10 +190,11 @@ def place_labels(
     point gets a thin leader line.  The figure is laid out first and the
     axes limits frozen, so that the boxes are where they will be drawn.
     """
-    ax.figure.draw_without_rendering()
+    fig = cast(Figure, ax.figure)  # a figure of figures.subplots: its own Agg canvas
+    fig.draw_without_rendering()
     ax.set_xlim(ax.get_xlim())
     ax.set_ylim(ax.get_ylim())
-    renderer = ax.figure.canvas.get_renderer()
+    renderer = cast(FigureCanvasAgg, fig.canvas).get_renderer()
     marks = [_box_around(ax.transData.transform(p), 5.0) for p in points]
     placed: list[Bbox] = []
     for i in sorted(range(len(points)), key=lambda k: points[k]):
@@ -262,14 +264,19 @@ def pareto_figure(
     for s in summaries:
         name = s["backend"]
         latency = _median_latency(s, runs.get(name))
-        values = (latency, s.get("tip_rms_mm"), s.get("rcm_rms_mm"))
-        if any(v is None or not np.isfinite(v) or v <= 0 for v in values):
+        tip_rms, rcm_rms = s.get("tip_rms_mm"), s.get("rcm_rms_mm")
+        if (
+            latency is None
+            or tip_rms is None
+            or rcm_rms is None
+            or any(not np.isfinite(v) or v <= 0 for v in (latency, tip_rms, rcm_rms))
+        ):
             skipped.append(name)
             continue
         names.append(name)
         x.append(latency)
-        tip.append(values[1])
-        rcm.append(values[2])
+        tip.append(tip_rms)
+        rcm.append(rcm_rms)
         held = s.get("held_ticks", s.get("failures")) or 0
         flagged.append(f"({held} held)" if held else "")
     _pareto_axes(axes[0], names, x, tip, flagged, "tip RMS [mm]")

@@ -221,8 +221,8 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
     for row, (title, summaries) in enumerate(scenarios.items()):
         for col, (key, label, bound) in enumerate(metrics):
             ax = axes[row, col]
-            values = {s["backend"]: _stress_value(s, key) for s in summaries}
-            values = {name: v for name, v in values.items() if v is not None}
+            raw = {s["backend"]: _stress_value(s, key) for s in summaries}
+            values = {name: v for name, v in raw.items() if v is not None}
             for name, value in values.items():
                 bad = value > bound if bound is not None else value > 0
                 ax.plot(value, ypos[name], "o", color="#d62728" if bad else "#2ca02c", ms=6)

@@ -12,7 +12,7 @@ limit).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -64,14 +64,16 @@ def format_cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
-def flagged(summary: dict[str, Any], key: str, marks: dict[str, tuple[str, str]] = FLAGGED) -> bool:
+def flagged(
+    summary: Mapping[str, Any], key: str, marks: Mapping[str, tuple[str, str]] = FLAGGED
+) -> bool:
     """Whether the cell ``key`` of ``summary`` carries its mark of ``marks`` (:data:`FLAGGED`:
     ``accel_max`` above the robot's acceleration limit, ``accel_violations`` > 0; never for a
     summary without the flag's key)."""
     return key in marks and bool(summary.get(marks[key][0]))
 
 
-def table_cell(summary: dict[str, Any], key: str, fmt: str) -> str:
+def table_cell(summary: Mapping[str, Any], key: str, fmt: str) -> str:
     """A cell of :data:`TABLE_COLUMNS`: :func:`format_cell`, and its :data:`FLAGGED` mark."""
     text = format_cell(summary.get(key), fmt)
     return text + FLAGGED[key][1] if flagged(summary, key) else text

@@ -326,6 +326,7 @@ class MujocoPlant(Plant):
 
         On the feedforward's ``MjData``.
         """
+        assert self._nominal is not None  # called only where [model_error] made a nominal model
         model, data = self._nominal
         data.qpos[:], data.qvel[:] = self.q, self.qdot
         mujoco.mj_fwdPosition(model, data)

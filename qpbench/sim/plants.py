@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from qpbench.model.problem import Problem
 from qpbench.sim.plant import KinematicPlant, MujocoPlant, Plant
 from qpbench.sim.stiff_plant import StiffPlant
 
 
 #: Plant names accepted by :func:`make_plant` and ``qpbench.run(plant=...)``.
-PLANTS: dict[str, type[Plant]] = {
+PLANTS: dict[str, Callable[[Problem], Plant]] = {
     "dynamic": MujocoPlant,
     "kinematic": KinematicPlant,
     "stiff": StiffPlant,

@@ -216,7 +216,7 @@ def acceleration_metrics(
     level).  ``accel_max_ratio`` is None where the robot has no limit.
     """
     steps = np.where(held[:, None], 0.0, command_steps(qdot_cmd))
-    bad = (steps - limits.qdd_max * dt > COMMAND_TOLERANCE).any(axis=1)
+    bad = np.asarray((steps - limits.qdd_max * dt > COMMAND_TOLERANCE).any(axis=1))
     limited = np.isfinite(limits.qdd_max).any()
     return {
         "accel_max": float(steps.max() / dt),

@@ -255,7 +255,7 @@ class ResultFolder:
     def done(self, backend: str, seed: int = 0) -> bool:
         """Whether the folder holds a finished run of ``backend`` from ``seed``.
 
-        Finished: not crashed; of its configuration.
+        Finished: not crashed, and recorded with the folder's configuration.
         """
         record = read_record(self.out, backend, seed)
         return record is not None and not record.get("error") and self.same(record.get("config"))

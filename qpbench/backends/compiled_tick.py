@@ -242,7 +242,7 @@ def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
     warns (as :mod:`qpbench.model.codegen` does) and returns None: the caller falls
     back to the Python path.
     """
-    known = problem.qp.tick_libraries.get(flavour.name)
+    known = getattr(problem.qp, "tick_libraries", {}).get(flavour.name)
     if known is not None and known.exists():
         return known
     try:
@@ -260,6 +260,8 @@ def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
     library = cache_dir() / f"tick_{flavour.name}_{problem.qp.function.name()}_{digest}.so"
     if not library.exists() and not _compiled(sources, library, daqp):
         return None
+    if not hasattr(problem.qp, "tick_libraries"):
+        problem.qp.tick_libraries = {}
     problem.qp.tick_libraries[flavour.name] = library
     return library
 

@@ -66,7 +66,7 @@ class FlatEvaluator:
             for name, (r, c), start in zip(self.names, self.shapes, self.offsets)
         }
         #: Compiled ticks built on this function, by flavour name (set by
-        #: :func:`qpbench.backends.compiled_tick.build`).
+        #: :func:`qpbench.backends.compiled_tick.build`, which also takes stand-ins without it).
         self.tick_libraries: dict[str, Path] = {}
 
     def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:  # pragma: no cover - abstract

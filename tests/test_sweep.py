@@ -372,8 +372,8 @@ def test_rcm_grew_compares_the_excursion_with_the_start():
         "rcm_safety_mm": 1.0,
         "convergence_time_s": 1.0,
     }
-    assert not rcm_grew({**base, "rcm_max_mm": 5.9})
-    assert rcm_grew({**base, "rcm_max_mm": 6.1})
+    assert not rcm_grew({**base, "rcm_max_mm": 5.4})  # 0.5 mm, whatever rcm_safety_mm
+    assert rcm_grew({**base, "rcm_max_mm": 5.6})
     assert not rcm_grew({**base, "rcm_max_mm": 60.0, "error": "crashed"})
     rows = [
         {**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))

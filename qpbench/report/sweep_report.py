@@ -22,6 +22,7 @@ from qpbench.report.figures import save, subplots
 from qpbench.report import html as html_report
 from qpbench.report.tables import format_cell
 from qpbench.common.files import write_atomic, write_json
+from qpbench.sim.safety import RCM_GROWTH_MM
 
 Row = dict[str, Any]
 #: Worst seeds listed per backend.
@@ -52,16 +53,16 @@ def converged(row: Row) -> bool:
 
 
 def rcm_grew(row: Row) -> bool:
-    """Whether the shaft went further from the trocar than it started, by more than the RCM threshold.
+    """Whether the shaft went further from the trocar than it started, by more than 0.5 mm.
 
-    ``rcm_max_mm > start_rcm_mm + rcm_safety_mm``: a start off the trocar
-    breaches ``safe`` by itself (``docs/harness.md``); this asks whether the
-    approach made it worse (a velocity step the plant cannot follow, say).
+    ``rcm_max_mm > start_rcm_mm + RCM_GROWTH_MM`` (:data:`qpbench.sim.safety.RCM_GROWTH_MM`):
+    a start off the trocar breaches ``safe`` by itself (``docs/harness.md``); this asks
+    whether the approach made it worse (a velocity step the plant cannot follow, say).
     """
     start, peak = row.get("start_rcm_mm"), row.get("rcm_max_mm")
     if row.get("error") or start is None or peak is None:
         return False
-    return peak > start + (row.get("rcm_safety_mm") or 1.0)
+    return peak > start + RCM_GROWTH_MM
 
 
 def backend_stats(rows: list[Row]) -> list[Row]:

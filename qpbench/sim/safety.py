@@ -28,6 +28,9 @@ import numpy as np
 #: Default thresholds of ``[safety]``: RCM and tip error (mm), measured state beyond a limit
 #: (% of the limit).
 DEFAULT_RCM_MM, DEFAULT_TIP_MM, DEFAULT_MEASURED_LIMIT_PCT = 1.0, 5.0, 1.0
+#: How far (mm) a run's RCM error may exceed its start's before the approach counts as having
+#: pushed the shaft off the trocar (the sweep report's "RCM grew", ``docs/sweep.md``).
+RCM_GROWTH_MM = 0.5
 #: A command beyond a velocity (rad/s) or position (rad) limit by more than this is a violation:
 #: a solver's rounding at an active bound (1e-13 with DAQP) is not.  For the acceleration it is
 #: this over dt.

@@ -33,8 +33,6 @@ from qpbench.backends.solution import check_instance
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-    #: The backends of this module, read by discovery without importing it
-    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).

@@ -50,8 +50,6 @@ from qpbench.model.codegen import compile_function
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-    #: The backends of this module, read by discovery without importing it
-    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).

@@ -54,8 +54,7 @@ SCENARIOS = {"lwr4": "sinusoid", "iiwa14": "iiwa14_sinusoid", "panda": "panda_si
 R_RCM = np.array([0.5, 0.1, 0.4])
 
 #: The makers' numbers, transcribed from the sources cited in the generators (not from their
-#: tables).
-#: KUKA LWR4+ (kuka-lwr description): position (deg), velocity (deg/s), torque (Nm).
+#: tables). KUKA LWR4+ (kuka-lwr description): position (deg), velocity (deg/s), torque (Nm).
 _LWR4 = (
     [170, 120, 170, 120, 170, 120, 170],
     [110, 110, 128, 128, 204, 184, 184],

@@ -229,8 +229,7 @@ def test_a_folder_of_another_configuration_is_refused(local_sweep):
 
 def test_a_crashing_run_is_a_row_and_the_sweep_goes_on(tmp_path):
     # With 0.7105 rad of margin, seed 0 of random_start finds no pose in its draws (its best margin
-    # is
-    # 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
+    # is 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
     source = Path(qpbench.load_nominal("random_start").source)
     problem = tmp_path / "tight.toml"
     problem.write_text(source.read_text().replace("limit_margin = 0.05 ", "limit_margin = 0.7105 "))

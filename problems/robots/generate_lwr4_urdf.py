@@ -74,8 +74,7 @@ INERTIA_DH = [
 #: The root link; welded to the world, so its (nominal) inertial has no effect on the dynamics.
 BASE = Link("base", Inertial.diagonal(2.0, (0.0, 0.0, 0.05), (0.01, 0.01, 0.01)))
 #: The 8-joint test arm: the LWR4+ base on a nominal turntable (not a KUKA part), turning about a
-#: vertical
-#: axis 0.1 m beside joint 1's, with joint 1's limits.
+#: vertical axis 0.1 m beside joint 1's, with joint 1's limits.
 PEDESTAL = Link("pedestal", Inertial.diagonal(5.0, (0.0, 0.0, 0.05), (0.05, 0.05, 0.05)))
 BASE_JOINT = Joint(
     "base_joint",

@@ -35,8 +35,7 @@ if TYPE_CHECKING:
 #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
 PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
 #: Kinds of backend (``Backend.kind``), in the order and with the titles of ``qpbench list``; a kind
-#: not
-#: listed here is shown under its own name.
+#: not listed here is shown under its own name.
 KINDS: dict[str, str] = {
     "qpsolvers": "QP solvers through qpsolvers",
     "native": "native persistent QP solvers",

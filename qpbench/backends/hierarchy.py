@@ -63,10 +63,8 @@ if TYPE_CHECKING:
 #: Regularization added to h1 in H, so that H is positive definite where h1 = 0 (the graph's).
 EPS = HIERARCHY_EPS
 #: DAQP settings of the hierarchy backends that differ from DAQP's defaults: the levels' soft
-#: penalty
-#: (rho_soft 1e-6 leaves a level's slack up to ~3e-6 rad/s from the cascade's; 1e-9 made DAQP give
-#: up
-#: a level on 4 of 2500 ticks of ``fast``; 1e-8 did neither on the stress scenarios,
+#: penalty (rho_soft 1e-6 leaves a level's slack up to ~3e-6 rad/s from the cascade's; 1e-9 made
+#: DAQP give up a level on 4 of 2500 ticks of ``fast``; 1e-8 did neither on the stress scenarios,
 #: docs/backends.md).
 DAQP_TUNED = MappingProxyType({"rho_soft": 1e-8})
 #: DAQP's exit flags of a hierarchical solve that give a point (``docs/backends.md``).

@@ -33,9 +33,8 @@ from qpbench.experiments.environment import record_environment
 from qpbench.model.problem import Problem
 
 #: ``progress(label, fraction, done, total)``: run ``label`` is ``fraction`` done (0 to 1; about 100
-#: calls
-#: per run in this process, one call with 1.0 when a run finishes elsewhere), and ``done`` of the
-#: comparison's ``total`` tasks are finished.
+#: calls per run in this process, one call with 1.0 when a run finishes elsewhere), and ``done`` of
+#: the comparison's ``total`` tasks are finished.
 ProgressCallback = Callable[[str, float, int, int], None]
 
 

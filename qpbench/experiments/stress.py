@@ -30,8 +30,7 @@ STRESS_SCENARIOS = (
     "payload",
 )
 #: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that
-#: degrades
-#: gracefully (the strict-priority backends read the tasks of either).
+#: degrades gracefully (the strict-priority backends read the tasks of either).
 STRESS_FORMULATIONS = ("projected", "soft")
 
 

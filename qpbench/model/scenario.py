@@ -29,8 +29,7 @@ __all__ = [
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
 #: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of
-#: the
-#: strict hierarchy as one QP's data (docs/problem.md).
+#: the strict hierarchy as one QP's data (docs/problem.md).
 FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
 #: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
 CONDENSED_FORMS = ("condensed", "soft", "hierarchy")

@@ -34,16 +34,14 @@ from qpbench.common.files import write_atomic
 Series = dict[str, np.ndarray]
 
 #: Two series are "equal to plotting precision" when they differ by at most this fraction of the
-#: axis span
-#: everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
+#: axis span everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
 #: :func:`write_figures`) is under a pixel.
 PLOT_PRECISION = 1.0 / 400.0
 #: Error figures are drawn on log axes, with values floored here (mm).
 LOG_FLOOR_MM = 1e-6
 #: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled
-#: together: the
-#: first 20 lines all differ in their (colour, style) pair, the first 10 in colour, and neighbours
-#: in both.
+#: together: the first 20 lines all differ in their (colour, style) pair, the first 10 in colour,
+#: and neighbours in both.
 PALETTE = (
     "#1f77b4",
     "#d62728",

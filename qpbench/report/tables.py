@@ -40,8 +40,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: appended to the cell).
 FLAGGED: dict[str, tuple[str, str]] = {"accel_max": ("accel_violations", " > limit")}
 #: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired
-#: columns,
-#: with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
+#: columns, with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
 TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("backend", ("backend",)),
     ("tip [mm]\nRMS/max", ("tip_rms_mm", "tip_max_mm")),

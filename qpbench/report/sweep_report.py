@@ -77,6 +77,7 @@ def backend_stats(rows: list[Row]) -> list[Row]:
             "converged_pct": 100.0 * sum(map(converged, group)) / n,
             "safe_pct": _rate(group, "safe"),
             "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
+            "clean_pct": 100.0 * sum(converged(r) and not rcm_grew(r) for r in group) / n,
             "failed_tick_runs": sum((r.get("failures") or 0) > 0 for r in group),
         }
         if line["crashed"]:  # what report.html warns about
@@ -103,6 +104,7 @@ STAT_COLUMNS = (
     ("backend", "backend", "{}"), ("runs", "runs", "{}"), ("crashed", "crashed", "{}"),
     ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
     ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
+    ("clean_pct", "converged, RCM not grown [%]", "{:.1f}"),
     ("failed_tick_runs", "runs w/ failed ticks", "{}"),
     ("convergence_time_s_median", "conv. median [s]", "{:.3f}"), ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
     ("convergence_time_s_max", "conv. max [s]", "{:.3f}"),

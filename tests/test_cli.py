@@ -167,7 +167,7 @@ BAD_ARGUMENTS = [
         "unknown solver option(s) ['max_itr']",
     ),
     (["bench", "sinusoid", "--solvers", "vprnn"], "not QP backends"),
-    (["bench", "sinusoid", "--settings", "ultra"], "unknown settings"),
+    (["bench", "sinusoid", "--settings", "ultra"], "--presets: unknown"),
 ]
 
 

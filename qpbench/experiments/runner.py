@@ -44,7 +44,7 @@ from qpbench.model.problem import Problem
 from qpbench.model.loading import load_nominal, resolve_problem_path
 from qpbench.sim import harness
 from qpbench.sim import metrics
-from qpbench.sim.plants import PLANTS
+from qpbench.sim.plants import check_plant_name
 
 #: Record keys that are wall-clock timings: they differ between identical runs.
 TIMING_KEYS = (*metrics.TIMING_KEYS, "wall_s", "cpu_s")
@@ -123,8 +123,7 @@ def make_setup(
         nominal, duration
     )  # a finite duration, and a run small enough to hold (docs/cli.md)
     duration = nominal.duration if duration is None else float(duration)
-    if plant not in PLANTS:
-        raise ValueError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
+    check_plant_name(plant)
     check_plant(nominal.sections, plant, str(path))
     shipped = not Path(scenario).exists() and Path(scenario).suffix != ".toml"
     return Setup(

@@ -15,8 +15,13 @@ PLANTS: dict[str, type[Plant]] = {
 }
 
 
-def make_plant(name: str, problem: Problem) -> Plant:
-    """The plant ``name`` (``"dynamic"``, ``"kinematic"`` or ``"stiff"``) for ``problem``."""
+def check_plant_name(name: str) -> str:
+    """``name`` if it is one of :data:`PLANTS`, else a ``ValueError`` listing them."""
     if name not in PLANTS:
         raise ValueError(f"unknown plant {name!r}; choose one of {', '.join(PLANTS)}")
-    return PLANTS[name](problem)
+    return name
+
+
+def make_plant(name: str, problem: Problem) -> Plant:
+    """The plant ``name`` (``"dynamic"``, ``"kinematic"`` or ``"stiff"``) for ``problem``."""
+    return PLANTS[check_plant_name(name)](problem)

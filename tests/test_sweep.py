@@ -236,8 +236,7 @@ def test_a_folder_of_another_configuration_is_refused(local_sweep):
 
 def test_a_crashing_run_is_a_row_and_the_sweep_goes_on(tmp_path):
     # With 0.7105 rad of margin, seed 0 of random_start finds no pose in its draws (its best margin
-    # is
-    # 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
+    # is 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
     source = Path(qpbench.load_nominal("random_start").source)
     problem = tmp_path / "tight.toml"
     problem.write_text(source.read_text().replace("limit_margin = 0.05 ", "limit_margin = 0.7105 "))
@@ -379,8 +378,8 @@ def test_rcm_grew_compares_the_excursion_with_the_start():
         "rcm_safety_mm": 1.0,
         "convergence_time_s": 1.0,
     }
-    assert not rcm_grew({**base, "rcm_max_mm": 5.9})
-    assert rcm_grew({**base, "rcm_max_mm": 6.1})
+    assert not rcm_grew({**base, "rcm_max_mm": 5.4})  # 0.5 mm, whatever rcm_safety_mm
+    assert rcm_grew({**base, "rcm_max_mm": 5.6})
     assert not rcm_grew({**base, "rcm_max_mm": 60.0, "error": "crashed"})
     rows = [
         {**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))

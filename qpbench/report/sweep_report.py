@@ -22,6 +22,7 @@ from qpbench.report.figures import save, subplots
 from qpbench.report import html as html_report
 from qpbench.report.tables import format_cell
 from qpbench.common.files import write_atomic, write_json
+from qpbench.sim.safety import RCM_GROWTH_MM
 
 Row = dict[str, Any]
 #: Worst seeds listed per backend.
@@ -53,18 +54,16 @@ def converged(row: Row) -> bool:
 
 
 def rcm_grew(row: Row) -> bool:
-    """Whether the shaft went further from the trocar than it started.
+    """Whether the shaft went further from the trocar than it started, by more than 0.5 mm.
 
-    By more than the RCM threshold.
-
-    ``rcm_max_mm > start_rcm_mm + rcm_safety_mm``: a start off the trocar
-    breaches ``safe`` by itself (``docs/harness.md``); this asks whether the
-    approach made it worse (a velocity step the plant cannot follow, say).
+    ``rcm_max_mm > start_rcm_mm + RCM_GROWTH_MM`` (:data:`qpbench.sim.safety.RCM_GROWTH_MM`):
+    a start off the trocar breaches ``safe`` by itself (``docs/harness.md``); this asks
+    whether the approach made it worse (a velocity step the plant cannot follow, say).
     """
     start, peak = row.get("start_rcm_mm"), row.get("rcm_max_mm")
     if row.get("error") or start is None or peak is None:
         return False
-    return peak > start + (row.get("rcm_safety_mm") or 1.0)
+    return peak > start + RCM_GROWTH_MM
 
 
 def backend_stats(rows: list[Row]) -> list[Row]:
@@ -79,6 +78,7 @@ def backend_stats(rows: list[Row]) -> list[Row]:
             "converged_pct": 100.0 * sum(map(converged, group)) / n,
             "safe_pct": _rate(group, "safe"),
             "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
+            "clean_pct": 100.0 * sum(converged(r) and not rcm_grew(r) for r in group) / n,
             "failed_tick_runs": sum((r.get("failures") or 0) > 0 for r in group),
         }
         if line["crashed"]:  # what report.html warns about
@@ -105,6 +105,7 @@ STAT_COLUMNS = (
     ("backend", "backend", "{}"), ("runs", "runs", "{}"), ("crashed", "crashed", "{}"),
     ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
     ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
+    ("clean_pct", "converged, RCM not grown [%]", "{:.1f}"),
     ("failed_tick_runs", "runs w/ failed ticks", "{}"),
     ("convergence_time_s_median", "conv. median [s]", "{:.3f}"),
     ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),

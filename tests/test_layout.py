@@ -35,9 +35,7 @@ OVER_LIMIT = frozenset(
         "qpbench/cli/__init__.py",
         "qpbench/cli/actions.py",
         "qpbench/model/qp.py",
-        "qpbench/model/trajectories.py",
         "qpbench/report/html.py",
-        "qpbench/report/video.py",
         "qpbench/sim/harness.py",
     }
 )

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qpbench.report import video
+from qpbench.report import scene, video
 from qpbench.cli import cli
 
 FPS, DURATION, PANEL = 5, 2.0, (200, 150)
@@ -22,8 +22,8 @@ FPS, DURATION, PANEL = 5, 2.0, (200, 150)
 @pytest.fixture(scope="module", autouse=True)
 def rendering():
     try:
-        video.gl_context(16, 16).free()
-    except video.RenderingUnavailable as exc:
+        scene.gl_context(16, 16).free()
+    except scene.RenderingUnavailable as exc:
         if os.environ.get("QPBENCH_REQUIRE_EGL") == "1":
             pytest.fail(f"QPBENCH_REQUIRE_EGL=1 but {exc}")
         pytest.skip(str(exc))
@@ -40,7 +40,7 @@ def decode(path):
 
 
 def robot_mask(image):
-    """Pixels of the arm's links (:data:`video.LINK_RGBA`, orange, shaded)."""
+    """Pixels of the arm's links (:data:`scene.LINK_RGBA`, orange, shaded)."""
     r, g, b = (image[..., i].astype(int) for i in range(3))
     return (r > 120) & (r > g + 40) & (g > b + 20)
 
@@ -87,7 +87,7 @@ def test_video_has_the_frames_size_and_content_asked_for(clip):
 
 
 def test_renderer_draws_the_robot_where_q_puts_it(sinusoid):
-    renderer = video.PanelRenderer(sinusoid, 320, 240)
+    renderer = scene.PanelRenderer(sinusoid, 320, 240)
     try:
         at_q0 = renderer.render(sinusoid.q0)
         q = sinusoid.q0.copy()
@@ -103,7 +103,7 @@ def test_renderer_draws_the_robot_where_q_puts_it(sinusoid):
 
 
 def test_scene_gets_the_trocar_path_target_and_trace(sinusoid):
-    renderer = video.PanelRenderer(sinusoid, 64, 48)
+    renderer = scene.PanelRenderer(sinusoid, 64, 48)
     try:
         counts = []
         n = 50
@@ -119,16 +119,16 @@ def test_scene_gets_the_trocar_path_target_and_trace(sinusoid):
             np.zeros(n),
         )
 
-        def count(scene):
-            counts.append(scene.ngeom)
+        def count(drawn):
+            counts.append(drawn.ngeom)
 
         renderer.render(sinusoid.q0, count)
         before = counts[-1]
         video.panel(renderer, clip, 10, 1)
-        scene = renderer.scene
+        mjv_scene = renderer.scene
         # trocar sphere + wall disc + 49 path segments + target + 10 trace segments (ticks 0..10,
         # then tick 10 again)
-        assert scene.ngeom - before == 2 + (n - 1) + 1 + 11
+        assert mjv_scene.ngeom - before == 2 + (n - 1) + 1 + 11
     finally:
         renderer.close()
 

@@ -311,7 +311,8 @@ def video(
     fps: int,
     size: str,
 ) -> None:
-    from qpbench.report.video import RenderingUnavailable, make_video, parse_size
+    from qpbench.report.scene import RenderingUnavailable
+    from qpbench.report.video import make_video, parse_size
 
     if not (solver or solvers):
         raise ValueError("give --solver NAME or --solvers A,B")

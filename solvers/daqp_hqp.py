@@ -60,6 +60,7 @@ class DaqpHqp(Backend):
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
     #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
+    inequality_refusal: ClassVar[str] = "the hierarchy's levels are the equality tasks of (20)"
     default_accuracy = default_accuracy("daqp")
     defaults: ClassVar[dict[str, Any]] = {"acceleration_bounds": True, "options": None}
 

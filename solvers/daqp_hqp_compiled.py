@@ -52,6 +52,7 @@ class DaqpHqpCompiled(CompiledBackend):
     is_qp: ClassVar[bool] = False
     flavour: ClassVar[c_sources.Flavour] = c_sources.HIERARCHY_TICK
     fallback: ClassVar[str] = "daqp-hqp"
+    inequality_refusal: ClassVar[str] = "the hierarchy's levels are the equality tasks of (20)"
     defaults: ClassVar[dict[str, Any]] = {"options": None, "acceleration_bounds": True}
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:

@@ -54,6 +54,7 @@ class Lexicographic(Backend):
     #: The factory of the QP backend solving each level (a staticmethod, so that a function works
     #: too).
     inner: ClassVar[Any] = None
+    inequality_refusal: ClassVar[str] = "the cascade's levels are the equality tasks of (20)"
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)

@@ -93,6 +93,7 @@ class Nullspace(Backend):
     name = "nullspace"
     is_qp = False
     kind = "baseline"
+    inequality_refusal = "the task-priority method solves its tasks as equalities"
     defaults: ClassVar[dict[str, Any]] = {"damping": 1e-6, "manipulability_gain": None}
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:

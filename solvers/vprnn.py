@@ -74,6 +74,9 @@ class VPRNN(neural.NeuralBackend):
     """
 
     name: ClassVar[str] = "vprnn"
+    inequality_refusal: ClassVar[str] = (
+        "the network drives the KKT equalities (25) to zero, without the slack's bound"
+    )
     integrators: ClassVar[tuple[str, ...]] = ("exact", "euler", *network.IVP_METHODS)
     defaults: ClassVar[dict[str, Any]] = {
         **neural.NeuralBackend.defaults,

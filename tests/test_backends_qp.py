@@ -10,6 +10,11 @@ KKT solve on its active set, checked against the KKT system (25) where no
 bound is active.  ``paper`` instances off the trocar have inconsistent
 equalities and no reference: there, and on the infeasible ones, each backend
 must report failure or inaccuracy as documented in docs/backends.md.
+
+``vfi`` (issue 25) runs beside the formulations of (22), without its default
+acceleration bounds so that its box is theirs: its RCM inequality row is
+inactive on the trocar and binds off it, and its tip slack makes the ``fast``
+cases feasible (they have a reference there).
 """
 
 from __future__ import annotations
@@ -47,6 +52,10 @@ EXPECTED = {
     "nullspace",
     "qpsolvers:daqp",
 }
+#: The formulations of the suite: (22)'s and ``vfi`` (:func:`suite_problem`).
+SUITE = (*qpbench.FORMULATIONS_OF_22, "vfi")
+#: Formulations with a tip slack: every case, ``fast`` included, has a solution.
+SLACKED = ("vfi",)
 SEED = 2024
 N_ON, N_OFF, N_LIMIT, N_FAST = 120, 30, 30, 15
 SOLVED_FACTOR = 10  # qdot tolerance of a solved step, per unit of accuracy (docs/backends.md)
@@ -115,7 +124,8 @@ def reference(inst: qpbench.Instance) -> tuple[np.ndarray, int] | None:
     K = np.block(
         [[P, A.T, E.T], [A, np.zeros((m, m + len(E)))], [E, np.zeros((len(E), m + len(E)))]]
     )
-    z = np.linalg.lstsq(K, np.concatenate([-q, b, np.where(lower, lb, ub)[active]]), rcond=1e-13)[0]
+    rhs = np.concatenate([-q, b, np.where(lower, lb, ub)[active]])
+    z = equilibrated_lstsq(K, rhs) if inst.formulation in SLACKED else _lstsq(K, rhs)
     x, z_active = z[:n], z[n + m :]
     assert np.abs(A @ x - b).max() < 1e-10, "reference infeasible"
     assert np.all(x >= lb - 1e-10) and np.all(x <= ub + 1e-10), "reference outside the box"
@@ -124,6 +134,30 @@ def reference(inst: qpbench.Instance) -> tuple[np.ndarray, int] | None:
     )
     assert np.abs(x - sol.x).max() < 1e-6, "polished reference far from Clarabel's"
     return np.clip(x, lb, ub), int(active.sum())
+
+
+def _lstsq(K: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    return np.linalg.lstsq(K, rhs, rcond=1e-13)[0]
+
+
+def equilibrated_lstsq(K: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``K z = rhs`` by least squares on ``S K S``, S the inverse square roots of K's row maxima,
+    with one step of iterative refinement.
+
+    The tip slack's weight (w_tip = 1e7 beside the inequality slack's 1) spreads K's singular
+    values beyond the cut-off of :func:`_lstsq`; the symmetric scaling gathers them.
+    """
+    scale = 1.0 / np.sqrt(np.abs(K).max(axis=1))
+    scaled = scale[:, None] * K * scale
+    y = _lstsq(scaled, scale * rhs)
+    y += _lstsq(scaled, scale * rhs - scaled @ y)
+    return scale * y
+
+
+def vfi_row_residual(c: Case) -> float:
+    """``row qdot - rate`` of ``vfi``'s RCM inequality at the reference (0 where it binds)."""
+    nq = c.inst.nq
+    return float(c.inst.A[3, :nq] @ c.ref[:nq] - c.inst.b[3])
 
 
 def inconsistency(inst: qpbench.Instance) -> float:
@@ -187,6 +221,13 @@ def limit_cases(base: qpbench.Problem, states: list, count: int) -> list[tuple]:
     )
 
 
+def suite_problem(problem: qpbench.Problem, formulation: str, evaluator) -> qpbench.Problem:
+    """``problem`` in ``formulation`` with its compiled ``evaluator``; ``vfi`` without its
+    acceleration bounds (the box of the formulations of (22))."""
+    bounds = False if formulation == "vfi" else problem.acceleration_bounds
+    return replace(problem, formulation=formulation, qp=evaluator, acceleration_bounds=bounds)
+
+
 @lru_cache(maxsize=1)
 def build_cases() -> dict[str, list[Case]]:
     """Every case of the suite, per formulation (cached: built once per session)."""
@@ -202,14 +243,15 @@ def build_cases() -> dict[str, list[Case]]:
     variants += limit_cases(base, states[N_OFF:], N_LIMIT)
     variants += [("fast", far_target(base, rng, FAR), q, t) for q, t in states[:N_FAST]]
     cases: dict[str, list[Case]] = {}
-    for formulation in qpbench.FORMULATIONS_OF_22:
+    for formulation in SUITE:
         evaluator = base.with_formulation(formulation).qp
         cases[formulation] = []
         for label, problem, q, t in variants:
-            problem = replace(problem, formulation=formulation, qp=evaluator)
+            problem = suite_problem(problem, formulation, evaluator)
             inst = problem.instance(q, t)
             bad = inconsistency(inst)
-            solved = reference(inst) if bad < 1e-9 and label != "fast" else None
+            feasible = bad < 1e-9 and (label != "fast" or formulation in SLACKED)
+            solved = reference(inst) if feasible else None
             ref, active = solved if solved is not None else (None, 0)
             cases[formulation].append(Case(label, problem, inst, ref, active, bad))
     return cases
@@ -266,6 +308,13 @@ def test_instances_cover_what_the_suite_claims(cases):
         )
         assert all(1e-3 < np.linalg.norm(c.inst.rcm_error) < 8e-3 for c in by["off"])
         assert all(c.ref is not None for c in by["on"] + by["limit"])
+        if formulation in SLACKED:  # a solution everywhere; the RCM row binds off the trocar
+            assert all(c.ref is not None for c in group)
+            binding = [abs(vfi_row_residual(c)) < 1e-9 for c in by["off"]]
+            assert sum(binding) >= N_OFF // 4  # measured: 10 of 30
+            # the limits were put ahead of condensed's motion, not vfi's: 8 of 30 bind
+            assert sum(c.active >= 1 for c in by["limit"]) >= N_LIMIT // 4
+            continue
         assert all(c.active >= 1 for c in by["limit"])
         if (
             formulation == "paper"
@@ -298,7 +347,7 @@ def test_reference_solves_the_kkt_system_25(cases):
 
 # ------------------------------------------------------------ tolerance suite
 @pytest.mark.parametrize("preset", list(PRESETS))
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
+@pytest.mark.parametrize("formulation", SUITE)
 @pytest.mark.parametrize("name", QP_BACKENDS)
 def test_qdot_and_residual_within_tolerance(cases, name, formulation, preset):
     """Every instance with a solution: qdot within the backend's tolerance, primal residual within its accuracy.
@@ -465,32 +514,48 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
     """Two closed-loop runs of N_TICKS ticks per formulation: one free, one against a joint limit.
 
     q is integrated with the reference qdot and put back on the trocar each tick,
-    so consecutive instances differ as they do in a real run.
+    so consecutive instances differ as they do in a real run; ``vfi`` has a third run off
+    the trocar, where its inequality binds (:func:`vfi_off_run`).
     """
     on, limit = (
         build_cases()["condensed"][0],
         next(c for c in build_cases()["condensed"] if c.label == "limit"),
     )
-    runs: dict[str, list[list[Case]]] = {f: [] for f in qpbench.FORMULATIONS_OF_22}
+    runs: dict[str, list[list[Case]]] = {f: [] for f in SUITE}
     for start in (on, limit):
         q, t = start.inst.q_state, start.inst.t
-        evaluators = {f: start.problem.with_formulation(f).qp for f in qpbench.FORMULATIONS_OF_22}
-        run: dict[str, list[Case]] = {f: [] for f in qpbench.FORMULATIONS_OF_22}
+        evaluators = {f: start.problem.with_formulation(f).qp for f in SUITE}
+        run: dict[str, list[Case]] = {f: [] for f in SUITE}
         for _ in range(N_TICKS):
             for formulation, evaluator in evaluators.items():
-                problem = replace(start.problem, formulation=formulation, qp=evaluator)
+                problem = suite_problem(start.problem, formulation, evaluator)
                 inst = problem.instance(q, t)
                 ref, active = reference(inst)
                 run[formulation].append(Case(start.label, problem, inst, ref, active, 0.0))
             q = project_to_trocar(start.problem, q + DT * run["condensed"][-1].ref[:7])
             t += DT
-        for formulation in qpbench.FORMULATIONS_OF_22:
+        for formulation in SUITE:
             runs[formulation].append(run[formulation])
+    runs["vfi"].append(vfi_off_run())
     return runs
 
 
+def vfi_off_run() -> list[Case]:
+    """``vfi`` from its first case off the trocar where its RCM inequality binds, q integrated
+    with its own reference qdot (not put back on the trocar)."""
+    binding = (c for c in build_cases()["vfi"] if c.label == "off" and c.ref is not None)
+    start = next(c for c in binding if abs(vfi_row_residual(c)) < 1e-9)
+    q, t, run = start.inst.q_state, start.inst.t, []
+    for _ in range(N_TICKS):
+        inst = start.problem.instance(q, t)
+        ref, active = reference(inst)
+        run.append(Case("off", start.problem, inst, ref, active, 0.0))
+        q, t = q + DT * ref[:7], t + DT
+    return run
+
+
 @pytest.mark.parametrize("preset", ["default", "high"])
-@pytest.mark.parametrize("formulation", qpbench.FORMULATIONS_OF_22)
+@pytest.mark.parametrize("formulation", SUITE)
 @pytest.mark.parametrize("name", NATIVES)
 def test_persistent_solvers_along_a_run(name, formulation, preset):
     """Created once, then updated in place each tick; every tick within tolerance of the reference."""
@@ -504,8 +569,10 @@ def test_persistent_solvers_along_a_run(name, formulation, preset):
             assert error <= backend.tolerance and s.primal_residual <= backend.accuracy, (
                 f"tick {k}: {error:.1e}"
             )
-        if run[0].label == "limit":
+        if run[0].label == "limit" and formulation != "vfi":
             assert all(c.active for c in run)  # the limit binds during the whole run
+        if run[0].label == "off":  # vfi's inequality binds during the whole run
+            assert all(abs(vfi_row_residual(c)) < 1e-9 for c in run)
 
 
 def test_clarabel_native_rebuild_mode():

@@ -127,8 +127,16 @@ def test_soft_off_the_trocar_equals_daqp_native(off_trocar_soft, plant):
     which the tip slack's multipliers (w_tip |s| ~ 1e6, the tip 50 mm off) make a duality
     gap above the accuracy 1e-6 (the test below).
     """
-    compiled = qpbench.run(off_trocar_soft, "daqp-compiled", plant=plant, duration=1.0)
-    native = qpbench.run(off_trocar_soft, "daqp-native", plant=plant, duration=1.0)
+    compiled = compiled_as_native(off_trocar_soft, plant)
+    rcm = compiled.series["rcm_error_mm"]
+    assert rcm.max() <= rcm[0] + 1e-9 and rcm[-1] < 0.1 * rcm[0]
+
+
+def compiled_as_native(problem: qpbench.Problem, plant: str) -> qpbench.RunResult:
+    """1 s of ``daqp-compiled``, checked against ``daqp-native``'s run: commands to 1e-9, mu to
+    1e-12, statuses but for casadi's DAQP's inaccurate ticks, no failure; the compiled run."""
+    compiled = qpbench.run(problem, "daqp-compiled", plant=plant, duration=1.0)
+    native = qpbench.run(problem, "daqp-native", plant=plant, duration=1.0)
     np.testing.assert_allclose(
         compiled.series["qdot_cmd"], native.series["qdot_cmd"], rtol=0, atol=1e-9
     )
@@ -137,8 +145,20 @@ def test_soft_off_the_trocar_equals_daqp_native(off_trocar_soft, plant):
     assert pairs <= {(0, 0), (1, 1), (1, 0)} and (0, 0) in pairs
     assert compiled.summary["failures"] == native.summary["failures"] == 0
     assert compiled.summary["held_ticks"] == 0
-    rcm = compiled.series["rcm_error_mm"]
-    assert rcm.max() <= rcm[0] + 1e-9 and rcm[-1] < 0.1 * rcm[0]
+    return compiled
+
+
+@pytest.fixture(scope="module")
+def off_trocar_vfi() -> qpbench.Problem:
+    """``vfi`` 5 mm off the trocar (``random_start``, seed 0): its RCM inequality binds."""
+    return qpbench.load_problem("random_start", formulation="vfi", seed=0)
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
+def test_vfi_off_the_trocar_equals_daqp_native(off_trocar_vfi, plant):
+    """``vfi``'s inequality row and slack in the compiled tick: daqp-native's commands to 1e-9."""
+    rcm = compiled_as_native(off_trocar_vfi, plant).series["rcm_error_mm"]
+    assert rcm[0] == pytest.approx(5.0) and rcm[-1] < 1.1  # pulled in towards r = 1 mm
 
 
 def test_soft_s_status_differences_are_the_duality_gap_of_casadi_s_daqp(off_trocar_soft):
@@ -535,6 +555,19 @@ def test_exported_soft_controller_agrees_off_the_trocar(off_trocar_soft, tmp_pat
     run = qpbench.run(off_trocar_soft, "daqp-compiled", plant="dynamic", duration=1.0)
     status = _exported_statuses(off_trocar_soft, run.series, tmp_path)
     assert not (status[:-1] == 2).any()  # never held
+
+
+@pytest.mark.skipif(NO_COMPILER, reason="needs make and a C compiler")
+def test_exported_vfi_controller_agrees_off_the_trocar(off_trocar_vfi, tmp_path):
+    """``qpbench export-controller --formulation vfi``: the inequality row's slack, in C."""
+    run = qpbench.run(off_trocar_vfi, "daqp-compiled", plant="dynamic", duration=1.0)
+    status = _exported_statuses(off_trocar_vfi, run.series, tmp_path)
+    assert not (status[:-1] == 2).any()  # never held
+    result = CliRunner().invoke(
+        cli, ["export-controller", "sinusoid", "--formulation", "vfi", "--out", str(tmp_path / "c")]
+    )
+    assert result.exit_code == 0, result.output
+    assert '#define QPBENCH_FORMULATION "vfi"' in (tmp_path / "c" / "qpbench_model.h").read_text()
 
 
 def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):

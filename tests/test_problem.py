@@ -50,6 +50,7 @@ def test_shapes_per_formulation(problems_by_formulation):
         "condensed": (7, 5, 12),
         "soft": (10, 5, 15),
         "hierarchy": (7, 5, 12),
+        "vfi": (11, 4, 15),
     }
     for formulation, problem in problems_by_formulation.items():
         inst = problem.instance(problem.q0, 0.0)

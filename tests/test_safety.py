@@ -15,6 +15,7 @@ from qpbench.sim.safety import (
     command_acceleration,
     command_excess,
     measured_excess,
+    rcm_threshold,
     safety_metrics,
     warnings_of,
 )
@@ -125,6 +126,21 @@ def test_thresholds_come_from_the_scenario():
         and strict["rcm_breach_s"] == 100 * DT
         and strict["rcm_safety_mm"] == 0.5
     )
+
+
+def test_the_rcm_threshold_counts_beyond_the_formulations_radius():
+    """``vfi`` (radius r): a breach is an error above r + rcm_mm, the key ``rcm_safety_mm``."""
+    assert rcm_threshold(1.0) == 1.0 and rcm_threshold(1.0, 0.5) == 1.5
+    s = series()
+    s["rcm_err"][:] = 1.8  # within r = 1 mm + 1 mm, beyond 1 mm
+    assert safety_metrics(**s)["safe"] is False
+    tolerant = safety_metrics(**s, rcm_radius_mm=1.0)
+    assert tolerant["safe"] is True and tolerant["rcm_breach_s"] == 0.0
+    assert (tolerant["rcm_safety_mm"], tolerant["rcm_radius_mm"]) == (2.0, 1.0)
+    s["rcm_err"][50:] = 2.1
+    breached = safety_metrics(**s, rcm_radius_mm=1.0)
+    assert breached["safe"] is False and breached["rcm_breach_first_s"] == 50 * DT
+    assert "above 2 mm" in warnings_of(summary_of(s, rcm_radius_mm=1.0))[0].text
 
 
 def test_command_acceleration_is_the_largest_joint_change_per_second():

@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from qpbench.model.scenario import TOLERANCE_FORMS
+
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
@@ -132,6 +134,10 @@ class Backend:
     #: Whether :meth:`tick` builds the instance itself, in one call with the solve (a compiled tick,
     #: ``daqp-compiled``): it then solves only the instances of its own problem.
     fused: ClassVar[bool] = False
+    #: Why the backend cannot honour an inequality row, ``vfi``'s RCM (a row with a slack
+    #: ``s >= 0``, :data:`~qpbench.model.scenario.TOLERANCE_FORMS`): it then refuses those
+    #: formulations at :meth:`reset`; empty where it solves the instance with all its bounds.
+    inequality_refusal: ClassVar[str] = ""
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         if preset not in PRESETS:
@@ -146,6 +152,16 @@ class Backend:
         self.settings = {**self.defaults, **settings}
         self.problem: Problem | None = None
 
+    @classmethod
+    def refusal(cls, formulation: str) -> str:
+        """Why the backend refuses ``formulation`` (one line), or ``""`` where it solves it."""
+        if not (cls.inequality_refusal and formulation in TOLERANCE_FORMS):
+            return ""
+        return (
+            f"backend {cls.name!r} does not solve formulation {formulation!r}: its RCM is an "
+            f"inequality row and {cls.inequality_refusal}; use a QP backend"
+        )
+
     @property
     def accuracy(self) -> float:
         """Absolute tolerance on primal residual, dual residual and duality gap in force."""
@@ -158,7 +174,15 @@ class Backend:
         return self.tolerance_factor * self.accuracy
 
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
-        """Prepare for a run of ``problem`` from joint angles ``q``; drop warm starts."""
+        """Prepare for a run of ``problem`` from joint angles ``q``; drop warm starts.
+
+        Raises ``ValueError`` (one line, naming the backend and the formulation) for a
+        formulation with an inequality row that the backend cannot honour
+        (:attr:`inequality_refusal`).
+        """
+        refusal = self.refusal(problem.formulation)
+        if refusal:
+            raise ValueError(refusal)
         self.problem = problem
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:  # pragma: no cover - abstract

@@ -114,7 +114,8 @@ class Instance:
     gives an ordinary instance.
 
     ``x = [qdot; psi]`` for ``paper`` and ``projected``, ``x = qdot`` for
-    ``condensed`` and ``x = [qdot; s]`` (the tip slack) for ``soft``;
+    ``condensed`` and ``hierarchy``, ``x = [qdot; s]`` (the tip slack) for ``soft`` and
+    ``x = [qdot; s; s_vfi]`` for ``vfi`` (its RCM row ``A[3]`` an inequality: ``s_vfi >= 0``);
     ``qdot_prev`` is the previous command the box's acceleration bounds start from.  ``J`` and
     ``J_rcm`` are the full 3 x nq Jacobians of (4);
     the RCM rows actually used are ``A[3:3 + n_rcm, :nq]``.
@@ -223,7 +224,9 @@ class Instance:
 
     @property
     def n_rcm(self) -> int:
-        """Number of RCM equality rows (3 for ``paper``, 2 otherwise: projected normal to the shaft)."""
+        """RCM rows: 3 for ``paper``, 1 for ``vfi`` (an inequality), else 2 (normal to shaft)."""
+        if self.formulation == "vfi":
+            return 1
         return N_TASK if self.formulation == "paper" else N_TASK - 1
 
     @cached_property

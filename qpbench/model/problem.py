@@ -25,6 +25,12 @@ Formulations (``docs/problem.md``):
     rows' target limited to the RCM rates the box reaches
     (:func:`qpbench.model.qp.reachable_rcm_target`): feasible at every state, so
     the robot never holds because the tip or the trocar is out of reach.
+``hierarchy``
+    the levels of the strict hierarchy RCM > tip > manipulability as one QP's data.
+``vfi``
+    ``soft``'s tip slack with the RCM a tolerance: the vector-field inequality
+    dD/dt <= -eta (D - r^2) on D = |E_rcm|^2 (``[trocar] radius`` r, ``eta``;
+    :func:`qpbench.model.qp.vfi_row`), x = [qdot; s_tip; s], s >= 0 its slack.
 
 Every formulation can have the acceleration bounds
 ``|qdot - qdot_prev| <= qdd_max dt`` (``[limits] acceleration_bounds``).
@@ -58,6 +64,7 @@ from qpbench.model.scenario import (
     CONDENSED_FORMS,
     DEFAULT_TIP_WEIGHT,
     FORMULATIONS,
+    TOLERANCE_FORMS,
 )
 from qpbench.model.sections import Sections
 from qpbench.model.trajectories import Trajectory
@@ -119,6 +126,15 @@ class Problem:
             return self.formulation in ACCELERATION_BOUNDED
         return self.acceleration_bounds
 
+    @property
+    def rcm_radius(self) -> float:
+        """The RCM tolerance r of the formulation (m): ``[trocar] radius`` for ``vfi``, else 0.
+
+        The formulations that keep the RCM an equality aim at the shaft through the trocar
+        (r = 0); the safety verdict allows ``[safety] rcm_mm`` beyond r (:mod:`qpbench.sim.safety`).
+        """
+        return self.sections.trocar.radius if self.formulation in TOLERANCE_FORMS else 0.0
+
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired tip position and velocity ``(X_d(t), dX_d/dt(t))``."""
         return self.trajectory(t)
@@ -152,6 +168,8 @@ class Problem:
             "qd_max": self.qd_max,
             "qdd_max": qdd_max,
             "dt": self.dt,
+            "radius": self.sections.trocar.radius,
+            "eta": self.sections.trocar.eta,
             "trajectory": trajectory,
         }
         params = param_layout(self.nq, trajectory.size).pack(values)

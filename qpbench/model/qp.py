@@ -59,6 +59,13 @@ QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
 #: use (:func:`reachable_rcm_target`): strictly inside, so that the RCM rows and the box never
 #: meet in one point only.
 RCM_REACH_MARGIN = 0.9
+#: ``vfi``: the cost ``VFI_SLACK_WEIGHT / 2 s^2`` of the inequality's slack s and its column
+#: ``VFI_SLACK_SCALE`` in the row (:func:`_inequality_slack`): a pivot that certifies P positive
+#: definite beside w_tip = 1e7 (margin 5e-9 > 1e-9) and that casadi's DAQP solves as the daqp
+#: package does (to 1e-10), a cost 0.5 % of h1's, and the slack in the row's own units (m/s), so
+#: that a solver's bound tolerance is the row's (a scale of 10 makes it 10 times looser, of 100
+#: stalls OSQP).
+VFI_SLACK_WEIGHT, VFI_SLACK_SCALE = 0.05, 1.0
 
 
 @dataclass(frozen=True)
@@ -101,11 +108,12 @@ class ParamLayout:
 
 
 def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
-    """The layout of ``params``: trocar, the weights of (20)-(21), alpha and ``soft``'s tip weight, joint limits, trajectory.
+    """The layout of ``params``: trocar, weights of (20)-(21), w_tip, limits, r, eta, trajectory.
 
     ``qdd_max`` is the joint acceleration bound (rad/s^2, infinite where the
     bound is off) and ``dt`` the control period that turns it into a bound on
-    the change of the command (:func:`acceleration_box`).
+    the change of the command (:func:`acceleration_box`); ``radius`` (m) and
+    ``eta`` (1/s) are ``vfi``'s tolerance r and gain (:func:`vfi_row`).
     """
     return ParamLayout(
         (
@@ -117,6 +125,8 @@ def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
             ("qd_max", nq),
             ("qdd_max", nq),
             ("dt", 1),
+            ("radius", 1),
+            ("eta", 1),
             ("trajectory", n_trajectory),
         )
     )
@@ -217,6 +227,46 @@ _TINY = 1e-300
 _HUGE = 1e300
 
 
+def vfi_row(E_rcm: Any, J_rcm: Any, radius: Any, eta: Any) -> tuple[Any, Any]:
+    """The RCM as a vector-field inequality ``row qdot <= rate`` (Marinho et al., T-RO 2019).
+
+    ``|E_rcm|`` of (2) is the distance from the trocar point to the shaft
+    line, so ``D = |E_rcm|^2`` is the squared distance that Marinho, Adorno,
+    Harada and Mitsuishi ("Dynamic active constraints for surgical robots
+    using vector field inequalities", IEEE T-RO 35(5), 2019) constrain, with
+    the Jacobian ``J_D = 2 E_rcm^T J_rcm`` (``dD/dt = J_D qdot``, (4)).  Their
+    inequality for a safe zone ``D <= r^2``,
+
+        dD/dt <= -eta (D - r^2),
+
+    lets D approach r^2 no faster than exponentially with rate eta and pulls
+    it back at that rate from outside; divided by 2r, so that the row is in
+    m/s and of unit scale at the boundary (the same set of qdot):
+    ``row = E_rcm^T J_rcm / r``, ``rate = eta (r^2 - D) / (2 r)``.
+    ``E_rcm`` (3), ``J_rcm`` (3 x nq), ``radius`` r (m) and ``eta`` (1/s): SX.
+    """
+    D = ca.sumsqr(E_rcm)
+    return E_rcm.T @ J_rcm / radius, eta * (radius**2 - D) / (2 * radius)
+
+
+def reachable_rate(row: Any, rate: Any, lo: Any, hi: Any, margin: float = RCM_REACH_MARGIN) -> Any:
+    """``rate`` raised to what a ``qdot`` of the box reaches: ``row qdot <= rate`` always feasible.
+
+    Over the box ``lo <= qdot <= hi`` the rates ``row qdot`` fill the
+    interval ``c +- w`` with ``c = row (lo + hi) / 2`` and
+    ``w = |row| (hi - lo) / 2`` (the one-row case of
+    :func:`reachable_rcm_target`'s zonotope).  The bound is
+    ``max(rate, c - margin w)``: ``rate`` itself, bit for bit, where the box
+    reaches it with the same margin as ``soft``'s RCM target, else the
+    fastest approach of the trocar the box allows, a fraction ``margin`` of
+    the way from the centre's rate to the interval's end (the task scaling of
+    Flacco, De Luca and Khatib, IEEE T-RO 31(3), 2015).  SX or DM.
+    """
+    c = row @ ((lo + hi) / 2)
+    w = ca.fabs(row) @ ((hi - lo) / 2)
+    return ca.fmax(rate, c - margin * w)
+
+
 def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory) -> ca.Function:
     """The QP of (21)-(22) at one state, in qpsolvers' convention, for ``formulation``.
 
@@ -239,6 +289,10 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     - ``hierarchy``: x = qdot, ``P = (h1 + eps) I``, ``q = -h0 grad log mu`` and the rows
       ``[J; Jr]`` with each level's rows turned to equal norms (:mod:`qpbench.backends.hierarchy`):
       the levels of the strict hierarchy RCM > tip > manipulability as one QP's data;
+    - ``vfi``: (21) without the h3 term, ``soft``'s tip slack, and the RCM as the vector-field
+      inequality ``dD/dt <= -eta (D - r^2)`` (:func:`vfi_row`, its rate limited to what the
+      box reaches, :func:`reachable_rate`) with a slack ``s >= 0`` (:func:`_inequality_slack`):
+      ``x = [qdot; s_tip; s]``;
     - the joint box Omega (:func:`merged_box`) intersected with the acceleration
       bounds (:func:`acceleration_box`; ``qdd_max = inf`` turns them off);
     - checks: ``checksum``, the sum of P, q, A, b and the joint box (NaN or
@@ -262,12 +316,17 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     lo, hi = acceleration_box(
         *merged_box(q, q_min, q_max, qd_max, alpha), qdot_prev, p["qdd_max"], p["dt"]
     )
+    grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))  # (17); in the graph only where used
     if formulation == "hierarchy":
-        grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
         P, lin = (h1 + HIERARCHY_EPS) * ca.SX.eye(nq), -h0 * grad_log_mu
         (A, b), lb, ub = hierarchy_rows(J, v_d, Jr, vr), lo, hi
+    elif formulation == "vfi":
+        P, lin = h1 * ca.SX.eye(nq) + h2 * J.T @ J, -h2 * J.T @ v_d - h0 * grad_log_mu
+        row, rate = vfi_row(E_rcm, J_rcm, p["radius"], p["eta"])
+        rate = reachable_rate(row, rate, lo, hi)
+        P, lin, A, b, lb, ub = _tip_slack(P, lin, J, row, v_d, rate, lo, hi, p["w_tip"])
+        P, lin, A, lb, ub = _inequality_slack(P, lin, A, lb, ub)
     elif formulation in ("condensed", "soft"):
-        grad_log_mu = JdH @ ca.vec(ca.inv(J @ J.T))
         P, lin = P11, q1 - h0 * grad_log_mu
         if formulation == "condensed":
             A, b, lb, ub = ca.vertcat(J, Jr), ca.vertcat(v_d, vr), lo, hi
@@ -343,6 +402,27 @@ def _tip_slack(
         ca.vertcat(lo, -inf),
         ca.vertcat(hi, inf),
     )
+
+
+def _inequality_slack(P: ca.SX, lin: ca.SX, A: ca.SX, lb: ca.SX, ub: ca.SX) -> tuple[ca.SX, ...]:
+    """The last row ``a x = b`` of ``A x = b`` made ``a x <= b``: ``a x + sigma s = b``, ``s >= 0``.
+
+    ``x = [x; s]`` with ``sigma = VFI_SLACK_SCALE``, the cost
+    ``VFI_SLACK_WEIGHT / 2 s^2`` (P stays positive definite and certified:
+    :func:`convexity_margin`) and the bound ``0 <= s`` in the box, so that
+    every backend that solves ``A x = b, lb <= x <= ub`` solves the
+    inequality.  Where the row is active s = 0 and the answer is the
+    inequality QP's; where it is not, the cost of the rate slack
+    ``r_s = sigma s`` shifts qdot by at most ``w |a| r_s / h1`` with
+    ``w = VFI_SLACK_WEIGHT / sigma^2`` (5e-5 rad/s: r_s ~ 1 cm/s, |a| <= 1,
+    h1 = 10, w = 0.05), a pull towards the boundary of 0.5 % of the
+    regularization's weight.  ``b`` is unchanged.
+    """
+    m, n = A.shape
+    column = ca.SX(m, 1)
+    column[m - 1] = VFI_SLACK_SCALE
+    P = ca.blockcat([[P, ca.SX(n, 1)], [ca.SX(1, n), ca.SX(VFI_SLACK_WEIGHT)]])
+    return P, ca.vertcat(lin, 0), ca.horzcat(A, column), ca.vertcat(lb, 0), ca.vertcat(ub, ca.inf)
 
 
 def _rotate(T: Any, v: Any, i: int, j: int, angle: Any) -> tuple[Any, Any]:

@@ -20,6 +20,7 @@ __all__ = [
     "FORMULATIONS",
     "FORMULATIONS_OF_22",
     "SCHEMA",
+    "TOLERANCE_FORMS",
     "Key",
     "ScenarioError",
     "read_scenario",
@@ -28,18 +29,25 @@ __all__ = [
 
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
-#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of
-#: the
-#: strict hierarchy as one QP's data (docs/problem.md).
-FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
+#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, ``hierarchy``, the levels of
+#: the strict hierarchy as one QP's data, and ``vfi``, the RCM as a vector-field inequality
+#: (docs/problem.md).
+FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy", "vfi")
 #: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
-CONDENSED_FORMS = ("condensed", "soft", "hierarchy")
+CONDENSED_FORMS = ("condensed", "soft", "hierarchy", "vfi")
+#: Formulations whose RCM is a tolerance, an inequality row (``[trocar] radius``): backends that
+#: solve equality tasks only refuse them (:meth:`qpbench.backends.base.Backend.reset`).
+TOLERANCE_FORMS = ("vfi",)
+#: Default ``[trocar] radius`` (m): the RCM tolerance r of formulation ``vfi``.
+DEFAULT_TROCAR_RADIUS = 1e-3
+#: Default ``[trocar] eta`` (1/s): the gain of ``vfi``'s vector-field inequality, Table I's k2.
+DEFAULT_VFI_ETA = 5.0
 #: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail
 #: numerically).
 DEFAULT_TIP_WEIGHT = 1e7
 #: Formulations whose joint box has the acceleration bounds unless ``[limits] acceleration_bounds``
 #: says otherwise.
-ACCELERATION_BOUNDED = ("soft",)
+ACCELERATION_BOUNDED = ("soft", "vfi")
 
 
 SCHEMA: dict[str, dict[str, Key]] = {
@@ -57,6 +65,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "trocar": {
         "insertion": Key("positive"),
         "point": Key("vec3"),
+        "radius": Key(
+            "positive",
+            default=DEFAULT_TROCAR_RADIUS,
+            help="m, the RCM tolerance r of formulation vfi (D = |E_rcm|^2 <= r^2)",
+        ),
+        "eta": Key(
+            "positive",
+            default=DEFAULT_VFI_ETA,
+            help="1/s, the gain of vfi's vector-field inequality dD/dt <= -eta (D - r^2)",
+        ),
     },
     "trajectory": trajectories.all_keys(),  # each type's own keys are checked by qpbench.model.trajectories
     "weights": {
@@ -80,7 +98,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
             help="joint acceleration limits (rad/s^2), one per joint; default: the robot data's",
         ),
         "acceleration_bounds": Key(
-            "bool", help="bound |qdot - qdot_prev| by acceleration * dt; default: on for soft only"
+            "bool",
+            help="bound |qdot - qdot_prev| by acceleration * dt; default: on for soft and vfi",
         ),
     },
     "safety": {

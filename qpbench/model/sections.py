@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from qpbench.model.effects import DYNAMIC_ONLY, MUJOCO_PLANTS, Disturbance, ModelError, Sensor
+from qpbench.model.scenario import DEFAULT_TROCAR_RADIUS, DEFAULT_VFI_ETA
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,17 @@ class SafetySection:
     rcm_mm: float = 1.0
     tip_mm: float = 5.0
     measured_limit_pct: float = 1.0
+
+
+@dataclass(frozen=True)
+class TrocarSection:
+    """``[trocar]``: formulation ``vfi``'s RCM tolerance ``radius`` r (m), its gain ``eta`` (1/s).
+
+    (The trocar point itself, ``insertion`` or ``point``, is ``Problem.rcm``.)
+    """
+
+    radius: float = DEFAULT_TROCAR_RADIUS
+    eta: float = DEFAULT_VFI_ETA
 
 
 @dataclass(frozen=True)
@@ -83,6 +95,7 @@ class Sections:
     controller: ControllerSection
     safety: SafetySection
     initial: InitialSection
+    trocar: TrocarSection = TrocarSection()
     disturbance: Disturbance | None = None
     sensor: SensorSection | None = None
     model_error: ModelError | None = None
@@ -97,6 +110,7 @@ class Sections:
             controller=_typed(ControllerSection, file_sections.get("controller", {})),
             safety=_typed(SafetySection, file_sections.get("safety", {})),
             initial=_typed(InitialSection, file_sections.get("initial", {})),
+            trocar=_typed(TrocarSection, file_sections.get("trocar", {})),
             disturbance=Disturbance.from_settings(dict(file_sections.get("disturbance", {}))),
             sensor=_typed(SensorSection, file_sections["sensor"])
             if file_sections.get("sensor")

@@ -160,7 +160,8 @@ def run(
         Also run the same backend with h0 = 0 (:func:`baseline_mu_mean`) to
         fill ``mu_gain_pct``.
     tip_threshold_mm, rcm_threshold_mm
-        Error thresholds of ``convergence_time_s``.
+        Error thresholds of ``convergence_time_s`` (the RCM's beyond the formulation's
+        tolerance, ``[trocar] radius`` for ``vfi``: :func:`qpbench.sim.safety.rcm_threshold`).
     """
     problem = _resolve_problem(problem, formulation, seed)
     backend = make_backend(backend) if isinstance(backend, str) else backend

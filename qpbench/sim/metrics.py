@@ -18,7 +18,7 @@ from qpbench.common.files import json_ready
 from qpbench.common.timing import percentiles
 from qpbench.model.kinematics import rcm_cross
 from qpbench.model.problem import Problem
-from qpbench.sim.safety import SAFETY_KEYS, JointLimits, safety_metrics
+from qpbench.sim.safety import SAFETY_KEYS, JointLimits, rcm_threshold, safety_metrics
 
 if TYPE_CHECKING:
     from qpbench.sim.harness import _Series
@@ -74,9 +74,16 @@ def metrics(
     rcm_threshold_mm: float = 1.0,
     mu_baseline: float | None = None,
 ) -> dict[str, Any]:
-    """The summary metrics of a recorded run (definitions in ``docs/harness.md``)."""
+    """The summary metrics of a recorded run (definitions in ``docs/harness.md``).
+
+    The RCM thresholds (``rcm_threshold_mm`` of the convergence time, ``[safety] rcm_mm``) count
+    beyond the formulation's tolerance ``problem.rcm_radius`` (:func:`rcm_threshold`).
+    """
     tip_err, rcm_err = tip_error_mm(rec), rcm_error_mm(rec, problem)
-    start = convergence_index(tip_err < tip_threshold_mm, rcm_err < rcm_threshold_mm)
+    radius_mm = 1e3 * problem.rcm_radius
+    start = convergence_index(
+        tip_err < tip_threshold_mm, rcm_err < rcm_threshold(rcm_threshold_mm, radius_mm)
+    )
     converged = start is not None
     steady = slice(start, None)
     mu = rec.mu[np.isfinite(rec.mu)]
@@ -95,6 +102,7 @@ def metrics(
         limits,
         problem.dt,
         **thresholds,
+        rcm_radius_mm=radius_mm,
     )
     out = {
         "tip_rms_mm": _rms(tip_err),

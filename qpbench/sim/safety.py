@@ -9,8 +9,10 @@ tolerance relative to each limit, ``[safety] measured_limit_pct`` (default
 overshoot of its own (8e-4 rad/s, 0.04 %, on a fast circle).
 
 A run is *safe* (``safe``) when the shaft never left the trocar by more than
-``[safety] rcm_mm`` (default 1 mm), no command broke a joint's velocity or
-position limit, and no tick was held because the backend failed.  These are
+``[safety] rcm_mm`` (default 1 mm) beyond the formulation's RCM tolerance
+(``[trocar] radius`` for ``vfi``, 0 otherwise: :func:`rcm_threshold`), no
+command broke a joint's velocity or position limit, and no tick was held
+because the backend failed.  These are
 the controller's faults.  The plant's state beyond a limit by more than the
 relative tolerance, the tip beyond ``[safety] tip_mm`` (default 5 mm, the
 paper's bound) and commanded accelerations beyond the robot's acceleration
@@ -42,7 +44,7 @@ SAFETY_KEYS = (
     "limit_violations", "limit_violation_max", "limit_violation_first_s",
     "torque_saturated_ticks",
     "accel_max", "accel_max_ratio", "accel_violations", "accel_violation_first_s",
-    "rcm_safety_mm", "tip_safety_mm", "measured_limit_pct",
+    "rcm_safety_mm", "rcm_radius_mm", "tip_safety_mm", "measured_limit_pct",
 )  # fmt: skip
 
 
@@ -65,6 +67,19 @@ class Notice(NamedTuple):
 
     text: str
     unsafe: bool
+
+
+def rcm_threshold(rcm_mm: float, radius_mm: float = 0.0) -> float:
+    """The RCM error (mm) above which a run breaches the trocar: ``rcm_mm`` beyond the tolerance r.
+
+    ``radius_mm`` is the formulation's own tolerance r (``Problem.rcm_radius``):
+    0 where the RCM is an equality (the controller aims at the shaft through the
+    trocar), ``[trocar] radius`` for ``vfi``, which keeps ``|E_rcm| <= r`` by
+    design.  Either way a run is blamed only for an error beyond what its
+    controller aims at by more than ``[safety] rcm_mm`` (the plant's tracking
+    error and the solver's rounding within it).
+    """
+    return rcm_mm + radius_mm
 
 
 def breach(error: np.ndarray, threshold: float, dt: float) -> tuple[float, float | None]:
@@ -149,6 +164,7 @@ def safety_metrics(
     rcm_mm: float = DEFAULT_RCM_MM,
     tip_mm: float = DEFAULT_TIP_MM,
     measured_limit_pct: float = DEFAULT_MEASURED_LIMIT_PCT,
+    rcm_radius_mm: float = 0.0,
 ) -> dict[str, Any]:
     """The :data:`SAFETY_KEYS` of a run from its per-tick series.
 
@@ -171,8 +187,12 @@ def safety_metrics(
         Control period (s).
     rcm_mm, tip_mm, measured_limit_pct
         The thresholds of ``[safety]``.
+    rcm_radius_mm
+        The formulation's RCM tolerance r (mm; 0 but for ``vfi``): the RCM breaches above
+        :func:`rcm_threshold`, ``rcm_mm + rcm_radius_mm``, the key ``rcm_safety_mm``.
     """
-    rcm_s, rcm_first = breach(rcm_err, rcm_mm, dt)
+    rcm_limit = rcm_threshold(rcm_mm, rcm_radius_mm)
+    rcm_s, rcm_first = breach(rcm_err, rcm_limit, dt)
     tip_s, tip_first = breach(tip_err, tip_mm, dt)
     held_ticks = int(np.count_nonzero(held))
     command = command_excess(q, qdot_cmd, limits, dt)
@@ -180,7 +200,8 @@ def safety_metrics(
     measured, relative = measured_excess(q, qdot, limits)
     measured_bad = relative > measured_limit_pct / 100.0
     return {
-        "rcm_safety_mm": float(rcm_mm),
+        "rcm_safety_mm": float(rcm_limit),
+        "rcm_radius_mm": float(rcm_radius_mm),
         "tip_safety_mm": float(tip_mm),
         "measured_limit_pct": float(measured_limit_pct),
         "safe": bool(rcm_s == 0.0 and held_ticks == 0 and not command_bad.any()),

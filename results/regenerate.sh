@@ -9,3 +9,5 @@ qpbench compare circle --solvers all --jobs 1 --series-every 10 --out results/ci
 qpbench bench sinusoid --instances 200 --out results/bench-sinusoid
 qpbench perf sinusoid --ticks 2000 | tee results/perf-sinusoid.txt
 qpbench compare sinusoid_offset --solvers all --jobs 1 --series-every 10 --out results/sinusoid_offset-projected --rerun
+# vfi: the QP backends (the backends of equality tasks refuse it) and rnn
+qpbench compare sinusoid --solvers daqp-native,daqp-compiled,osqp-native,proxsuite-native,clarabel-native,qpsolvers:daqp,qpsolvers:osqp,qpsolvers:proxqp,qpsolvers:clarabel,qpsolvers:piqp,qpsolvers:quadprog --jobs 1 --series-every 10 --formulation vfi --out results/sinusoid-vfi --rerun

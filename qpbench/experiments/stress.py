@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from qpbench.backends.registry import registry
 from qpbench.experiments import floor
 from qpbench.experiments.compare import Comparison, ProgressCallback, compare
 
@@ -29,10 +30,10 @@ STRESS_SCENARIOS = (
     "noise",
     "payload",
 )
-#: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that
-#: degrades
-#: gracefully (the strict-priority backends read the tasks of either).
-STRESS_FORMULATIONS = ("projected", "soft")
+#: The formulations the suite compares by default: (22) as the benchmark runs it, the one that
+#: degrades gracefully (the strict-priority backends read the tasks of either), and the RCM as a
+#: tolerance (the backends of equality tasks refuse it: :func:`takers`).
+STRESS_FORMULATIONS = ("projected", "soft", "vfi")
 
 
 def scenario_name(scenario: str) -> str:
@@ -43,6 +44,19 @@ def scenario_name(scenario: str) -> str:
 def folder(out: Path, scenario: str, formulation: str) -> Path:
     """The compare folder of ``scenario`` (:func:`scenario_name`) in ``formulation``."""
     return Path(out) / f"{scenario_name(scenario)}-{formulation}"
+
+
+def takers(backends: Sequence[str], formulation: str) -> list[str]:
+    """``backends`` less those that refuse ``formulation`` (``Backend.refusal``: ``vfi``'s
+    inequality row and the backends of equality tasks), which the suite leaves out of its folder."""
+    found = registry()
+    return [name for name in backends if not _refusal(found.factory(name), formulation)]
+
+
+def _refusal(factory: Any, formulation: str) -> str:
+    """``factory.refusal(formulation)`` for a Backend class, ``""`` for a plain factory."""
+    refusal = getattr(factory, "refusal", None)
+    return refusal(formulation) if refusal is not None else ""
 
 
 def run_suite(
@@ -59,7 +73,8 @@ def run_suite(
 
     ``options`` are :func:`~qpbench.experiments.compare.compare`'s (plant,
     duration, jobs, scheduler, series_every, rerun, preset, settings);
-    ``started(scenario, formulation)`` is called before each.
+    ``started(scenario, formulation)`` is called before each; a formulation's folders have
+    the backends that solve it (:func:`takers`).
     """
     done = []
     for scenario in scenarios:
@@ -69,7 +84,7 @@ def run_suite(
             done.append(
                 compare(
                     scenario,
-                    backends,
+                    takers(backends, formulation),
                     folder(out, scenario, formulation),
                     formulation=formulation,
                     mu_gain=False,

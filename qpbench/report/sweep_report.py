@@ -162,7 +162,8 @@ def report_text(rows: list[Row], config: Row) -> str:
         "",
         f"{len(rows)} runs: {len(by_backend(rows))} backends x {len(seeds)} seeds "
         f"({seeds[0]} .. {seeds[-1]}), scenario `{config['scenario']}` (sha256 {config['scenario_sha256'][:12]}).",
-        "A run has converged when the tip and RCM errors stay below 1 mm from some tick to the end; "
+        "A run has converged when the tip and RCM errors stay below 1 mm from some tick to the end "
+        "(the RCM's beyond the formulation's tolerance, `rcm_radius_mm`: r + 1 mm for `vfi`); "
         "steady errors are over those ticks (`docs/harness.md`).",
         "",
         markdown(backend_stats(rows), STAT_COLUMNS),

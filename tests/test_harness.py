@@ -590,6 +590,11 @@ def test_backends_are_available():
 @pytest.mark.parametrize("formulation", qpbench.FORMULATIONS)
 @pytest.mark.parametrize("name", BACKEND_NAMES)
 def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, formulation):
+    refusal = qpbench.registry().factory(name).refusal(formulation)
+    if refusal:  # vfi and the backends of equality tasks: a one-line error (docs/backends.md)
+        with pytest.raises(ValueError, match=f"backend '{name}' does not solve formulation"):
+            run(problems_by_formulation[formulation], name, plant="dynamic", duration=SHORT)
+        return
     result = run(problems_by_formulation[formulation], name, plant="dynamic", duration=SHORT)
     s = result.summary
     assert finite_series(result) and s["backend"] and s["formulation"] == formulation
@@ -597,7 +602,7 @@ def test_every_backend_completes_the_sinusoid(problems_by_formulation, name, for
     assert s["failures"] == failed_ticks == len(result.failures)
     assert (s["first_failure"] is None) == (failed_ticks == 0)
     json.dumps(s, allow_nan=False)
-    if formulation == "soft" and name in (
+    if formulation in ("soft", "vfi") and name in (
         "rnn",
         "rnn-shared",
     ):  # w_tip in W: forward Euler refuses (docs/backends.md)

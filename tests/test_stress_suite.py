@@ -9,6 +9,7 @@ from click.testing import CliRunner
 
 from qpbench.report import stress_report as stress
 from qpbench.cli import cli
+from qpbench.experiments.stress import takers
 
 
 def test_stress_suite_writes_the_side_by_side_report(tmp_path):
@@ -64,3 +65,18 @@ def test_an_empty_suite_folder_is_a_clear_error(tmp_path):
         and "nope" in result.output
         and len(result.output.strip().splitlines()) == 1
     )
+
+
+def test_the_vfi_folders_leave_out_the_backends_that_refuse_it(tmp_path):
+    """``stress.takers``: nullspace and the cascades refuse vfi, so its folder runs the others."""
+    backends = ["daqp-native", "nullspace", "lex:daqp-native", "daqp-hqp", "vprnn", "rnn"]
+    assert takers(backends, "vfi") == ["daqp-native", "rnn"]
+    assert takers(backends, "soft") == backends
+    out = tmp_path / "stress"
+    args = ["stress", "--solvers", "daqp-native,nullspace", "--scenarios", "fast"]
+    args += ["--formulations", "vfi", "--duration", "0.1", "--jobs", "1", "--no-floor"]
+    result = CliRunner().invoke(cli, [*args, "--out", str(out)], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    table = json.loads((out / "stress.json").read_text())
+    assert list(table["vfi"]["fast"]) == ["daqp-native"]
+    assert table["vfi"]["fast"]["daqp-native"]["safe"] is True

@@ -237,10 +237,14 @@ def stress_suite(
         qpbench.load_problem(name)  # every scenario is checked before any work
     for name in names:
         for formulation in forms:
+            taken = stress.takers(parse_solvers(solvers), formulation)
             console.print(f"[bold]{name} ({formulation})[/bold]")
+            if not taken:  # every backend named refuses it (Backend.refusal)
+                console.print(f"no backend of --solvers solves formulation {formulation}")
+                continue
             compare(
                 name,
-                solvers,
+                ",".join(taken),
                 plant,
                 formulation,
                 duration,

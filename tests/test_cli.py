@@ -410,6 +410,7 @@ def test_compare_table_is_readable_at_80_columns(compared):
     }
     longest = {**worst, "backend": "lex:proxsuite-native"}  # the longest shipped backend name
     crashed = {"backend": "vprnn-paper", "error": "RuntimeError: boom", "failures": None}
+        "safe": False,  # the longest word of the vocabulary
     console = Console(width=80, record=True, color_system=None)
     console.print(
         comparison_table(
@@ -423,7 +424,7 @@ def test_compare_table_is_readable_at_80_columns(compared):
         assert unit in text
     for row in (
         "qpsolvers:quadprog   31.3/54.4   123.4/1234",
-        "1011/39190  9150/ok*",
+        "1011/39190  9150/UNSAFE*",
         "vprnn-paper",
         "lex:proxsuite-native",
     ):

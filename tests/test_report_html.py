@@ -23,7 +23,9 @@ from click.testing import CliRunner
 from qpbench.report import claims
 from qpbench.report import html as html_report
 from qpbench.cli import cli
-from qpbench.report.tables import markdown_table
+from qpbench.common import verdicts
+from qpbench.report.tables import markdown_table, terminal_rows
+from qpbench.sim import safety
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 #: Flags of a headless Chromium that needs no display, no sandbox (root in a container) and no
@@ -87,21 +89,81 @@ def summary(backend, **values):
 
 def test_claims_agree_and_disagree_with_the_numbers():
     rows = [
-        summary("daqp-native"),
+        summary("daqp-native", convergence_time_s=0.25),
         summary("vprnn", tip_rms_mm=0.002, convergence_time_s=0.3),
         summary("rnn", tip_max_mm=13.9, rcm_max_mm=16.8, tip_rms_mm=8.8, convergence_time_s=None),
         summary("slow", convergence_time_s=0.5, tip_rms_mm=0.001),
-    ]
+    ]  # an offset start: every run has something to converge from
     graded = {c["backend"]: c for c in claims.check_claims(rows)}
     assert graded["daqp-native"]["tip"].agree and graded["daqp-native"]["rcm"].agree
-    assert not graded["rnn"]["tip"].agree and not graded["rnn"]["rcm"].agree
+    assert graded["rnn"]["tip"].agree is False and graded["rnn"]["rcm"].agree is False
     assert graded["vprnn"]["best"] is None and graded["vprnn"]["convergence"] is None
     # vprnn better on tip RMS, equal on the rest: agree; worse on tip RMS than "slow": disagree.
     assert graded["daqp-native"]["best"].agree and "better" in graded["daqp-native"]["best"].detail
-    assert not graded["slow"]["best"].agree and "worse" in graded["slow"]["best"].detail
-    # 0.3 s against 0.0 s: slower; against never: agree; against 0.5 s: faster.
-    assert not graded["daqp-native"]["convergence"].agree
+    assert graded["slow"]["best"].agree is False and "worse" in graded["slow"]["best"].detail
+    # 0.3 s against 0.25 s: slower; against not converged: agree; against 0.5 s: faster.
+    assert graded["daqp-native"]["convergence"].agree is False
     assert graded["rnn"]["convergence"].agree and graded["slow"]["convergence"].agree
+
+
+def test_convergence_is_not_judged_on_a_start_on_the_path():
+    """docs/report.md: on the path every backend converges at t = 0; only an offset start can tell."""
+    on_path = [summary("daqp-native"), summary("vprnn"), summary("rnn", convergence_time_s=None)]
+    assert claims.starts_on_path(on_path)
+    for graded in claims.check_claims(on_path):
+        verdict = graded["convergence"]
+        assert verdict is None or (verdict.agree is None and "start on the path" in verdict.reason)
+    started = [{**s, "start_tip_mm": 6.2, "start_rcm_mm": 3.5} for s in on_path]
+    assert not claims.starts_on_path(started)  # the start errors decide where they are known
+    assert claims.starts_on_path([{**s, "start_tip_mm": 0.4, "start_rcm_mm": 0.2} for s in on_path])
+    page = html_report.claims_html(on_path)
+    assert 'class="not-judged"' in page and "not judged <small>the runs start on the path" in page
+    assert "VPRNN fastest convergence</b>: agree for 0 of 0 backends judged; not judged for 2" in page
+    assert 'class="disagree" data-v="disagree" title="VPRNN 0.000 s' not in page
+
+
+def test_a_crashed_run_or_a_missing_metric_is_not_judged():
+    rows = [summary("vprnn"), {"backend": "boom", "error": "Boom"}, summary("a", mu_mean=None)]
+    graded = {c["backend"]: c for c in claims.check_claims(rows)}
+    assert all(graded["boom"][k].agree is None for k in ("tip", "rcm", "best", "convergence"))
+    assert graded["boom"]["tip"].reason == "boom crashed"
+    assert graded["a"]["best"].agree is None and "mu n/a" in graded["a"]["best"].reason
+
+
+def test_one_vocabulary_for_verdicts_in_the_terminal_the_markdown_and_the_page():
+    rows = [
+        summary("good", safe=True),
+        summary("bad", safe=False, convergence_time_s=None),
+        summary("old"),
+    ]
+    md = markdown_table(rows)
+    page = html_report.table_html(rows, html_report.compare_columns(rows), "summary")
+    terminal = {r[0]: r for r in terminal_rows(rows)}
+    good, bad, old = md.splitlines()[2:]
+    assert good.endswith("| safe |") and bad.endswith("| UNSAFE |") and old.endswith("| - |")
+    assert "| not converged |" in bad and "True" not in md and "False" not in md
+    assert ">safe</td>" in page and ">UNSAFE</td>" in page and ">not converged</td>" in page
+    assert terminal["good"][-1].endswith("/safe") and terminal["bad"][-1].endswith("/UNSAFE")
+    assert terminal["old"][-1].endswith("/-")  # a summary written before the key
+    assert safety.warning_label("bad", safety.Notice("RCM error", True)) == "bad UNSAFE"
+    assert (verdicts.safety_word(True), verdicts.safety_word(False)) == ("safe", "UNSAFE")
+
+
+def test_a_warning_gives_its_time_once():
+    row = summary(
+        "vprnn-paper",
+        held_ticks=9150,
+        held_first_s=0.85,
+        failures=9150,
+        first_failure="neural state diverged: residual grew (t = 0.851 s, gamma = 2.34e+03) "
+        "(t = 0.850 s)",
+    )
+    (line,) = [w for w in html_report.run_warnings([row]) if "held" in w]
+    assert line == (
+        "vprnn-paper UNSAFE: 9150 ticks held (backend failed) from t = 0.850 s: neural state "
+        "diverged: residual grew (t = 0.851 s, gamma = 2.34e+03)"
+    )
+    assert line.count("0.850") == 1
 
 
 def test_equal_metrics_are_not_better():

@@ -20,7 +20,6 @@ objects) or ``summary.csv``, and PNG figures, such as a sweep's.
 from __future__ import annotations
 
 import base64
-import csv
 import html
 import json
 import math
@@ -32,7 +31,8 @@ from typing import Any
 
 from qpbench.report.claims import CLAIM_RTOL, Verdict, check_claims, vprnn_row
 from qpbench.report.tables import TABLE_COLUMNS, flagged, format_cell, table_cell
-from qpbench.common.files import json_ready, write_atomic
+from qpbench.common.files import json_ready, read_csv, write_atomic
+from qpbench.common.verdicts import UNSAFE, agreement_word
 from qpbench.sim.safety import warning_label, warnings_of
 from qpbench.experiments.environment import cpu_model, environment  # noqa: F401 - re-exported for the page
 
@@ -51,6 +51,7 @@ BENCH_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("success_rate", "success [%]", "{:.1f}"),
     ("success_ref_rate", "success w/ ref. [%]", "{:.1f}"),
     ("found_rate", "found [%]", "{:.1f}"),
+    ("failed", "failed (left out of the runtimes)", "{}"),
     ("runtime_median_us", "median [us]", "{:.1f}"),
     ("runtime_p95_us", "p95 [us]", "{:.1f}"),
     ("runtime_sgm_ratio", "SGM ratio", "{:.1f}"),
@@ -67,7 +68,8 @@ CAPTIONS = {
     "fig6_rcm_error.png": "Fig. 6: RCM error |E_rcm| over time (the paper bounds it by 15 mm).",
     "fig7_manipulability.png": "Fig. 7: manipulability index mu over time.",
     "fig8_joint_angles.png": "Fig. 8: joint angles.",
-    "latency.png": "Solve time per tick, fastest median on top; held or failed ticks left out and counted.",
+    "latency.png": "Solve time per tick over every solved tick (the table's median, p95, p99 and "
+    "max), fastest median on top; held ticks left out and counted.",
     "pareto.png": "Accuracy against median solve latency: lower left is better, the dashed line is the Pareto front.",
     "stress.png": "Stress scenarios: RCM and tip maxima against the paper's bounds, and held ticks.",
 }
@@ -111,7 +113,7 @@ def read_folder(folder: Path) -> Folder:
         rows = (
             _json(folder / "summary.json")
             if (folder / "summary.json").exists()
-            else _csv(folder / "summary.csv")
+            else read_csv(folder / "summary.csv")
         )
         kind = (
             "compare"
@@ -143,23 +145,6 @@ def read_folder(folder: Path) -> Folder:
 
 def _json(path: Path) -> Any:
     return json.loads(path.read_text()) if path.exists() else None
-
-
-def _csv(path: Path) -> list[dict[str, Any]]:
-    with open(path, newline="") as handle:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
-
-
-def _number(text: str) -> Any:
-    if text == "":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        return text
-    return (
-        int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
-    )
 
 
 def _compare_title(config: Mapping[str, Any], folder: Path) -> str:
@@ -220,7 +205,7 @@ def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         notices = warnings_of(dict(r))
         lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
         if r.get("safe") is False and not any(n.unsafe for n in notices):
-            lines.append(f"{name} UNSAFE: unsafe run (safe = false)")
+            lines.append(f"{name} {UNSAFE}: unsafe run (safe = false)")
     return lines
 
 
@@ -256,6 +241,7 @@ th[data-order="asc"]::after { content: " \\25B2"; } th[data-order="desc"]::after
 td:first-child, th:first-child { text-align: left; }
 tr.bad td { background: #fdecea; } td.flag { color: #b71c1c; font-weight: bold; }
 td.agree { color: #1b7a1b; text-align: left; } td.disagree { color: #b71c1c; text-align: left; }
+td.not-judged { color: #666; text-align: left; }
 td small { color: #666; } .scroll { overflow-x: auto; }
 figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { color: #555; }
@@ -326,13 +312,26 @@ def table_html(
 
 
 def _verdict_cell(verdict: Verdict | None) -> str:
-    """``agree``/``disagree`` coloured, the short reason after it, the numbers as the cell's tooltip."""
+    """``agree``/``disagree``/``not judged`` coloured (:func:`~qpbench.common.verdicts.agreement_word`),
+    the short reason after it, the numbers as the cell's tooltip."""
     if verdict is None:
         return '<td data-v="">-</td>'
-    word = "agree" if verdict.agree else "disagree"
+    word = agreement_word(verdict.agree)
     return (
-        f'<td class="{word}" data-v="{word}" title="{_esc(verdict.detail)}">{word} '
-        f"<small>{_esc(verdict.reason)}</small></td>"
+        f'<td class="{word.replace(" ", "-")}" data-v="{word}" title="{_esc(verdict.detail)}">'
+        f"{word} <small>{_esc(verdict.reason)}</small></td>"
+    )
+
+
+def _claim_count(text: str, verdicts: Sequence[Verdict]) -> str:
+    """``<li>`` of one claim: agree for how many of the backends judged, and why the others are not."""
+    judged = [v for v in verdicts if v.judged]
+    reasons = sorted({v.reason for v in verdicts if not v.judged})
+    skipped = len(verdicts) - len(judged)
+    why = f"; not judged for {skipped} ({_esc('; '.join(reasons))})" if skipped else ""
+    return (
+        f"<li><b>{text}</b>: agree for {sum(bool(v.agree) for v in judged)} of {len(judged)} "
+        f"backends judged{why}</li>"
     )
 
 
@@ -347,10 +346,7 @@ def claims_html(rows: Sequence[Mapping[str, Any]]) -> str:
         ("best", "VPRNN best"),
         ("convergence", "VPRNN fastest convergence"),
     ):
-        checked = [c[key] for c in claims if c[key] is not None]
-        counts.append(
-            f"<li><b>{text}</b>: agree for {sum(v.agree for v in checked)} of {len(checked)} backends</li>"
-        )
+        counts.append(_claim_count(text, [c[key] for c in claims if c[key] is not None]))
     against = (
         f"VPRNN is <code>{_esc(vprnn['backend'])}</code>, compared with each other backend "
         f"(metrics equal within {CLAIM_RTOL:.0%} count as not better)"

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 
 from qpbench.common.files import write_atomic, write_json
 from qpbench.experiments import floor
+from qpbench.common.verdicts import UNSAFE
 from qpbench.experiments.stress import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder, scenario_name
 from qpbench.report.figures import LOG_FLOOR_MM, save, subplots
 from qpbench.report.tables import format_cell
@@ -44,7 +45,7 @@ def cell(summary: dict[str, Any] | None) -> str:
     if summary.get("safe", True):
         return text
     fault = summary.get("verdict")
-    return f"**{text} UNSAFE**" + (f" ({fault})" if fault in ("plant", "controller") else "")
+    return f"**{text} {UNSAFE}**" + (f" ({fault})" if fault in ("plant", "controller") else "")
 
 
 def collect(
@@ -89,7 +90,8 @@ def floors(
 def markdown(table: dict[str, dict[str, dict[str, Any]]]) -> str:
     """``stress.md``: per formulation, a row per backend and a column per scenario (:func:`cell`)."""
     lines = [
-        "# Stress suite: RCM max [mm] / held ticks per run (UNSAFE: RCM breach, limit violation or held tick)",
+        f"# Stress suite: RCM max [mm] / held ticks per run ({UNSAFE}: RCM breach, limit "
+        "violation or held tick)",
         "",
     ]
     for formulation, scenarios in table.items():

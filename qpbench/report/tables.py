@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from qpbench.common.files import csv_text, write_atomic, write_json
+from qpbench.common.verdicts import NOT_CONVERGED, safety_word
 
 #: Columns of the comparison table: (summary key, header, format).
 TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -70,9 +71,24 @@ def flagged(summary: dict[str, Any], key: str, marks: dict[str, tuple[str, str]]
 
 
 def table_cell(summary: dict[str, Any], key: str, fmt: str) -> str:
-    """A cell of :data:`TABLE_COLUMNS`: :func:`format_cell`, and its :data:`FLAGGED` mark."""
-    text = format_cell(summary.get(key), fmt)
+    """A cell of :data:`TABLE_COLUMNS`: :func:`verdict_cell` or :func:`format_cell`, and its
+    :data:`FLAGGED` mark."""
+    text = verdict_cell(summary, key)
+    text = format_cell(summary.get(key), fmt) if text is None else text
     return text + FLAGGED[key][1] if flagged(summary, key) else text
+
+
+def verdict_cell(summary: dict[str, Any], key: str) -> str | None:
+    """The word of a verdict cell (:mod:`qpbench.common.verdicts`), None for a cell of a number.
+
+    ``safe`` reads safe or UNSAFE; a null ``convergence_time_s`` of a run that did not crash
+    reads not converged (a summary without the key: ``-``).
+    """
+    if key == "safe":
+        return safety_word(summary.get("safe"))
+    if key == "convergence_time_s" and key in summary and summary[key] is None:
+        return None if summary.get("error") else NOT_CONVERGED
+    return None
 
 
 def terminal_cell(key: str, value: Any) -> str:
@@ -94,7 +110,7 @@ def terminal_cell(key: str, value: Any) -> str:
     if key == "mu_gain_pct":
         return f"{value:+.2f}"
     if key == "safe":
-        return "ok" if value else "NO"
+        return safety_word(bool(value))
     return str(value)
 
 

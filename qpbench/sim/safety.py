@@ -20,10 +20,13 @@ limits are warned about but do not make a run unsafe (the reasons:
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from qpbench.common.verdicts import UNSAFE
 
 #: Default thresholds of ``[safety]``: RCM and tip error (mm), measured state beyond a limit
 #: (% of the limit).
@@ -244,8 +247,8 @@ def warnings_of(summary: dict[str, Any]) -> list[Notice]:
 
 def warning_label(backend: str, notice: Notice) -> str:
     """``BACKEND UNSAFE`` for a notice that makes the run unsafe, else ``BACKEND``: the one
-    vocabulary of the terminal and the report."""
-    return f"{backend} UNSAFE" if notice.unsafe else backend
+    vocabulary of the terminal and the report (:mod:`qpbench.common.verdicts`)."""
+    return f"{backend} {UNSAFE}" if notice.unsafe else backend
 
 
 def _unsafe_lines(s: dict[str, Any]) -> list[Notice]:
@@ -256,7 +259,7 @@ def _unsafe_lines(s: dict[str, Any]) -> list[Notice]:
     if s.get("held_ticks"):
         lines.append(
             f"{_ticks(s['held_ticks'])} held (backend failed){_since(s, 'held_first_s')}: "
-            f"{s.get('first_failure') or ''}".rstrip(": ")
+            f"{failure_reason(s.get('first_failure'))}".rstrip(": ")
         )
     if s.get("command_violations"):
         lines.append(
@@ -308,6 +311,15 @@ def _error_breach(s: dict[str, Any], what: str, key: str, default_mm: float) -> 
         f"{s[f'{key}_breach_s']:.3f} s{_since(s, f'{key}_breach_first_s')} "
         f"(max {s[f'{key}_max_mm']:.3g} mm)"
     )
+
+
+#: The time a summary's ``first_failure`` ends with (``"REASON (t = 0.850 s)"``).
+FAILURE_TIME = re.compile(r" \(t = [^()]*\)$")
+
+
+def failure_reason(first_failure: str | None) -> str:
+    """``first_failure`` without the time it ends with: the warning gives that time once."""
+    return FAILURE_TIME.sub("", first_failure or "")
 
 
 def _ticks(n: int) -> str:

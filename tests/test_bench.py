@@ -167,7 +167,7 @@ def test_report_success_rates_match_the_csv(small_benchmark):
             section = header.groups()
             continue
         cells = [c.strip() for c in line.strip("|").split("|")]
-        if section and len(cells) == 11 and cells[0] not in ("backend", "---"):
+        if section and len(cells) == 12 and cells[0] not in ("backend", "---"):
             group = [
                 r
                 for r in rows
@@ -180,6 +180,9 @@ def test_report_success_rates_match_the_csv(small_benchmark):
             )
             with_reference = [r["success"] for r in group if r["has_reference"]]
             assert cells[3] == (f"{100 * np.mean(with_reference):.1f}" if with_reference else "-")
+            solved = [r["runtime_us"] for r in group if r["success"]]  # failures left out, counted
+            assert int(cells[5]) == len(group) - len(solved)
+            assert cells[6] == (f"{np.median(solved):.1f}" if solved else "-")
             seen += 1
     assert seen == 3 * 2 * 5 * len(PRESETS)  # formulations x modes x backends x settings
 
@@ -208,6 +211,38 @@ def test_shifted_geometric_mean_is_qpbenchmarks():
         "a": pytest.approx(shgeom(np.array([20e-6, bench_stats.TIME_LIMIT_S]), 10.0) / best),
         "b": 1.0,
     }
+
+
+def test_runtimes_are_over_successful_solves_and_the_failures_counted_beside():
+    """A failed solve is stored with runtime 0: it must not pull the median to 0 (issue 23)."""
+    rows = [
+        {"formulation": "paper", "backend": "a", "preset": "high", "mode": "warm",
+         "runtime_us": 0.0 if k < 8 else 20.0 + k, "found": k >= 8, "success": k >= 8,
+         "has_reference": True, "primal_residual": None if k < 8 else 1e-12, "qdot_error": None}
+        for k in range(10)
+    ] + [
+        {"formulation": "paper", "backend": "b", "preset": "high", "mode": "warm",
+         "runtime_us": 0.0, "found": False, "success": False, "has_reference": True,
+         "primal_residual": None, "qdot_error": None}
+        for _ in range(10)
+    ]  # fmt: skip
+    a, b = bench_stats.aggregate(rows)
+    assert (a["failed"], a["runtime_median_us"], a["runtime_p95_us"]) == (
+        8,
+        pytest.approx(np.median([28.0, 29.0])),
+        pytest.approx(np.percentile([28.0, 29.0], 95)),
+    )
+    assert (b["failed"], b["runtime_median_us"], b["runtime_p95_us"]) == (10, None, None)
+    # qpbenchmark's score keeps its convention: a solve without a solution is the time limit.
+    charged = [bench_stats.TIME_LIMIT_S] * 8 + [28e-6, 29e-6]
+    assert a["runtime_sgm_ratio"] == 1.0 and b["runtime_sgm_ratio"] == pytest.approx(
+        bench_stats.shifted_geometric_mean(np.full(10, bench_stats.TIME_LIMIT_S))
+        / bench_stats.shifted_geometric_mean(np.array(charged))
+    )
+    meta = {"problem": "p", "instances": 10, "tags": "loop 10", "seed": 0, "repeats": 1}
+    text = bench_report.report_markdown(rows, {**meta, "diagnostics": "-"})
+    assert "| a | high | 20.0 | 20.0 | 20.0 | 8 | 28.5 |" in text
+    assert "| b | high | 0.0 | 0.0 | 0.0 | 10 | - | - |" in text
 
 
 QPBENCHMARK_RUN = """

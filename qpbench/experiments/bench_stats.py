@@ -112,13 +112,31 @@ def _rate(flags: Iterable[bool]) -> float | None:
     return 100.0 * float(np.mean(flags)) if flags else None
 
 
+def runtime_stats(group: list[dict[str, Any]]) -> dict[str, Any]:
+    """Runtime median and p95 (us) over the successful solves of ``group``, and the failures.
+
+    ``failed`` counts the solves without qpbenchmark's success (:func:`qpbench.experiments.bench.succeeded`):
+    a failed solve's time (0 where the solver raised) is no runtime, so it is
+    left out of the statistics, which are None where nothing succeeded.
+    :func:`sgm_ratios` keeps qpbenchmark's own convention instead.
+    """
+    times = np.array([r["runtime_us"] for r in group if r["success"]], dtype=float)
+    return {
+        "solved": int(times.size),
+        "failed": len(group) - int(times.size),
+        "runtime_median_us": float(np.median(times)) if times.size else None,
+        "runtime_p95_us": float(np.percentile(times, 95)) if times.size else None,
+    }
+
+
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (formulation, backend, preset, mode): success rates, runtimes, residual percentiles.
 
     ``success_rate`` is over every instance of the formulation, ``success_ref_rate`` over those with
-    a
-    reference solution; ``runtime_sgm_ratio`` is :func:`sgm_ratios` among the backends of the same
-    (formulation, preset, mode).
+    a reference solution; the runtimes are :func:`runtime_stats` (successful solves only, the
+    ``failed`` count beside them); ``runtime_sgm_ratio`` is :func:`sgm_ratios` among the backends
+    of the same (formulation, preset, mode), qpbenchmark's score, a solve without a solution
+    charged the time limit.
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
@@ -131,7 +149,6 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ratios = {key: sgm_ratios(section) for key, section in sections.items()}
     table = []
     for (formulation, backend, preset, mode), group in groups.items():
-        runtime = np.array([r["runtime_us"] for r in group])
         primal = np.array(
             [r["primal_residual"] if r["primal_residual"] is not None else np.inf for r in group]
         )
@@ -150,8 +167,7 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "success_rate": _rate(r["success"] for r in group),
                 "success_ref_rate": _rate(r["success"] for r in group if r["has_reference"]),
                 "found_rate": _rate(r["found"] for r in group),
-                "runtime_median_us": float(np.median(runtime)),
-                "runtime_p95_us": float(np.percentile(runtime, 95)),
+                **runtime_stats(group),
                 "runtime_sgm_ratio": ratios[formulation, preset, mode][backend],
                 "primal_residual_p50": float(primal_p50),
                 "primal_residual_p95": float(primal_p95),

@@ -14,6 +14,7 @@ from qpbench.experiments.bench_stats import (
     TIME_LIMIT_S,
     aggregate,
     qpbenchmark_view,
+    read_rows,
     rows_to_csv,
 )
 from qpbench.experiments.test_set import TestInstance
@@ -33,7 +34,10 @@ def _fmt(value: Any, spec: str) -> str:
 #: What the report says of its rules against qpbenchmark's (docs/bench.md).
 DIFFERENCES = (
     "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual residual and "
-    "duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each strictly below the tolerance. Runtime score (SGM ratio) is "
+    "duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each strictly below the tolerance. "
+    "The runtime median and p95 are over the successful solves only, the count of the others beside them "
+    "(`failed`): a failed solve's time (0 where the solver raised) is no runtime; `-` where none succeeded. "
+    "Runtime score (SGM ratio) is "
     f"qpbenchmark's: the shifted geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve "
     f"without a solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
     "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure outweighs "
@@ -82,19 +86,20 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
             "",
         ]
     header = (
-        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
-        "primal res. p50 | p95 | qdot err. p95 |"
+        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | failed | median [us] "
+        "| p95 [us] | SGM ratio | primal res. p50 | p95 | qdot err. p95 |"
     )
     for formulation in sorted({r["formulation"] for r in rows}):
         for mode in MODES:
-            lines += [f"## {formulation}, {mode}", "", header, "|" + "---|" * 11]
+            lines += [f"## {formulation}, {mode}", "", header, "|" + "---|" * 12]
             for a in aggregate(
                 [r for r in rows if r["formulation"] == formulation and r["mode"] == mode]
             ):
                 lines.append(
                     f"| {a['backend']} | {a['preset']} | {_fmt(a['success_rate'], '.1f')} | "
                     f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
-                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | {a['runtime_sgm_ratio']:.1f} | "
+                    f"{a['failed']} | {_fmt(a['runtime_median_us'], '.1f')} | "
+                    f"{_fmt(a['runtime_p95_us'], '.1f')} | {a['runtime_sgm_ratio']:.1f} | "
                     f"{_fmt(a['primal_residual_p50'], '.1e')} | {_fmt(a['primal_residual_p95'], '.1e')} | "
                     f"{_fmt(a['qdot_error_p95'], '.1e')} |"
                 )
@@ -119,9 +124,24 @@ def write_outputs(
         "qpbenchmark": write_qpbenchmark_modules(out, meta["problem"], test_set),
     }
     write_atomic(out / "bench.csv", rows_to_csv(rows))
-    write_json(out / "aggregate.json", aggregate(rows))
-    write_atomic(out / "report.md", report_markdown(rows, summary))
+    write_tables(out, rows, summary)
     write_json(out / "test_set.json", summary)
+
+
+def write_tables(out: Path, rows: list[dict[str, Any]], test_set_summary: dict[str, Any]) -> None:
+    """``aggregate.json`` (:func:`~qpbench.experiments.bench_stats.aggregate`) and ``report.md`` of
+    the benchmark ``rows``."""
+    write_json(out / "aggregate.json", aggregate(rows))
+    write_atomic(out / "report.md", report_markdown(rows, test_set_summary))
+
+
+def rewrite_tables(out: Path) -> None:
+    """:func:`write_tables` again from the folder's ``bench.csv`` and ``test_set.json``.
+
+    ``qpbench report`` calls it, so that a folder written by an older
+    version gets today's statistics without solving anything again.
+    """
+    write_tables(Path(out), read_rows(Path(out) / "bench.csv"), summary_from_folder(Path(out)))
 
 
 def summary_from_folder(out: Path) -> dict[str, Any]:

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +20,11 @@ from qpbench.cli import cli
 from qpbench.experiments.folders import record_path
 from qpbench.experiments.runner import Task, longest_first
 from qpbench.sim.metrics import METRIC_KEYS
-from qpbench.report.compare_figures import FIGURES
+from qpbench.report.compare_figures import FIGURES as TIME_FIGURES, SUMMARY_FIGURES
 
 SHORT = ["--duration", "0.2", "--no-mu-gain", "--jobs", "1"]
+
+FIGURES = (*TIME_FIGURES, *SUMMARY_FIGURES)  # every figure of a compare folder
 
 
 def invoke(*args):
@@ -407,10 +410,10 @@ def test_compare_table_is_readable_at_80_columns(compared):
         "solve_us_p99": 39190.0,
         "failures": 9150,
         "accel_violations": 10000,
+        "safe": False,  # the longest word of the vocabulary
     }
     longest = {**worst, "backend": "lex:proxsuite-native"}  # the longest shipped backend name
     crashed = {"backend": "vprnn-paper", "error": "RuntimeError: boom", "failures": None}
-        "safe": False,  # the longest word of the vocabulary
     console = Console(width=80, record=True, color_system=None)
     console.print(
         comparison_table(
@@ -510,3 +513,30 @@ def test_a_lagging_tip_is_warned_on_screen_but_not_unsafe():
         "(max 65.3 mm): the tip lags, the run is not unsafe for it"
     ) in text
     assert "UNSAFE" not in text and '"safe": true' in text
+
+
+def copy_files(source, target, patterns):
+    """The files of ``source`` matching ``patterns`` (glob, relative) copied under ``target``."""
+    for pattern in patterns:
+        for path in source.glob(pattern):
+            (target / path.relative_to(source)).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(path, target / path.relative_to(source))
+    return target
+
+
+def test_report_rerenders_bench_sweep_and_stress_folders_from_what_they_store(tmp_path):
+    """No run again: a bench from bench.csv (today's statistics), a sweep from sweep.csv, a
+    stress suite from its compare folders' summaries."""
+    results = Path(__file__).resolve().parents[1] / "results"
+    bench = copy_files(results / "bench-sinusoid", tmp_path / "bench", ["*.csv", "*.json"])
+    assert invoke("report", str(bench)).exit_code == 0
+    aggregate = json.loads((bench / "aggregate.json").read_text())
+    assert all("failed" in row for row in aggregate) and (bench / "pareto.png").is_file()
+    assert not any(row["runtime_median_us"] == 0.0 for row in aggregate)  # no failure's 0 us
+    sweep = copy_files(results / "sweep-random_start-soft", tmp_path / "sweep", ["*.csv", "*.json"])
+    assert invoke("report", str(sweep)).exit_code == 0
+    assert {"report.md", "report.html", "sweep_errors.png"} <= {p.name for p in sweep.iterdir()}
+    assert "daqp-native" in (sweep / "report.md").read_text()
+    stress = copy_files(results / "stress", tmp_path / "stress", ["*.json", "*/*.json"])
+    result = invoke("report", str(stress))
+    assert result.exit_code == 0 and (stress / "stress-projected.png").is_file(), result.output

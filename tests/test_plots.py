@@ -8,10 +8,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from matplotlib.transforms import Bbox
 
-from qpbench.report import compare_figures, stress_report
+from qpbench.experiments import bench_stats
+from qpbench.report import compare_figures, stress_report, sweep_report
 from qpbench.report import figures as plots
 from qpbench.report import performance_figures as performance
+from qpbench.report.tables import TABLE_COLUMNS, markdown_table
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -109,70 +112,144 @@ def test_time_figures_draw_each_group_once_with_its_label():
     plt.close(fig)
 
 
-def test_measured_solve_times_leave_out_held_failed_and_missing_ticks():
-    solve = [10.0, 20.0, np.nan, 0.0, 30.0, 40.0]
-    status = [0, 1, 2, 2, 2, 0]
-    values, left_out = performance.measured_solve_times(series(n=6, solve=solve, status=status))
-    assert values.tolist() == [10.0, 20.0, 40.0] and left_out == 3
-
-
-def test_latency_is_sorted_by_median_with_all_held_backends_last_and_not_drawn():
-    n = 100
-    runs = {
-        "slow": series(n, solve=np.full(n, 900.0)),
-        "held": series(n, solve=np.zeros(n), status=np.full(n, 2)),
-        "fast": series(n, solve=np.linspace(10, 30, n)),
-        "half": series(
-            n,
-            solve=np.r_[np.full(50, 50.0), np.zeros(50)],
-            status=np.r_[np.zeros(50), np.full(50, 2)],
-        ),
+def latency_summary(name, median, ticks=1000, held=0, spread=1.0):
+    """A run summary with the solve-time statistics of every solved tick."""
+    return {
+        "backend": name,
+        "ticks": ticks,
+        "held_ticks": held,
+        "failures": held,
+        "solve_us_median": median,
+        "solve_us_p95": None if median is None else median * (1 + spread),
+        "solve_us_p99": None if median is None else median * (1 + 3 * spread),
+        "solve_us_max": None if median is None else median * (1 + 30 * spread),
     }
-    assert [row[0] for row in performance.latency_rows(runs)] == ["fast", "half", "slow", "held"]
-    fig = performance.latency_figure(runs)
+
+
+def row_texts(ax):
+    """The texts of the rows of a latency figure by their height (data y); not the column's header."""
+    return {
+        round(t.get_position()[1], 6): t.get_text()
+        for t in ax.texts
+        if t.get_transform() != ax.transAxes
+    }
+
+
+def test_latency_figure_draws_the_summaries_and_writes_the_tables_medians():
+    summaries = [
+        latency_summary("slow", 1355.724),
+        latency_summary("held", None, held=1000),
+        latency_summary("fast", 87.795),
+        latency_summary("half", 50.0, held=500),
+    ]
+    fig = performance.latency_figure(summaries)
     ax = fig.axes[0]
     ticks = sorted(zip(ax.get_yticks(), (t.get_text() for t in ax.get_yticklabels())), reverse=True)
     assert [label for _, label in ticks] == [
-        "fast",
         "half (50% of ticks held, left out)",
+        "fast",
         "slow",
         "held (all ticks held)",
     ]
-    low, high = ax.get_xlim()
-    assert 5.0 < low < 10.0 and 900.0 < high < 1e4  # only measured solve times, no 1e-3 box
+    table = {row.split("|")[1].strip(): row.split("|") for row in markdown_table(summaries).splitlines()[2:]}
+    column = [header for _, header, _ in TABLE_COLUMNS].index("solve med [us]") + 1
+    written = row_texts(ax)
+    for position, (_, label) in zip(sorted(ax.get_yticks(), reverse=True), ticks):
+        name = label.split()[0]
+        summary = next(s for s in summaries if s["backend"] == name)
+        if summary["solve_us_median"] is None:
+            assert written[position] == "no measured solve"
+            continue
+        assert written[position] == table[name][column].strip()  # 1355.7 and 87.8, as the table
+        medians = [
+            line.get_xdata()[0]
+            for line in ax.lines
+            if line.get_marker() == "|" and line.get_ydata()[0] == position
+        ]
+        assert medians == [summary["solve_us_median"]]
     plt.close(fig)
 
 
-def test_pareto_front_and_labels_that_do_not_overlap():
-    points = [
-        (18.0, 0.003),
-        (21.0, 0.003),
-        (33.0, 0.003),
-        (41.0, 0.0037),
-        (66.0, 0.003),
-        (66.7, 0.003),
-        (120.0, 8.8),
-    ]
-    assert performance.pareto_front(points) == [0]
-    assert performance.pareto_front([(1, 5), (2, 3), (3, 4), (4, 1)]) == [0, 1, 3]
-    summaries = [
-        {
-            "backend": f"backend-{i}",
-            "tip_rms_mm": y,
-            "rcm_rms_mm": y,
-            "solve_us_median": x,
-            "failures": 9 if i == 3 else 0,
-        }
-        for i, (x, y) in enumerate(points)
-    ]
-    fig = performance.pareto_figure(summaries)
+def test_a_share_of_held_ticks_never_reads_100_percent_unless_it_is():
+    assert performance.held_share(9999, 10000) == "99.99" and performance.held_share(1, 3) == "33.3"
+    assert performance.held_share(10000, 10000) == "100" and performance.held_share(915, 1000) == "91.5"
+    label = performance.latency_label({**latency_summary("old", 0.0), "held_ticks": 3})
+    assert label == "old (no measured solve)"  # a median of 0 us is no measurement
+
+
+def test_latency_axis_is_log_over_a_decade_else_linear():
+    """The axis follows the values drawn: a decade or more, log; less, linear from zero."""
+    summaries = [latency_summary("a", 20.0), latency_summary("b", 25.0, spread=0.01)]
+    fig = performance.latency_figure(summaries)
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log"  # 20 us to 20 * 31 us: more than a decade
+    narrow = performance.latency_figure(
+        [latency_summary("a", 20.0, spread=0.01), latency_summary("b", 21.0, spread=0.01)]
+    )
+    assert narrow.axes[0].get_xscale() == "linear" and narrow.axes[0].get_xlim()[0] == 0.0
+    plt.close(fig)
+    plt.close(narrow)
+
+
+def crowded_summaries(tip=None):
+    """20 backends as a comparison gives them: most on one accuracy, a decade of latencies apart."""
+    rng = np.random.default_rng(7)
+    names = [
+        "daqp-compiled", "daqp-native", "proxsuite-native", "qpsolvers:daqp", "qpsolvers:piqp",
+        "vprnn", "lex:daqp-native", "qpsolvers:quadprog", "osqp-native", "vprnn-paper",
+        "qpsolvers:proxqp", "lex:proxsuite-native", "clarabel-native", "nullspace", "rnn",
+        "rnn-shared", "lex:osqp-native", "lex:clarabel-native", "qpsolvers:osqp",
+        "qpsolvers:clarabel",
+    ]  # fmt: skip
+    latency = np.sort(np.r_[6.9, 29.1, rng.uniform(45, 150, 15), 196.0, 1355.7, 1388.2])
+    summaries = []
+    for i, (name, x) in enumerate(zip(names, latency)):
+        error = tip[i] if tip is not None else (30.0 if i == 9 else 8.8 if i == 15 else 3e-3)
+        summaries.append(
+            {
+                "backend": name,
+                "solve_us_median": float(x),
+                "tip_rms_mm": float(error),
+                "rcm_rms_mm": float(error / 3 if i % 4 else error),
+                "held_ticks": 9150 if i == 9 else 0,
+            }
+        )
+    return summaries
+
+
+def label_boxes_are_apart_and_inside(fig):
+    """Every label's renderer extent: no two overlap, each inside its axes and the figure."""
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
         boxes = [t.get_window_extent(renderer) for t in ax.texts]
-        assert len(boxes) == len(points)
-        assert not any(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
-    assert any("backend-3 (9 held)" == t.get_text() for t in fig.axes[0].texts)
+        inside = ax.get_window_extent(renderer).padded(0.5)  # half a pixel of rounding
+        for i, box in enumerate(boxes):
+            name = ax.texts[i].get_text()
+            assert not any(box.overlaps(other) for other in boxes[i + 1 :]), name
+            assert Bbox.union([inside, box]).bounds == inside.bounds, name
+            assert Bbox.union([fig.bbox, box]).bounds == fig.bbox.bounds, name
+
+
+def test_pareto_front_and_a_crowded_figure_whose_labels_do_not_overlap():
+    points = [(18.0, 0.003), (21.0, 0.003), (33.0, 0.003), (41.0, 0.0037), (120.0, 8.8)]
+    assert performance.pareto_front(points) == [0]
+    assert performance.pareto_front([(1, 5), (2, 3), (3, 4), (4, 1)]) == [0, 1, 3]
+    summaries = crowded_summaries()
+    fig = performance.pareto_figure(summaries)
+    for ax in fig.axes:
+        assert len(ax.texts) == len(summaries)
+        assert {t.get_text() for t in ax.texts} >= {"vprnn-paper (9150 held)", "qpsolvers:clarabel"}
+    label_boxes_are_apart_and_inside(fig)
+    title = fig.axes[0].title.get_window_extent(fig.canvas.get_renderer())
+    assert not any(t.get_window_extent().overlaps(title) for t in fig.axes[0].texts)
+    plt.close(fig)
+
+
+def test_a_label_inside_the_axes_on_the_committed_comparison():
+    summaries = json.loads((RESULTS / "sinusoid-projected" / "summary.json").read_text())
+    fig = performance.pareto_figure(summaries)
+    label_boxes_are_apart_and_inside(fig)
     plt.close(fig)
 
 
@@ -191,7 +268,8 @@ def test_stress_figure_has_one_row_per_scenario_on_todays_folders(tmp_path):
 
 
 def test_bench_pareto_has_every_backend_and_formulation():
-    aggregate = json.loads((RESULTS / "bench-sinusoid" / "aggregate.json").read_text())
+    rows = bench_stats.read_rows(RESULTS / "bench-sinusoid" / "bench.csv")  # today's statistics
+    aggregate = bench_stats.aggregate(rows)
     fig = performance.bench_pareto_figure(aggregate)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert {r["backend"] for r in aggregate} <= set(labels)
@@ -207,3 +285,135 @@ def test_every_figure_renders_from_synthetic_runs(name, tmp_path):
     fig = compare_figures.FIGURES[name](runs, plots.make_groups(runs, {}))
     plots.save(fig, tmp_path / name)
     assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# ---------------------------------------------------------------- linear axes, empty panels
+
+
+def test_an_axis_is_log_only_where_its_values_span_a_decade():
+    assert plots.spans_a_decade([1.0, 10.0]) and plots.spans_a_decade([0.0, -1.0, 2e-3, 5e-2])
+    assert not plots.spans_a_decade([1.650e-3, 1.654e-3])
+    assert not plots.spans_a_decade([1.0, 9.99, np.nan, np.inf])
+    assert not plots.spans_a_decade([]) and not plots.spans_a_decade([0.0, 0.0])
+    fig, ax = plots.subplots()
+    assert not plots.scale_axis(ax, "y", [1.650e-3, 1.654e-3])
+    assert ax.get_yscale() == "linear" and ax.get_ylim() == pytest.approx((0.0, 1.1 * 1.654e-3))
+    assert plots.scale_axis(ax, "x", [2.0, 40.0]) and ax.get_xscale() == "log"
+    plt.close(fig)
+
+
+def narrow_rows(converged=True):
+    """Sweep rows whose errors all lie within 0.2 %."""
+    return [
+        {
+            "backend": "a",
+            "seed": seed,
+            "error": None,
+            "duration_s": 5.0,
+            "start_tip_mm": 40.0 + seed,
+            "convergence_time_s": 0.5 if converged else None,
+            "tip_max_mm": 1.650e-3 * (1 + 1e-3 * seed),
+            "rcm_max_mm": 1.652e-3,
+            "tip_rms_steady_mm": 1.651e-3 if converged else None,
+            "rcm_rms_steady_mm": 1.653e-3 if converged else None,
+        }
+        for seed in range(3)
+    ]
+
+
+def test_every_log_axis_figure_is_linear_over_a_narrow_range():
+    narrow = crowded_summaries(tip=np.linspace(1.650e-3, 1.654e-3, 20))
+    fig = performance.pareto_figure(narrow)
+    assert fig.axes[0].get_yscale() == "linear" and fig.axes[0].get_ylim()[0] == 0.0
+    assert fig.axes[0].get_xscale() == "log"  # 6.9 to 1388 us
+    plt.close(fig)
+    fig = sweep_report.errors_figure(narrow_rows())
+    assert {ax.get_xscale() for ax in fig.axes} == {"linear"}
+    assert all(ax.get_xlim()[0] == 0.0 for ax in fig.axes)
+    plt.close(fig)
+    runs = {"a": series(), "b": series(scale=1.001)}  # errors 1e-3 to 2e-3 mm
+    fig = plots.tip_error_figure(runs, plots.make_groups(runs, {}))
+    assert fig.axes[0].get_yscale() == "linear" and fig.axes[0].get_ylim()[0] == 0.0
+    plt.close(fig)
+    wide = {"a": series(), "b": series(scale=100.0)}
+    fig = plots.rcm_error_figure(wide, plots.make_groups(wide, {}))
+    assert fig.axes[0].get_yscale() == "log"
+    plt.close(fig)
+    rows = [{"backend": n, "rcm_max_mm": 0.9 + 0.01 * i, "tip_max_mm": 4.0, "held_ticks": 0}
+            for i, n in enumerate("abc")]  # fmt: skip
+    fig = stress_report.stress_figure({"narrow": rows})
+    assert fig.axes[0].get_xscale() == "linear" and fig.axes[1].get_xscale() == "linear"
+    plt.close(fig)
+    aggregate = [
+        bench_row("x", preset, runtime, 1e-9 * (1 + 1e-3 * k), 2e-6)
+        for k, (preset, runtime) in enumerate((("low", 10.0), ("mid", 11.0), ("high", 12.0)))
+    ]
+    fig = performance.bench_pareto_figure(aggregate)
+    assert {ax.get_xscale() for ax in fig.axes} == {ax.get_yscale() for ax in fig.axes} == {
+        "linear"
+    }
+    plt.close(fig)
+
+
+def bench_row(backend, preset, runtime, primal, qdot, formulation="projected"):
+    """A row of ``bench_stats.aggregate`` for the bench Pareto figure."""
+    return {
+        "formulation": formulation,
+        "backend": backend,
+        "preset": preset,
+        "mode": "warm",
+        "runtime_median_us": runtime,
+        "primal_residual_p95": primal,
+        "qdot_error_p95": qdot,
+    }
+
+
+def says_why(ax):
+    """The text an empty panel writes in its middle (axes coordinates 0.5, 0.5), or None."""
+    for text in ax.texts:
+        if text.get_transform() == ax.transAxes and text.get_position() == (0.5, 0.5):
+            return text.get_text().replace("\n", " ")
+    return None
+
+
+def test_every_empty_panel_says_why():
+    fig = sweep_report.errors_figure(narrow_rows(converged=False))
+    assert [says_why(ax) for ax in fig.axes[:2]] == [None, None]
+    assert all("no run converged" in says_why(ax) for ax in fig.axes[2:])
+    plt.close(fig)
+    fig = sweep_report.convergence_figure(narrow_rows(converged=False))
+    assert "no run converged" in says_why(fig.axes[0])
+    plt.close(fig)
+    fig = performance.latency_figure([latency_summary("held", None, held=1000)])
+    assert "every tick of every run held" in says_why(fig.axes[0])
+    plt.close(fig)
+    fig = performance.pareto_figure([{"backend": "a", "solve_us_median": None}])
+    assert all("no backend to draw" in says_why(ax) for ax in fig.axes)
+    plt.close(fig)
+    aggregate = [
+        bench_row("x", "low", 10.0, 1e-9, 1e-6),
+        bench_row("x", "low", None, None, None, formulation="paper"),
+        bench_row("x", "mid", 12.0, None, 1e-6, formulation="paper"),
+    ]
+    fig = performance.bench_pareto_figure(aggregate)
+    paper_primal, paper_qdot = fig.axes[0], fig.axes[2]  # columns: paper, projected
+    assert "no successful solve" in says_why(paper_primal) and "p95 undefined" in says_why(
+        paper_primal
+    )
+    assert says_why(paper_qdot) is None and "not drawn: x low (no successful solve)" in (
+        paper_qdot.get_xlabel().replace("\n", " ")
+    )
+    plt.close(fig)
+    fig = stress_report.stress_figure({"s": [{"backend": "a", "rcm_max_mm": 2.0}]})
+    assert says_why(fig.axes[0]) is None and "no value" in says_why(fig.axes[1])
+    plt.close(fig)
+    blank = {**series(), "mu": np.full(200, np.nan)}
+    fig = plots.manipulability_figure({"a": blank}, plots.make_groups({"a": blank}, {}))
+    assert "no tick of any run has a manipulability mu" in says_why(fig.axes[0])
+    plt.close(fig)
+    fig = plots.tip_error_figure(
+        {"a": {**blank, "tip_error_mm": np.full(200, np.nan)}},
+        plots.make_groups({"a": blank}, {}),
+    )
+    assert "nothing to draw" in says_why(fig.axes[0])
+    plt.close(fig)

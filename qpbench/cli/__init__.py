@@ -253,7 +253,12 @@ def stress_suite(
 @cli.command()
 @click.argument("directory", type=click.Path(path_type=Path))
 def report(directory: Path) -> None:
-    """Re-render the tables, plots and report.html of a compare or bench folder without re-running."""
+    """Re-render the tables, plots and report.html of a compare, bench, sweep or stress folder.
+
+    Nothing is run again: a compare folder from its runs and series, a bench
+    folder from bench.csv, a sweep from sweep.csv, a stress suite from the
+    summaries of its compare folders.
+    """
     actions.report(directory)
 
 

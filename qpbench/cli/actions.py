@@ -289,8 +289,20 @@ def floors(
 
 @user_errors
 def report(directory: Path) -> None:
+    """Re-render a result folder from what it stores: bench, sweep, stress suite or compare."""
     if (directory / "aggregate.json").exists():
-        render_bench(files.writable_folder(directory))
+        bench_report.rewrite_tables(files.writable_folder(directory))
+        render_bench(directory)
+        return
+    if (directory / "sweep.csv").exists():
+        from qpbench.report.sweep_report import rewrite_report
+
+        rewrite_report(files.writable_folder(directory))
+        console.print(f"results in {directory}/ (report.md, report.html, sweep_*.png)")
+        return
+    if (directory / "stress.json").exists():
+        paths = write_stress_report(files.writable_folder(directory))
+        console.print(f"stress suite in {directory}/: {', '.join(p.name for p in paths)}")
         return
     rendered = render_folder(directory)
     show_folder(directory, rendered.summaries, rendered.title, rendered.left_out)

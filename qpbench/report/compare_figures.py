@@ -1,8 +1,10 @@
-"""The figures of a compare folder: the paper's Figs. 4-8, latency and (with summaries) Pareto.
+"""The figures of a compare folder: the paper's Figs. 4-8 and, from the summaries, latency and Pareto.
 
-:func:`write_figures` renders :data:`FIGURES` (and :data:`PARETO`) as PNG,
-atomically; the figures themselves live in :mod:`qpbench.report.figures`
-(time series) and :mod:`qpbench.report.performance_figures` (speed).
+:func:`write_figures` renders :data:`FIGURES` (from the stored series) and
+:data:`SUMMARY_FIGURES` (from the run summaries: the latency statistics of
+every tick, the table's numbers) as PNG, atomically; the figures themselves
+live in :mod:`qpbench.report.figures` (time series) and
+:mod:`qpbench.report.performance_figures` (speed).
 """
 
 from __future__ import annotations
@@ -33,10 +35,12 @@ FIGURES: dict[str, Callable[[Mapping[str, Series], list[Group]], Figure]] = {
     "fig6_rcm_error.png": rcm_error_figure,
     "fig7_manipulability.png": manipulability_figure,
     "fig8_joint_angles.png": joint_figure,
-    "latency.png": latency_figure,
 }
-#: The Pareto figure of a compare folder, written when the summaries are given.
-PARETO = "pareto.png"
+#: The figures drawn from the run summaries, written when they are given.
+SUMMARY_FIGURES: dict[str, Callable[[Sequence[Mapping[str, Any]]], Figure]] = {
+    "latency.png": latency_figure,
+    "pareto.png": pareto_figure,
+}
 
 
 def write_figures(
@@ -45,7 +49,8 @@ def write_figures(
     summaries: Sequence[Mapping[str, Any]] | None = None,
     kinds: Mapping[str, bool] | None = None,
 ) -> list[Path]:
-    """Render every figure of :data:`FIGURES` into ``out`` (and :data:`PARETO` with ``summaries``); the paths.
+    """Render every figure of :data:`FIGURES` into ``out`` (and :data:`SUMMARY_FIGURES` with
+    ``summaries``); the paths.
 
     ``kinds`` (``name -> is_qp``, default: from the registry) names the groups' kinds in the
     legends.
@@ -56,6 +61,7 @@ def write_figures(
         save(make(runs, groups), out / filename)
         paths.append(out / filename)
     if summaries:
-        save(pareto_figure(summaries, runs), out / PARETO)
-        paths.append(out / PARETO)
+        for filename, draw in SUMMARY_FIGURES.items():
+            save(draw(summaries), out / filename)
+            paths.append(out / filename)
     return paths

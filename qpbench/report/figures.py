@@ -24,6 +24,7 @@ from typing import Any
 
 
 import matplotlib.patheffects as path_effects
+import matplotlib.ticker
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -38,8 +39,13 @@ Series = dict[str, np.ndarray]
 #: everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
 #: :func:`write_figures`) is under a pixel.
 PLOT_PRECISION = 1.0 / 400.0
-#: Error figures are drawn on log axes, with values floored here (mm).
+#: Error figures are drawn on log axes (where their values span a decade), with values floored
+#: here (mm).
 LOG_FLOOR_MM = 1e-6
+#: An axis is logarithmic where its positive values span at least this ratio (a decade), else
+#: linear from zero (:func:`scale_axis`): a log axis over a narrow range magnifies a small
+#: difference.
+LOG_RATIO = 10.0
 #: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled
 #: together: the
 #: first 20 lines all differ in their (colour, style) pair, the first 10 in colour, and neighbours
@@ -106,6 +112,58 @@ class Group:
     def name(self) -> str:
         """The backend whose series represents the group."""
         return self.members[0]
+
+
+# ---------------------------------------------------------------- axes: scale, empty panels
+
+
+def spans_a_decade(values: Iterable[float] | np.ndarray) -> bool:
+    """Whether the positive finite ``values`` span :data:`LOG_RATIO` (a decade) or more."""
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v) & (v > 0)]
+    return bool(v.size) and bool(v.max() >= LOG_RATIO * v.min())
+
+
+def scale_axis(
+    ax: Axes, which: str, values: Iterable[float] | np.ndarray, headroom: float = 1.1
+) -> bool:
+    """A log ``which`` axis (``"x"`` or ``"y"``) where ``values`` span a decade, else a linear one.
+
+    The linear axis starts at zero and ends at ``headroom`` times the largest
+    value, so that a 0.2 % difference looks like one; the log one is left to
+    autoscaling (or the caller's limits), with ticks at 1, 2 and 5 times the
+    powers of ten where the values span under :data:`LOG_RATIO` squared (a
+    decade or two would otherwise show one labelled tick).  Every log-axis
+    figure decides with this.  Returns whether the axis is logarithmic.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    log = spans_a_decade(v)
+    if log:
+        getattr(ax, f"set_{which}scale")("log")
+        positive = v[v > 0]
+        if positive.max() < LOG_RATIO**2 * positive.min():
+            axis = getattr(ax, f"{which}axis")
+            axis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(matplotlib.ticker.StrMethodFormatter("{x:g}"))
+            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    elif v.size and v.max() > 0:
+        getattr(ax, f"set_{which}lim")(0.0, headroom * float(v.max()))
+    return log
+
+
+def explain_empty(ax: Axes, why: str) -> None:
+    """Say in the middle of a panel with nothing drawn why it is empty: no panel is blank unexplained."""
+    ax.text(
+        0.5,
+        0.5,
+        textwrap.fill(why, 44),
+        transform=ax.transAxes,
+        ha="center",
+        va="center",
+        fontsize=9,
+        color="#555555",
+    )
 
 
 # ---------------------------------------------------------------- grouping and styles
@@ -247,19 +305,24 @@ def outside_legend(fig: Figure, handles: list | None = None, labels: list | None
 def _time_figure(
     runs: Mapping[str, Series], groups: list[Group], key: str, ylabel: str, title: str, log: bool
 ) -> Figure:
+    """One line per group over time; ``log``: an error, on a log axis where it spans a decade
+    (floored at :data:`LOG_FLOOR_MM`), else on a linear one from zero (:func:`scale_axis`)."""
     fig, ax = subplots(figsize=(11, 4.2), layout="constrained")
-    for group in groups:
-        series = runs[group.name]
-        values = np.asarray(series[key], dtype=float)
+    drawn = [np.asarray(runs[group.name][key], dtype=float) for group in groups]
+    floored = np.maximum(np.concatenate(drawn), LOG_FLOOR_MM)
+    on_log = log and spans_a_decade(floored)
+    for group, values in zip(groups, drawn):
         ax.plot(
-            series["t"],
-            np.maximum(values, LOG_FLOOR_MM) if log else values,
+            runs[group.name]["t"],
+            np.maximum(values, LOG_FLOOR_MM) if on_log else values,
             label=group.label,
             **group.style,
         )
     ax.set(xlabel="time [s]", ylabel=ylabel, title=title)
     if log:
-        ax.set_yscale("log")
+        scale_axis(ax, "y", floored)
+    if not np.isfinite(floored).any():
+        explain_empty(ax, f"nothing to draw: no tick of any run has a {ylabel}")
     ax.grid(True, which="both", alpha=0.3)
     outside_legend(fig)
     return fig

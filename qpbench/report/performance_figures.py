@@ -1,13 +1,17 @@
-"""Figures that rank the backends by speed: solve-latency distributions and accuracy against latency (Pareto).
+"""Figures that rank the backends by speed: solve latency and accuracy against latency (Pareto).
 
 :func:`latency_figure` (a comparison's solve times per backend),
 :func:`pareto_figure` (tip and RCM accuracy against median solve latency)
-and :func:`bench_pareto_figure` (the same for an instance benchmark).
+and :func:`bench_pareto_figure` (the same for an instance benchmark).  The
+latencies are the run summaries' (``solve_us_*``, from every solved tick,
+``docs/harness.md``), never the stored 1-in-N series, so that a figure and
+the table beside it give the same numbers.
 """
 
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -16,96 +20,125 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.text import Text
 from matplotlib.transforms import Bbox
 
 from qpbench.report.figures import (
-    FAILED_STATUS,
-    Group,
-    Series,
+    explain_empty,
     line_style,
     outside_legend,
+    scale_axis,
     subplots,
 )
+from qpbench.report.tables import TABLE_COLUMNS, table_cell
+
+#: The summary keys :func:`latency_figure` draws: median, p95, p99 and max solve time (us).
+LATENCY_KEYS = ("solve_us_median", "solve_us_p95", "solve_us_p99", "solve_us_max")
+#: Format of the median written on the figure: the table's (``solve med [us]``).
+MEDIAN_FORMAT = {key: fmt for key, _, fmt in TABLE_COLUMNS}["solve_us_median"]
 
 
-def measured_solve_times(series: Series) -> tuple[np.ndarray, int]:
-    """Solve times (us) of the ticks the backend solved, and how many ticks were left out.
+def held_ticks(summary: Mapping[str, Any]) -> int:
+    """Ticks where the backend failed and the robot held (``held_ticks``, else ``failures``)."""
+    return int(summary.get("held_ticks", summary.get("failures")) or 0)
 
-    Left out: ticks where it failed and the robot held (``status`` failed),
-    and ticks without a measured time (NaN or zero ``solve_us``: no instance).
+
+def measured_median(summary: Mapping[str, Any]) -> float | None:
+    """The summary's median solve time (us), None where no solve was measured (a median of 0:
+    a summary written before held ticks were left out of the times)."""
+    median = summary.get("solve_us_median")
+    return median if median is not None and median > 0 else None
+
+
+def latency_rows(summaries: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The summaries by median solve time, fastest first; those without one (all held) last."""
+    return sorted(summaries, key=lambda s: measured_median(s) or math.inf)
+
+
+def latency_label(summary: Mapping[str, Any]) -> str:
+    """The row label: the backend, and the share of its ticks held (left out of the times)."""
+    name, held, ticks = summary["backend"], held_ticks(summary), summary.get("ticks")
+    if measured_median(summary) is None:
+        return f"{name} ({'all ticks held' if ticks and held >= ticks else 'no measured solve'})"
+    if held and ticks:
+        return f"{name} ({held_share(held, ticks)}% of ticks held, left out)"
+    return name
+
+
+def held_share(held: int, ticks: int) -> str:
+    """``100 held / ticks`` to 3 significant digits, more where a part would read 100."""
+    digits, share = 3, 100.0 * held / ticks
+    while held < ticks and float(f"{share:.{digits}g}") >= 100.0:
+        digits += 1
+    return f"{share:.{digits}g}"
+
+
+def latency_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
+    """Solve time per tick from the run summaries, fastest median on top.
+
+    Per backend (:data:`LATENCY_KEYS`, every solved tick): a red tick at the
+    median, a thick bar to p95, a thin line to p99, a cross at the maximum;
+    the median is written at the right in the table's format.  Held ticks
+    have no solve time: they are counted in the label; a backend whose
+    every tick held has no bar and says so.  Log axis where the times span
+    a decade, else linear from zero.
     """
-    solve = np.asarray(series["solve_us"], dtype=float)
-    keep = np.isfinite(solve) & (solve > 0)
-    if "status" in series:
-        keep &= np.asarray(series["status"]) != FAILED_STATUS
-    return solve[keep], int(solve.size - np.count_nonzero(keep))
-
-
-def latency_rows(runs: Mapping[str, Series]) -> list[tuple[str, np.ndarray, int, int]]:
-    """``(name, measured times, ticks left out, ticks)`` per backend, fastest median first, all-held ones last."""
-    rows = [
-        (name, *measured_solve_times(series), len(series["solve_us"]))
-        for name, series in runs.items()
-    ]
-    return sorted(rows, key=lambda row: np.median(row[1]) if row[1].size else math.inf)
-
-
-def latency_figure(runs: Mapping[str, Series], groups: list[Group] | None = None) -> Figure:
-    """Solve time per tick (log scale), fastest median on top; held or failed ticks left out and counted.
-
-    A backend whose every tick held has no box, only its label.  The box
-    spans the quartiles, the whiskers p1-p99; the median is written at the right.
-    """
-    rows = latency_rows(runs)
-    fig, ax = subplots(figsize=(10, 0.42 * len(rows) + 1.6), layout="constrained")
+    rows = latency_rows(summaries)
+    fig, ax = subplots(figsize=(10, 0.42 * len(rows) + 1.9), layout="constrained")
     positions = np.arange(len(rows), 0, -1)
-    drawn = [(pos, values) for pos, (_, values, _, _) in zip(positions, rows) if values.size]
-    if drawn:
-        ax.boxplot(
-            [v for _, v in drawn],
-            positions=[p for p, _ in drawn],
-            orientation="horizontal",
-            whis=(1, 99),
-            showfliers=False,
-            widths=0.6,
-            medianprops={"color": "#d62728", "lw": 2},
-        )
-        for pos, values in drawn:
-            p99 = np.percentile(values, 99)
-            ax.text(p99 * 1.12, pos, f"{np.median(values):.3g} us", va="center", fontsize=8)
-        low, high = (
-            min(np.percentile(v, 1) for _, v in drawn),
-            max(np.percentile(v, 99) for _, v in drawn),
-        )
-        ax.set_xlim(low / 1.5, high * 3.0)
-    ax.set_xscale("log")
-    labels = []
-    for pos, (name, values, left_out, ticks) in zip(positions, rows):
-        if not values.size:
-            labels.append(f"{name} (all ticks held)")
-            ax.text(
-                0.01,
-                pos,
-                "no measured solve: every tick held",
-                transform=ax.get_yaxis_transform(),
-                va="center",
-                fontsize=8,
-                color="#d62728",
-            )
-        else:
-            labels.append(
-                f"{name} ({100 * left_out / ticks:.3g}% of ticks held, left out)"
-                if left_out
-                else name
-            )
-    ax.set_yticks(positions, labels)
+    for pos, summary in zip(positions, rows):
+        _latency_row(ax, float(pos), summary)
+    values = [
+        s.get(k) for s in rows if measured_median(s) for k in LATENCY_KEYS if s.get(k) is not None
+    ]
+    if scale_axis(ax, "x", values):
+        ax.set_xlim(min(values) / 1.5, max(values) * 1.5)
+    if not values:
+        explain_empty(ax, "no measured solve: every tick of every run held")
+    ax.text(1.01, 1.0, "median [us]", transform=ax.transAxes, va="bottom", fontsize=8)
+    ax.set_yticks(positions, [latency_label(s) for s in rows])
     ax.set_ylim(0.4, len(rows) + 0.6)
-    ax.set(
-        xlabel="solve time per tick [us] (box: quartiles, whiskers: p1-p99, red: median), fastest on top",
-        title="Solve latency",
-    )
+    ax.set(xlabel="solve time per tick [us], every solved tick, fastest on top", title="Solve latency")
     ax.grid(True, which="both", axis="x", alpha=0.3)
+    fig.legend(
+        handles=_latency_legend(), loc="outside lower center", ncols=4, fontsize=8, frameon=False
+    )
     return fig
+
+
+def _latency_row(ax: Axes, pos: float, summary: Mapping[str, Any]) -> None:
+    """One backend's median, p95, p99 and max at height ``pos``, its median written at the right."""
+    median, p95, p99, worst = measured_median(summary), *(summary.get(k) for k in LATENCY_KEYS[1:])
+    if median is None:
+        ax.text(
+            0.01,
+            pos,
+            "no measured solve",
+            transform=ax.get_yaxis_transform(),
+            va="center",
+            fontsize=8,
+            color="#d62728",
+        )
+        return
+    if p95 is not None:
+        ax.plot([median, p95], [pos, pos], color="#9ecae1", lw=7, solid_capstyle="butt")
+    if p99 is not None:
+        ax.plot([p95 or median, p99], [pos, pos], color="#3182bd", lw=1.5)
+    if worst is not None:
+        ax.plot(worst, pos, "x", color="#555555", ms=5)
+    ax.plot(median, pos, "|", color="#d62728", ms=14, mew=2.5)
+    text = table_cell(dict(summary), "solve_us_median", MEDIAN_FORMAT)
+    ax.text(1.01, pos, text, transform=ax.get_yaxis_transform(), va="center", fontsize=8)
+
+
+def _latency_legend() -> list[Line2D]:
+    """What the marks of :func:`latency_figure` are."""
+    return [
+        Line2D([], [], color="#d62728", marker="|", ls="none", ms=10, mew=2.5, label="median"),
+        Line2D([], [], color="#9ecae1", lw=7, label="median to p95"),
+        Line2D([], [], color="#3182bd", lw=1.5, label="p95 to p99"),
+        Line2D([], [], color="#555555", marker="x", ls="none", label="max"),
+    ]
 
 
 def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
@@ -122,8 +155,9 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
 def _pareto_axes(
     ax: Axes, names: list[str], x: list[float], y: list[float], flagged: list[str], ylabel: str
 ) -> None:
-    """Points on log axes, the Pareto front joined; ``flagged[i]`` (held ticks) marks a point red."""
-    colours = ["#d62728" if f else "#1f77b4" for f in flagged]
+    """Points and the Pareto front joined; ``flagged[i]`` (held ticks) marks a point red.  Each
+    axis is log where its values span a decade (:func:`scale_axis`)."""
+    colours = _pareto_colours(flagged)
     for xi, yi, bad, colour in zip(x, y, flagged, colours):
         ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=7, zorder=3)
     front = pareto_front(list(zip(x, y)))
@@ -136,138 +170,164 @@ def _pareto_axes(
         ls="--",
         zorder=1,
     )
-    ax.set(
-        xscale="log",
-        yscale="log",
-        xlabel="median solve time per tick [us] (held ticks left out)",
-        ylabel=ylabel,
-    )
-    ax.margins(x=0.12, y=0.25)
+    ax.set(xlabel="median solve time per tick [us] (held ticks left out)", ylabel=ylabel)
+    ax.margins(x=0.15, y=0.25)
+    scale_axis(ax, "x", x, headroom=1.3)
+    scale_axis(ax, "y", y, headroom=1.3)
     ax.grid(True, which="both", alpha=0.3)
-    labels = [f"{name} {f}".strip() for name, f in zip(names, flagged)]
-    place_labels(ax, list(zip(x, y)), labels, colours)
+    if not names:
+        explain_empty(ax, "no backend to draw: none has a measured solve time and an error")
 
 
-#: Label offsets (points) tried in turn by :func:`place_labels`: right of the point, then further up
-#: and down.
-LABEL_SLOTS = (
-    (6, 3),
-    (6, -12),
-    *((6, sign * (3 + 11 * k)) for k in range(1, 8) for sign in (1, -1)),
+def _pareto_colours(flagged: Sequence[str]) -> list[str]:
+    """Red for a backend with held ticks, blue for the others."""
+    return ["#d62728" if f else "#1f77b4" for f in flagged]
+
+
+#: Iterations of adjustText's label placement (a bound, not a time: the figure is reproducible).
+LABEL_ITERATIONS = 500
+#: adjustText's settings tried in turn by :func:`label_points` until no label clashes
+#: (:func:`label_clashes`): wider boxes, stronger repulsion, a weaker pull to the point.
+LABEL_ATTEMPTS: tuple[dict[str, Any], ...] = (
+    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5), "prevent_crossings": False},
+    {"expand": (1.2, 1.8), "force_text": (0.3, 0.6)},
+    {"expand": (1.3, 1.8), "force_text": (0.2, 0.5), "force_pull": (0.005, 0.005)},
+    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5)},
 )
+#: Half the size of a Pareto point's marker (points): a label must not cover another point.
+MARKER_RADIUS_PT = 3.5
 
 
-def place_labels(
+def label_points(
     ax: Axes,
     points: Sequence[tuple[float, float]],
     labels: Sequence[str],
     colours: Sequence[str],
     fontsize: float = 7.5,
-) -> None:
-    """Label every point without overlaps: each label takes the first free slot of :data:`LABEL_SLOTS`.
+) -> list[Text]:
+    """Label every point with adjustText: no two labels overlap, none covers another point, all
+    stay inside the axes.
 
-    Points are labelled left to right; a slot is free when the label's box
-    meets no label placed before and no other point.  A label away from its
-    point gets a thin leader line.  The figure is laid out first and the
-    axes limits frozen, so that the boxes are where they will be drawn.
+    The figure is laid out first and the axes limits frozen, so that the
+    labels are placed where they will be drawn; labels stay out of the
+    layout.  Each of :data:`LABEL_ATTEMPTS` is tried until
+    :func:`label_clashes` finds none (else the one with the fewest is kept).
+    A label moved away from its point gets a thin grey leader.
     """
     ax.figure.draw_without_rendering()
     ax.set_xlim(ax.get_xlim())
     ax.set_ylim(ax.get_ylim())
-    renderer = ax.figure.canvas.get_renderer()
-    marks = [_box_around(ax.transData.transform(p), 5.0) for p in points]
-    placed: list[Bbox] = []
-    for i in sorted(range(len(points)), key=lambda k: points[k]):
-        obstacles = placed + marks[:i] + marks[i + 1 :]
-        for slot in LABEL_SLOTS:
-            box = _label(ax, points[i], labels[i], slot, fontsize).get_window_extent(renderer)
-            ax.texts[-1].remove()
-            if not any(box.overlaps(other) for other in obstacles):
-                break
-        else:
-            slot = LABEL_SLOTS[0]
-        leader = (
-            {}
-            if slot in LABEL_SLOTS[:2]
-            else {"arrowprops": {"arrowstyle": "-", "lw": 0.5, "color": "grey"}}
-        )
-        placed.append(
-            _label(
-                ax, points[i], labels[i], slot, fontsize, color=colours[i], **leader
-            ).get_window_extent(renderer)
-        )
+    best: tuple[tuple[int, int], dict[str, Any]] | None = None
+    for settings in LABEL_ATTEMPTS if points else ():
+        texts, arrows = _adjusted_labels(ax, points, labels, colours, fontsize, settings)
+        clashes = label_clashes(ax, texts, points)
+        for artist in (*texts, *arrows):
+            artist.remove()
+        if best is None or clashes < best[0]:
+            best = (clashes, settings)
+        if clashes == (0, 0):
+            break
+    if best is None:
+        return []
+    return _adjusted_labels(ax, points, labels, colours, fontsize, best[1])[0]
 
 
-def _label(
+def _adjusted_labels(
     ax: Axes,
-    point: tuple[float, float],
-    text: str,
-    slot: tuple[float, float],
+    points: Sequence[tuple[float, float]],
+    labels: Sequence[str],
+    colours: Sequence[str],
     fontsize: float,
-    **kwargs: Any,
-) -> Any:
-    """An annotation at ``slot`` points from ``point``, left out of the layout (it stays inside the axes)."""
-    annotation = ax.annotate(
-        text,
-        point,
-        xytext=slot,
-        textcoords="offset points",
-        fontsize=fontsize,
-        va="bottom",
-        **kwargs,
+    settings: Mapping[str, Any],
+) -> tuple[list[Text], list[Any]]:
+    """The labels at their points, moved apart by ``adjust_text`` with ``settings``; the leaders."""
+    from adjustText import adjust_text  # imports pyplot: only when a Pareto figure is drawn
+
+    texts = [
+        ax.text(x, y, label, fontsize=fontsize, color=colour)
+        for (x, y), label, colour in zip(points, labels, colours)
+    ]
+    for text in texts:
+        text.set_in_layout(False)
+    _, arrows = adjust_text(
+        texts,
+        x=[p[0] for p in points],
+        y=[p[1] for p in points],
+        objects=_marker_boxes(ax, points),
+        ax=ax,
+        iter_lim=LABEL_ITERATIONS,
+        ensure_inside_axes=True,
+        arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "grey"},
+        **settings,
     )
-    annotation.set_in_layout(False)
-    return annotation
+    return texts, arrows
 
 
-def _box_around(xy: np.ndarray, radius: float) -> Bbox:
-    return Bbox.from_extents(xy[0] - radius, xy[1] - radius, xy[0] + radius, xy[1] + radius)
+def label_clashes(
+    ax: Axes, texts: Sequence[Text], points: Sequence[tuple[float, float]], slack: float = 0.5
+) -> tuple[int, int]:
+    """``(overlaps, covered)`` in renderer extents: pairs of labels that overlap plus labels out
+    of the axes (by more than ``slack`` pixels), and labels over another label's point (its
+    marker, :data:`MARKER_RADIUS_PT`)."""
+    renderer = ax.figure.canvas.get_renderer()
+    boxes = [text.get_window_extent(renderer) for text in texts]
+    inside = ax.get_window_extent(renderer).padded(slack)
+    overlaps = sum(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
+    outside = sum(not _contains(inside, b) for b in boxes)
+    marks = _marker_boxes(ax, points)
+    covered = sum(b.overlaps(m) for i, b in enumerate(boxes) for j, m in enumerate(marks) if i != j)
+    return int(overlaps + outside), int(covered)
 
 
-def pareto_figure(
-    summaries: Sequence[Mapping[str, Any]], runs: Mapping[str, Series] | None = None
-) -> Figure:
-    """Accuracy against median solve latency, one labelled point per backend, log axes.
+def _marker_boxes(ax: Axes, points: Sequence[tuple[float, float]]) -> list[Bbox]:
+    """The display boxes of the points' markers (:data:`MARKER_RADIUS_PT`)."""
+    radius = MARKER_RADIUS_PT * ax.figure.dpi / 72.0
+    centres = ax.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
+    return [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius) for x, y in centres]
 
-    Left: tip RMS [mm]; right: RCM RMS [mm] (summary keys).  Latency is the
-    median of :func:`measured_solve_times` where the series is at hand, else
-    the summary's ``solve_us_median``.  A backend with failed (held) ticks is
-    a red cross; one without a measured time or error is listed below, not drawn.
+
+def _contains(outer: Bbox, inner: Bbox) -> bool:
+    """Whether ``inner`` lies within ``outer``."""
+    return bool(
+        outer.x0 <= inner.x0 and inner.x1 <= outer.x1 and outer.y0 <= inner.y0 and inner.y1 <= outer.y1
+    )
+
+
+def pareto_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
+    """Accuracy against median solve latency, one labelled point per backend.
+
+    Left: tip RMS [mm]; right: RCM RMS [mm]; latency: the summary's
+    ``solve_us_median`` (every solved tick, the table's number).  A backend
+    with held ticks is a red cross; one without a measured time or error is
+    listed below, not drawn.  Log axes where the values span a decade.
     """
-    runs = runs or {}
     fig, axes = subplots(1, 2, figsize=(12, 5), layout="constrained")
     skipped = []
     names, x, tip, rcm, flagged = [], [], [], [], []
     for s in summaries:
-        name = s["backend"]
-        latency = _median_latency(s, runs.get(name))
-        values = (latency, s.get("tip_rms_mm"), s.get("rcm_rms_mm"))
+        values = (s.get("solve_us_median"), s.get("tip_rms_mm"), s.get("rcm_rms_mm"))
         if any(v is None or not np.isfinite(v) or v <= 0 for v in values):
-            skipped.append(name)
+            skipped.append(s["backend"])
             continue
-        names.append(name)
-        x.append(latency)
+        names.append(s["backend"])
+        x.append(values[0])
         tip.append(values[1])
         rcm.append(values[2])
-        held = s.get("held_ticks", s.get("failures")) or 0
+        held = held_ticks(s)
         flagged.append(f"({held} held)" if held else "")
-    _pareto_axes(axes[0], names, x, tip, flagged, "tip RMS [mm]")
-    _pareto_axes(axes[1], names, x, rcm, flagged, "RCM RMS [mm]")
     axes[0].set_title("tip tracking against speed")
     axes[1].set_title("RCM against speed")
+    _pareto_axes(axes[0], names, x, tip, flagged, "tip RMS [mm]")
+    _pareto_axes(axes[1], names, x, rcm, flagged, "RCM RMS [mm]")
     if skipped:
         fig.supxlabel(
             f"not drawn (no measured solve time or no error): {', '.join(skipped)}", fontsize=8
         )
     fig.suptitle("Pareto: accuracy against median solve latency (lower left is better)")
+    labels = [f"{name} {f}".strip() for name, f in zip(names, flagged)]
+    for ax, y in zip(axes, (tip, rcm)):  # last: the layout is final
+        label_points(ax, list(zip(x, y)), labels, _pareto_colours(flagged))
     return fig
-
-
-def _median_latency(summary: Mapping[str, Any], series: Series | None) -> float | None:
-    if series is not None:
-        values, _ = measured_solve_times(series)
-        return float(np.median(values)) if values.size else None
-    return summary.get("solve_us_median")
 
 
 #: Range of the bench Pareto figure's accuracy axis: residuals and errors are clipped into it.
@@ -278,65 +338,36 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
     """Instance benchmark: accuracy against median runtime, one point per backend and preset.
 
     One column per formulation; rows: primal residual p95 and qdot error p95
-    against the reference solution (``qpbench.experiments.bench.aggregate`` keys, clipped
-    into :data:`BENCH_ACCURACY_RANGE` for the log axis).  A backend's presets
-    ``low``, ``mid``, ``high`` are joined by a line (colour and style per
-    backend); the marker tells the preset.
+    against the reference solution (``qpbench.experiments.bench_stats.aggregate`` keys,
+    clipped into :data:`BENCH_ACCURACY_RANGE`) against the median runtime of
+    the successful solves.  A backend's presets ``low``, ``mid``, ``high``
+    are joined by a line (colour and style per backend); the marker tells the
+    preset.  What is not drawn is counted under each panel, an empty panel
+    says why; log axes where the values span a decade (the accuracy axis
+    is shared by a row).
     """
     rows = [r for r in aggregate if r["mode"] == mode]
     formulations = sorted({r["formulation"] for r in rows})
     backends = list(dict.fromkeys(r["backend"] for r in rows))
     markers = dict(zip(dict.fromkeys(r["preset"] for r in rows), "osD^vP*"))
-    metrics = (
-        ("primal_residual_p95", "primal residual p95"),
-        ("qdot_error_p95", "qdot error p95 [rad/s]"),
-    )
     fig, axes = subplots(
         2,
         len(formulations),
-        figsize=(5 * len(formulations) + 3, 8),
+        figsize=(5 * len(formulations) + 3, 8.6),
         layout="constrained",
         squeeze=False,
         sharey="row",
     )
-    for col, formulation in enumerate(formulations):
-        for row, (key, label) in enumerate(metrics):
-            ax = axes[row, col]
-            for i, backend in enumerate(backends):
-                style = line_style(i)
-                points = {
-                    r["preset"]: (
-                        r["runtime_median_us"],
-                        float(np.clip(r[key], *BENCH_ACCURACY_RANGE)),
-                    )
-                    for r in rows
-                    if r["formulation"] == formulation
-                    and r["backend"] == backend
-                    and r.get(key) is not None
-                }
-                joined = [points[p] for p in ("low", "mid", "high") if p in points]
-                ax.plot(
-                    [p[0] for p in joined],
-                    [p[1] for p in joined],
-                    color=style["color"],
-                    ls=style["ls"],
-                    lw=1,
-                    label=backend if col == 0 and row == 0 else None,
-                )
-                for preset, (x, y) in points.items():
-                    ax.plot(x, y, markers[preset], color=style["color"], ms=6)
-            ax.set(
-                xscale="log",
-                yscale="log",
-                title=f"{formulation}, {mode}",
-                xlabel="median runtime [us]",
-            )
-            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-            ax.grid(True, which="both", alpha=0.3)
-            if col == 0:
-                ax.set_ylabel(
-                    f"{label}\n(clipped to {BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})"
-                )
+    for row, (key, label) in enumerate(BENCH_METRICS):
+        accuracy = []
+        for col, formulation in enumerate(formulations):
+            mine = [r for r in rows if r["formulation"] == formulation]
+            accuracy += _bench_panel(axes[row, col], mine, backends, markers, key)
+            axes[row, col].set_title(f"{formulation}, {mode}")
+        axes[row, 0].set_ylabel(
+            f"{label}\n(clipped to {BENCH_ACCURACY_RANGE[0]:g}..{BENCH_ACCURACY_RANGE[1]:g})"
+        )
+        scale_axis(axes[row, 0], "y", accuracy, headroom=1.2)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles += [Line2D([], [], marker=m, color="grey", ls="none") for m in markers.values()]
     labels += [f"preset {p}" for p in markers]
@@ -346,3 +377,73 @@ def bench_pareto_figure(aggregate: Sequence[Mapping[str, Any]], mode: str = "war
         "(lower left is better)"
     )
     return fig
+
+
+#: The rows of :func:`bench_pareto_figure`: (aggregate key, axis label).
+BENCH_METRICS = (
+    ("primal_residual_p95", "primal residual p95"),
+    ("qdot_error_p95", "qdot error p95 [rad/s]"),
+)
+
+
+def _bench_panel(
+    ax: Axes,
+    rows: Sequence[Mapping[str, Any]],
+    backends: Sequence[str],
+    markers: Mapping[str, str],
+    key: str,
+) -> list[float]:
+    """One formulation's points of ``key`` against runtime; returns the accuracies drawn."""
+    drawn = [r for r in rows if _bench_missing(r, key) is None]
+    for i, backend in enumerate(backends):
+        style = line_style(i)
+        points = {r["preset"]: _bench_point(r, key) for r in drawn if r["backend"] == backend}
+        joined = [points[p] for p in ("low", "mid", "high") if p in points]
+        ax.plot(
+            [p[0] for p in joined],
+            [p[1] for p in joined],
+            color=style["color"],
+            ls=style["ls"],
+            lw=1,
+            label=backend,
+        )
+        for preset, (x, y) in points.items():
+            ax.plot(x, y, markers[preset], color=style["color"], ms=6)
+    runtimes = [_bench_point(r, key)[0] for r in drawn]
+    if scale_axis(ax, "x", runtimes, headroom=1.2):
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.grid(True, which="both", alpha=0.3)
+    missing = [(r, _bench_missing(r, key)) for r in rows if _bench_missing(r, key)]
+    ax.set_xlabel("median runtime [us], successful solves\n" + _not_drawn(missing, len(rows)))
+    if not drawn:
+        explain_empty(ax, "nothing to draw: " + _not_drawn(missing, len(rows)))
+    return [_bench_point(r, key)[1] for r in drawn]
+
+
+def _bench_point(row: Mapping[str, Any], key: str) -> tuple[float, float]:
+    """(median runtime, ``key`` clipped into :data:`BENCH_ACCURACY_RANGE`) of an aggregate row."""
+    return row["runtime_median_us"], float(np.clip(row[key], *BENCH_ACCURACY_RANGE))
+
+
+def _bench_missing(row: Mapping[str, Any], key: str) -> str | None:
+    """Why an aggregate row has no point in the panel of ``key``; None if it has one."""
+    if row.get("runtime_median_us") is None:
+        return "no successful solve"
+    value = row.get(key)
+    if value is None or not math.isfinite(value):
+        return "p95 undefined (over 5 % of solves without a value)"
+    return None
+
+
+def _not_drawn(missing: Sequence[tuple[Mapping[str, Any], str | None]], total: int) -> str:
+    """``not drawn: ...``: the (backend, preset) left out and why, named where they are few."""
+    if not missing:
+        return f"all {total} drawn"
+    if len(missing) <= 3:
+        names = ", ".join(f"{r['backend']} {r['preset']} ({why})" for r, why in missing)
+        return textwrap.fill(f"not drawn: {names}", 60)
+    reasons = {}
+    for _, why in missing:
+        reasons[why] = reasons.get(why, 0) + 1
+    counts = ", ".join(f"{n} {why}" for why, n in reasons.items())
+    return textwrap.fill(f"not drawn: {len(missing)} of {total}: {counts}", 60)

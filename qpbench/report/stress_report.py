@@ -22,13 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.ticker
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from qpbench.common.files import write_atomic, write_json
-from qpbench.experiments import floor
 from qpbench.common.verdicts import UNSAFE
+from qpbench.experiments import floor
 from qpbench.experiments.stress import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder, scenario_name
-from qpbench.report.figures import LOG_FLOOR_MM, save, subplots
+from qpbench.report.figures import LOG_FLOOR_MM, explain_empty, save, scale_axis, subplots
 from qpbench.report.tables import format_cell
 from qpbench.sim.safety import DEFAULT_RCM_MM, DEFAULT_TIP_MM
 
@@ -186,13 +187,16 @@ def write_stress_report(
 
 
 def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figure:
-    """One row per scenario: RCM max and tip max (mm, log) and held ticks, one dot per backend.
+    """One row per scenario: RCM max and tip max (mm) and held ticks, one dot per backend.
 
     ``scenarios`` maps a title to the summaries of a compare folder.  The
     safety thresholds (``rcm_safety_mm``, ``tip_safety_mm`` of the summaries,
     else the defaults of ``[safety]``) are dashed lines; a dot beyond its
     threshold, or with held ticks (``held_ticks`` where the summary has it,
     else ``failures``), is red.  Backends keep one row order in every panel.
+    The error axes are log where the values and the threshold span a
+    decade, else linear from zero (:func:`~qpbench.report.figures.scale_axis`);
+    a panel without a value says so.
     """
     names = list(dict.fromkeys(s["backend"] for rows in scenarios.values() for s in rows))
     ypos = {name: len(names) - i for i, name in enumerate(names)}
@@ -218,26 +222,7 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
         for col, (key, label, bound) in enumerate(metrics):
             ax = axes[row, col]
             values = {s["backend"]: _stress_value(s, key) for s in summaries}
-            values = {name: v for name, v in values.items() if v is not None}
-            for name, value in values.items():
-                bad = value > bound if bound is not None else value > 0
-                ax.plot(value, ypos[name], "o", color="#d62728" if bad else "#2ca02c", ms=6)
-                if bound is None and value > 0:
-                    ax.annotate(
-                        f"{value:.0f}",
-                        (value, ypos[name]),
-                        xytext=(-6, 0),
-                        textcoords="offset points",
-                        ha="right",
-                        va="center",
-                        fontsize=7,
-                    )
-            if bound is not None:
-                ax.axvline(bound, color="black", ls="--", lw=1)
-                span = [*values.values(), bound]
-                ax.set_xscale("log")
-                ax.set_xlim(min(span) / 3, max(span) * 3)
-                ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            _stress_panel(ax, {n: v for n, v in values.items() if v is not None}, ypos, bound)
             ax.set_title(f"{title}: {label}", fontsize=9)
             ax.grid(True, which="both", axis="x", alpha=0.3)
             ax.set_yticks(list(ypos.values()), list(ypos))
@@ -246,6 +231,34 @@ def stress_figure(scenarios: Mapping[str, Sequence[Mapping[str, Any]]]) -> Figur
         "and held ticks"
     )
     return fig
+
+
+def _stress_panel(
+    ax: Axes, values: Mapping[str, float], ypos: Mapping[str, int], bound: float | None
+) -> None:
+    """The dots of one stress panel: red beyond ``bound`` (held ticks: above zero)."""
+    for name, value in values.items():
+        bad = value > bound if bound is not None else value > 0
+        ax.plot(value, ypos[name], "o", color="#d62728" if bad else "#2ca02c", ms=6)
+        if bound is None and value > 0:
+            ax.annotate(
+                f"{value:.0f}",
+                (value, ypos[name]),
+                xytext=(-6, 0),
+                textcoords="offset points",
+                ha="right",
+                va="center",
+                fontsize=7,
+            )
+    if not values:
+        explain_empty(ax, "no value: no run of this scenario recorded it")
+    if bound is None:
+        return
+    ax.axvline(bound, color="black", ls="--", lw=1)
+    span = [*values.values(), bound]
+    if scale_axis(ax, "x", span, headroom=1.3):
+        ax.set_xlim(min(span) / 3, max(span) * 3)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 
 def _stress_value(summary: Mapping[str, Any], key: str) -> float | None:

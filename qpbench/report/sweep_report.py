@@ -9,6 +9,7 @@ and RCM maxima and of the steady errors; and the worst seeds, each with the
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +19,11 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
-from qpbench.report.figures import save, subplots
+from qpbench.report.figures import explain_empty, save, scale_axis, subplots
 from qpbench.report import html as html_report
 from qpbench.report.tables import format_cell
-from qpbench.common.files import write_atomic, write_json
+from qpbench.common.files import read_csv, write_atomic, write_json
+from qpbench.common.verdicts import CONVERGED, NOT_CONVERGED
 
 Row = dict[str, Any]
 #: Worst seeds listed per backend.
@@ -178,9 +180,9 @@ def report_text(rows: list[Row], config: Row) -> str:
             row.get("error")
             or row.get("first_failure")
             or (
-                "not converged"
+                NOT_CONVERGED
                 if row.get("convergence_time_s") is None
-                else f"converged at {row['convergence_time_s']:.3f} s"
+                else f"{CONVERGED} at {row['convergence_time_s']:.3f} s"
             )
         )
         lines.append(
@@ -236,26 +238,42 @@ def convergence_figure(rows: list[Row]) -> Figure:
     )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+    if not any(converged(row) for row in rows):
+        explain_empty(ax, f"no run {CONVERGED}: every curve stays at 0")
     return fig
 
 
 def errors_figure(rows: list[Row]) -> Figure:
-    """Empirical CDFs (log scale) of the tip and RCM maxima and steady RMS errors, per backend."""
+    """Empirical CDFs of the tip and RCM maxima and steady RMS errors, per backend.
+
+    Log x axes where a panel's values span a decade, else linear from zero
+    (:func:`~qpbench.report.figures.scale_axis`); a panel without values
+    (steady errors where no run converged) says why.
+    """
     fig, axes = subplots(2, 2, figsize=(10, 6.5), layout="constrained")
     for ax, (key, label) in zip(axes.flat, ERROR_KEYS):
+        drawn = []
         for name, group in by_backend(rows).items():
             data = np.sort(np.maximum(values(group, key), 1e-6))
             if data.size:
                 ax.step(data, np.arange(1, data.size + 1) / len(group), where="post", label=name)
-        ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(
-            NullFormatter()
-        )  # labelled minor ticks overlap within a decade
+                drawn.append(data)
+        if scale_axis(ax, "x", np.concatenate(drawn) if drawn else []):
+            ax.xaxis.set_minor_formatter(NullFormatter())  # labelled minor ticks overlap
+        if not drawn:
+            explain_empty(ax, _no_errors(key))
         ax.set(xlabel=label, ylabel="fraction of runs", ylim=(0, 1.02))
         ax.grid(True, which="both", alpha=0.3)
     axes.flat[0].legend(fontsize=8)
     fig.suptitle("Error distributions (steady: converged runs only)")
     return fig
+
+
+def _no_errors(key: str) -> str:
+    """Why a panel of :func:`errors_figure` has no value."""
+    if "steady" in key:
+        return f"no run {CONVERGED}: steady errors are taken from the convergence tick on"
+    return "no run recorded this error (every run crashed)"
 
 
 def start_figure(rows: list[Row]) -> Figure:
@@ -280,10 +298,12 @@ def start_figure(rows: list[Row]) -> Figure:
     ax.set(
         xlabel="initial tip error [mm]",
         ylabel="convergence time [s]",
-        title=f"Start against convergence (x at {top:g} s: not converged)",
+        title=f"Start against convergence (x at {top:g} s: {NOT_CONVERGED})",
     )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, markerscale=2)
+    if not values(rows, "start_tip_mm").size:
+        explain_empty(ax, "no start recorded (start_tip_mm): the rows predate it or all crashed")
     return fig
 
 
@@ -311,6 +331,17 @@ def write_report(out: Path, rows: list[Row], config: Row) -> list[Path]:
         out / "summary.json",
         html_report.write_report(out),
     ]
+
+
+def rewrite_report(out: Path) -> list[Path]:
+    """:func:`write_report` again from the folder's ``sweep.csv`` and ``config.json``.
+
+    ``qpbench report`` calls it: a sweep folder of an older version gets
+    today's report without running anything again (the CSV holds every row).
+    """
+    out = Path(out)
+    config = json.loads((out / "config.json").read_text())
+    return write_report(out, read_csv(out / "sweep.csv"), config)
 
 
 def _rate(rows: list[Row], key: str) -> float | None:

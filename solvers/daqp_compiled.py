@@ -1,4 +1,6 @@
-"""``daqp-compiled``: the whole control tick in C (:mod:`qpbench.backends.compiled_tick`), DAQP warm-started in C.
+"""``daqp-compiled``: the whole control tick in C, DAQP warm-started in C.
+
+The tick: :mod:`qpbench.backends.compiled_tick`.
 
 A *fused* backend (:attr:`qpbench.backends.base.Backend.fused`): the harness calls
 :meth:`DaqpCompiled.tick` with the state, and one C call evaluates the
@@ -44,7 +46,10 @@ _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 
 
 class DaqpCompiled(CompiledBackend):
-    """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C, residuals and status in C."""
+    """Problem (22) by the compiled tick: generated QP, DAQP warm-started in C.
+
+    Residuals and status in C.
+    """
 
     name = "daqp-compiled"
     flavour: ClassVar[c_sources.Flavour] = c_sources.QP_TICK
@@ -53,6 +58,7 @@ class DaqpCompiled(CompiledBackend):
     def _solved(self) -> tuple[StepResult, float]:
         """The StepResult of a solved tick, read from the controller's buffers, and mu."""
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         info = tick.info()
         x = tick.x.copy()
         extras: dict[str, Any] = {
@@ -77,8 +83,12 @@ class DaqpCompiled(CompiledBackend):
         return step, info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
-        """The StepResult of a tick the C code classified as inaccurate or failed, with the Python path's words."""
+        """The StepResult of a tick the C code classified as inaccurate or failed.
+
+        Worded as the Python path words it.
+        """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         n, m = tick.n, tick.m
         if info.reason in ct.BEFORE_DAQP:
             reason = (
@@ -127,14 +137,16 @@ class DaqpCompiled(CompiledBackend):
     def solve(self, inst: "Instance", dt: float) -> StepResult:
         """The compiled solve of a given instance (same checks, warm start and status rule)."""
         if self._tick is None:
+            assert self._fallback is not None  # reset() makes it wherever the tick is None
             return self._fallback.solve(inst, dt)
         reason = solution.check_instance(inst)
         if reason:
             return failed(f"{self.name}: {reason}")
         if inst.P.shape[0] != self._tick.n or inst.qp_data().size != self._tick.data.size:
+            assert self.problem is not None  # the tick was built at reset()
             return failed(
-                f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} rows, "
-                f"not those of the compiled {self.problem.formulation} tick"
+                f"{self.name}: the instance has {inst.P.shape[0]} variables and {inst.A.shape[0]} "
+                f"rows, not those of the compiled {self.problem.formulation} tick"
             )
         status = self._tick.solve(inst.qp_data(), certified=True)
         return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())

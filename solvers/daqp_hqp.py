@@ -44,8 +44,6 @@ from qpbench.backends.presets import default_accuracy
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-    #: The backends of this module, read by discovery without importing it
-    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
@@ -73,7 +71,10 @@ class DaqpHqp(Backend):
         self._H = hierarchy.objective_matrix(problem.nq, problem.weights["h1"])
 
     def levels(self, inst: "Instance") -> tuple[np.ndarray, ...]:
-        """``H, f, A, b, lo, hi`` of the hierarchy at ``inst`` (rows in the instance's order, tip first)."""
+        """``H, f, A, b, lo, hi`` of the hierarchy at ``inst``.
+
+        Rows in the instance's order, tip first.
+        """
         problem = self.problem
         if problem is None:
             raise RuntimeError(

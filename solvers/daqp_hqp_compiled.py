@@ -33,8 +33,6 @@ from qpbench.backends.solution import check_instance
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
 
-    #: The backends of this module, read by discovery without importing it
-    #: (qpbench.backends.registry).
     from qpbench.model.problem import Problem
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
@@ -44,7 +42,10 @@ _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 
 
 class DaqpHqpCompiled(CompiledBackend):
-    """RCM > tip > manipulability by the compiled tick: generated levels, DAQP's hierarchical QP in C."""
+    """RCM > tip > manipulability by the compiled tick.
+
+    Generated levels, DAQP's hierarchical QP in C.
+    """
 
     name = "daqp-hqp-compiled"
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
@@ -62,7 +63,10 @@ class DaqpHqpCompiled(CompiledBackend):
         self.options = {**hierarchy.DAQP_TUNED, **self.options}
 
     def tick_problem(self, problem: "Problem") -> "Problem":
-        """``problem``'s ``hierarchy`` formulation (:func:`qpbench.backends.compiled_tick.hierarchy_problem`)."""
+        """``problem``'s ``hierarchy`` formulation.
+
+        See :func:`qpbench.backends.compiled_tick.hierarchy_problem`.
+        """
         return ct.hierarchy_problem(problem, self.settings["acceleration_bounds"])
 
     def fallback_settings(self) -> dict[str, Any]:
@@ -73,8 +77,12 @@ class DaqpHqpCompiled(CompiledBackend):
         }
 
     def _solved(self) -> tuple[StepResult, float]:
-        """The StepResult of a solved tick, read from the controller's buffers (C's rule), and mu."""
+        """The StepResult of a solved tick, read from the controller's buffers, and mu.
+
+        Read by C's rule.
+        """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         info = tick.info()
         x = tick.x.copy()
         extras = {
@@ -100,8 +108,12 @@ class DaqpHqpCompiled(CompiledBackend):
         ), info.mu
 
     def _classified(self, info: ct.TickInfo) -> StepResult:
-        """A tick C did not solve, classified again by :func:`qpbench.backends.hierarchy.step_result` (they must agree)."""
+        """A tick C did not solve, classified again.
+
+        By :func:`qpbench.backends.hierarchy.step_result` (they must agree).
+        """
         tick = self._tick
+        assert tick is not None  # called after a compiled tick
         inst = tick.instance()
         if info.reason in ct.BEFORE_DAQP:
             reason = check_instance(inst) or f"data refused (reason {info.reason})"
@@ -131,10 +143,15 @@ class DaqpHqpCompiled(CompiledBackend):
         return step
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
-        """The compiled solve of an instance: its ``hierarchy`` formulation's data at the same state."""
+        """The compiled solve of an instance.
+
+        Its ``hierarchy`` formulation's data at the same state.
+        """
         if self._tick is None:
+            assert self._fallback is not None  # reset() makes it wherever the tick is None
             return self._fallback.solve(inst, dt)
         if inst.formulation != "hierarchy" or inst.P.shape[0] != self._tick.n:
+            assert self._target is not None  # the tick was built at reset()
             inst = self._target.instance(inst.q_state, inst.t, inst.qdot_prev)
         reason = check_instance(inst)
         if reason:

@@ -53,7 +53,10 @@ LINEAR_SOLVES = ("auto", "lu", "lstsq")
 
 
 def lu_solve(W: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """W x = r by LU with partial pivoting (LAPACK ``gesv``); a singular W raises ``LinAlgError``."""
+    """W x = r by LU with partial pivoting (LAPACK ``gesv``).
+
+    A singular W raises ``LinAlgError``.
+    """
     x, info = dgesv(W, r)[2:]
     if info > 0:
         raise np.linalg.LinAlgError(
@@ -141,6 +144,7 @@ class VPRNN(neural.NeuralBackend):
     ) -> tuple[network.Rhs, network.Rhs]:
         """Right-hand side zdot of (29) along W(t) = W0 + (t - t0) Wdot, and its Jacobian."""
         W_dot, l_dot, gain = self.W_dot, self.l_dot, self.gain
+        assert W_dot is not None and l_dot is not None  # set by _advance before it integrates
         lo, hi = self.settings["delta_minus"], self.settings["delta_plus"]
 
         def rhs(t: float, z: np.ndarray) -> np.ndarray:

@@ -1,4 +1,7 @@
-"""Figures that rank: grouping of identical behaviours, styles, latency order and exclusions, Pareto, stress."""
+"""Figures that rank: grouping of identical behaviours, styles, latency order.
+
+Also exclusions, Pareto, stress.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import pytest
 from matplotlib.transforms import Bbox
 
 from qpbench.experiments import bench_stats
-from qpbench.report import compare_figures, stress_report, sweep_report
+from qpbench.report import axes, compare_figures, stress_report, sweep_report
 from qpbench.report import figures as plots
 from qpbench.report import performance_figures as performance
 from qpbench.report.tables import TABLE_COLUMNS, markdown_table
@@ -127,7 +130,7 @@ def latency_summary(name, median, ticks=1000, held=0, spread=1.0):
 
 
 def row_texts(ax):
-    """The texts of the rows of a latency figure by their height (data y); not the column's header."""
+    """The texts of a latency figure's rows by their height (data y); not the column's header."""
     return {
         round(t.get_position()[1], 6): t.get_text()
         for t in ax.texts
@@ -151,7 +154,8 @@ def test_latency_figure_draws_the_summaries_and_writes_the_tables_medians():
         "slow",
         "held (all ticks held)",
     ]
-    table = {row.split("|")[1].strip(): row.split("|") for row in markdown_table(summaries).splitlines()[2:]}
+    lines = markdown_table(summaries).splitlines()[2:]
+    table = {row.split("|")[1].strip(): row.split("|") for row in lines}
     column = [header for _, header, _ in TABLE_COLUMNS].index("solve med [us]") + 1
     written = row_texts(ax)
     for position, (_, label) in zip(sorted(ax.get_yticks(), reverse=True), ticks):
@@ -171,8 +175,9 @@ def test_latency_figure_draws_the_summaries_and_writes_the_tables_medians():
 
 
 def test_a_share_of_held_ticks_never_reads_100_percent_unless_it_is():
-    assert performance.held_share(9999, 10000) == "99.99" and performance.held_share(1, 3) == "33.3"
-    assert performance.held_share(10000, 10000) == "100" and performance.held_share(915, 1000) == "91.5"
+    share = performance.held_share
+    assert share(9999, 10000) == "99.99" and share(1, 3) == "33.3"
+    assert share(10000, 10000) == "100" and share(915, 1000) == "91.5"
     label = performance.latency_label({**latency_summary("old", 0.0), "held_ticks": 3})
     assert label == "old (no measured solve)"  # a median of 0 us is no measurement
 
@@ -291,14 +296,14 @@ def test_every_figure_renders_from_synthetic_runs(name, tmp_path):
 
 
 def test_an_axis_is_log_only_where_its_values_span_a_decade():
-    assert plots.spans_a_decade([1.0, 10.0]) and plots.spans_a_decade([0.0, -1.0, 2e-3, 5e-2])
-    assert not plots.spans_a_decade([1.650e-3, 1.654e-3])
-    assert not plots.spans_a_decade([1.0, 9.99, np.nan, np.inf])
-    assert not plots.spans_a_decade([]) and not plots.spans_a_decade([0.0, 0.0])
+    assert axes.spans_a_decade([1.0, 10.0]) and axes.spans_a_decade([0.0, -1.0, 2e-3, 5e-2])
+    assert not axes.spans_a_decade([1.650e-3, 1.654e-3])
+    assert not axes.spans_a_decade([1.0, 9.99, np.nan, np.inf])
+    assert not axes.spans_a_decade([]) and not axes.spans_a_decade([0.0, 0.0])
     fig, ax = plots.subplots()
-    assert not plots.scale_axis(ax, "y", [1.650e-3, 1.654e-3])
+    assert not axes.scale_axis(ax, "y", [1.650e-3, 1.654e-3])
     assert ax.get_yscale() == "linear" and ax.get_ylim() == pytest.approx((0.0, 1.1 * 1.654e-3))
-    assert plots.scale_axis(ax, "x", [2.0, 40.0]) and ax.get_xscale() == "log"
+    assert axes.scale_axis(ax, "x", [2.0, 40.0]) and ax.get_xscale() == "log"
     plt.close(fig)
 
 
@@ -349,9 +354,9 @@ def test_every_log_axis_figure_is_linear_over_a_narrow_range():
         for k, (preset, runtime) in enumerate((("low", 10.0), ("mid", 11.0), ("high", 12.0)))
     ]
     fig = performance.bench_pareto_figure(aggregate)
-    assert {ax.get_xscale() for ax in fig.axes} == {ax.get_yscale() for ax in fig.axes} == {
-        "linear"
-    }
+    assert (
+        {ax.get_xscale() for ax in fig.axes} == {ax.get_yscale() for ax in fig.axes} == {"linear"}
+    )
     plt.close(fig)
 
 

@@ -107,7 +107,7 @@ def test_claims_agree_and_disagree_with_the_numbers():
 
 
 def test_convergence_is_not_judged_on_a_start_on_the_path():
-    """docs/report.md: on the path every backend converges at t = 0; only an offset start can tell."""
+    """docs/report.md: on the path every backend converges at t = 0; an offset start can tell."""
     on_path = [summary("daqp-native"), summary("vprnn"), summary("rnn", convergence_time_s=None)]
     assert claims.starts_on_path(on_path)
     for graded in claims.check_claims(on_path):
@@ -118,7 +118,8 @@ def test_convergence_is_not_judged_on_a_start_on_the_path():
     assert claims.starts_on_path([{**s, "start_tip_mm": 0.4, "start_rcm_mm": 0.2} for s in on_path])
     page = html_report.claims_html(on_path)
     assert 'class="not-judged"' in page and "not judged <small>the runs start on the path" in page
-    assert "VPRNN fastest convergence</b>: agree for 0 of 0 backends judged; not judged for 2" in page
+    count = "VPRNN fastest convergence</b>: agree for 0 of 0 backends judged; not judged for 2"
+    assert count in page
     assert 'class="disagree" data-v="disagree" title="VPRNN 0.000 s' not in page
 
 
@@ -280,7 +281,10 @@ def test_report_command_renders_a_bench_like_and_a_generic_folder(tmp_path, comp
 
 
 def chromium_driver(profile: Path, width: int = 1280, height: int = 1600):
-    """A selenium driver of Debian's headless Chromium, or ``pytest.skip``/``fail`` saying what is missing."""
+    """A selenium driver of Debian's headless Chromium.
+
+    Or ``pytest.skip``/``fail`` saying what is missing.
+    """
     missing = [path for path in (CHROMIUM, CHROMEDRIVER) if not os.access(path, os.X_OK)]
     reason = (
         f"missing {', '.join(missing)} (apt-get install chromium chromium-driver)"

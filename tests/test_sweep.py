@@ -1,4 +1,7 @@
-"""Sweeps on dask.distributed: equal to serial runs bit for bit, resumable, robust to killed workers, bad input."""
+"""Sweeps on dask.distributed.
+
+Equal to serial runs bit for bit, resumable, robust to killed workers, bad input.
+"""
 
 from __future__ import annotations
 
@@ -188,10 +191,14 @@ def invoke(*args):
 @pytest.mark.parametrize(("args", "message"), [
     (["--seeds", "0", "--solvers", "daqp-native"], "seeds must be at least 1"),
     (["--seeds", "3", "--solvers", "daqp-native,no-such"], "unknown backend 'no-such'"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "0"], "workers must be at least 1"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "not both"),
-    (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"], "at least one control period"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--scheduler", "tcp://127.0.0.1:9"],
+     "cannot reach the Dask scheduler"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "0"],
+     "workers must be at least 1"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"],
+     "not both"),
+    (["--seeds", "3", "--solvers", "daqp-native", "--duration", "0.0001"],
+     "at least one control period"),
 ])  # fmt: skip
 def test_bad_input_is_one_line_exit_2_and_no_work(args, message, tmp_path, monkeypatch):
     monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1)
@@ -229,8 +236,7 @@ def test_a_folder_of_another_configuration_is_refused(local_sweep):
 
 def test_a_crashing_run_is_a_row_and_the_sweep_goes_on(tmp_path):
     # With 0.7105 rad of margin, seed 0 of random_start finds no pose in its draws (its best margin
-    # is
-    # 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
+    # is 0.7095 rad): its run raises; seed 2's best is 0.7119 rad: it runs.
     source = Path(qpbench.load_nominal("random_start").source)
     problem = tmp_path / "tight.toml"
     problem.write_text(source.read_text().replace("limit_margin = 0.05 ", "limit_margin = 0.7105 "))
@@ -372,8 +378,8 @@ def test_rcm_grew_compares_the_excursion_with_the_start():
         "rcm_safety_mm": 1.0,
         "convergence_time_s": 1.0,
     }
-    assert not rcm_grew({**base, "rcm_max_mm": 5.9})
-    assert rcm_grew({**base, "rcm_max_mm": 6.1})
+    assert not rcm_grew({**base, "rcm_max_mm": 5.4})  # 0.5 mm, whatever rcm_safety_mm
+    assert rcm_grew({**base, "rcm_max_mm": 5.6})
     assert not rcm_grew({**base, "rcm_max_mm": 60.0, "error": "crashed"})
     rows = [
         {**base, "seed": k, "rcm_max_mm": value} for k, value in enumerate((5.0, 7.0, 30.0, 5.5))

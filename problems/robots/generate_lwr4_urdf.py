@@ -74,8 +74,7 @@ INERTIA_DH = [
 #: The root link; welded to the world, so its (nominal) inertial has no effect on the dynamics.
 BASE = Link("base", Inertial.diagonal(2.0, (0.0, 0.0, 0.05), (0.01, 0.01, 0.01)))
 #: The 8-joint test arm: the LWR4+ base on a nominal turntable (not a KUKA part), turning about a
-#: vertical
-#: axis 0.1 m beside joint 1's, with joint 1's limits.
+#: vertical axis 0.1 m beside joint 1's, with joint 1's limits.
 PEDESTAL = Link("pedestal", Inertial.diagonal(5.0, (0.0, 0.0, 0.05), (0.05, 0.05, 0.05)))
 BASE_JOINT = Joint(
     "base_joint",
@@ -99,7 +98,10 @@ def urdf_link_frames_at_zero() -> list[np.ndarray]:
 
 
 def link(i: int) -> Link:
-    """URDF link ``i`` (0-based): the DH-frame inertial of Gaz et al. re-expressed in its frame, and a visual."""
+    """URDF link ``i`` (0-based): the DH-frame inertial of Gaz et al. and a visual.
+
+    The inertial is re-expressed in the link's frame.
+    """
     T_dh = standard_dh_frames(DH_D, [0.0] * 7, DH_ALPHA)[i]
     inertial = Inertial.diagonal(MASS[i], COM_DH[i], INERTIA_DH[i]).re_expressed(
         T_dh, urdf_link_frames_at_zero()[i]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -76,7 +76,10 @@ def check_instance(inst: "Instance", convex: bool = True) -> str:
         shifted.flat[:: n + 1] += 1e-9 * (1.0 + max(max(diagonal), -min(diagonal)))
         if _potrf(shifted, lower=True, clean=False, overwrite_a=True)[1] != 0:
             smallest = float(np.linalg.eigvalsh(P).min())
-            return f"P is not positive semidefinite (smallest eigenvalue {smallest:.3e}): the QP is non-convex"
+            return (
+                f"P is not positive semidefinite (smallest eigenvalue {smallest:.3e}): the QP is "
+                "non-convex"
+            )
     return ""
 
 
@@ -137,8 +140,17 @@ class Residuals:
         return float(out[0]), float(out[1]), float(out[2])
 
 
+#: What :func:`step_result` computes ``(r_p, r_d, gap)`` of an answer with: a :class:`Residuals`,
+#: or a function returning figures measured elsewhere (the compiled tick's).
+ResidualFunction = Callable[
+    ["Instance", np.ndarray, "np.ndarray | None", "np.ndarray | None"], tuple[float, float, float]
+]
+
+
 def packed_residual_function(n: int, m: int) -> ca.Function:
-    """:func:`qpbench.model.qp.build_residual_function` with P, q, A, b, lb, ub as one input, :meth:`Instance.qp_data`.
+    """:func:`qpbench.model.qp.build_residual_function` with P, q, A, b, lb, ub as one input.
+
+    The input is :meth:`Instance.qp_data`.
 
     One input buffer to fill per tick instead of six.
     """
@@ -173,7 +185,7 @@ def step_result(
     solve_time_us: float,
     name: str,
     info: dict[str, Any] | None = None,
-    residuals: Residuals | None = None,
+    residuals: ResidualFunction | None = None,
 ) -> StepResult:
     """Residuals and status of a solver's answer, as a :class:`StepResult`.
 

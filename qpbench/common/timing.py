@@ -15,7 +15,10 @@ import numpy as np
 
 
 class Timer:
-    """Context manager measuring the backend's own work with one clock for all backends (``us``, µs)."""
+    """Context manager measuring the backend's own work with one clock for all backends.
+
+    ``us``, in µs.
+    """
 
     __slots__ = ("start", "us")
 
@@ -28,9 +31,12 @@ class Timer:
 
 
 def percentiles(values: Sequence[float] | np.ndarray, qs: Sequence[float]) -> list[float | None]:
-    """The ``qs``-th percentiles (0-100) of the finite ``values``; None for each if none is finite."""
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if not values.size:
+    """The ``qs``-th percentiles (0-100) of the finite ``values``.
+
+    None for each if none is finite.
+    """
+    array = np.asarray(values, dtype=float)
+    finite = array[np.isfinite(array)]
+    if not finite.size:
         return [None] * len(qs)
-    return [float(v) for v in np.percentile(values, qs)]
+    return [float(v) for v in np.percentile(finite, qs)]

@@ -23,7 +23,7 @@ def safety_word(safe: bool | None) -> str:
 
 
 def agreement_word(agree: bool | None) -> str:
-    """:data:`AGREE`, :data:`DISAGREE`, or :data:`NOT_JUDGED` (``None``: the claim cannot be judged)."""
+    """:data:`AGREE`, :data:`DISAGREE`, or :data:`NOT_JUDGED` (``None``: it cannot be judged)."""
     if agree is None:
         return NOT_JUDGED
     return AGREE if agree else DISAGREE

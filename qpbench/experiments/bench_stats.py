@@ -91,9 +91,12 @@ def shifted_geometric_mean(values: np.ndarray, shift: float = GEOMETRIC_SHIFT_S)
 
 
 def sgm_ratios(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """qpbenchmark's runtime score of each backend in ``rows`` (one preset): its shifted geometric mean over the
-    solves, runtimes in s, a solve that found no solution counted as :data:`TIME_LIMIT_S`, shift
-    :data:`GEOMETRIC_SHIFT_S`, divided by the best backend's."""
+    """qpbenchmark's runtime score of each backend in ``rows`` (one preset).
+
+    Its shifted geometric mean over the solves, runtimes in s, a solve that
+    found no solution counted as :data:`TIME_LIMIT_S`, shift
+    :data:`GEOMETRIC_SHIFT_S`, divided by the best backend's.
+    """
     means = {}
     for backend in dict.fromkeys(r["backend"] for r in rows):
         runtimes = [
@@ -115,9 +118,10 @@ def _rate(flags: Iterable[bool]) -> float | None:
 def runtime_stats(group: list[dict[str, Any]]) -> dict[str, Any]:
     """Runtime median and p95 (us) over the successful solves of ``group``, and the failures.
 
-    ``failed`` counts the solves without qpbenchmark's success (:func:`qpbench.experiments.bench.succeeded`):
-    a failed solve's time (0 where the solver raised) is no runtime, so it is
-    left out of the statistics, which are None where nothing succeeded.
+    ``failed`` counts the solves without qpbenchmark's success
+    (:func:`qpbench.experiments.bench.succeeded`): a failed solve's time (0
+    where the solver raised) is no runtime, so it is left out of the
+    statistics, which are None where nothing succeeded.
     :func:`sgm_ratios` keeps qpbenchmark's own convention instead.
     """
     times = np.array([r["runtime_us"] for r in group if r["success"]], dtype=float)

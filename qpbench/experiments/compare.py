@@ -33,15 +33,16 @@ from qpbench.experiments.environment import record_environment
 from qpbench.model.problem import Problem
 
 #: ``progress(label, fraction, done, total)``: run ``label`` is ``fraction`` done (0 to 1; about 100
-#: calls
-#: per run in this process, one call with 1.0 when a run finishes elsewhere), and ``done`` of the
-#: comparison's ``total`` tasks are finished.
+#: calls per run in this process, one call with 1.0 when a run finishes elsewhere), and ``done`` of
+#: the comparison's ``total`` tasks are finished.
 ProgressCallback = Callable[[str, float, int, int], None]
 
 
 @dataclass
 class Comparison:
-    """What :func:`compare` did: the folder, its configuration, the backends run and kept, the records.
+    """What :func:`compare` did.
+
+    The folder, its configuration, the backends run and kept, the records.
 
     ``summaries``, ``title`` and ``left_out`` are the rendered folder's
     (:func:`qpbench.report.folder.render`; empty until it is rendered).
@@ -58,7 +59,10 @@ class Comparison:
 
 
 def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[str, Any]:
-    """What a comparison's folder holds results of (``config.json``, and ``config`` of every record)."""
+    """What a comparison's folder holds results of.
+
+    ``config.json``, and ``config`` of every record.
+    """
     return {
         "kind": "compare",
         "problem": name,
@@ -77,7 +81,9 @@ def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[
 def resolve_backends(
     names: Sequence[str], preset: str = "default", settings: dict[str, Any] | None = None
 ) -> list[str]:
-    """``names`` as backend names (aliases resolved, each once, in order), each created once to check it.
+    """``names`` as backend names, each created once to check it.
+
+    Aliases resolved, each once, in order.
 
     Raises ``ValueError`` for an unknown or unavailable backend, a bad preset,
     an unknown setting or solver option: before any run starts.
@@ -159,7 +165,9 @@ def compare(
     folder = folders.ResultFolder(out, config_of(setup, title, seed, mu_gain))
     with (
         folder.open(rerun) as opened,
-        executors.executor(jobs, scheduler, [opened.lock.fd]) as pool,
+        executors.executor(
+            jobs, scheduler, [opened.lock.fd] if opened.lock.fd is not None else []
+        ) as pool,
     ):
         record_environment(out)
         outcome = Comparison(out=out, config=folder.config)
@@ -184,8 +192,13 @@ def compare(
 
 
 def _previous_order(out: Path, name: str, seed: int, default: int) -> int:
-    """The table row recorded for ``name``'s run in ``out`` (redoing one run keeps its row), else ``default``."""
+    """The table row recorded for ``name``'s run in ``out``, else ``default``.
+
+    Redoing one run keeps its row.
+    """
     record = folders.read_record(out, name, seed)
+    if record is None:
+        return default
     try:
         return int(record["order"])
     except (KeyError, TypeError, ValueError):
@@ -194,7 +207,10 @@ def _previous_order(out: Path, name: str, seed: int, default: int) -> int:
 
 @contextmanager
 def interrupts_as_keyboard_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does (so workers are stopped alike)."""
+    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does.
+
+    So workers are stopped alike.
+    """
 
     def interrupt(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

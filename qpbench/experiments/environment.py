@@ -48,8 +48,11 @@ def cpu_model() -> str:
 
 
 def environment() -> dict[str, Any]:
-    """Python, platform, CPU and the versions of :data:`PACKAGES` (None where not installed), now."""
-    versions = {}
+    """Python, platform, CPU and the versions of :data:`PACKAGES`, now.
+
+    None where not installed.
+    """
+    versions: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
             versions[name] = metadata.version(name)
@@ -66,5 +69,8 @@ def environment() -> dict[str, Any]:
 
 
 def record_environment(folder: Path) -> None:
-    """Write :func:`environment` to ``folder/environment.json`` (the runs' machine, for the report)."""
+    """Write :func:`environment` to ``folder/environment.json``.
+
+    The runs' machine, for the report.
+    """
     write_json(Path(folder) / "environment.json", environment())

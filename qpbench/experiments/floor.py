@@ -256,7 +256,8 @@ def compute(
     """
     folders = [Path(f) for f in folders]
     with ExitStack() as locks:
-        fds = [locks.enter_context(FolderLock(folder)).fd for folder in folders]
+        held = [locks.enter_context(FolderLock(folder)) for folder in folders]
+        fds = [lock.fd for lock in held if lock.fd is not None]  # entered: every fd is set
         tasks = [task for folder in folders for task in pending(folder, settings)]
         written = []
         pool = LocalPool(max(1, min(jobs, len(tasks))), fds)
@@ -280,12 +281,18 @@ def _execute(task: FloorTask) -> dict[str, Any]:
 
 
 def summaries(folder: Path, config: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """The run records of a compare folder of its configuration ``config`` (what its summary holds)."""
+    """The run records of a compare folder of its configuration ``config``.
+
+    What its summary holds.
+    """
     return [r for r in folders_.load_records(folder) if r.get("config") == config]
 
 
 def write_summary(folder: Path) -> dict[str, Any]:
-    """Write ``FOLDER/floor.json`` (:func:`scenario_summary`); the summary (the report renders the page)."""
+    """Write ``FOLDER/floor.json`` (:func:`scenario_summary`); return the summary.
+
+    The report renders the page.
+    """
     folder = Path(folder)
     runs = summaries(folder, _read_json(folder / "config.json") or {})
     summary = scenario_summary(runs, load_records(folder))

@@ -30,8 +30,7 @@ STRESS_SCENARIOS = (
     "payload",
 )
 #: The formulations the suite compares by default: (22) as the benchmark runs it, and the one that
-#: degrades
-#: gracefully (the strict-priority backends read the tasks of either).
+#: degrades gracefully (the strict-priority backends read the tasks of either).
 STRESS_FORMULATIONS = ("projected", "soft")
 
 
@@ -88,7 +87,9 @@ def compute_floors(
     jobs: int = 1,
     progress: floor.FloorProgress | None = None,
 ) -> list[dict[str, Any]]:
-    """:func:`qpbench.experiments.floor.compute` (default settings unless ``settings``) on the suite's folders.
+    """:func:`qpbench.experiments.floor.compute` on the suite's folders.
+
+    With default settings unless ``settings``.
 
     Returns the records made now.
     """

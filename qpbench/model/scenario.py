@@ -29,8 +29,7 @@ __all__ = [
 #: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
 FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
 #: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, and ``hierarchy``, the levels of
-#: the
-#: strict hierarchy as one QP's data (docs/problem.md).
+#: the strict hierarchy as one QP's data (docs/problem.md).
 FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy")
 #: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
 CONDENSED_FORMS = ("condensed", "soft", "hierarchy")
@@ -58,7 +57,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "insertion": Key("positive"),
         "point": Key("vec3"),
     },
-    "trajectory": trajectories.all_keys(),  # each type's own keys are checked by qpbench.model.trajectories
+    # each type's own keys are checked by qpbench.model.trajectories
+    "trajectory": trajectories.all_keys(),
     "weights": {
         "h0": Key("nonnegative", required=True),
         "h1": Key("positive", required=True),

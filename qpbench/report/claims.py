@@ -84,7 +84,10 @@ def starts_on_path(rows: Sequence[Mapping[str, Any]]) -> bool:
 
 
 def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: bool) -> str:
-    """``better``, ``equal`` (within :data:`CLAIM_RTOL`), ``worse`` or ``n/a`` for VPRNN's value against another's."""
+    """``better``, ``equal``, ``worse`` or ``n/a`` for VPRNN's value against another's.
+
+    ``equal`` within :data:`CLAIM_RTOL`.
+    """
     if ours is None or theirs is None:
         return "n/a"
     if math.isclose(ours, theirs, rel_tol=CLAIM_RTOL, abs_tol=1e-12):
@@ -93,7 +96,9 @@ def _compare_metric(ours: float | None, theirs: float | None, lower_is_better: b
 
 
 def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
-    """ "VPRNN has the best ability to guarantee task tracking, RCM and manipulability", against ``other``.
+    """Claim "VPRNN has the best ability to guarantee task tracking, RCM and manipulability".
+
+    Against ``other``.
 
     Agree when VPRNN is better on at least one of tip RMS, RCM RMS (lower)
     and mean mu (higher), and worse on none; equal counts as not better; not
@@ -126,8 +131,9 @@ def best_verdict(vprnn: Mapping[str, Any], other: Mapping[str, Any]) -> Verdict:
 def convergence_verdict(
     vprnn: Mapping[str, Any], other: Mapping[str, Any], on_path: bool = False
 ) -> Verdict:
-    """ "VPRNN has the fastest convergence rate", against ``other`` (``convergence_time_s``,
-    None: not converged).
+    """Claim "VPRNN has the fastest convergence rate", against ``other``.
+
+    On ``convergence_time_s`` (None: not converged).
 
     Agree when VPRNN converges and ``other`` converges later (by more than
     :data:`CONVERGENCE_TOL_S`) or not at all; not judged ``on_path``
@@ -174,16 +180,17 @@ def check_claims(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     on_path = starts_on_path([r for r in rows if not r.get("error")])
     table = []
     for r in rows:
-        other = vprnn is not None and r["backend"] != vprnn["backend"]
-        crashed = _crashed(r) or (_crashed(vprnn) if other else None)
+        # VPRNN's row where this is another backend, else None
+        ours = vprnn if vprnn is not None and r["backend"] != vprnn["backend"] else None
+        crashed = _crashed(r) or _crashed(ours)
         table.append(
             {
                 "backend": r["backend"],
                 "tip": _crashed(r) or within(r.get("tip_max_mm"), TIP_BOUND_MM, "tip max"),
                 "rcm": _crashed(r) or within(r.get("rcm_max_mm"), RCM_BOUND_MM, "RCM max"),
-                "best": (crashed or best_verdict(vprnn, r)) if other else None,
-                "convergence": (crashed or convergence_verdict(vprnn, r, on_path))
-                if other
+                "best": (crashed or best_verdict(ours, r)) if ours is not None else None,
+                "convergence": (crashed or convergence_verdict(ours, r, on_path))
+                if ours is not None
                 else None,
             }
         )

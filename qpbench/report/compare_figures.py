@@ -1,4 +1,4 @@
-"""The figures of a compare folder: the paper's Figs. 4-8 and, from the summaries, latency and Pareto.
+"""The figures of a compare folder: the paper's Figs. 4-8, latency and Pareto.
 
 :func:`write_figures` renders :data:`FIGURES` (from the stored series) and
 :data:`SUMMARY_FIGURES` (from the run summaries: the latency statistics of
@@ -49,8 +49,9 @@ def write_figures(
     summaries: Sequence[Mapping[str, Any]] | None = None,
     kinds: Mapping[str, bool] | None = None,
 ) -> list[Path]:
-    """Render every figure of :data:`FIGURES` into ``out`` (and :data:`SUMMARY_FIGURES` with
-    ``summaries``); the paths.
+    """Render every figure of :data:`FIGURES` into ``out``; return the paths.
+
+    And :data:`SUMMARY_FIGURES` with ``summaries``.
 
     ``kinds`` (``name -> is_qp``, default: from the registry) names the groups' kinds in the
     legends.

@@ -20,36 +20,33 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 
 import matplotlib.patheffects as path_effects
-import matplotlib.ticker
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from qpbench.common.files import write_atomic
+from qpbench.report.axes import explain_empty, scale_axis, spans_a_decade
 
 Series = dict[str, np.ndarray]
+#: The layout engines a :class:`~matplotlib.figure.Figure` takes by name.
+Layout = Literal["constrained", "compressed", "tight"]
 
 #: Two series are "equal to plotting precision" when they differ by at most this fraction of the
-#: axis span
-#: everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
+#: axis span everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
 #: :func:`write_figures`) is under a pixel.
 PLOT_PRECISION = 1.0 / 400.0
 #: Error figures are drawn on log axes (where their values span a decade), with values floored
 #: here (mm).
 LOG_FLOOR_MM = 1e-6
-#: An axis is logarithmic where its positive values span at least this ratio (a decade), else
-#: linear from zero (:func:`scale_axis`): a log axis over a narrow range magnifies a small
-#: difference.
-LOG_RATIO = 10.0
 #: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled
-#: together: the
-#: first 20 lines all differ in their (colour, style) pair, the first 10 in colour, and neighbours
-#: in both.
+#: together: the first 20 lines all differ in their (colour, style) pair, the first 10 in colour,
+#: and neighbours in both.
 PALETTE = (
     "#1f77b4",
     "#d62728",
@@ -71,10 +68,12 @@ FAILED_STATUS = 2
 def subplots(
     *grid: int,
     figsize: tuple[float, float] | None = None,
-    layout: str | None = None,
+    layout: Layout | None = None,
     **options: Any,
 ) -> tuple[Figure, Any]:
-    """A figure and its grid of axes, as ``pyplot.subplots`` makes them, without pyplot's global state.
+    """A figure and its grid of axes, as ``pyplot.subplots`` makes them.
+
+    Without pyplot's global state.
 
     The figure gets its own Agg canvas (labels can be measured before it is
     saved, :func:`save`): no backend is selected, nothing happens at import.
@@ -83,7 +82,7 @@ def subplots(
     return fig, fig.subplots(*grid, **options)
 
 
-def new_figure(figsize: tuple[float, float] | None = None, layout: str | None = None) -> Figure:
+def new_figure(figsize: tuple[float, float] | None = None, layout: Layout | None = None) -> Figure:
     """An empty figure on its own Agg canvas (see :func:`subplots`)."""
     fig = Figure(figsize=figsize, layout=layout)
     FigureCanvasAgg(fig)
@@ -112,58 +111,6 @@ class Group:
     def name(self) -> str:
         """The backend whose series represents the group."""
         return self.members[0]
-
-
-# ---------------------------------------------------------------- axes: scale, empty panels
-
-
-def spans_a_decade(values: Iterable[float] | np.ndarray) -> bool:
-    """Whether the positive finite ``values`` span :data:`LOG_RATIO` (a decade) or more."""
-    v = np.asarray(values, dtype=float).ravel()
-    v = v[np.isfinite(v) & (v > 0)]
-    return bool(v.size) and bool(v.max() >= LOG_RATIO * v.min())
-
-
-def scale_axis(
-    ax: Axes, which: str, values: Iterable[float] | np.ndarray, headroom: float = 1.1
-) -> bool:
-    """A log ``which`` axis (``"x"`` or ``"y"``) where ``values`` span a decade, else a linear one.
-
-    The linear axis starts at zero and ends at ``headroom`` times the largest
-    value, so that a 0.2 % difference looks like one; the log one is left to
-    autoscaling (or the caller's limits), with ticks at 1, 2 and 5 times the
-    powers of ten where the values span under :data:`LOG_RATIO` squared (a
-    decade or two would otherwise show one labelled tick).  Every log-axis
-    figure decides with this.  Returns whether the axis is logarithmic.
-    """
-    v = np.asarray(values, dtype=float).ravel()
-    v = v[np.isfinite(v)]
-    log = spans_a_decade(v)
-    if log:
-        getattr(ax, f"set_{which}scale")("log")
-        positive = v[v > 0]
-        if positive.max() < LOG_RATIO**2 * positive.min():
-            axis = getattr(ax, f"{which}axis")
-            axis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-            axis.set_major_formatter(matplotlib.ticker.StrMethodFormatter("{x:g}"))
-            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    elif v.size and v.max() > 0:
-        getattr(ax, f"set_{which}lim")(0.0, headroom * float(v.max()))
-    return log
-
-
-def explain_empty(ax: Axes, why: str) -> None:
-    """Say in the middle of a panel with nothing drawn why it is empty: no panel is blank unexplained."""
-    ax.text(
-        0.5,
-        0.5,
-        textwrap.fill(why, 44),
-        transform=ax.transAxes,
-        ha="center",
-        va="center",
-        fontsize=9,
-        color="#555555",
-    )
 
 
 # ---------------------------------------------------------------- grouping and styles
@@ -213,7 +160,10 @@ def behaviour_groups(
 
 
 def _spans(coords: Mapping[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray | float]:
-    """Range of each quantity's columns over all runs (0 where none is finite, or where widths differ)."""
+    """Range of each quantity's columns over all runs.
+
+    0 where none is finite, or where widths differ.
+    """
     spans: dict[str, np.ndarray | float] = {}
     for key in next(iter(coords.values()), {}):
         blocks = [c[key] for c in coords.values()]
@@ -232,7 +182,7 @@ def _coincide(
     b: Series,
     ca: dict[str, np.ndarray],
     cb: dict[str, np.ndarray],
-    tolerance: dict[str, np.ndarray],
+    tolerance: Mapping[str, np.ndarray | float],
 ) -> bool:
     if not np.array_equal(np.asarray(a["t"]), np.asarray(b["t"])):
         return False
@@ -257,7 +207,10 @@ def backend_kinds(names: Iterable[str]) -> dict[str, bool]:
 def group_label(
     members: Sequence[str], kinds: Mapping[str, bool] | None = None, width: int = 44
 ) -> str:
-    """Legend entry of a group: its name, or e.g. ``"11 QP solvers, one curve: daqp-native, ..."``, wrapped."""
+    """Legend entry of a group, wrapped.
+
+    Its name, or e.g. ``"11 QP solvers, one curve: daqp-native, ..."``.
+    """
     if len(members) == 1:
         return members[0]
     kinds = kinds or {}
@@ -273,7 +226,10 @@ def group_label(
 
 
 def line_style(index: int, size: int = 1) -> dict[str, Any]:
-    """Style of the ``index``-th line: colour and line style cycle together; a group is drawn wider, underneath."""
+    """Style of the ``index``-th line: colour and line style cycle together.
+
+    A group is drawn wider, underneath.
+    """
     wide = size > 1
     return {
         "color": PALETTE[index % len(PALETTE)],
@@ -285,16 +241,21 @@ def line_style(index: int, size: int = 1) -> dict[str, Any]:
 
 
 def make_groups(runs: Mapping[str, Series], kinds: Mapping[str, bool] | None = None) -> list[Group]:
-    """The :class:`Group` of every distinct behaviour in ``runs``, styled, in the order of ``runs``."""
+    """The :class:`Group` of every distinct behaviour in ``runs``, styled.
+
+    In the order of ``runs``.
+    """
     return [
         Group(tuple(members), group_label(members, kinds), line_style(i, len(members)))
         for i, members in enumerate(behaviour_groups(runs))
     ]
 
 
-def outside_legend(fig: Figure, handles: list | None = None, labels: list | None = None) -> None:
+def outside_legend(
+    fig: Figure, handles: list[Artist] | None = None, labels: list[str] | None = None
+) -> None:
     """The figure's legend to the right of every axes (constrained layout makes room)."""
-    if handles is None:
+    if handles is None or labels is None:
         handles, labels = fig.axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
 

@@ -1,4 +1,6 @@
-"""Figures that rank the backends by speed: solve latency and accuracy against latency (Pareto).
+"""Figures that rank the backends by speed.
+
+Solve latency and accuracy against latency (Pareto).
 
 :func:`latency_figure` (a comparison's solve times per backend),
 :func:`pareto_figure` (tip and RCM accuracy against median solve latency)
@@ -20,16 +22,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.text import Text
-from matplotlib.transforms import Bbox
 
-from qpbench.report.figures import (
-    explain_empty,
-    line_style,
-    outside_legend,
-    scale_axis,
-    subplots,
-)
+from qpbench.report.axes import explain_empty, scale_axis
+from qpbench.report.figures import line_style, outside_legend, subplots
+from qpbench.report.labels import label_points
 from qpbench.report.tables import TABLE_COLUMNS, table_cell
 
 #: The summary keys :func:`latency_figure` draws: median, p95, p99 and max solve time (us).
@@ -88,9 +84,7 @@ def latency_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
     positions = np.arange(len(rows), 0, -1)
     for pos, summary in zip(positions, rows):
         _latency_row(ax, float(pos), summary)
-    values = [
-        s.get(k) for s in rows if measured_median(s) for k in LATENCY_KEYS if s.get(k) is not None
-    ]
+    values = [float(s[k]) for s in rows if measured_median(s) for k in LATENCY_KEYS if s.get(k)]
     if scale_axis(ax, "x", values):
         ax.set_xlim(min(values) / 1.5, max(values) * 1.5)
     if not values:
@@ -98,7 +92,10 @@ def latency_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
     ax.text(1.01, 1.0, "median [us]", transform=ax.transAxes, va="bottom", fontsize=8)
     ax.set_yticks(positions, [latency_label(s) for s in rows])
     ax.set_ylim(0.4, len(rows) + 0.6)
-    ax.set(xlabel="solve time per tick [us], every solved tick, fastest on top", title="Solve latency")
+    ax.set(
+        xlabel="solve time per tick [us], every solved tick, fastest on top",
+        title="Solve latency",
+    )
     ax.grid(True, which="both", axis="x", alpha=0.3)
     fig.legend(
         handles=_latency_legend(), loc="outside lower center", ncols=4, fontsize=8, frameon=False
@@ -142,7 +139,10 @@ def _latency_legend() -> list[Line2D]:
 
 
 def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
-    """Indices of the points no other point beats in both coordinates (smaller is better), by increasing x."""
+    """Indices of the points no other point beats in both coordinates, by increasing x.
+
+    Smaller is better.
+    """
     order = sorted(range(len(points)), key=lambda i: points[i])
     front, best = [], math.inf
     for i in order:
@@ -155,8 +155,11 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
 def _pareto_axes(
     ax: Axes, names: list[str], x: list[float], y: list[float], flagged: list[str], ylabel: str
 ) -> None:
-    """Points and the Pareto front joined; ``flagged[i]`` (held ticks) marks a point red.  Each
-    axis is log where its values span a decade (:func:`scale_axis`)."""
+    """Points and the Pareto front joined.
+
+    ``flagged[i]`` (held ticks) marks a point red.  Each axis is log where its values span a
+    decade (:func:`scale_axis`).
+    """
     colours = _pareto_colours(flagged)
     for xi, yi, bad, colour in zip(x, y, flagged, colours):
         ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=7, zorder=3)
@@ -184,115 +187,6 @@ def _pareto_colours(flagged: Sequence[str]) -> list[str]:
     return ["#d62728" if f else "#1f77b4" for f in flagged]
 
 
-#: Iterations of adjustText's label placement (a bound, not a time: the figure is reproducible).
-LABEL_ITERATIONS = 500
-#: adjustText's settings tried in turn by :func:`label_points` until no label clashes
-#: (:func:`label_clashes`): wider boxes, stronger repulsion, a weaker pull to the point.
-LABEL_ATTEMPTS: tuple[dict[str, Any], ...] = (
-    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5), "prevent_crossings": False},
-    {"expand": (1.2, 1.8), "force_text": (0.3, 0.6)},
-    {"expand": (1.3, 1.8), "force_text": (0.2, 0.5), "force_pull": (0.005, 0.005)},
-    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5)},
-)
-#: Half the size of a Pareto point's marker (points): a label must not cover another point.
-MARKER_RADIUS_PT = 3.5
-
-
-def label_points(
-    ax: Axes,
-    points: Sequence[tuple[float, float]],
-    labels: Sequence[str],
-    colours: Sequence[str],
-    fontsize: float = 7.5,
-) -> list[Text]:
-    """Label every point with adjustText: no two labels overlap, none covers another point, all
-    stay inside the axes.
-
-    The figure is laid out first and the axes limits frozen, so that the
-    labels are placed where they will be drawn; labels stay out of the
-    layout.  Each of :data:`LABEL_ATTEMPTS` is tried until
-    :func:`label_clashes` finds none (else the one with the fewest is kept).
-    A label moved away from its point gets a thin grey leader.
-    """
-    ax.figure.draw_without_rendering()
-    ax.set_xlim(ax.get_xlim())
-    ax.set_ylim(ax.get_ylim())
-    best: tuple[tuple[int, int], dict[str, Any]] | None = None
-    for settings in LABEL_ATTEMPTS if points else ():
-        texts, arrows = _adjusted_labels(ax, points, labels, colours, fontsize, settings)
-        clashes = label_clashes(ax, texts, points)
-        for artist in (*texts, *arrows):
-            artist.remove()
-        if best is None or clashes < best[0]:
-            best = (clashes, settings)
-        if clashes == (0, 0):
-            break
-    if best is None:
-        return []
-    return _adjusted_labels(ax, points, labels, colours, fontsize, best[1])[0]
-
-
-def _adjusted_labels(
-    ax: Axes,
-    points: Sequence[tuple[float, float]],
-    labels: Sequence[str],
-    colours: Sequence[str],
-    fontsize: float,
-    settings: Mapping[str, Any],
-) -> tuple[list[Text], list[Any]]:
-    """The labels at their points, moved apart by ``adjust_text`` with ``settings``; the leaders."""
-    from adjustText import adjust_text  # imports pyplot: only when a Pareto figure is drawn
-
-    texts = [
-        ax.text(x, y, label, fontsize=fontsize, color=colour)
-        for (x, y), label, colour in zip(points, labels, colours)
-    ]
-    for text in texts:
-        text.set_in_layout(False)
-    _, arrows = adjust_text(
-        texts,
-        x=[p[0] for p in points],
-        y=[p[1] for p in points],
-        objects=_marker_boxes(ax, points),
-        ax=ax,
-        iter_lim=LABEL_ITERATIONS,
-        ensure_inside_axes=True,
-        arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "grey"},
-        **settings,
-    )
-    return texts, arrows
-
-
-def label_clashes(
-    ax: Axes, texts: Sequence[Text], points: Sequence[tuple[float, float]], slack: float = 0.5
-) -> tuple[int, int]:
-    """``(overlaps, covered)`` in renderer extents: pairs of labels that overlap plus labels out
-    of the axes (by more than ``slack`` pixels), and labels over another label's point (its
-    marker, :data:`MARKER_RADIUS_PT`)."""
-    renderer = ax.figure.canvas.get_renderer()
-    boxes = [text.get_window_extent(renderer) for text in texts]
-    inside = ax.get_window_extent(renderer).padded(slack)
-    overlaps = sum(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
-    outside = sum(not _contains(inside, b) for b in boxes)
-    marks = _marker_boxes(ax, points)
-    covered = sum(b.overlaps(m) for i, b in enumerate(boxes) for j, m in enumerate(marks) if i != j)
-    return int(overlaps + outside), int(covered)
-
-
-def _marker_boxes(ax: Axes, points: Sequence[tuple[float, float]]) -> list[Bbox]:
-    """The display boxes of the points' markers (:data:`MARKER_RADIUS_PT`)."""
-    radius = MARKER_RADIUS_PT * ax.figure.dpi / 72.0
-    centres = ax.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
-    return [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius) for x, y in centres]
-
-
-def _contains(outer: Bbox, inner: Bbox) -> bool:
-    """Whether ``inner`` lies within ``outer``."""
-    return bool(
-        outer.x0 <= inner.x0 and inner.x1 <= outer.x1 and outer.y0 <= inner.y0 and inner.y1 <= outer.y1
-    )
-
-
 def pareto_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
     """Accuracy against median solve latency, one labelled point per backend.
 
@@ -302,17 +196,19 @@ def pareto_figure(summaries: Sequence[Mapping[str, Any]]) -> Figure:
     listed below, not drawn.  Log axes where the values span a decade.
     """
     fig, axes = subplots(1, 2, figsize=(12, 5), layout="constrained")
-    skipped = []
-    names, x, tip, rcm, flagged = [], [], [], [], []
+    skipped, names, flagged = [], [], []
+    x: list[float] = []
+    tip: list[float] = []
+    rcm: list[float] = []
     for s in summaries:
-        values = (s.get("solve_us_median"), s.get("tip_rms_mm"), s.get("rcm_rms_mm"))
-        if any(v is None or not np.isfinite(v) or v <= 0 for v in values):
+        keys = ("solve_us_median", "tip_rms_mm", "rcm_rms_mm")
+        values = [math.nan if s.get(k) is None else float(s[k]) for k in keys]
+        if not all(np.isfinite(v) and v > 0 for v in values):
             skipped.append(s["backend"])
             continue
         names.append(s["backend"])
-        x.append(values[0])
-        tip.append(values[1])
-        rcm.append(values[2])
+        for column, value in zip((x, tip, rcm), values):
+            column.append(value)
         held = held_ticks(s)
         flagged.append(f"({held} held)" if held else "")
     axes[0].set_title("tip tracking against speed")
@@ -442,7 +338,7 @@ def _not_drawn(missing: Sequence[tuple[Mapping[str, Any], str | None]], total: i
     if len(missing) <= 3:
         names = ", ".join(f"{r['backend']} {r['preset']} ({why})" for r, why in missing)
         return textwrap.fill(f"not drawn: {names}", 60)
-    reasons = {}
+    reasons: dict[str | None, int] = {}
     for _, why in missing:
         reasons[why] = reasons.get(why, 0) + 1
     counts = ", ".join(f"{n} {why}" for why, n in reasons.items())

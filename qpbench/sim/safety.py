@@ -31,6 +31,9 @@ from qpbench.common.verdicts import UNSAFE
 #: Default thresholds of ``[safety]``: RCM and tip error (mm), measured state beyond a limit
 #: (% of the limit).
 DEFAULT_RCM_MM, DEFAULT_TIP_MM, DEFAULT_MEASURED_LIMIT_PCT = 1.0, 5.0, 1.0
+#: How far (mm) a run's RCM error may exceed its start's before the approach counts as having
+#: pushed the shaft off the trocar (the sweep report's "RCM grew", ``docs/sweep.md``).
+RCM_GROWTH_MM = 0.5
 #: A command beyond a velocity (rad/s) or position (rad) limit by more than this is a violation:
 #: a solver's rounding at an active bound (1e-13 with DAQP) is not.  For the acceleration it is
 #: this over dt.
@@ -219,7 +222,7 @@ def acceleration_metrics(
     level).  ``accel_max_ratio`` is None where the robot has no limit.
     """
     steps = np.where(held[:, None], 0.0, command_steps(qdot_cmd))
-    bad = (steps - limits.qdd_max * dt > COMMAND_TOLERANCE).any(axis=1)
+    bad = np.asarray((steps - limits.qdd_max * dt > COMMAND_TOLERANCE).any(axis=1))
     limited = np.isfinite(limits.qdd_max).any()
     return {
         "accel_max": float(steps.max() / dt),

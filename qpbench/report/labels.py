@@ -1,0 +1,128 @@
+"""Labels of scattered points that do not overlap, placed by adjustText and checked.
+
+:func:`label_points` labels the points of an axes (the Pareto figures):
+no two labels overlap, none covers another point, every one stays inside
+the axes (:func:`label_clashes` measures it in renderer extents).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, cast
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.text import Text
+from matplotlib.transforms import Bbox
+
+
+#: Iterations of adjustText's label placement (a bound, not a time: the figure is reproducible).
+LABEL_ITERATIONS = 500
+#: adjustText's settings tried in turn by :func:`label_points` until no label clashes
+#: (:func:`label_clashes`): wider boxes, stronger repulsion, a weaker pull to the point.
+LABEL_ATTEMPTS: tuple[dict[str, Any], ...] = (
+    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5), "prevent_crossings": False},
+    {"expand": (1.2, 1.8), "force_text": (0.3, 0.6)},
+    {"expand": (1.3, 1.8), "force_text": (0.2, 0.5), "force_pull": (0.005, 0.005)},
+    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5)},
+)
+#: Half the size of a Pareto point's marker (points): a label must not cover another point.
+MARKER_RADIUS_PT = 3.5
+
+
+def label_points(
+    ax: Axes,
+    points: Sequence[tuple[float, float]],
+    labels: Sequence[str],
+    colours: Sequence[str],
+    fontsize: float = 7.5,
+) -> list[Text]:
+    """Label every point with adjustText.
+
+    No two labels overlap, none covers another point, all stay inside the axes.
+
+    The figure is laid out first and the axes limits frozen, so that the
+    labels are placed where they will be drawn; labels stay out of the
+    layout.  Each of :data:`LABEL_ATTEMPTS` is tried until
+    :func:`label_clashes` finds none (else the one with the fewest is kept).
+    A label moved away from its point gets a thin grey leader.
+    """
+    fig = cast(Figure, ax.figure)  # a figure of figures.subplots: its own Agg canvas
+    fig.draw_without_rendering()
+    ax.set_xlim(ax.get_xlim())
+    ax.set_ylim(ax.get_ylim())
+    best: tuple[tuple[int, int], dict[str, Any]] | None = None
+    for settings in LABEL_ATTEMPTS if points else ():
+        texts, arrows = _adjusted_labels(ax, points, labels, colours, fontsize, settings)
+        clashes = label_clashes(ax, texts, points)
+        for artist in (*texts, *arrows):
+            artist.remove()
+        if best is None or clashes < best[0]:
+            best = (clashes, settings)
+        if clashes == (0, 0):
+            break
+    if best is None:
+        return []
+    return _adjusted_labels(ax, points, labels, colours, fontsize, best[1])[0]
+
+
+def _adjusted_labels(
+    ax: Axes,
+    points: Sequence[tuple[float, float]],
+    labels: Sequence[str],
+    colours: Sequence[str],
+    fontsize: float,
+    settings: Mapping[str, Any],
+) -> tuple[list[Text], list[Any]]:
+    """The labels at their points, moved apart by ``adjust_text`` with ``settings``; the leaders."""
+    from adjustText import adjust_text  # imports pyplot: only when a Pareto figure is drawn
+
+    texts = [
+        ax.text(x, y, label, fontsize=fontsize, color=colour)
+        for (x, y), label, colour in zip(points, labels, colours)
+    ]
+    for text in texts:
+        text.set_in_layout(False)
+    _, arrows = adjust_text(
+        texts,
+        x=[p[0] for p in points],
+        y=[p[1] for p in points],
+        objects=_marker_boxes(ax, points),
+        ax=ax,
+        iter_lim=LABEL_ITERATIONS,
+        ensure_inside_axes=True,
+        arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "grey"},
+        **settings,
+    )
+    return texts, arrows
+
+
+def label_clashes(
+    ax: Axes, texts: Sequence[Text], points: Sequence[tuple[float, float]], slack: float = 0.5
+) -> tuple[int, int]:
+    """``(overlaps, covered)`` in renderer extents: pairs of labels that overlap plus labels out
+    of the axes (by more than ``slack`` pixels), and labels over another label's point (its
+    marker, :data:`MARKER_RADIUS_PT`)."""
+    renderer = cast(FigureCanvasAgg, ax.figure.canvas).get_renderer()  # figures.subplots' canvas
+    boxes = [text.get_window_extent(renderer) for text in texts]
+    inside = ax.get_window_extent(renderer).padded(slack)
+    overlaps = sum(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
+    outside = sum(not _contains(inside, b) for b in boxes)
+    marks = _marker_boxes(ax, points)
+    covered = sum(b.overlaps(m) for i, b in enumerate(boxes) for j, m in enumerate(marks) if i != j)
+    return int(overlaps + outside), int(covered)
+
+
+def _marker_boxes(ax: Axes, points: Sequence[tuple[float, float]]) -> list[Bbox]:
+    """The display boxes of the points' markers (:data:`MARKER_RADIUS_PT`)."""
+    radius = MARKER_RADIUS_PT * cast(Figure, ax.figure).dpi / 72.0
+    centres = ax.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2))
+    return [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius) for x, y in centres]
+
+
+def _contains(outer: Bbox, inner: Bbox) -> bool:
+    """Whether ``inner`` lies within ``outer``."""
+    horizontal = outer.x0 <= inner.x0 and inner.x1 <= outer.x1
+    return bool(horizontal and outer.y0 <= inner.y0 and inner.y1 <= outer.y1)

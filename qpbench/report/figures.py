@@ -31,6 +31,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from qpbench.common.files import write_atomic
+from qpbench.report.axes import explain_empty, scale_axis, spans_a_decade
 
 Series = dict[str, np.ndarray]
 #: The layout engines a :class:`~matplotlib.figure.Figure` takes by name.
@@ -40,7 +41,8 @@ Layout = Literal["constrained", "compressed", "tight"]
 #: axis span everywhere: 1/400 of an axis about 3.5 inches (385 pixels at the 110 dpi of
 #: :func:`write_figures`) is under a pixel.
 PLOT_PRECISION = 1.0 / 400.0
-#: Error figures are drawn on log axes, with values floored here (mm).
+#: Error figures are drawn on log axes (where their values span a decade), with values floored
+#: here (mm).
 LOG_FLOOR_MM = 1e-6
 #: Distinct colours (Tableau 10, reordered so that neighbours contrast) and line styles, cycled
 #: together: the first 20 lines all differ in their (colour, style) pair, the first 10 in colour,
@@ -264,19 +266,24 @@ def outside_legend(
 def _time_figure(
     runs: Mapping[str, Series], groups: list[Group], key: str, ylabel: str, title: str, log: bool
 ) -> Figure:
+    """One line per group over time; ``log``: an error, on a log axis where it spans a decade
+    (floored at :data:`LOG_FLOOR_MM`), else on a linear one from zero (:func:`scale_axis`)."""
     fig, ax = subplots(figsize=(11, 4.2), layout="constrained")
-    for group in groups:
-        series = runs[group.name]
-        values = np.asarray(series[key], dtype=float)
+    drawn = [np.asarray(runs[group.name][key], dtype=float) for group in groups]
+    floored = np.maximum(np.concatenate(drawn), LOG_FLOOR_MM)
+    on_log = log and spans_a_decade(floored)
+    for group, values in zip(groups, drawn):
         ax.plot(
-            series["t"],
-            np.maximum(values, LOG_FLOOR_MM) if log else values,
+            runs[group.name]["t"],
+            np.maximum(values, LOG_FLOOR_MM) if on_log else values,
             label=group.label,
             **group.style,
         )
     ax.set(xlabel="time [s]", ylabel=ylabel, title=title)
     if log:
-        ax.set_yscale("log")
+        scale_axis(ax, "y", floored)
+    if not np.isfinite(floored).any():
+        explain_empty(ax, f"nothing to draw: no tick of any run has a {ylabel}")
     ax.grid(True, which="both", alpha=0.3)
     outside_legend(fig)
     return fig

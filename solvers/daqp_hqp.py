@@ -60,6 +60,9 @@ class DaqpHqp(Backend):
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
     #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
+    #: Its rows are priority levels, met as closely as the levels above allow: a solved step
+    #: claims the box alone.
+    claims_equalities: ClassVar[bool] = False
     default_accuracy = default_accuracy("daqp")
     defaults: ClassVar[dict[str, Any]] = {"acceleration_bounds": True, "options": None}
 

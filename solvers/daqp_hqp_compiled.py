@@ -50,6 +50,9 @@ class DaqpHqpCompiled(CompiledBackend):
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
     #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
+    #: Its rows are priority levels, met as closely as the levels above allow: a solved step
+    #: claims the box alone.
+    claims_equalities: ClassVar[bool] = False
     flavour: ClassVar[c_sources.Flavour] = c_sources.HIERARCHY_TICK
     fallback: ClassVar[str] = "daqp-hqp"
     defaults: ClassVar[dict[str, Any]] = {"options": None, "acceleration_bounds": True}

@@ -64,6 +64,10 @@ class DaqpNative(PersistentBackend):
         """DAQP's settings dict with its defaults (``daqp.Model().settings``; DAQP ignores unknown keys silently)."""
         return daqp.Model().settings
 
+    def effective_settings(self) -> dict[str, Any]:
+        """The base's, with :data:`TUNED` under the preset's and the given options."""
+        return {**super().effective_settings(), "options": {**TUNED, **self.options}}
+
     def _setup(self, inst: "Instance") -> None:
         n, m = inst.P.shape[0], inst.A.shape[0]
         self._upper_at = gather(inst, [("ub", None), ("b", None)])

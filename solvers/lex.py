@@ -51,6 +51,9 @@ class Lexicographic(Backend):
     #: Not a solver of (22): its answer is (22)'s only where both tasks are feasible
     #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
+    #: Its rows are priority levels, met as closely as the levels above allow: a solved step
+    #: claims the box alone.
+    claims_equalities: ClassVar[bool] = False
     #: The factory of the QP backend solving each level (a staticmethod, so that a function works
     #: too).
     inner: ClassVar[Any] = None
@@ -73,6 +76,10 @@ class Lexicographic(Backend):
             )
         passed = {key: value for key, value in settings.items() if key not in OWN}
         self.levels = tuple(self.inner(preset=preset, **passed) for _ in LEVELS)
+
+    def effective_settings(self) -> dict[str, Any]:
+        """The cascade's own settings, and its levels' backend's under ``levels``."""
+        return {**super().effective_settings(), "levels": self.levels[0].effective_settings()}
 
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
         """Reset every level's backend (drops their warm starts)."""

@@ -93,6 +93,8 @@ class Nullspace(Backend):
     name = "nullspace"
     is_qp = False
     kind = "baseline"
+    #: Its tasks are met as far as the damped pseudo-inverses and the clip allow: it claims the box.
+    claims_equalities = False
     defaults: ClassVar[dict[str, Any]] = {"damping": 1e-6, "manipulability_gain": None}
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:

@@ -59,6 +59,10 @@ class ProxsuiteNative(PersistentBackend):
         """ProxQP's ``qp.settings`` (a ``proxqp.Settings``)."""
         return proxqp.dense.QP(1, 0, 0).settings
 
+    def effective_settings(self) -> dict[str, Any]:
+        """The base's, with :data:`TUNED` under the preset's and the given options."""
+        return {**super().effective_settings(), "options": {**TUNED, **self.options}}
+
     defaults: ClassVar[dict[str, Any]] = {
         **PersistentBackend.defaults,
         "warm_start": True,

@@ -132,6 +132,13 @@ class Backend:
     #: Whether :meth:`tick` builds the instance itself, in one call with the solve (a compiled tick,
     #: ``daqp-compiled``): it then solves only the instances of its own problem.
     fused: ClassVar[bool] = False
+    #: Whether a solved step claims the instance's equalities ``A x = b`` as well as its box: False
+    #: for a strict hierarchy or a baseline, whose rows are tasks met only as closely as the levels
+    #: above allow (the harness then checks the box alone, :mod:`qpbench.sim.checks`).
+    claims_equalities: ClassVar[bool] = True
+    #: The instance the last :meth:`tick` solved, None where it built none: what the harness checks
+    #: the step against (a view of the compiled tick's own QP data for a fused backend).
+    last_instance: "Instance | None" = None
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         if preset not in PRESETS:
@@ -157,9 +164,23 @@ class Backend:
         """Infinity-norm tolerance on qdot against a high-accuracy reference (rad/s)."""
         return self.tolerance_factor * self.accuracy
 
+    def effective_settings(self) -> dict[str, Any]:
+        """The settings in force after the preset and ``--set``: ``preset``, ``accuracy``, every
+        setting, and the solver options the backend passes (``options``, where it has them).
+
+        What ``report.html`` tabulates per backend; a backend that adds options of its own at
+        setup extends it.
+        """
+        out = {"preset": self.preset, "accuracy": self.accuracy, **self.settings}
+        options = getattr(self, "options", None)
+        if isinstance(options, dict):
+            out["options"] = dict(options)
+        return out
+
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
         """Prepare for a run of ``problem`` from joint angles ``q``; drop warm starts."""
         self.problem = problem
+        self.last_instance = None
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -195,13 +216,16 @@ class Backend:
 
         ``inst = problem.instance(q, t, qdot_prev); step(inst, dt)`` (``qdot_prev``
         None: zeros); a state the problem refuses (a singular configuration, a
-        non-finite q) is a failed step, never an exception.  A :attr:`fused`
-        backend (a compiled tick) overrides it to do both in one call.
+        non-finite q) is a failed step, never an exception.  The instance is kept as
+        :attr:`last_instance`.  A :attr:`fused` backend (a compiled tick) overrides it to do
+        both in one call.
         """
         try:
             inst = problem.instance(q, t, qdot_prev)
         except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
+            self.last_instance = None
             return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
+        self.last_instance = inst
         return self.step(inst, dt), inst.mu
 
     def __repr__(self) -> str:

@@ -56,6 +56,7 @@ class CompiledBackend(Backend):
         self._source: Problem | None = None
         self._target: Problem | None = None
         self._fallback: Backend | None = None
+        self._data: Instance | None = None  # views of the tick's QP data (:meth:`reset`)
 
     def tick_problem(self, problem: "Problem") -> "Problem":
         """The problem whose QP function the tick evaluates (``problem`` itself by default)."""
@@ -85,6 +86,7 @@ class CompiledBackend(Backend):
         else:
             self._fallback = None
             self._tick.set_params(target.params)
+        self._data = None if self._tick is None else self._tick.instance()  # views of its QP data
 
     @property
     def compiled(self) -> bool:
@@ -103,13 +105,16 @@ class CompiledBackend(Backend):
 
         ``qdot_prev`` is the previous command (None: zeros, as for
         ``problem.instance``).  mu is None where no instance could be built.
-        A failure is a failed step, never an exception.
+        A failure is a failed step, never an exception.  :attr:`last_instance` is a view of
+        the tick's own QP data (the Python path's instance with the fallback).
         """
         tick = self._tick
         target = self._target if problem is self._source else self.tick_problem(problem)
+        self.last_instance = self._data
         if tick is None:
             return self._python_tick(target, q, t, dt, qdot_prev)
         if getattr(q, "shape", None) != tick.shape and np.shape(q) != tick.shape:
+            self.last_instance = None
             return failed(
                 f"instance: ValueError: q must be {tick.nq} finite joint angles, got {q!r}",
                 nq=tick.nq,
@@ -126,6 +131,7 @@ class CompiledBackend(Backend):
             inst = problem.instance(q, t, qdot_prev)
         except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
             return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
+        self.last_instance = inst
         return self._fallback.step(inst, dt), inst.mu
 
     def _not_solved(
@@ -134,6 +140,7 @@ class CompiledBackend(Backend):
         """A tick that is not solved, worded by the Python path that would have reached the same verdict."""
         info = self._tick.info()
         if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
+            self.last_instance = None
             try:
                 problem.instance(q, t, qdot_prev)
             except Exception as exc:  # noqa: BLE001

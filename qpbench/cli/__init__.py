@@ -20,6 +20,7 @@ from qpbench.cli import actions
 from qpbench.cli.options import (
     OneLineGroup,
     backend_options,
+    budget_option,
     duration_option,
     formulation_option,
     plant_option,
@@ -59,6 +60,7 @@ def show(problem: str, formulation: str | None) -> None:
 @duration_option
 @seed_option
 @backend_options
+@budget_option
 @click.option(
     "--json", "json_file", type=click.Path(path_type=Path), help="Write the summary here."
 )
@@ -71,10 +73,14 @@ def run(
     seed: int,
     preset: str,
     assignments: tuple[str, ...],
+    budget_us: float | None,
     json_file: Path | None,
 ) -> None:
     """Simulate PROBLEM in closed loop with one backend and print its summary."""
-    actions.run(problem, solver, plant, formulation, duration, seed, preset, assignments, json_file)
+    actions.run(
+        problem, solver, plant, formulation, duration, seed, preset, assignments, json_file,
+        budget_us,
+    )  # fmt: skip
 
 
 @cli.command()
@@ -115,6 +121,7 @@ def run(
     help="Store every N-th tick of the time series (metrics always use every tick).",
 )
 @scheduler_option
+@budget_option
 def compare(
     problem: str,
     solvers: str,
@@ -130,6 +137,7 @@ def compare(
     jobs: int,
     series_every: int,
     scheduler: str | None,
+    budget_us: float | None,
 ) -> None:
     """Run every backend on PROBLEM; write tables, time series and plots into --out."""
     actions.compare(
@@ -147,6 +155,7 @@ def compare(
         preset,
         assignments,
         scheduler,
+        budget_us,
     )
 
 
@@ -361,6 +370,7 @@ def bench(
 )
 @formulation_option
 @backend_options
+@budget_option
 def perf(
     problem: str,
     solvers: str,
@@ -368,9 +378,10 @@ def perf(
     formulation: str | None,
     preset: str,
     assignments: tuple[str, ...],
+    budget_us: float | None,
 ) -> None:
     """Per-tick time breakdown (model, solve, step, plant) against the naive qpsolvers path."""
-    actions.perf(problem, solvers, ticks, formulation, preset, assignments)
+    actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us)
 
 
 @cli.command("export-controller")

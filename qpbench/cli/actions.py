@@ -27,6 +27,7 @@ from qpbench.experiments import stress
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
+from qpbench.experiments.runner import check_budget
 from qpbench.model.problem import check_formulation
 from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 from qpbench.report import bench_report
@@ -132,8 +133,10 @@ def run(
     preset: str,
     assignments: tuple[str, ...],
     json_file: Path | None,
+    budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
+    check_budget(budget_us)
     name = resolve_backends(parse_solvers(solver), preset, settings)[0]
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
     run_ticks(problem, duration)
@@ -149,8 +152,16 @@ def run(
             duration=duration,
             seed=seed,
             progress=lambda f: bar.update(task, completed=f),
+            budget_us=budget_us,
         )
-    summary = files.json_ready({**result.summary, "preset": preset, "settings": settings})
+    summary = files.json_ready(
+        {
+            **result.summary,
+            "preset": preset,
+            "settings": settings,
+            "effective_settings": backend.effective_settings(),
+        }
+    )
     if json_file:
         files.write_json(json_file, summary)
     out_console.print_json(json.dumps(summary))
@@ -173,6 +184,7 @@ def compare(
     preset: str = "default",
     assignments: tuple[str, ...] = (),
     scheduler: str | None = None,
+    budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
     names = parse_solvers(solvers)
@@ -197,6 +209,7 @@ def compare(
                 rerun=rerun,
                 preset=preset,
                 settings=settings,
+                budget_us=budget_us,
                 progress=comparison_progress(bar, parallel=jobs > 1 or scheduler is not None),
             )
     except KeyboardInterrupt:
@@ -402,10 +415,12 @@ def perf(
     formulation: str | None,
     preset: str = "default",
     assignments: tuple[str, ...] = (),
+    budget_us: float | None = None,
 ) -> None:
-    from qpbench.experiments.perf import PIECES, fused_summary, run_perf
+    from qpbench.experiments.perf import PIECES, deadline, fused_summary, run_perf
 
     settings = parse_settings(assignments)
+    check_budget(budget_us)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     if problem.formulation == "condensed":
@@ -423,12 +438,13 @@ def perf(
             progress=lambda label: bar.update(task, advance=1, description=label),
             preset=preset,
             settings=settings,
+            budget_us=budget_us,
         )
     rows = sorted(rows, key=lambda r: r["tick_median_us"])
     for stat, label in (("median", "medians"), ("p99", "99th percentiles")):
         title = f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control tick, {label}"
         table = Table(title=title)
-        extra = ["x naive", "failed %"] if stat == "median" else []
+        extra = ["x naive", "failed %", "miss %"] if stat == "median" else []
         for header in ["backend", *PIECES, *extra]:
             table.add_column(header, justify="right")
         for row in rows:
@@ -437,12 +453,17 @@ def perf(
                 for k in PIECES
             ]
             if extra:
-                cells += [f"{row['naive_ratio']:.2f}", f"{row['failed_pct']:.0f}"]
+                cells += [
+                    f"{row['naive_ratio']:.2f}",
+                    f"{row['failed_pct']:.0f}",
+                    f"{row['deadline_miss_pct']:.1f}",
+                ]
             table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
         out_console.print(table)
     out_console.print(
         f"harness (MuJoCo step + bookkeeping, dynamic plant): median {plant['plant_median_us']:.1f} us, "
-        f"p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick median / fastest naive tick median"
+        f"p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick median / fastest naive tick median; "
+        f"'miss %' = ticks over {deadline(problem, budget_us):g} us"
     )
     for line in fused_summary(rows):
         out_console.print(line)

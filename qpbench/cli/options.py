@@ -121,6 +121,15 @@ duration_option = click.option(
 )
 
 
+budget_option = click.option(
+    "--budget-us",
+    type=float,
+    default=None,
+    help="Deadline of a control tick in µs for the deadline-miss counts "
+    "(default: the control period, 1000 µs at 1 kHz).",
+)
+
+
 seed_option = click.option(
     "--seed", type=int, default=0, show_default=True, help="Seed of random initial states."
 )

@@ -71,6 +71,7 @@ def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[
         "mu_gain": mu_gain,
         "preset": setup.preset,
         "settings": dict(setup.settings),
+        "budget_us": setup.budget_us,
     }
 
 
@@ -106,6 +107,7 @@ def compare(
     rerun: bool = False,
     preset: str = "default",
     settings: dict[str, Any] | None = None,
+    budget_us: float | None = None,
     progress: ProgressCallback | None = None,
 ) -> Comparison:
     """Run ``backends`` in closed loop on ``problem`` and record each run in ``out``.
@@ -134,6 +136,8 @@ def compare(
     preset, settings
         Every backend's accuracy preset and settings (``qpbench.backend(name, preset,
         **settings)``).
+    budget_us
+        The deadline of a tick (µs) for ``deadline_misses`` (the control period by default).
     progress
         :data:`ProgressCallback`.
 
@@ -148,7 +152,9 @@ def compare(
     """
     source = problem.source if isinstance(problem, Problem) else problem
     form = formulation or (problem.formulation if isinstance(problem, Problem) else None)
-    setup = runner.make_setup(source, form, plant, duration, seed, preset, settings, series_every)
+    setup = runner.make_setup(
+        source, form, plant, duration, seed, preset, settings, series_every, budget_us
+    )
     names = resolve_backends(backends, preset, settings)
     title = (
         problem.name

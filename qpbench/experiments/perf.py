@@ -20,7 +20,9 @@ timed piece by piece, every piece as median and p99:
   the one ``backend.tick`` call, with ``instance`` left empty, and the C
   clock of its generated QP function in ``c_model_median_us``;
 - ``failed``: the share of failed ticks (a failed step is fast and worthless:
-  compare only backends that do not fail).
+  compare only backends that do not fail);
+- ``deadline_miss_pct``: the share of ticks whose ``tick`` exceeds the deadline
+  (the control period, or ``budget_us``), as the harness's ``deadline_miss_pct``.
 
 The naive path is measured in the same run on the same states: the CasADi
 kinematics called from Python as an SX function (``model``), (21)-(22)
@@ -104,12 +106,18 @@ def _median_p99(values: list[float] | np.ndarray) -> tuple[float, float]:
 
 
 def _row(
-    name: str, failed_pct: float, pieces: dict[str, list[float] | np.ndarray]
+    name: str,
+    failed_pct: float,
+    pieces: dict[str, list[float] | np.ndarray],
+    budget_us: float = math.inf,
 ) -> dict[str, Any]:
-    """A table row: median and p99 of each timed piece (NaN where a piece was not measured)."""
+    """A table row: median and p99 of each timed piece (NaN where a piece was not measured), and
+    the share of ticks beyond ``budget_us`` (``deadline_miss_pct``)."""
     row: dict[str, Any] = {"backend": name, "failed_pct": failed_pct}
     for key in PIECES:
         row[f"{key}_median_us"], row[f"{key}_p99_us"] = _median_p99(pieces.get(key, []))
+    ticks = np.asarray(pieces.get("tick", []), dtype=float)
+    row["deadline_miss_pct"] = 100.0 * float(np.mean(ticks > budget_us)) if ticks.size else math.nan
     return row
 
 
@@ -120,10 +128,12 @@ def measure_backend(
     model: FlatEvaluator | None = None,
     preset: str = "default",
     settings: dict[str, Any] | None = None,
+    budget_us: float | None = None,
 ) -> tuple[dict[str, Any], list[tuple[np.ndarray, float]]]:
     """Time ``ticks`` closed-loop ticks of backend ``name`` (``preset``, ``settings``) on the dynamic plant.
 
     Also returns the states.  A failed step holds the robot (qdot = 0), as in the harness.
+    ``budget_us`` is the deadline of ``deadline_miss_pct`` (the control period by default).
     """
     model = model or model_evaluator(problem)
     backend, plant = (
@@ -160,15 +170,23 @@ def measure_backend(
         us["solve"].append(step.solve_time_us)
         us["internal"].append(step.info.get("internal_us", math.nan))
         failed += not step.ok
-    row = _row(name, 100.0 * failed / ticks, us)
+    row = _row(name, 100.0 * failed / ticks, us, deadline(problem, budget_us))
     row["c_model_median_us"] = _median_p99(c_model)[
         0
     ]  # a compiled tick's own clock of its QP function
     return row, states
 
 
+def deadline(problem: Problem, budget_us: float | None) -> float:
+    """The deadline of a tick in µs: ``budget_us``, else the control period."""
+    return problem.dt * 1e6 if budget_us is None else float(budget_us)
+
+
 def measure_naive(
-    problem: Problem, solver: str, states: list[tuple[np.ndarray, float]]
+    problem: Problem,
+    solver: str,
+    states: list[tuple[np.ndarray, float]],
+    budget_us: float | None = None,
 ) -> dict[str, Any]:
     """The naive path on ``states``: SX kinematics + numpy assembly + fresh ``solve_qp``."""
     us: dict[str, list[float]] = {key: [] for key in ("model", "instance", "solve", "tick")}
@@ -185,7 +203,7 @@ def measure_naive(
             t3 = clock()
             for key, span in zip(us, (t1 - t0, t2 - t0, t3 - t2, t3 - t0)):
                 us[key].append(span * 1e-3)
-    return _row(f"naive {solver}", 0.0, {**us, "step": us["solve"]})
+    return _row(f"naive {solver}", 0.0, {**us, "step": us["solve"]}, deadline(problem, budget_us))
 
 
 def measure_plant(problem: Problem, ticks: int) -> dict[str, float]:
@@ -204,11 +222,15 @@ def run_perf(
     progress: Callable[[str], None] | None = None,
     preset: str = "default",
     settings: dict[str, Any] | None = None,
+    budget_us: float | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, float]]:
-    """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers, plus the plant's figures."""
+    """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers, plus the plant's figures.
+
+    ``budget_us``: the deadline of the rows' ``deadline_miss_pct`` (the control period).
+    """
     rows, states, model = [], None, model_evaluator(problem)
     for name in names:
-        row, states = measure_backend(problem, name, ticks, model, preset, settings)
+        row, states = measure_backend(problem, name, ticks, model, preset, settings, budget_us)
         rows.append(row)
         if progress:
             progress(name)
@@ -216,7 +238,7 @@ def run_perf(
     naive = []
     for solver in NAIVE_SOLVERS:
         if solver in qpsolvers.available_solvers:
-            naive.append(measure_naive(problem, solver, reference_states))
+            naive.append(measure_naive(problem, solver, reference_states, budget_us))
             if progress:
                 progress(f"naive {solver}")
     fastest_naive = min(r["tick_median_us"] for r in naive) if naive else float("nan")

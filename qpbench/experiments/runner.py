@@ -62,6 +62,8 @@ class Setup:
     worker); ``sha256`` is the digest of the file the experiment read, which
     each worker checks against its own.  ``duration`` in seconds (the scenario's unless given).
     ``series_every`` N > 0 keeps every N-th tick of a run's series; 0 none.
+    ``budget_us`` is the deadline of a tick (µs) for ``deadline_misses``; None: the control
+    period.
     """
 
     scenario: str
@@ -72,6 +74,7 @@ class Setup:
     preset: str = "default"
     settings: tuple[tuple[str, Any], ...] = ()
     series_every: int = 0
+    budget_us: float | None = None
 
     def problem(self, seed: int) -> Problem:
         """The scenario from the initial state of ``seed`` (the nominal problem compiled once per process)."""
@@ -114,8 +117,12 @@ def make_setup(
     preset: str = "default",
     settings: dict[str, Any] | None = None,
     series_every: int = 0,
+    budget_us: float | None = None,
 ) -> Setup:
-    """Load the scenario here (every input error surfaces now, before any task) and describe it for the workers."""
+    """Load the scenario here (every input error surfaces now, before any task) and describe it for the workers.
+
+    ``budget_us`` (a tick's deadline, µs) must be a finite positive number or None.
+    """
     path = resolve_problem_path(scenario)
     nominal = load_nominal(path, formulation)
     initial.apply(nominal, seed)  # the [initial] section's own checks
@@ -126,6 +133,7 @@ def make_setup(
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
     check_plant(nominal.sections, plant, str(path))
+    check_budget(budget_us)
     shipped = not Path(scenario).exists() and Path(scenario).suffix != ".toml"
     return Setup(
         scenario=str(scenario) if shipped else str(path.resolve()),
@@ -136,7 +144,16 @@ def make_setup(
         preset=preset,
         settings=tuple((settings or {}).items()),
         series_every=series_every,
+        budget_us=None if budget_us is None else float(budget_us),
     )
+
+
+def check_budget(budget_us: float | None) -> None:
+    """``ValueError`` naming ``--budget-us`` unless it is None or a finite positive number."""
+    if budget_us is not None and not (
+        isinstance(budget_us, (int, float)) and math.isfinite(budget_us) and budget_us > 0
+    ):
+        raise ValueError(f"--budget-us: expected a finite positive number of µs, got {budget_us!r}")
 
 
 def file_sha256(path: Path) -> str:
@@ -156,8 +173,9 @@ def nominal_problem(ref: str, formulation: str, sha256: str) -> Problem:
 def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Outcome:
     """One task, in any process: the run's record (its summary and start offsets) and its series.
 
-    A baseline's record is ``{"backend", "seed", "mu_baseline"}``.  Never
-    raises: a crash is the record's ``error``.
+    The record also has the backend's ``effective_settings`` (after the preset and the
+    settings, :meth:`~qpbench.backends.base.Backend.effective_settings`).  A baseline's record
+    is ``{"backend", "seed", "mu_baseline"}``.  Never raises: a crash is the record's ``error``.
     """
     start, cpu = time.perf_counter(), time.process_time()
     record: dict[str, Any] = {
@@ -189,7 +207,9 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
             duration=setup.duration,
             seed=task.seed,
             progress=progress,
+            budget_us=setup.budget_us,
         )
+        record["effective_settings"] = backend.effective_settings()
         record.update(result.summary)
         record["backend"] = task.backend
         if setup.series_every:

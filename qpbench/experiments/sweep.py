@@ -42,8 +42,8 @@ from qpbench.sim import metrics
 #: Row keys that are wall-clock timings: they differ between identical sweeps.
 TIMING_KEYS = runner.TIMING_KEYS
 #: Keys of a record that are not columns of ``sweep.csv`` (where the run ran; the folder's
-#: configuration).
-TASK_ONLY_KEYS = ("worker", "config")
+#: configuration; the backend's settings in force).
+TASK_ONLY_KEYS = ("worker", "config", "effective_settings")
 #: ``progress(row, done, total)``: ``(None, 0, total)`` once the cluster is up, then after each run.
 SweepProgress = Callable[[dict[str, Any] | None, int, int], None]
 

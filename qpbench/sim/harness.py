@@ -6,7 +6,8 @@ At every control tick ``k`` (``t = k dt``) the harness
 2. asks the backend for the tick's command, ``backend.tick(problem, q, t,
    dt)``: ``inst = problem.instance(q, t)`` and ``s = backend.step(inst, dt)``
    (a compiled tick does both in one C call; ``tick_us`` times it),
-3. applies ``s.qdot`` to the plant for one period.
+3. applies ``s.qdot`` to the plant for one period, and checks it: the primal residual of the
+   step against the instance's own constraints (:mod:`qpbench.sim.checks`, in ``plant_us``).
 
 The tool-tip and wrist positions of each tick are computed after the loop
 from the recorded q by MuJoCo's forward kinematics (the values the plant
@@ -37,6 +38,7 @@ from qpbench.backends.base import Backend, StepResult, failed
 from qpbench.backends.registry import backend as make_backend
 from qpbench.model.loading import load_problem
 from qpbench.model.problem import Problem
+from qpbench.sim.checks import primal_residual
 from qpbench.sim.metrics import STATUS_CODE, finite_mean, metrics, rcm_error_mm, tip_error_mm
 from qpbench.sim.plant import Plant
 from qpbench.sim.plants import make_plant
@@ -64,6 +66,7 @@ SERIES_KEYS = (
     "plant_us",
     "status",
     "torque_saturated",
+    "primal_residual",
 )
 
 
@@ -98,7 +101,9 @@ class _Series:
     of the tick: state read, checks, plant step, recording); ``status``
     (codes of :data:`STATUS_NAMES`); ``torque_saturated`` (bool: the plant
     clipped some joint torque at its effort limit in the tick,
-    ``Plant.saturated``).  ``mu`` and ``solve_us`` are NaN where the
+    ``Plant.saturated``); ``primal_residual`` (the harness's own check of the
+    applied step, :func:`qpbench.sim.checks.primal_residual`; NaN where the
+    tick was held or not checked).  ``mu`` and ``solve_us`` are NaN where the
     instance could not be built.
     """
 
@@ -111,6 +116,7 @@ class _Series:
         self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
         self.status = np.zeros(n, dtype=np.int8)
         self.torque_saturated = np.zeros(n, dtype=bool)
+        self.primal_residual = np.full(n, np.nan)
 
     @staticmethod
     def bytes_per_tick(nq: int) -> int:
@@ -136,6 +142,8 @@ def run(
     mu_baseline: bool = False,
     tip_threshold_mm: float = 1.0,
     rcm_threshold_mm: float = 1.0,
+    budget_us: float | None = None,
+    verify: bool = True,
 ) -> RunResult:
     """Run ``backend`` in closed loop on ``problem`` and measure it.
 
@@ -161,13 +169,18 @@ def run(
         fill ``mu_gain_pct``.
     tip_threshold_mm, rcm_threshold_mm
         Error thresholds of ``convergence_time_s``.
+    budget_us
+        The deadline of a tick (µs) for ``deadline_misses``; the control period by default.
+    verify
+        Check every applied step against its instance (:mod:`qpbench.sim.checks`) and count
+        the ``unverified_steps``; off, those keys are null (for timing the check itself).
     """
     problem = _resolve_problem(problem, formulation, seed)
     backend = make_backend(backend) if isinstance(backend, str) else backend
     n = run_ticks(problem, duration)
     split = 0.5 if mu_baseline else 1.0
     plant = _plant(plant, problem)
-    series, failures = simulate(problem, backend, plant, n, _scaled(progress, 0.0, split))
+    series, failures = simulate(problem, backend, plant, n, _scaled(progress, 0.0, split), verify)
     baseline = None
     if mu_baseline:
         baseline = baseline_mu_mean(
@@ -181,7 +194,16 @@ def run(
         "duration_s": n * problem.dt,
         "seed": int(seed),
         "ticks": n,
-        **metrics(series, problem, failures, tip_threshold_mm, rcm_threshold_mm, baseline),
+        **metrics(
+            series,
+            problem,
+            failures,
+            tip_threshold_mm,
+            rcm_threshold_mm,
+            baseline,
+            deadline_us=problem.dt * 1e6 if budget_us is None else float(budget_us),
+            tolerance=getattr(backend, "accuracy", None) if verify else None,
+        ),
     }
     return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
 
@@ -223,11 +245,13 @@ def simulate(
     plant: Plant,
     n: int,
     progress: Callable[[float], None] | None = None,
+    verify: bool = True,
 ) -> tuple[_Series, list[tuple[float, str]]]:
     """The closed loop itself: ``n`` ticks from rest at ``problem.q0``.
 
     A tick records q, qdot (one plant call: the true state), the command,
-    mu, the times and whether the torques saturated; the backend is given
+    mu, the times, whether the torques saturated and (``verify``) the applied
+    step's primal residual against its instance (:func:`_residual`); the backend is given
     ``plant.measure(q)`` (q itself unless the scenario has a ``[sensor]``);
     ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
     ``X_d`` (``problem.target``) are filled after the loop.
@@ -245,7 +269,7 @@ def simulate(
         plant.apply,
         plant.measure,
     )
-    saturated = rec.torque_saturated
+    saturated, residual = rec.torque_saturated, rec.primal_residual
     previous = np.zeros(
         problem.q0.size
     )  # then the previous tick's row of qdot_cmd: the command applied last
@@ -261,6 +285,8 @@ def simulate(
         step = _checked(step, bound, limits)
         if step.ok:
             command[:] = step.qdot
+            if verify:
+                residual[k] = _residual(backend, step)
         else:
             failures.append((t, step.reason))
         apply(command)  # zeros (hold) unless the step succeeded
@@ -338,6 +364,21 @@ def _solve(
         return backend.tick(problem, q, t, dt, qdot_prev)
     except Exception as exc:  # noqa: BLE001 - recorded as data, the run goes on
         return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
+
+
+def _residual(backend: Backend, step: StepResult) -> float:
+    """The step's primal residual against ``backend.last_instance``; NaN where it has none.
+
+    An exception (an instance of another shape than the step) is no residual either: the
+    check never stops a run.
+    """
+    inst = getattr(backend, "last_instance", None)
+    if inst is None:
+        return math.nan
+    try:
+        return primal_residual(inst, step.qdot, step.x, getattr(backend, "claims_equalities", True))
+    except Exception:  # noqa: BLE001 - a check that cannot be made is counted unchecked
+        return math.nan
 
 
 def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepResult:

@@ -3,7 +3,10 @@
 :func:`metrics` turns the series that :func:`qpbench.sim.harness.simulate`
 recorded into the summary: tip and RCM errors (|E_end|, |E_rcm| of (2)),
 manipulability (5) and its gain over the h0 = 0 run, convergence time,
-solve and tick latencies, and the safety keys (:mod:`qpbench.sim.safety`).
+solve and tick latencies (the first tick's apart from the warm ones), the
+ticks that missed their deadline, the steps reported solved that the
+harness's own check refutes (:mod:`qpbench.sim.checks`), and the safety keys
+(:mod:`qpbench.sim.safety`).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from qpbench.common.files import json_ready
 from qpbench.common.timing import percentiles
 from qpbench.model.kinematics import rcm_cross
 from qpbench.model.problem import Problem
-from qpbench.sim.safety import SAFETY_KEYS, JointLimits, safety_metrics
+from qpbench.sim.safety import SAFETY_KEYS, JointLimits, first_time, safety_metrics
 
 if TYPE_CHECKING:
     from qpbench.sim.harness import _Series
@@ -39,6 +42,21 @@ TIMING_KEYS = (
     "solve_us_max",
     "tick_us_median",
     "tick_us_p99",
+    "solve_first_us",
+    "tick_first_us",
+    "solve_warm_us_median",
+    "solve_warm_us_p99",
+    "deadline_misses",
+    "deadline_miss_pct",
+    "deadline_miss_run_max",
+)
+#: Keys of the harness's independent check of the steps (:mod:`qpbench.sim.checks`).
+CHECK_KEYS = (
+    "unverified_steps",
+    "unverified_first_s",
+    "solved_residual_max",
+    "unchecked_steps",
+    "check_tolerance",
 )
 
 
@@ -47,7 +65,7 @@ METRIC_KEYS = (
     "tip_rms_mm", "tip_max_mm", "tip_final_mm", "tip_rms_steady_mm", "tip_max_steady_mm",
     "rcm_rms_mm", "rcm_max_mm", "rcm_rms_steady_mm", "rcm_max_steady_mm",
     "mu_mean", "mu_min", "mu_gain_pct", "convergence_time_s",
-    *TIMING_KEYS,
+    *TIMING_KEYS, "deadline_us", *CHECK_KEYS,
     "failures", "first_failure", *SAFETY_KEYS,
 )  # fmt: skip
 
@@ -73,8 +91,15 @@ def metrics(
     tip_threshold_mm: float = 1.0,
     rcm_threshold_mm: float = 1.0,
     mu_baseline: float | None = None,
+    deadline_us: float | None = None,
+    tolerance: float | None = None,
 ) -> dict[str, Any]:
-    """The summary metrics of a recorded run (definitions in ``docs/harness.md``)."""
+    """The summary metrics of a recorded run (definitions in ``docs/harness.md``).
+
+    ``deadline_us`` is the budget of a tick (the control period by default);
+    ``tolerance`` the backend's stated accuracy that a solved step's residual
+    is checked against (None: the check keys are null, as for a replay).
+    """
     tip_err, rcm_err = tip_error_mm(rec), rcm_error_mm(rec, problem)
     start = convergence_index(tip_err < tip_threshold_mm, rcm_err < rcm_threshold_mm)
     converged = start is not None
@@ -116,11 +141,80 @@ def metrics(
             percentiles(rec.solve_us, (50, 95, 99, 100)),
         ),
         **_named("tick_us", ("median", "p99"), percentiles(rec.tick_us, (50, 99))),
+        **cold_warm_metrics(rec.solve_us, rec.tick_us),
+        **deadline_metrics(rec.tick_us, problem.dt * 1e6 if deadline_us is None else deadline_us),
+        **check_metrics(rec.primal_residual, rec.status, tolerance, problem.dt),
         "failures": len(failures),
         "first_failure": f"{failures[0][1]} (t = {failures[0][0]:.3f} s)" if failures else None,
         **safety,
     }
     return json_ready(out)
+
+
+def cold_warm_metrics(solve_us: np.ndarray, tick_us: np.ndarray) -> dict[str, float | None]:
+    """The first tick apart from the warm ones: ``solve_first_us``, ``tick_first_us``,
+    ``solve_warm_us_median`` and ``solve_warm_us_p99``.
+
+    Tick 0 is the backend's first after ``reset``: its setup (a persistent solver's
+    factorization, a compiled tick's first DAQP setup) is in it; the warm percentiles
+    are over ticks 1 to n - 1 (held ones left out, as for ``solve_us_*``).
+    """
+    first, tick = float(solve_us[0]), float(tick_us[0])
+    warm = percentiles(solve_us[1:], (50, 99))
+    return {
+        "solve_first_us": first if np.isfinite(first) else None,
+        "tick_first_us": tick if np.isfinite(tick) else None,
+        **_named("solve_warm_us", ("median", "p99"), warm),
+    }
+
+
+def deadline_metrics(tick_us: np.ndarray, deadline_us: float) -> dict[str, Any]:
+    """``deadline_us``, and the ticks whose ``tick_us`` exceeds it: ``deadline_misses``,
+    ``deadline_miss_pct`` (of all ticks) and ``deadline_miss_run_max`` (the longest run of
+    consecutive misses); those are null where no tick was timed (a replay)."""
+    if not np.isfinite(tick_us).any():
+        return {"deadline_us": deadline_us, "deadline_misses": None, "deadline_miss_pct": None,
+                "deadline_miss_run_max": None}  # fmt: skip
+    missed = tick_us > deadline_us
+    count = int(np.count_nonzero(missed))
+    return {
+        "deadline_us": float(deadline_us),
+        "deadline_misses": count,
+        "deadline_miss_pct": 100.0 * count / missed.size,
+        "deadline_miss_run_max": longest_run(missed),
+    }
+
+
+def longest_run(mask: np.ndarray) -> int:
+    """The largest number of consecutive true entries of ``mask`` (0 if none is)."""
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int((stops - starts).max()) if starts.size else 0
+
+
+def check_metrics(
+    residual: np.ndarray, status: np.ndarray, tolerance: float | None, dt: float
+) -> dict[str, Any]:
+    """The :data:`CHECK_KEYS`: the steps reported solved against the harness's own residual.
+
+    ``unverified_steps`` (and the first one's t): solved steps whose primal residual
+    (:func:`qpbench.sim.checks.primal_residual`) exceeds ``tolerance``;
+    ``solved_residual_max`` the largest residual of a solved step; ``unchecked_steps`` solved
+    steps the harness could not check (the backend kept no instance).  All null without a
+    ``tolerance``.
+    """
+    if tolerance is None:
+        return dict.fromkeys(CHECK_KEYS)
+    solved = status == STATUS_CODE[Status.SOLVED]
+    checked = solved & np.isfinite(residual)
+    bad = checked & (residual > tolerance)
+    return {
+        "unverified_steps": int(np.count_nonzero(bad)),
+        "unverified_first_s": first_time(bad, dt),
+        "solved_residual_max": float(residual[checked].max()) if checked.any() else None,
+        "unchecked_steps": int(np.count_nonzero(solved & ~checked)),
+        "check_tolerance": float(tolerance),
+    }
 
 
 def tip_error_mm(rec: _Series) -> np.ndarray:

@@ -277,7 +277,8 @@ def _unsafe_lines(s: dict[str, Any]) -> list[Notice]:
 
 def _other_lines(s: dict[str, Any]) -> list[Notice]:
     """The warnings that do not make a run unsafe: the plant beyond a limit, the tip lagging,
-    commanded accelerations beyond the robot's limits."""
+    commanded accelerations beyond the robot's limits, steps whose reported status the harness's
+    check refutes."""
     lines = []
     if s.get("measured_violations"):
         lines.append(
@@ -298,7 +299,20 @@ def _other_lines(s: dict[str, Any]) -> list[Notice]:
             f"{s['accel_max_ratio']:.3g}x its joint's limit): the controller's, the run is not "
             "unsafe for it"
         )
+    if s.get("unverified_steps"):
+        lines.append(_unverified_line(s))
     return [Notice(line, False) for line in lines]
+
+
+def _unverified_line(s: dict[str, Any]) -> str:
+    """The steps reported solved that the harness's own residual refutes (``unverified_steps``)."""
+    return (
+        f"{_ticks(s['unverified_steps'])} reported solved violate the QP's own constraints by "
+        f"more than the backend's tolerance {s['check_tolerance']:g}"
+        f"{_since(s, 'unverified_first_s')} (worst primal residual "
+        f"{s['solved_residual_max']:.3g}): its status is not to be trusted; the run is not "
+        "unsafe for it"
+    )
 
 
 def _error_breach(s: dict[str, Any], what: str, key: str, default_mm: float) -> str:

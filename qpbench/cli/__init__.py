@@ -1,7 +1,8 @@
-"""Command line: ``qpbench list | show | run | compare | report | bench | perf | sweep`` (docs/cli.md).
+"""Command line: ``qpbench list | show | run | compare | report | diff | bench | perf | sweep`` (docs/cli.md).
 
 Exit status: 0 when the command did its work, a backend that failed during a
-run included (that is data, recorded in the results); 2 for bad input (an
+run included (that is data, recorded in the results); 1 for ``qpbench diff``
+when a metric regressed beyond its threshold; 2 for bad input (an
 unknown problem or backend, a malformed file or option, an output that
 cannot be written), with one line ``qpbench: error: ...`` on stderr and
 before any work; 130 when interrupted (Ctrl-C or SIGTERM), every finished run
@@ -264,6 +265,58 @@ def stress_suite(
 def report(directory: Path) -> None:
     """Re-render the tables, plots and report.html of a compare or bench folder without re-running."""
     actions.report(directory)
+
+
+@cli.command()
+@click.argument("old", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("new", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder of diff.md and diff.json (default: NEW/diff).",
+)
+@click.option(
+    "--rtol",
+    type=click.FloatRange(min=0.0),
+    default=0.10,
+    show_default=True,
+    help="Errors and counts: regressed when worse by more than this fraction of OLD.",
+)
+@click.option(
+    "--points",
+    type=click.FloatRange(min=0.0),
+    default=1.0,
+    show_default=True,
+    help="Shares (%): regressed when worse by more than this many percentage points.",
+)
+@click.option(
+    "--time-factor",
+    type=click.FloatRange(min=1.0),
+    default=1.5,
+    show_default=True,
+    help="Timings: regressed when NEW / OLD exceeds this and the folders' own noise.",
+)
+@click.option(
+    "--threshold",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="One metric's threshold in its kind's unit (repeatable), e.g. tip_rms_mm=0.5.",
+)
+@click.option("--all", "every", is_flag=True, help="Show unchanged metrics too.")
+def diff(
+    old: Path,
+    new: Path,
+    out: Path | None,
+    rtol: float,
+    points: float,
+    time_factor: float,
+    overrides: tuple[str, ...],
+    every: bool,
+) -> int:
+    """Compare two result folders (compare, stress, sweep, bench); exit 1 where NEW regressed."""
+    return actions.diff(old, new, out, rtol, points, time_factor, overrides, every)
 
 
 @cli.command()

@@ -41,6 +41,7 @@ from qpbench.report.terminal import (
     out_console,
     print_warnings,
     progress_bar,
+    show_diff,
     show_folder,
     stop,
 )
@@ -307,6 +308,30 @@ def report(directory: Path) -> None:
         return
     rendered = render_folder(directory)
     show_folder(directory, rendered.summaries, rendered.title, rendered.left_out)
+
+
+@user_errors
+def diff(
+    old: Path,
+    new: Path,
+    out: Path | None,
+    rtol: float,
+    points: float,
+    time_factor: float,
+    overrides: tuple[str, ...],
+    every: bool,
+) -> int:
+    from qpbench.report import diff as diffs
+
+    values = parse_settings(overrides)
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"--threshold {key}={value!r}: expected a number")
+    target = files.writable_folder(out or new / "diff")
+    thresholds = diffs.Thresholds(rtol, points, time_factor, values)
+    result = diffs.diff(old, new, thresholds)
+    show_diff(result, diffs.write_diff(result, target), every)
+    return result.exit_status
 
 
 @user_errors

@@ -29,6 +29,11 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("convergence_time_s", "conv. [s]", "{:.3f}"),
     ("solve_us_median", "solve med [us]", "{:.1f}"),
     ("solve_us_p99", "solve p99 [us]", "{:.1f}"),
+    ("solve_first_us", "solve 1st [us]", "{:.1f}"),
+    ("solve_warm_us_median", "solve warm med [us]", "{:.1f}"),
+    ("deadline_miss_pct", "deadline miss [%]", "{:.2f}"),
+    ("deadline_miss_run_max", "misses in a row", "{}"),
+    ("unverified_steps", "unverified steps", "{}"),
     ("command_violations", "limit viol. (cmd)", "{}"),
     ("measured_violations", "limit viol. (plant)", "{}"),
     ("failures", "failures", "{}"),
@@ -45,14 +50,22 @@ FLAGGED: dict[str, tuple[str, str]] = {"accel_max": ("accel_violations", " > lim
 TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("backend", ("backend",)),
     ("tip [mm]\nRMS/max", ("tip_rms_mm", "tip_max_mm")),
-    ("RCM [mm]\nRMS/max", ("rcm_rms_mm", "rcm_max_mm")),
+    ("RCM max\n[mm]", ("rcm_max_mm",)),
     ("μ gain\n[%]", ("mu_gain_pct",)),
     ("solve [µs]\nmed/p99", ("solve_us_median", "solve_us_p99")),
+    ("miss\n[%]", ("deadline_miss_pct",)),
     ("fail/\nsafe", ("failures", "safe")),
 )
 #: The terminal's marks (as :data:`FLAGGED`), explained under the table by :data:`TERMINAL_NOTES`.
-TERMINAL_FLAGGED: dict[str, tuple[str, str]] = {"safe": ("accel_violations", "*")}
-TERMINAL_NOTES = {"accel_violations": "*: commanded acceleration above the robot's limit"}
+TERMINAL_FLAGGED: dict[str, tuple[str, str]] = {
+    "safe": ("accel_violations", "*"),
+    "failures": ("unverified_steps", "!"),
+}
+TERMINAL_NOTES = {
+    "accel_violations": "*: commanded acceleration above the robot's limit",
+    "unverified_steps": "!: steps reported solved that violate their QP (unverified_steps)",
+    "deadline_miss_pct": "miss: ticks over their deadline (the period, or --budget-us)",
+}
 
 
 def format_cell(value: Any, fmt: str) -> str:
@@ -87,8 +100,10 @@ def terminal_cell(key: str, value: Any) -> str:
             if abs(value) < 1000
             else f"{value:.0f}"
         )
-    if key.startswith("solve_us"):
+    if key.endswith("_us") or "_us_" in key:
         return f"{value:.1f}" if abs(value) < 100 else f"{value:.0f}"
+    if key == "deadline_miss_pct":
+        return f"{value:.1f}" if abs(value) < 10 else f"{value:.0f}"
     if key == "mu_mean":
         return f"{value:.4f}"
     if key == "mu_gain_pct":

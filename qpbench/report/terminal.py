@@ -1,4 +1,7 @@
-"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings a user must read."""
+"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings a user must read.
+
+And the table of ``qpbench diff`` (:func:`diff_table`, 80 columns).
+"""
 
 from __future__ import annotations
 
@@ -20,6 +23,16 @@ from rich.table import Table
 from rich.text import Text
 
 from qpbench.report import tables
+from qpbench.report.diff import (
+    CRASHED,
+    IMPROVED,
+    REGRESSED,
+    Diff,
+    Line,
+    cell,
+    shown,
+    summary_line,
+)
 from qpbench.sim.safety import warning_label, warnings_of
 
 
@@ -110,3 +123,52 @@ def print_warnings(summaries: list[dict[str, Any]]) -> None:
             console.print(
                 Text(f"warning: {label}: {notice.text}", style="red" if notice.unsafe else "yellow")
             )
+
+
+#: Widths of the diff's columns: metric, old, new, change, limit (the verdict last): 79 columns.
+DIFF_WIDTHS = (20, 11, 11, 11, 9)
+
+
+def diff_table(result: Diff, every: bool = False) -> Text:
+    """The terminal's table of a :class:`~qpbench.report.diff.Diff`, at most 80 columns wide.
+
+    A row's label on a line of its own (however long), then its metrics that changed
+    (``every``: all) in fixed columns, regressions in red and improvements in green.
+    """
+    text = Text(_diff_line(("metric", "old", "new", "change", "limit", "verdict")), style="bold")
+    for row, lines in _by_row(shown(result.lines, every)).items():
+        text.append("\n" + row, style="bold")
+        for line in lines:
+            style = {REGRESSED: "red", CRASHED: "red", IMPROVED: "green"}.get(line.verdict)
+            values = cell(line.old), cell(line.new), line.change, line.threshold, line.verdict
+            text.append("\n" + _diff_line((f"  {line.label}", *values)), style=style)
+    return text
+
+
+def _diff_line(values: tuple[str, ...]) -> str:
+    """One line of :func:`diff_table`: the first column left, the numbers right, the verdict."""
+    first, *numbers, verdict = values
+    cells = [first[: DIFF_WIDTHS[0]].ljust(DIFF_WIDTHS[0])]
+    cells += [v[:w].rjust(w) for v, w in zip(numbers, DIFF_WIDTHS[1:])]
+    return "".join(cells) + "  " + verdict
+
+
+def _by_row(lines: list[Line]) -> dict[str, list[Line]]:
+    """``lines`` grouped by their row, in order."""
+    rows: dict[str, list[Line]] = {}
+    for line in lines:
+        rows.setdefault(line.row, []).append(line)
+    return rows
+
+
+def show_diff(result: Diff, paths: list[Path], every: bool = False) -> None:
+    """Print what is compared, the configuration keys that differ, the diff's table (its changed
+    lines, ``every``: all), the verdict and where it was written."""
+    console.print(f"{result.kind} folders: {result.old} (old) -> {result.new} (new)")
+    for key, (old, new) in result.config_differences.items():
+        console.print(Text(f"configuration differs: {key}: {old!r} -> {new!r}", style="yellow"))
+    if shown(result.lines, every):
+        out_console.print(diff_table(result, every))
+    style = "red" if result.exit_status else "green"
+    console.print(Text(summary_line(result), style=style))
+    console.print(f"written: {', '.join(str(p) for p in paths)}")

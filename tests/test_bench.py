@@ -272,3 +272,28 @@ def test_every_qp_backend_says_whether_its_solver_found_a_solution(sinusoid):
         backend.reset(sinusoid, sinusoid.q0)
         step = backend.step(inst, 1e-3)
         assert step.status is qpbench.Status.SOLVED and step.info.get("found") is True, name
+
+
+def _row(instance, mode, runtime, status="solved", backend="b", preset="default"):
+    return {"instance": instance, "mode": mode, "runtime_us": runtime, "status": status,
+            "formulation": "projected", "backend": backend, "preset": preset}  # fmt: skip
+
+
+def test_warm_gain_pairs_instances_both_modes_solved_and_skips_the_first_warm():
+    rows = [
+        _row("i0", "cold", 100.0), _row("i1", "cold", 100.0), _row("i2", "cold", 90.0),
+        _row("i3", "cold", 80.0, status="failed"),
+        _row("i0", "warm", 100.0), _row("i1", "warm", 25.0), _row("i2", "warm", 30.0),
+        _row("i3", "warm", 10.0),
+    ]  # fmt: skip
+    (gain,) = bench_report.warm_gain(rows)
+    assert gain["instances"] == 2  # i0 is the warm sequence's reset, i3 failed cold
+    assert gain["ratio_median"] == pytest.approx(np.median([100 / 25, 90 / 30]))
+    assert gain["cold_median_us"] == 95.0 and gain["warm_median_us"] == 27.5
+    assert "| b | default | 2 | 95.0 | 27.5 | 3.50 |" in bench_report.warm_gain_markdown([gain])
+
+
+def test_the_report_says_what_warm_starting_gains(small_benchmark):
+    out = small_benchmark[-1]
+    assert "## What warm starting gains" in (out / "report.md").read_text()
+    assert (out / "warm_gain.json").exists()

@@ -1,4 +1,6 @@
-"""Command line: ``qpbench list | show | run | compare | report | diff | bench | perf | sweep`` (docs/cli.md).
+"""Command line: ``qpbench list | show | run | compare | report | diff | bench | perf | sweep``.
+
+The commands are documented in ``docs/cli.md``.
 
 Exit status: 0 when the command did its work, a backend that failed during a
 run included (that is data, recorded in the results); 1 for ``qpbench diff``

@@ -399,6 +399,7 @@ def bench(
     problem = qpbench.load_problem(problem_name, seed=seed)
     run_ticks(problem)
     out = files.writable_folder(out or Path("out") / f"bench-{problem.name}")
+    record_environment(out)  # the machine at the start (its load before the benchmark's)
     console.print(f"collecting {n_instances} states along a closed-loop run of {problem.name} ...")
     states = test_set_.collect_states(problem, n_instances, seed)
     test_set = test_set_.build_test_set(problem, states, FORMULATIONS_OF_22)
@@ -418,8 +419,12 @@ def bench(
         "presets": chosen,
         "backends": names,
     }
-    bench_report.write_outputs(out, rows, test_set, meta)
-    record_environment(out)
+    settings = {
+        f"{name} ({preset})": available[name](preset=preset).effective_settings()
+        for name in names
+        for preset in chosen
+    }
+    bench_report.write_outputs(out, rows, test_set, meta, settings)
     out_console.print((out / "report.md").read_text())
     render_bench(out)
 

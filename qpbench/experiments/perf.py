@@ -224,7 +224,8 @@ def run_perf(
     settings: dict[str, Any] | None = None,
     budget_us: float | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, float]]:
-    """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers, plus the plant's figures.
+    """Breakdown rows for ``names`` (each with ``preset`` and ``settings``) and the naive solvers,
+    plus the plant's figures.
 
     ``budget_us``: the deadline of the rows' ``deadline_miss_pct`` (the control period).
     """

@@ -119,7 +119,8 @@ def make_setup(
     series_every: int = 0,
     budget_us: float | None = None,
 ) -> Setup:
-    """Load the scenario here (every input error surfaces now, before any task) and describe it for the workers.
+    """Load the scenario here (every input error surfaces now, before any task) and describe it
+    for the workers.
 
     ``budget_us`` (a tick's deadline, µs) must be a finite positive number or None.
     """
@@ -153,7 +154,7 @@ def check_budget(budget_us: float | None) -> None:
     if budget_us is not None and not (
         isinstance(budget_us, (int, float)) and math.isfinite(budget_us) and budget_us > 0
     ):
-        raise ValueError(f"--budget-us: expected a finite positive number of µs, got {budget_us!r}")
+        raise ValueError(f"--budget-us: expected a finite positive number (µs), got {budget_us!r}")
 
 
 def file_sha256(path: Path) -> str:

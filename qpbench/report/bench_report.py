@@ -1,13 +1,23 @@
-"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md`` and the figure (``docs/bench.md``)."""
+"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md``, the figure.
+
+With what warm starting gains each solver (:func:`warm_gain`, ``warm_gain.json``
+and a section of ``report.md``), each backend's settings in force
+(``settings.json``) and the checksum of the non-timing results in
+``environment.json`` (``docs/bench.md``).
+"""
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from qpbench.common.files import write_atomic, write_json
+from qpbench.experiments.environment import record_checksum
 from qpbench.experiments.bench import MODES
 from qpbench.experiments.bench_stats import (
     GEOMETRIC_SHIFT_S,
@@ -102,10 +112,86 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
     return "\n".join(lines)
 
 
+def warm_gain(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """What warm starting gains, per formulation, backend and preset: the cold and warm
+    runtimes of the same instances, and the median of their ratios cold / warm.
+
+    Paired by instance, over the instances both modes solved (status not ``failed``, a
+    positive runtime); the warm sequence's first instance, solved after a reset like a cold
+    one, is left out.  ``ratio_median`` above 1: warm starting is faster.
+    """
+    runtimes: dict[tuple[str, str, str], dict[str, dict[str, float]]] = {}
+    firsts: dict[tuple[str, str, str], str] = {}
+    for r in rows:
+        key = (r["formulation"], r["backend"], r.get("preset", r.get("settings")))
+        if r["mode"] == "warm":
+            firsts.setdefault(key, r["instance"])
+        if r["status"] != "failed" and (r["runtime_us"] or 0) > 0:
+            runtimes.setdefault(key, {}).setdefault(r["mode"], {})[r["instance"]] = r["runtime_us"]
+    return [_gain(key, modes, firsts.get(key)) for key, modes in runtimes.items()]
+
+
+def _gain(
+    key: tuple[str, str, str], modes: dict[str, dict[str, float]], first: str | None
+) -> dict[str, Any]:
+    """One row of :func:`warm_gain`."""
+    cold, warm = modes.get("cold", {}), modes.get("warm", {})
+    both = [name for name in cold if name in warm and name != first]
+    pairs = np.array([(cold[name], warm[name]) for name in both]).reshape(-1, 2)
+    median = lambda x: float(np.median(x)) if x.size else None  # noqa: E731
+    return {
+        "formulation": key[0],
+        "backend": key[1],
+        "preset": key[2],
+        "instances": len(both),
+        "cold_median_us": _median(pairs[:, 0]),
+        "warm_median_us": _median(pairs[:, 1]),
+        "ratio_median": _median(pairs[:, 0] / pairs[:, 1]),
+    }
+
+
+def _median(values: np.ndarray) -> float | None:
+    return float(np.median(values)) if values.size else None
+
+
+def warm_gain_markdown(gains: list[dict[str, Any]]) -> list[str]:
+    """The section of ``report.md`` on :func:`warm_gain`, a table per formulation."""
+    lines = [
+        "## What warm starting gains",
+        "",
+        "Per solver and preset, on the instances both modes solved (the warm sequence's first, "
+        "solved after a reset, left out): the median runtimes and the median of the per-instance "
+        "ratios cold / warm (above 1: warm starting is faster).",
+        "",
+    ]
+    for formulation in sorted({g["formulation"] for g in gains}):
+        lines += [
+            f"### {formulation}",
+            "",
+            "| backend | preset | instances | cold median [us] | warm median [us] | cold / warm |",
+            "|---|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {g['backend']} | {g['preset']} | {g['instances']} | "
+            f"{_fmt(g['cold_median_us'], '.1f')} | {_fmt(g['warm_median_us'], '.1f')} | "
+            f"{_fmt(g['ratio_median'], '.2f')} |"
+            for g in gains
+            if g["formulation"] == formulation
+        ]
+        lines.append("")
+    return lines
+
+
 def write_outputs(
-    out: Path, rows: list[dict[str, Any]], test_set: list[TestInstance], meta: dict[str, Any]
+    out: Path,
+    rows: list[dict[str, Any]],
+    test_set: list[TestInstance],
+    meta: dict[str, Any],
+    settings: dict[str, Any] | None = None,
 ) -> None:
-    """``bench.csv``, ``aggregate.json``, ``report.md`` and the exported instances in ``out``."""
+    """``bench.csv``, ``aggregate.json``, ``warm_gain.json``, ``report.md``, the exported
+    instances, the backends' ``settings`` in force (``settings.json``) and the checksum of the
+    aggregate's non-timing values (``environment.json``) in ``out``."""
     tags = {}
     for t in test_set:
         tags[t.state.tag] = tags.get(t.state.tag, 0) + 1
@@ -118,10 +204,16 @@ def write_outputs(
         "diagnostics": diagnostics_summary(test_set),
         "qpbenchmark": write_qpbenchmark_modules(out, meta["problem"], test_set),
     }
+    gains = warm_gain(rows)
     write_atomic(out / "bench.csv", rows_to_csv(rows))
     write_json(out / "aggregate.json", aggregate(rows))
-    write_atomic(out / "report.md", report_markdown(rows, summary))
+    write_json(out / "warm_gain.json", gains)
+    markdown = report_markdown(rows, summary) + "\n" + "\n".join(warm_gain_markdown(gains))
+    write_atomic(out / "report.md", markdown)
     write_json(out / "test_set.json", summary)
+    if settings:
+        write_json(out / "settings.json", settings)
+    record_checksum(out, json.loads((out / "aggregate.json").read_text()), "aggregate.json")
 
 
 def summary_from_folder(out: Path) -> dict[str, Any]:

@@ -3,8 +3,11 @@
 :func:`render` reads the records of the folder's configuration
 (:class:`qpbench.experiments.folders.ResultFolder`; records of another
 configuration are left out, and named), writes the summaries
-(:mod:`qpbench.report.tables`), the paper's figures from the stored series
-(:mod:`qpbench.report.figures`) and the page (:mod:`qpbench.report.html`).
+(:mod:`qpbench.report.tables`), each backend's settings in force
+(``settings.json``), the checksum of the non-timing results into
+``environment.json`` (:func:`qpbench.experiments.environment.record_checksum`),
+the paper's figures from the stored series (:mod:`qpbench.report.figures`) and
+the page (:mod:`qpbench.report.html`).
 """
 
 from __future__ import annotations
@@ -14,8 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from qpbench.common.files import writable_folder
+from qpbench.common.files import writable_folder, write_json
 from qpbench.experiments import folders
+from qpbench.experiments.environment import record_checksum
 from qpbench.experiments.folders import FolderLock
 from qpbench.report import html
 from qpbench.report.tables import write_summaries
@@ -63,7 +67,13 @@ def render_locked(out: Path) -> Rendered:
         )
         raise ValueError(f"{out} holds no finished runs of its configuration{why}")
     title = f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, {config.get('plant', '?')} plant)"
+    settings = {
+        s["backend"]: s.pop("effective_settings") for s in summaries if "effective_settings" in s
+    }
     write_summaries(out, summaries, title)
+    if settings:
+        write_json(out / "settings.json", settings)
+    record_checksum(out, summaries, "summary.json")
     series = {}
     for summary in summaries:
         path = folders.series_path(out, summary["backend"], summary.get("seed", 0))

@@ -7,9 +7,12 @@ The page (:func:`write_report`) holds, with no network access needed:
   backend (:func:`check_claims`);
 - the summary table, sortable by clicking a header (units in the headers);
 - every PNG figure of the folder, embedded as a base64 data URI;
-- the configuration (``config.json``, ``test_set.json``) and the
-  environment (Python, package versions, CPU: :func:`environment`, recorded
-  in ``environment.json`` at run time by :func:`record_environment`).
+- the configuration (``config.json``, ``test_set.json``), every backend's
+  settings in force after the preset and ``--set`` (``settings.json``:
+  :func:`settings_html`) and the environment (Python, package versions, CPU,
+  its frequency governor, boost and load, the checksum of the non-timing
+  results: :func:`environment_html`, recorded in ``environment.json`` at run
+  time by :func:`record_environment`).
 
 Folders it reads (:func:`read_folder`): a ``qpbench compare`` folder
 (``summary.json``, one row per backend), a ``qpbench bench`` folder
@@ -58,6 +61,16 @@ BENCH_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("primal_residual_p95", "primal res. p95", "{:.1e}"),
     ("qdot_error_p95", "qdot err. p95 [rad/s]", "{:.1e}"),
 )
+#: Columns of a bench folder's ``warm_gain.json`` (:func:`qpbench.report.bench_report.warm_gain`).
+WARM_GAIN_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("formulation", "formulation", "{}"),
+    ("backend", "backend", "{}"),
+    ("preset", "preset", "{}"),
+    ("instances", "instances", "{}"),
+    ("cold_median_us", "cold median [us]", "{:.1f}"),
+    ("warm_median_us", "warm median [us]", "{:.1f}"),
+    ("ratio_median", "cold / warm (median)", "{:.2f}"),
+)
 #: Units of generic columns, by the key's suffix.
 UNIT_SUFFIXES = {"_mm": "mm", "_us": "us", "_s": "s", "_pct": "%", "_rate": "%", "_rad": "rad"}
 #: Captions of the figures qpbench writes; other PNGs are shown under their file name.
@@ -86,6 +99,8 @@ class Folder:
     environment: dict[str, Any] | None = None
     figures: list[Path] = field(default_factory=list)
     floor: dict[str, Any] | None = None  # floor.json of a stress folder (qpbench.experiments.floor)
+    settings: dict[str, Any] | None = None  # settings.json: each backend's settings in force
+    warm_gain: list[dict[str, Any]] | None = None  # warm_gain.json of a bench folder
 
 
 # ---------------------------------------------------------------- environment
@@ -138,6 +153,8 @@ def read_folder(folder: Path) -> Folder:
         _json(folder / "environment.json"),
         figure_files(folder),
         _json(folder / "floor.json"),
+        _json(folder / "settings.json"),
+        _json(folder / "warm_gain.json"),
     )
 
 
@@ -473,9 +490,89 @@ def environment_html(recorded: Mapping[str, Any] | None) -> str:
     return (
         f"<h2>Environment</h2><p class=meta>{origin}, {_esc(env.get('recorded', ''))}</p>"
         f"<p>{_esc(env.get('python'))} on {_esc(env.get('platform'))}; CPU: {_esc(env.get('cpu'))}, "
-        f"{_esc(env.get('cpu_count'))} logical cores.</p>"
+        f"{_esc(env.get('cpu_count'))} logical cores.</p>{machine_html(env)}"
         f"<table><thead><tr><th>package</th><th>version</th></tr></thead><tbody>{packages}</tbody></table>"
     )
+
+
+#: The machine's keys of ``environment.json`` that :func:`machine_html` shows, with their words.
+MACHINE_FIELDS = (
+    ("cpu_id", "CPU family, model, stepping"),
+    ("cpu_mhz", "clock at the start [MHz]"),
+    ("virtualized", "virtualized (hypervisor flag)"),
+    ("frequency_governor", "frequency governor"),
+    ("boost", "boost"),
+    ("load_average", "load average at the start (1, 5, 15 min)"),
+    ("results_sha256", "SHA-256 of the non-timing results"),
+    ("results_checksum_of", "checksum of"),
+)
+
+
+def machine_html(env: Mapping[str, Any]) -> str:
+    """What the environment says of the CPU, its scaling and load, and the results' checksum:
+    a table, ``not readable`` where the machine did not say (a record written before the key:
+    ``not recorded``)."""
+    rows = "".join(
+        f"<tr><td>{_esc(label)}</td><td>{_esc(_machine_value(env, key))}</td></tr>"
+        for key, label in MACHINE_FIELDS
+    )
+    return f"<table id=machine><tbody>{rows}</tbody></table><p></p>"
+
+
+def _machine_value(env: Mapping[str, Any], key: str) -> str:
+    if key not in env:
+        return "not recorded"
+    value = env[key]
+    if value is None:
+        return "not readable here"
+    if isinstance(value, list):
+        return ", ".join(map(str, value))
+    return str(value)
+
+
+def warm_gain_html(gains: Sequence[Mapping[str, Any]]) -> str:
+    """What warm starting gains each solver (a bench folder's ``warm_gain.json``)."""
+    return (
+        "<h2>What warm starting gains</h2><p class=meta>Per solver and preset, on the instances "
+        "both modes solved (the warm sequence's first, solved after a reset, left out): the "
+        "median runtimes and the median of the per-instance ratios cold / warm (above 1: warm "
+        "starting is faster).</p>" + table_html(gains, WARM_GAIN_COLUMNS, "warm-gain")
+    )
+
+
+def settings_html(settings: Mapping[str, Mapping[str, Any]] | None) -> str:
+    """Each backend's settings in force (``settings.json``), a row per backend: its preset,
+    accuracy, and every setting and solver option as ``key = value``."""
+    if not settings:
+        return ""
+    body = "".join(
+        f"<tr><td data-v='{_esc(name)}'>{_esc(name)}</td>"
+        f"<td data-v='{_esc(values.get('preset', ''))}'>{_esc(values.get('preset', '-'))}</td>"
+        f"<td data-v='{_esc(values.get('accuracy', ''))}'>{_esc(values.get('accuracy', '-'))}</td>"
+        f"<td style='text-align:left'>{_esc(settings_text(values))}</td></tr>"
+        for name, values in settings.items()
+    )
+    head = "<tr><th>backend</th><th>preset</th><th>accuracy</th><th>settings in force</th></tr>"
+    return (
+        "<h2>Backend settings</h2><p class=meta>After the preset and <code>--set</code>, as "
+        "each backend ran (<code>settings.json</code>).</p>"
+        f'<div class="scroll"><table class="sortable" id="settings"><thead>{head}</thead>'
+        f"<tbody>{body}</tbody></table></div>"
+    )
+
+
+def settings_text(values: Mapping[str, Any], prefix: str = "") -> str:
+    """``key = value; ...`` of a backend's settings, a nested table's keys as ``options.key``
+    (preset and accuracy left out: they have their columns)."""
+    parts = []
+    for key, value in values.items():
+        if not prefix and key in ("preset", "accuracy"):
+            continue
+        if isinstance(value, Mapping):
+            parts.append(settings_text(value, f"{prefix}{key}.") or f"{prefix}{key} = {{}}")
+        else:
+            parts.append(f"{prefix}{key} = {json.dumps(value)}")
+    return "; ".join(parts)
 
 
 def report_html(folder: Folder) -> str:
@@ -496,8 +593,10 @@ def report_html(folder: Folder) -> str:
         f"<h2>Summary</h2>{table_html(folder.rows, folder.columns, 'summary')}",
         claims_html(folder.rows) if folder.kind == "compare" else "",
         floor_html(folder.floor, folder.rows) if folder.floor else "",
+        warm_gain_html(folder.warm_gain) if folder.warm_gain else "",
         f"<h2>Figures</h2>{figures_html(folder.figures)}" if folder.figures else "",
         f"<h2>Configuration</h2><pre>{_esc(json.dumps(json_ready(folder.config), indent=2))}</pre>",
+        settings_html(folder.settings),
         environment_html(folder.environment),
     ]
     return (

@@ -22,6 +22,7 @@ from qpbench.report.figures import save, subplots
 from qpbench.report import html as html_report
 from qpbench.report.tables import format_cell
 from qpbench.common.files import write_atomic, write_json
+from qpbench.experiments.environment import record_checksum
 
 Row = dict[str, Any]
 #: Worst seeds listed per backend.
@@ -299,12 +300,19 @@ def write_report(out: Path, rows: list[Row], config: Row) -> list[Path]:
     """Write ``report.md``, :data:`FIGURES`, ``summary.json`` (:func:`backend_stats`) and ``report.html``.
 
     Every file atomically; ``report.html`` is :func:`qpbench.report.html.write_report` of the folder
-    (its summary table is ``summary.json``).  Returns the paths.
+    (its summary table is ``summary.json``), with each backend's settings in force
+    (``settings.json``) and the checksum of the runs' non-timing values (``environment.json``).
+    Returns the paths.
     """
     write_atomic(out / "report.md", report_text(rows, config))
     for filename, make in FIGURES.items():
         save(make(rows), out / filename)
     write_json(out / "summary.json", backend_stats(rows))
+    settings = {r["backend"]: r["effective_settings"] for r in rows if "effective_settings" in r}
+    if settings:
+        write_json(out / "settings.json", settings)
+    runs = [{k: v for k, v in r.items() if k not in ("config", "effective_settings")} for r in rows]
+    record_checksum(out, runs, "the runs of sweep.csv")
     return [
         out / "report.md",
         *(out / filename for filename in FIGURES),

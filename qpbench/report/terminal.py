@@ -1,6 +1,7 @@
-"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings a user must read.
+"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings.
 
-And the table of ``qpbench diff`` (:func:`diff_table`, 80 columns).
+The warnings are what a user must read of a run; :func:`diff_table` is ``qpbench diff``'s
+table (80 columns too).
 """
 
 from __future__ import annotations

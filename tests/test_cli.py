@@ -407,6 +407,8 @@ def test_compare_table_is_readable_at_80_columns(compared):
         "solve_us_p99": 39190.0,
         "failures": 9150,
         "accel_violations": 10000,
+        "deadline_miss_pct": 100.0,
+        "unverified_steps": 12,
     }
     longest = {**worst, "backend": "lex:proxsuite-native"}  # the longest shipped backend name
     crashed = {"backend": "vprnn-paper", "error": "RuntimeError: boom", "failures": None}
@@ -419,11 +421,12 @@ def test_compare_table_is_readable_at_80_columns(compared):
     text = console.export_text()
     lines = text.splitlines()
     assert max(len(line) for line in lines) <= 80 and "…" not in text
-    for unit in ("tip [mm]", "RCM [mm]", "solve [µs]", "[%]", "*: commanded acceleration above"):
+    for unit in ("tip [mm]", "RCM max", "solve [µs]", "miss", "[%]",
+                 "*: commanded acceleration above", "!: steps reported solved"):  # fmt: skip
         assert unit in text
     for row in (
-        "qpsolvers:quadprog   31.3/54.4   123.4/1234",
-        "1011/39190  9150/ok*",
+        "qpsolvers:quadprog   31.3/54.4   1234",
+        "1011/39190  100  9150!/ok*",
         "vprnn-paper",
         "lex:proxsuite-native",
     ):

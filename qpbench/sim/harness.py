@@ -49,7 +49,7 @@ COMMAND_LIMIT = 10.0
 _PROGRESS_CALLS = 100
 #: Keys of ``RunResult.series`` recorded by :func:`simulate`, in file order.
 #: Most memory the per-tick series of one run may take; a longer run is refused before it starts
-#: (about 3.8 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
+#: (about 3.7 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
 #: series need about as much again).
 MAX_SERIES_BYTES = 2**30
 SERIES_KEYS = (

@@ -164,3 +164,23 @@ def test_every_backend_keeps_the_instance_it_solved(sinusoid):
     assert inst is not None and primal_residual(inst, step.qdot, step.x) < 1e-9
     backend.tick(sinusoid, np.full(sinusoid.nq, np.nan), 0.0, sinusoid.dt)
     assert backend.last_instance is None
+
+
+def test_the_batched_residuals_are_the_per_step_ones(problems_by_formulation):
+    from qpbench.sim.checks import StepChecker
+
+    for formulation in ("paper", "projected", "soft", "condensed"):
+        problem = problems_by_formulation[formulation]
+        rng = np.random.default_rng(5)
+        steps = []
+        for t in (0.0, 0.1, 0.2):
+            inst = problem.instance(problem.q0 + rng.normal(0, 0.01, problem.nq), t)
+            x = rng.normal(0, 0.3, inst.n)  # any x: beyond the box here and there
+            steps.append((inst, StepResult(x[: inst.nq].copy(), Status.SOLVED, 1.0, x=x)))
+        out = np.full(len(steps), np.nan)
+        checker = StepChecker(out, batch=2)  # one full batch, one flushed at the end
+        for k, (inst, step) in enumerate(steps):
+            checker.add(k, inst, step)
+        checker.flush()
+        expected = [primal_residual(inst, step.qdot, step.x) for inst, step in steps]
+        assert out == pytest.approx(expected, rel=1e-12), formulation

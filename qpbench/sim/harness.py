@@ -38,7 +38,7 @@ from qpbench.backends.base import Backend, StepResult, failed
 from qpbench.backends.registry import backend as make_backend
 from qpbench.model.loading import load_problem
 from qpbench.model.problem import Problem
-from qpbench.sim.checks import primal_residual
+from qpbench.sim.checks import StepChecker
 from qpbench.sim.metrics import STATUS_CODE, finite_mean, metrics, rcm_error_mm, tip_error_mm
 from qpbench.sim.plant import Plant
 from qpbench.sim.plants import make_plant
@@ -251,7 +251,8 @@ def simulate(
 
     A tick records q, qdot (one plant call: the true state), the command,
     mu, the times, whether the torques saturated and (``verify``) the applied
-    step's primal residual against its instance (:func:`_residual`); the backend is given
+    step's primal residual against its instance (:class:`~qpbench.sim.checks.StepChecker`,
+    against ``backend.last_instance``); the backend is given
     ``plant.measure(q)`` (q itself unless the scenario has a ``[sensor]``);
     ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
     ``X_d`` (``problem.target``) are filled after the loop.
@@ -269,7 +270,8 @@ def simulate(
         plant.apply,
         plant.measure,
     )
-    saturated, residual = rec.torque_saturated, rec.primal_residual
+    saturated = rec.torque_saturated
+    checker = StepChecker(rec.primal_residual, getattr(backend, "claims_equalities", True))
     previous = np.zeros(
         problem.q0.size
     )  # then the previous tick's row of qdot_cmd: the command applied last
@@ -286,7 +288,7 @@ def simulate(
         if step.ok:
             command[:] = step.qdot
             if verify:
-                residual[k] = _residual(backend, step)
+                checker.add(k, getattr(backend, "last_instance", None), step)
         else:
             failures.append((t, step.reason))
         apply(command)  # zeros (hold) unless the step succeeded
@@ -303,6 +305,7 @@ def simulate(
         t3 = clock()
         rec.plant_us[k] = (t3 - t2 + t1 - t0) * 1e-3
         t0 = t3
+    checker.flush()
     _positions(rec, problem, plant)
     if progress is not None:
         progress(1.0)
@@ -364,21 +367,6 @@ def _solve(
         return backend.tick(problem, q, t, dt, qdot_prev)
     except Exception as exc:  # noqa: BLE001 - recorded as data, the run goes on
         return failed(f"tick raised {type(exc).__name__}: {exc}", nq=q.size), None
-
-
-def _residual(backend: Backend, step: StepResult) -> float:
-    """The step's primal residual against ``backend.last_instance``; NaN where it has none.
-
-    An exception (an instance of another shape than the step) is no residual either: the
-    check never stops a run.
-    """
-    inst = getattr(backend, "last_instance", None)
-    if inst is None:
-        return math.nan
-    try:
-        return primal_residual(inst, step.qdot, step.x, getattr(backend, "claims_equalities", True))
-    except Exception:  # noqa: BLE001 - a check that cannot be made is counted unchecked
-        return math.nan
 
 
 def _checked(step: StepResult, bound: np.ndarray, limits: list[float]) -> StepResult:

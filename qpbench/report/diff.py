@@ -38,6 +38,8 @@ REGRESSED, IMPROVED, WITHIN, SAME, ONLY_OLD, ONLY_NEW, CRASHED = (
 )  # fmt: skip
 #: Verdicts that make ``qpbench diff`` exit with status 1.
 FAILING = (REGRESSED, CRASHED)
+#: Verdicts of a row in one folder only.
+ONE_SIDED = (ONLY_OLD, ONLY_NEW)
 
 
 @dataclass(frozen=True)

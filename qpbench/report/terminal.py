@@ -27,6 +27,7 @@ from qpbench.report import tables
 from qpbench.report.diff import (
     CRASHED,
     IMPROVED,
+    ONE_SIDED,
     REGRESSED,
     Diff,
     Line,
@@ -134,10 +135,12 @@ def diff_table(result: Diff, every: bool = False) -> Text:
     """The terminal's table of a :class:`~qpbench.report.diff.Diff`, at most 80 columns wide.
 
     A row's label on a line of its own (however long), then its metrics that changed
-    (``every``: all) in fixed columns, regressions in red and improvements in green.
+    (``every``: all) in fixed columns, regressions in red and improvements in green; the rows
+    of one folder only are :func:`show_diff`'s one line.
     """
     text = Text(_diff_line(("metric", "old", "new", "change", "limit", "verdict")), style="bold")
-    for row, lines in _by_row(shown(result.lines, every)).items():
+    compared = [line for line in shown(result.lines, every) if line.verdict not in ONE_SIDED]
+    for row, lines in _by_row(compared).items():
         text.append("\n" + row, style="bold")
         for line in lines:
             style = {REGRESSED: "red", CRASHED: "red", IMPROVED: "green"}.get(line.verdict)
@@ -168,8 +171,12 @@ def show_diff(result: Diff, paths: list[Path], every: bool = False) -> None:
     console.print(f"{result.kind} folders: {result.old} (old) -> {result.new} (new)")
     for key, (old, new) in result.config_differences.items():
         console.print(Text(f"configuration differs: {key}: {old!r} -> {new!r}", style="yellow"))
-    if shown(result.lines, every):
+    if any(line.verdict not in ONE_SIDED for line in shown(result.lines, every)):
         out_console.print(diff_table(result, every))
+    for verdict in ONE_SIDED:
+        rows = [line.row for line in result.lines if line.verdict == verdict]
+        if rows:
+            console.print(f"{verdict}: {', '.join(rows)}")
     style = "red" if result.exit_status else "green"
     console.print(Text(summary_line(result), style=style))
     console.print(f"written: {', '.join(str(p) for p in paths)}")

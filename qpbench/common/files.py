@@ -4,7 +4,7 @@
 - :func:`json_ready`: numpy scalars to Python, NaN and inf to None;
 - :func:`writable_folder`, :func:`writable_file`: fail before the work, not after;
 - :func:`remove_partial`: the temporary files an interrupted write left;
-- :func:`csv_text`: dictionaries as CSV, every key a column;
+- :func:`csv_text`: dictionaries as CSV, every key a column; :func:`read_csv`, back;
 - :func:`file_stem`: a backend name as a file name.
 """
 
@@ -123,3 +123,23 @@ def csv_text(rows: list[dict[str, Any]]) -> str:
     for row in rows:
         writer.writerow({k: "" if v is None else v for k, v in json_ready(row).items()})
     return buffer.getvalue()
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """The rows of a CSV file (:func:`csv_text`'s), each cell :func:`csv_value`."""
+    with open(path, newline="") as handle:
+        return [{k: csv_value(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def csv_value(text: str) -> Any:
+    """A CSV cell as a value: None for an empty cell, an int or a float where it is a number
+    (an int where it is written as one), else the text."""
+    if text == "":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return (
+        int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+    )

@@ -11,7 +11,6 @@ keeps one median per instance and has no noise of its own.
 
 from __future__ import annotations
 
-import csv
 import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from qpbench.common.files import read_csv
 from qpbench.experiments import folders
 from qpbench.experiments.stress import folder as stress_folder
 
@@ -165,21 +165,6 @@ def _bench(path: Path) -> tuple[dict[str, dict[str, Any]], dict[tuple[str, str],
         preset = row.get("preset", row.get("settings"))  # the key's name before 0.9
         rows[f"{row['formulation']} {row['backend']} {preset} {row['mode']}"] = row
     return rows, {}
-
-
-def read_csv(path: Path) -> list[dict[str, Any]]:
-    """The rows of a CSV file, numbers parsed (float), empty cells None."""
-    with open(path, newline="") as handle:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
-
-
-def _number(text: str) -> Any:
-    if text == "":
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def _finite(values: Iterable[Any]) -> np.ndarray:

@@ -23,7 +23,6 @@ objects) or ``summary.csv``, and PNG figures, such as a sweep's.
 from __future__ import annotations
 
 import base64
-import csv
 import html
 import json
 import math
@@ -35,7 +34,7 @@ from typing import Any
 
 from qpbench.report.claims import CLAIM_RTOL, Verdict, check_claims, vprnn_row
 from qpbench.report.tables import TABLE_COLUMNS, flagged, format_cell, table_cell
-from qpbench.common.files import json_ready, write_atomic
+from qpbench.common.files import json_ready, read_csv, write_atomic
 from qpbench.sim.safety import warning_label, warnings_of
 from qpbench.experiments.environment import cpu_model, environment  # noqa: F401 - re-exported for the page
 
@@ -126,7 +125,7 @@ def read_folder(folder: Path) -> Folder:
         rows = (
             _json(folder / "summary.json")
             if (folder / "summary.json").exists()
-            else _csv(folder / "summary.csv")
+            else read_csv(folder / "summary.csv")
         )
         kind = (
             "compare"
@@ -160,23 +159,6 @@ def read_folder(folder: Path) -> Folder:
 
 def _json(path: Path) -> Any:
     return json.loads(path.read_text()) if path.exists() else None
-
-
-def _csv(path: Path) -> list[dict[str, Any]]:
-    with open(path, newline="") as handle:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
-
-
-def _number(text: str) -> Any:
-    if text == "":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        return text
-    return (
-        int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
-    )
 
 
 def _compare_title(config: Mapping[str, Any], folder: Path) -> str:

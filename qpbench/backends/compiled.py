@@ -48,8 +48,8 @@ class CompiledBackend(Backend):
         unknown = sorted(set(self.options) - set(self.flavour.settable))
         if unknown:
             raise ValueError(
-                f"backend {self.name!r}: DAQP settings {unknown} are not in the {self.flavour.name} "
-                f"tick's DAQP; known: {', '.join(self.flavour.settable)}"
+                f"backend {self.name!r}: DAQP settings {unknown} are not in the "
+                f"{self.flavour.name} tick's DAQP; known: {', '.join(self.flavour.settable)}"
             )
         self._tick: ct.CController | None = None
         self._built_for: Any = None  # the problem's QP evaluator the tick was built for
@@ -67,11 +67,15 @@ class CompiledBackend(Backend):
         return {"options": dict(self.options)}
 
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
-        """Build (or reuse) the compiled tick of ``problem``, set its constants, drop the warm start."""
+        """Build (or reuse) the compiled tick of ``problem``.
+
+        Set its constants, drop the warm start.
+        """
         super().reset(problem, q)
-        if self._source is not problem:
-            self._source, self._target = problem, self.tick_problem(problem)
         target = self._target
+        if self._source is not problem or target is None:  # target is None only before _source
+            target = self.tick_problem(problem)
+            self._source, self._target = problem, target
         if self._built_for is not target.qp:
             self._tick, self._built_for = ct.load_tick(target, self.flavour), target.qp
             if self._tick is not None:
@@ -109,7 +113,11 @@ class CompiledBackend(Backend):
         the tick's own QP data (the Python path's instance with the fallback).
         """
         tick = self._tick
-        target = self._target if problem is self._source else self.tick_problem(problem)
+        target = (
+            self._target
+            if problem is self._source and self._target is not None
+            else self.tick_problem(problem)
+        )
         self.last_instance = self._data
         if tick is None:
             return self._python_tick(target, q, t, dt, qdot_prev)
@@ -131,23 +139,29 @@ class CompiledBackend(Backend):
             inst = problem.instance(q, t, qdot_prev)
         except Exception as exc:  # noqa: BLE001 - a singular or invalid state is data
             return failed(f"instance: {type(exc).__name__}: {exc}", nq=np.size(q)), None
+        assert self._fallback is not None  # reset() makes it wherever the tick is None
         self.last_instance = inst
         return self._fallback.step(inst, dt), inst.mu
 
     def _not_solved(
         self, problem: "Problem", q: np.ndarray, t: float, qdot_prev: np.ndarray | None
     ) -> tuple[StepResult, float | None]:
-        """A tick that is not solved, worded by the Python path that would have reached the same verdict."""
-        info = self._tick.info()
+        """A tick that is not solved.
+
+        Worded by the Python path that would have reached the same verdict.
+        """
+        tick = self._tick
+        assert tick is not None  # called after a compiled tick
+        info = tick.info()
         if info.reason in (ct.BAD_INPUT, ct.SINGULAR):  # Problem.instance raises: let it say why
             self.last_instance = None
             try:
                 problem.instance(q, t, qdot_prev)
             except Exception as exc:  # noqa: BLE001
-                return failed(f"instance: {type(exc).__name__}: {exc}", nq=self._tick.nq), None
+                return failed(f"instance: {type(exc).__name__}: {exc}", nq=tick.nq), None
             return failed(
                 f"instance: the state is invalid (compiled tick reason {info.reason})",
-                nq=self._tick.nq,
+                nq=tick.nq,
             ), None
         return self._classified(info), info.mu
 
@@ -156,10 +170,15 @@ class CompiledBackend(Backend):
         raise NotImplementedError
 
     def _classified(self, info: ct.TickInfo) -> StepResult:  # pragma: no cover - abstract
-        """The StepResult of a tick the C code classified as inaccurate or failed, with the Python path's words."""
+        """The StepResult of a tick the C code classified as inaccurate or failed.
+
+        Worded as the Python path words it.
+        """
         raise NotImplementedError
 
     def _compiled_solve(self, inst: "Instance") -> StepResult:
         """The C solve of an instance of the tick's own problem (:meth:`solve` checks it first)."""
-        status = self._tick.solve(inst.qp_data(), certified=inst.certified())
-        return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())
+        tick = self._tick
+        assert tick is not None  # solve() calls it only with a compiled tick
+        status = tick.solve(inst.qp_data(), certified=inst.certified())
+        return self._solved()[0] if status == ct.SOLVED else self._classified(tick.info())

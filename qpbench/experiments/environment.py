@@ -131,9 +131,11 @@ def load_average() -> list[float] | None:
 
 
 def environment() -> dict[str, Any]:
-    """Python, platform, CPU, its scaling and load, and the versions of :data:`PACKAGES` (None
-    where not installed), now."""
-    versions = {}
+    """Python, platform, CPU, its scaling and load, and the versions of :data:`PACKAGES`, now.
+
+    None where not installed or not readable.
+    """
+    versions: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
             versions[name] = metadata.version(name)
@@ -154,7 +156,10 @@ def environment() -> dict[str, Any]:
 
 
 def record_environment(folder: Path) -> None:
-    """Write :func:`environment` to ``folder/environment.json`` (the runs' machine, for the report)."""
+    """Write :func:`environment` to ``folder/environment.json``.
+
+    The runs' machine, for the report.
+    """
     write_json(Path(folder) / "environment.json", environment())
 
 

@@ -44,7 +44,7 @@ from qpbench.model.problem import Problem
 from qpbench.model.loading import load_nominal, resolve_problem_path
 from qpbench.sim import harness
 from qpbench.sim import metrics
-from qpbench.sim.plants import PLANTS
+from qpbench.sim.plants import check_plant_name
 
 #: Record keys that are wall-clock timings: they differ between identical runs.
 TIMING_KEYS = (*metrics.TIMING_KEYS, "wall_s", "cpu_s")
@@ -77,7 +77,10 @@ class Setup:
     budget_us: float | None = None
 
     def problem(self, seed: int) -> Problem:
-        """The scenario from the initial state of ``seed`` (the nominal problem compiled once per process)."""
+        """The scenario from the initial state of ``seed``.
+
+        The nominal problem is compiled once per process.
+        """
         return initial.apply(nominal_problem(self.scenario, self.formulation, self.sha256), seed)
 
     def backend(self, name: str) -> Backend:
@@ -87,7 +90,10 @@ class Setup:
 
 @dataclass(frozen=True)
 class Task:
-    """One closed-loop run: ``backend`` from the start of ``seed``, or (``baseline``) its h0 = 0 run."""
+    """One closed-loop run: ``backend`` from the start of ``seed``.
+
+    Or (``baseline``) its h0 = 0 run.
+    """
 
     backend: str
     seed: int = 0
@@ -102,7 +108,10 @@ class Task:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What :func:`execute` returns: the record (a summary, or ``error``) and the series to store, if any."""
+    """What :func:`execute` returns.
+
+    The record (a summary, or ``error``) and the series to store, if any.
+    """
 
     record: dict[str, Any]
     series: dict[str, Any] | None = None
@@ -119,10 +128,10 @@ def make_setup(
     series_every: int = 0,
     budget_us: float | None = None,
 ) -> Setup:
-    """Load the scenario here (every input error surfaces now, before any task) and describe it
-    for the workers.
+    """Load the scenario here and describe it for the workers.
 
-    ``budget_us`` (a tick's deadline, µs) must be a finite positive number or None.
+    Every input error surfaces now, before any task; ``budget_us`` (a tick's deadline, µs)
+    must be a finite positive number or None.
     """
     path = resolve_problem_path(scenario)
     nominal = load_nominal(path, formulation)
@@ -131,8 +140,7 @@ def make_setup(
         nominal, duration
     )  # a finite duration, and a run small enough to hold (docs/cli.md)
     duration = nominal.duration if duration is None else float(duration)
-    if plant not in PLANTS:
-        raise ValueError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
+    check_plant_name(plant)
     check_plant(nominal.sections, plant, str(path))
     check_budget(budget_us)
     shipped = not Path(scenario).exists() and Path(scenario).suffix != ".toml"
@@ -164,7 +172,10 @@ def file_sha256(path: Path) -> str:
 
 @functools.lru_cache(maxsize=4)
 def nominal_problem(ref: str, formulation: str, sha256: str) -> Problem:
-    """The scenario ``ref`` loaded and compiled once per process, checked against the experiment's digest."""
+    """The scenario ``ref`` loaded and compiled once per process.
+
+    Checked against the experiment's digest.
+    """
     path = resolve_problem_path(ref)
     if file_sha256(path) != sha256:
         raise ValueError(f"{path} here differs from the experiment's scenario file (sha256)")
@@ -241,7 +252,9 @@ def _worker_address() -> str | None:
 
 
 def longest_first(tasks: list[Task], out: Path) -> list[Task]:
-    """``tasks`` by decreasing expected duration (longest processing time first), for a parallel pool.
+    """``tasks`` by decreasing expected duration, for a parallel pool.
+
+    Longest processing time first.
 
     A run's expected duration (and its baseline's) is ``ticks x tick_us_median``
     of the backend's previous run recorded in ``out`` (the one ``--rerun``
@@ -258,9 +271,11 @@ def longest_first(tasks: list[Task], out: Path) -> list[Task]:
 def _previous_seconds(out: Path, backend: str, seed: int) -> float:
     """``ticks x tick_us_median`` (s) of the run recorded in ``out``; inf if there is none."""
     record = folders.read_record(out, backend, seed)
+    if record is None:
+        return math.inf
     try:
         return record["ticks"] * record["tick_us_median"] * 1e-6
-    except (KeyError, TypeError):  # no record, a crash record
+    except (KeyError, TypeError):  # a crash record
         return math.inf
 
 
@@ -316,7 +331,10 @@ def run(
 
 
 def combined(record: dict[str, Any], baseline: Outcome | None) -> dict[str, Any]:
-    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``, or the crash of either."""
+    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``.
+
+    Or the crash of either.
+    """
     if baseline is None or record.get("error"):
         return record
     if baseline.record.get("error"):

@@ -65,6 +65,13 @@ class FlatEvaluator:
             name: (start, start + r * c, None if c == 1 else (r, c))
             for name, (r, c), start in zip(self.names, self.shapes, self.offsets)
         }
+        #: Compiled ticks built on this function, by flavour name (set by
+        #: :func:`qpbench.backends.compiled_tick.build`, which also takes stand-ins without it).
+        self.tick_libraries: dict[str, Path] = {}
+
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:  # pragma: no cover - abstract
+        """Evaluate at ``inputs``; returns :attr:`out` (overwritten by the next call)."""
+        raise NotImplementedError
 
 
 def span_view(flat: np.ndarray, span: tuple[int, int, tuple[int, int] | None]) -> np.ndarray:
@@ -106,7 +113,7 @@ class CompiledFunction(FlatEvaluator):
             0,
         )
 
-    def __call__(self, *inputs: np.ndarray) -> np.ndarray:
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:
         """Evaluate; returns :attr:`out` (overwritten by the next call: copy it to keep it)."""
         for buffer, value in zip(self.inputs, inputs):
             buffer[:] = value
@@ -118,7 +125,7 @@ class CompiledFunction(FlatEvaluator):
 class SXFunction(FlatEvaluator):
     """Fallback evaluator in CasADi's virtual machine, with the same interface."""
 
-    def __call__(self, *inputs: np.ndarray) -> np.ndarray:
+    def __call__(self, *inputs: np.ndarray | float) -> np.ndarray:
         values = self.function(*inputs)
         values = values if isinstance(values, (list, tuple)) else [values]
         for v, start, end in zip(values, self.offsets[:-1], self.offsets[1:]):
@@ -156,8 +163,8 @@ def compile_function(function: ca.Function, compile: bool = True) -> FlatEvaluat
         compiler = find_compiler()
         if compiler is None:
             warnings.warn(
-                f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual machine "
-                "(slower)",
+                f"no C compiler found: evaluating {function.name()} with CasADi's SX virtual "
+                "machine (slower)",
                 stacklevel=2,
             )
             return SXFunction(function, structure)
@@ -185,7 +192,9 @@ def _build(code: str, library: Path, compiler: str) -> None:
 def build_library(
     files: dict[str, str], library: Path, compiler: str, flags: tuple[str, ...] = ()
 ) -> None:
-    """Compile the C sources ``files`` (name -> text; headers too) into the shared ``library`` atomically.
+    """Compile the C sources ``files`` into the shared ``library`` atomically.
+
+    ``files``: name -> text; headers too.
 
     ``flags`` (include folders, libraries to link) follow the sources on the
     command line.  The library is written in a temporary folder beside it and

@@ -1,4 +1,4 @@
-"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md``, the figure.
+"""The instance benchmark's report: ``bench.csv``, ``aggregate.json``, ``report.md``, figure.
 
 With what warm starting gains each solver (:func:`warm_gain`, ``warm_gain.json``
 and a section of ``report.md``), each backend's settings in force
@@ -42,30 +42,36 @@ def _fmt(value: Any, spec: str) -> str:
 
 #: What the report says of its rules against qpbenchmark's (docs/bench.md).
 DIFFERENCES = (
-    "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual residual and "
-    "duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each strictly below the tolerance. Runtime score (SGM ratio) is "
-    f"qpbenchmark's: the shifted geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve "
-    f"without a solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
-    "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure outweighs "
-    "thousands of solves: read the medians and p95 for speed.",
-    "Where the per-formulation tables differ from qpbenchmark, by design: (1) the tolerance at preset `default` "
-    "is the solver's own default accuracy (docs/backends.md), qpbenchmark's is 1; (2) each table is one "
-    "formulation and mode, and the SGM ratio is among its backends, where qpbenchmark pools the whole test set; "
-    "(3) runtimes are the median of the repeats, qpbenchmark times one solve, and the warm mode has no "
-    "qpbenchmark counterpart; (4) no time limit is set, qpbenchmark sets 10 s where a solver takes one; "
-    "(5) success [%] counts every instance, success w/ ref. [%] those with a reference solution, the only ones "
-    "in qpbenchmark's test set `qpbench_PROBLEM.py`.",
+    "Success is qpbenchmark's rule: the solver reported success and the primal residual, dual "
+    "residual and duality gap (computed by qpsolvers.Solution, as qpbenchmark does) are each "
+    "strictly below the tolerance. Runtime score (SGM ratio) is qpbenchmark's: the shifted "
+    f"geometric mean of the runtimes in seconds, shift {GEOMETRIC_SHIFT_S:g}, a solve without a "
+    f"solution counted as its time limit ({TIME_LIMIT_S:g} s), divided by the best backend's. At "
+    "microsecond runtimes a 10 s shift makes it the ratio of mean runtimes, and one failure "
+    "outweighs thousands of solves: read the medians and p95 for speed.",
+    "Where the per-formulation tables differ from qpbenchmark, by design: (1) the tolerance at "
+    "preset `default` is the solver's own default accuracy (docs/backends.md), qpbenchmark's is 1; "
+    "(2) each table is one formulation and mode, and the SGM ratio is among its backends, where "
+    "qpbenchmark pools the whole test set; (3) runtimes are the median of the repeats, qpbenchmark "
+    "times one solve, and the warm mode has no qpbenchmark counterpart; (4) no time limit is set, "
+    "qpbenchmark sets 10 s where a solver takes one; (5) success [%] counts every instance, "
+    "success w/ ref. [%] those with a reference solution, the only ones in qpbenchmark's test set "
+    "`qpbench_PROBLEM.py`.",
 )
 
 
 def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]) -> str:
-    """The Markdown report: test set, qpbenchmark's view of it, then one table per formulation and mode."""
+    """The Markdown report.
+
+    Test set, qpbenchmark's view of it, then one table per formulation and mode.
+    """
     sets = test_set_summary.get("qpbenchmark", {})
     lines = [
         f"# Instance benchmark: {test_set_summary['problem']}",
         "",
-        f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), seed "
-        f"{test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times (median).",
+        f"{test_set_summary['instances']} instances per formulation ({test_set_summary['tags']}), "
+        f"seed {test_set_summary['seed']}, each solve repeated {test_set_summary['repeats']} times "
+        "(median).",
         "",
         *[f"{paragraph}\n" for paragraph in DIFFERENCES],
         "Instance diagnostics per formulation (see `diagnostics.csv`): "
@@ -77,23 +83,24 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
         lines += [
             "## qpbenchmark test set",
             "",
-            f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} instances with a "
-            f"reference solution; `{sets.get('no_reference', '?')}` holds the {sets.get('no_reference_count', '?')} "
-            "without). What `qpbenchmark` reports for it (cold solves through qpsolvers, its tolerances: 1 at "
-            "`default`), from the rows of this benchmark:",
+            f"`{sets.get('reference', 'qpbench_PROBLEM.py')}` ({sets.get('reference_count', '?')} "
+            f"instances with a reference solution; `{sets.get('no_reference', '?')}` holds the "
+            f"{sets.get('no_reference_count', '?')} without). What `qpbenchmark` reports for it "
+            "(cold solves through qpsolvers, its tolerances: 1 at `default`), from the rows of "
+            "this benchmark:",
             "",
             "| solver | settings | problems | success [%] | SGM ratio |",
             "|---|---|---|---|---|",
             *[
-                f"| {v['solver']} | {v['settings']} | {v['problems']} | {_fmt(v['success_rate'], '.1f')} | "
-                f"{v['runtime_sgm_ratio']:.1f} |"
+                f"| {v['solver']} | {v['settings']} | {v['problems']} | "
+                f"{_fmt(v['success_rate'], '.1f')} | {v['runtime_sgm_ratio']:.1f} |"
                 for v in view
             ],
             "",
         ]
     header = (
-        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 [us] | SGM ratio | "
-        "primal res. p50 | p95 | qdot err. p95 |"
+        "| backend | preset | success [%] | success w/ ref. [%] | found [%] | median [us] | p95 "
+        "[us] | SGM ratio | primal res. p50 | p95 | qdot err. p95 |"
     )
     for formulation in sorted({r["formulation"] for r in rows}):
         for mode in MODES:
@@ -104,8 +111,9 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
                 lines.append(
                     f"| {a['backend']} | {a['preset']} | {_fmt(a['success_rate'], '.1f')} | "
                     f"{_fmt(a['success_ref_rate'], '.1f')} | {_fmt(a['found_rate'], '.1f')} | "
-                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | {a['runtime_sgm_ratio']:.1f} | "
-                    f"{_fmt(a['primal_residual_p50'], '.1e')} | {_fmt(a['primal_residual_p95'], '.1e')} | "
+                    f"{a['runtime_median_us']:.1f} | {a['runtime_p95_us']:.1f} | "
+                    f"{a['runtime_sgm_ratio']:.1f} | {_fmt(a['primal_residual_p50'], '.1e')} | "
+                    f"{_fmt(a['primal_residual_p95'], '.1e')} | "
                     f"{_fmt(a['qdot_error_p95'], '.1e')} |"
                 )
             lines.append("")
@@ -123,7 +131,7 @@ def warm_gain(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     runtimes: dict[tuple[str, str, str], dict[str, dict[str, float]]] = {}
     firsts: dict[tuple[str, str, str], str] = {}
     for r in rows:
-        key = (r["formulation"], r["backend"], r.get("preset", r.get("settings")))
+        key = (r["formulation"], r["backend"], str(r.get("preset", r.get("settings"))))
         if r["mode"] == "warm":
             firsts.setdefault(key, r["instance"])
         if r["status"] != "failed" and (r["runtime_us"] or 0) > 0:
@@ -138,7 +146,6 @@ def _gain(
     cold, warm = modes.get("cold", {}), modes.get("warm", {})
     both = [name for name in cold if name in warm and name != first]
     pairs = np.array([(cold[name], warm[name]) for name in both]).reshape(-1, 2)
-    median = lambda x: float(np.median(x)) if x.size else None  # noqa: E731
     return {
         "formulation": key[0],
         "backend": key[1],
@@ -189,10 +196,12 @@ def write_outputs(
     meta: dict[str, Any],
     settings: dict[str, Any] | None = None,
 ) -> None:
-    """``bench.csv``, ``aggregate.json``, ``warm_gain.json``, ``report.md``, the exported
-    instances, the backends' ``settings`` in force (``settings.json``) and the checksum of the
-    aggregate's non-timing values (``environment.json``) in ``out``."""
-    tags = {}
+    """``bench.csv``, ``aggregate.json``, ``warm_gain.json``, ``report.md`` and more, in ``out``.
+
+    The more: the exported instances, the backends' ``settings`` in force (``settings.json``)
+    and the checksum of the aggregate's non-timing values (``environment.json``).
+    """
+    tags: dict[str, int] = {}
     for t in test_set:
         tags[t.state.tag] = tags.get(t.state.tag, 0) + 1
     n_form = len({t.instance.formulation for t in test_set}) or 1

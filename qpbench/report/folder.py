@@ -66,7 +66,10 @@ def render_locked(out: Path) -> Rendered:
             else ""
         )
         raise ValueError(f"{out} holds no finished runs of its configuration{why}")
-    title = f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, {config.get('plant', '?')} plant)"
+    title = (
+        f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, "
+        f"{config.get('plant', '?')} plant)"
+    )
     settings = {
         s["backend"]: s.pop("effective_settings") for s in summaries if "effective_settings" in s
     }

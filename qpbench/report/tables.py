@@ -1,4 +1,6 @@
-"""The tables a user reads, defined once: the comparison's columns, formats and marks, and ``summary.*``.
+"""The tables a user reads, defined once.
+
+The comparison's columns, formats and marks, and ``summary.*``.
 
 :data:`TABLE_COLUMNS` is the full table (``summary.md``, ``report.html``),
 :data:`TERMINAL_COLUMNS` the one a terminal shows at 80 columns; cells are
@@ -10,7 +12,7 @@ limit).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +47,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: appended to the cell).
 FLAGGED: dict[str, tuple[str, str]] = {"accel_max": ("accel_violations", " > limit")}
 #: The comparison table on a terminal, readable at 80 columns: (header, summary keys) of paired
-#: columns,
-#: with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
+#: columns, with units in the headers; the full table is ``summary.md`` (:data:`TABLE_COLUMNS`).
 TERMINAL_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("backend", ("backend",)),
     ("tip [mm]\nRMS/max", ("tip_rms_mm", "tip_max_mm")),
@@ -75,14 +76,16 @@ def format_cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
-def flagged(summary: dict[str, Any], key: str, marks: dict[str, tuple[str, str]] = FLAGGED) -> bool:
+def flagged(
+    summary: Mapping[str, Any], key: str, marks: Mapping[str, tuple[str, str]] = FLAGGED
+) -> bool:
     """Whether the cell ``key`` of ``summary`` carries its mark of ``marks`` (:data:`FLAGGED`:
     ``accel_max`` above the robot's acceleration limit, ``accel_violations`` > 0; never for a
     summary without the flag's key)."""
     return key in marks and bool(summary.get(marks[key][0]))
 
 
-def table_cell(summary: dict[str, Any], key: str, fmt: str) -> str:
+def table_cell(summary: Mapping[str, Any], key: str, fmt: str) -> str:
     """A cell of :data:`TABLE_COLUMNS`: :func:`format_cell`, and its :data:`FLAGGED` mark."""
     text = format_cell(summary.get(key), fmt)
     return text + FLAGGED[key][1] if flagged(summary, key) else text

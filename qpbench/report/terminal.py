@@ -1,7 +1,7 @@
-"""What the terminal shows: progress bars, the comparison table (80 columns), the warnings.
+"""What the terminal shows.
 
-The warnings are what a user must read of a run; :func:`diff_table` is ``qpbench diff``'s
-table (80 columns too).
+Progress bars, the comparison table (80 columns), the warnings a user must read, and
+``qpbench diff``'s table (:func:`diff_table`, 80 columns too).
 """
 
 from __future__ import annotations
@@ -64,7 +64,10 @@ def stop(bar: Progress) -> None:
 
 
 def comparison_progress(bar: Progress, parallel: bool) -> Callable[[str, float, int, int], None]:
-    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``: a row per run, or one row for a pool."""
+    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``.
+
+    A row per run, or one row for a pool.
+    """
     rows: dict[str, TaskID] = {}
 
     def update(label: str, fraction: float, done: int, total: int) -> None:
@@ -89,8 +92,9 @@ def show_folder(
     print_warnings(summaries)
     if left_out:
         console.print(
-            f"[yellow]left out of the summary, recorded with another configuration than {out}/config.json: "
-            f"{', '.join(left_out)} (redo them, or choose another --out)[/yellow]"
+            "[yellow]left out of the summary, recorded with another configuration than "
+            f"{out}/config.json: {', '.join(left_out)} (redo them, or choose another "
+            "--out)[/yellow]"
         )
     console.print(
         f"results in {out}/ (full table: {out / 'summary.md'}, report: {out / 'report.html'})"
@@ -98,7 +102,10 @@ def show_folder(
 
 
 def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
-    """The terminal's comparison table (:data:`qpbench.report.tables.TERMINAL_COLUMNS`), readable at 80 columns."""
+    """The terminal's comparison table, readable at 80 columns.
+
+    Its columns: :data:`qpbench.report.tables.TERMINAL_COLUMNS`.
+    """
     notes = "\n".join(tables.terminal_notes(summaries)) or None
     table = Table(
         title=title, caption=notes, box=None, pad_edge=False, header_style="bold"

@@ -94,3 +94,8 @@ def test_a_compare_folder_records_settings_checksum_and_shows_them(tmp_path):
     page = (out / "report.html").read_text()
     assert "Backend settings" in page and "options.iter_limit = 500" in page
     assert record["results_sha256"] in page and "frequency governor" in page
+
+
+def test_a_folder_without_an_environment_record_gets_none(tmp_path):
+    env.record_checksum(tmp_path, [{"backend": "a"}], "summary.json")
+    assert not (tmp_path / "environment.json").exists()  # the machine of now did not run it

@@ -164,11 +164,11 @@ class Backend:
         return self.tolerance_factor * self.accuracy
 
     def effective_settings(self) -> dict[str, Any]:
-        """The settings in force after the preset and ``--set``: ``preset``, ``accuracy``, every
-        setting, and the solver options the backend passes (``options``, where it has them).
+        """The settings in force after the preset and ``--set``.
 
-        What ``report.html`` tabulates per backend; a backend that adds options of its own at
-        setup extends it.
+        ``preset``, ``accuracy``, every setting, and the solver options the backend passes
+        (``options``, where it has them).  What ``report.html`` tabulates per backend; a
+        backend that adds options of its own at setup extends it.
         """
         out = {"preset": self.preset, "accuracy": self.accuracy, **self.settings}
         options = getattr(self, "options", None)

@@ -140,8 +140,10 @@ def read_csv(path: Path) -> list[dict[str, Any]]:
 
 
 def csv_value(text: str) -> Any:
-    """A CSV cell as a value: None for an empty cell, an int or a float where it is a number
-    (an int where it is written as one), else the text."""
+    """A CSV cell as a value: None, an int, a float or the text.
+
+    None for an empty cell, an int where the number is written as one.
+    """
     if text == "":
         return None
     try:

@@ -80,9 +80,12 @@ def cpuinfo_fields(text: str | None = None) -> dict[str, str]:
 
 
 def cpu_details(fields: Mapping[str, str]) -> dict[str, Any]:
-    """``cpu_id`` (family, model and stepping numbers: what a masked model name such as
-    ``AMD EPYC`` hides), ``cpu_mhz`` (the first CPU's clock now) and ``virtualized`` (the
-    ``hypervisor`` flag), None where ``/proc/cpuinfo`` does not say."""
+    """``cpu_id``, ``cpu_mhz`` and ``virtualized`` from ``/proc/cpuinfo``'s ``fields``.
+
+    ``cpu_id``: the family, model and stepping numbers (what a masked model name such as
+    ``AMD EPYC`` hides); ``cpu_mhz``: the first CPU's clock now; ``virtualized``: the
+    ``hypervisor`` flag.  None where ``/proc/cpuinfo`` does not say.
+    """
     numbers = [
         f"{key} {fields[key]}" for key in ("cpu family", "model", "stepping") if key in fields
     ]
@@ -111,8 +114,10 @@ def frequency_governor(root: Path = CPU_SYSFS) -> str | None:
 
 
 def boost_state(root: Path = CPU_SYSFS) -> str | None:
-    """``on`` or ``off``: the CPUs' turbo boost, where the kernel says (acpi-cpufreq's or
-    amd-pstate's ``boost``, intel_pstate's ``no_turbo``, inverted); None if it does not."""
+    """``on`` or ``off``: the CPUs' turbo boost, where the kernel says; None if it does not.
+
+    acpi-cpufreq's or amd-pstate's ``boost``, intel_pstate's ``no_turbo`` (inverted).
+    """
     boost = read_first([root / "cpufreq" / "boost", root / "cpu0" / "cpufreq" / "boost"])
     if boost in ("0", "1"):
         return "on" if boost == "1" else "off"
@@ -164,8 +169,11 @@ def record_environment(folder: Path) -> None:
 
 
 def results_checksum(rows: Iterable[Mapping[str, Any]]) -> str:
-    """SHA-256 of ``rows`` without their machine-dependent keys (:data:`MACHINE_KEYS`, and the
-    bench's ``runtime*``), as canonical JSON (sorted keys, floats as Python writes them)."""
+    """SHA-256 of ``rows`` without their machine-dependent keys, as canonical JSON.
+
+    Left out: :data:`MACHINE_KEYS` and the bench's ``runtime*``; canonical: sorted keys,
+    floats as Python writes them.
+    """
     kept = [
         {k: v for k, v in row.items() if k not in MACHINE_KEYS and not k.startswith("runtime")}
         for row in rows
@@ -175,13 +183,17 @@ def results_checksum(rows: Iterable[Mapping[str, Any]]) -> str:
 
 
 def record_checksum(folder: Path, rows: list[dict[str, Any]], of: str) -> None:
-    """Add :func:`results_checksum` of ``rows`` (what the file ``of`` holds) to ``folder``'s
-    ``environment.json`` (written atomically; the environment of now where it has none)."""
+    """Add :func:`results_checksum` of ``rows`` to ``folder``'s ``environment.json``.
+
+    ``of`` names what ``rows`` are (the file that holds them).  Written atomically; a folder
+    without an environment record (one written before it) is left without one: the
+    machine of now is not the machine that ran.
+    """
     path = Path(folder) / "environment.json"
     try:
         env = json.loads(path.read_text())
     except (OSError, ValueError):
-        env = environment()
+        return
     env["results_sha256"] = results_checksum(rows)
     env["results_checksum_of"] = f"{of}, {len(rows)} rows, timing keys left out"
     write_json(path, env)

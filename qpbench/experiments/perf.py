@@ -111,8 +111,11 @@ def _row(
     pieces: Mapping[str, list[float] | np.ndarray],
     budget_us: float = math.inf,
 ) -> dict[str, Any]:
-    """A table row: median and p99 of each timed piece (NaN where a piece was not measured), and
-    the share of ticks beyond ``budget_us`` (``deadline_miss_pct``)."""
+    """A table row: median and p99 of each timed piece, and the share of ticks beyond budget.
+
+    NaN where a piece was not measured; the share of ticks beyond ``budget_us`` is
+    ``deadline_miss_pct``.
+    """
     row: dict[str, Any] = {"backend": name, "failed_pct": failed_pct}
     for key in PIECES:
         row[f"{key}_median_us"], row[f"{key}_p99_us"] = _median_p99(pieces.get(key, []))

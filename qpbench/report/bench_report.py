@@ -121,10 +121,10 @@ def report_markdown(rows: list[dict[str, Any]], test_set_summary: dict[str, Any]
 
 
 def warm_gain(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """What warm starting gains, per formulation, backend and preset: the cold and warm
-    runtimes of the same instances, and the median of their ratios cold / warm.
+    """What warm starting gains, per formulation, backend and preset.
 
-    Paired by instance, over the instances both modes solved (status not ``failed``, a
+    The cold and warm runtimes of the same instances, and the median of their ratios
+    cold / warm.  Paired by instance, over the instances both modes solved (status not ``failed``, a
     positive runtime); the warm sequence's first instance, solved after a reset like a cold
     one, is left out.  ``ratio_median`` above 1: warm starting is faster.
     """

@@ -263,9 +263,11 @@ def _number(value: Any, metric: Metric) -> float | None:
 
 
 def _verdict(metric: Metric, old: float, worse: float, threshold: float) -> str:
-    """``regressed`` (``improved``) where worse (better) by more than the metric's threshold:
-    ``threshold`` points for a share, else ``threshold`` of the old value and the metric's
-    floor; ``within`` otherwise."""
+    """``regressed`` (``improved``) where worse (better) by more than the threshold.
+
+    The threshold: ``threshold`` points for a share, else ``threshold`` of the old value and
+    the metric's floor; ``within`` otherwise.
+    """
     if math.isinf(worse):
         return REGRESSED if worse > 0 else IMPROVED
     if metric.kind == "share":
@@ -287,8 +289,10 @@ def _time_line(line: Line, old: float, new: float, factor: float) -> Line:
 
 
 def _change_text(metric: Metric, old: float, new: float) -> str:
-    """``+12%`` (relative; ``x35`` from 10 times on), ``+3`` (a count from 0), ``+1.2 pt`` (a
-    share), ``never`` (to inf) or ``now`` (from inf)."""
+    """A change as the tables show it: ``+12%``, ``x35``, ``+3``, ``+1.2 pt``, ``never``, ``now``.
+
+    Relative (``x35`` from 10 times on), a count from 0, a share, to inf or from inf.
+    """
     if math.isinf(old) or math.isinf(new):
         return "never" if math.isinf(new) else "now"
     if metric.kind == "share":

@@ -123,8 +123,10 @@ def _stress(path: Path) -> tuple[dict[str, dict[str, Any]], dict[tuple[str, str]
 def _series_noise(
     path: Path, label: str, row: Mapping[str, Any], backend: str
 ) -> dict[tuple[str, str], float]:
-    """``(label, key) -> spread`` of each :data:`SERIES_OF` timing of ``backend``'s stored series
-    in the compare folder ``path`` (nothing where no series is stored)."""
+    """``(label, key) -> spread`` of each :data:`SERIES_OF` timing of ``backend``'s series.
+
+    From its stored series in the compare folder ``path``; nothing where none is stored.
+    """
     series_file = folders.series_path(path, backend, row.get("seed") or 0)
     if not series_file.exists():
         return {}

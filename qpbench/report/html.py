@@ -526,9 +526,11 @@ MACHINE_FIELDS = (
 
 
 def machine_html(env: Mapping[str, Any]) -> str:
-    """What the environment says of the CPU, its scaling and load, and the results' checksum:
-    a table, ``not readable`` where the machine did not say (a record written before the key:
-    ``not recorded``)."""
+    """A table of what the environment says of the CPU, its scaling and load, and the checksum.
+
+    ``not readable here`` where the machine did not say; ``not recorded`` where the record
+    was written before the key.
+    """
     rows = "".join(
         f"<tr><td>{_esc(label)}</td><td>{_esc(_machine_value(env, key))}</td></tr>"
         for key, label in MACHINE_FIELDS
@@ -558,8 +560,10 @@ def warm_gain_html(gains: Sequence[Mapping[str, Any]]) -> str:
 
 
 def settings_html(settings: Mapping[str, Mapping[str, Any]] | None) -> str:
-    """Each backend's settings in force (``settings.json``), a row per backend: its preset,
-    accuracy, and every setting and solver option as ``key = value``."""
+    """Each backend's settings in force (``settings.json``), a row per backend.
+
+    Its preset, accuracy, and every setting and solver option as ``key = value``.
+    """
     if not settings:
         return ""
     body = "".join(
@@ -579,8 +583,10 @@ def settings_html(settings: Mapping[str, Mapping[str, Any]] | None) -> str:
 
 
 def settings_text(values: Mapping[str, Any], prefix: str = "") -> str:
-    """``key = value; ...`` of a backend's settings, a nested table's keys as ``options.key``
-    (preset and accuracy left out: they have their columns)."""
+    """``key = value; ...`` of a backend's settings, a nested table's keys as ``options.key``.
+
+    Preset and accuracy are left out: they have their columns.
+    """
     parts = []
     for key, value in values.items():
         if not prefix and key in ("preset", "accuracy"):

@@ -173,8 +173,10 @@ def _by_row(lines: list[Line]) -> dict[str, list[Line]]:
 
 
 def show_diff(result: Diff, paths: list[Path], every: bool = False) -> None:
-    """Print what is compared, the configuration keys that differ, the diff's table (its changed
-    lines, ``every``: all), the verdict and where it was written."""
+    """Print what is compared, the configuration keys that differ, the table, the verdict.
+
+    The table has the changed lines (``every``: all of them); last, where it was written.
+    """
     console.print(f"{result.kind} folders: {result.old} (old) -> {result.new} (new)")
     for key, (old, new) in result.config_differences.items():
         console.print(Text(f"configuration differs: {key}: {old!r} -> {new!r}", style="yellow"))

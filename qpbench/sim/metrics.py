@@ -160,12 +160,12 @@ def metrics(
 
 
 def cold_warm_metrics(solve_us: np.ndarray, tick_us: np.ndarray) -> dict[str, float | None]:
-    """The first tick apart from the warm ones: ``solve_first_us``, ``tick_first_us``,
-    ``solve_warm_us_median`` and ``solve_warm_us_p99``.
+    """The first tick apart from the warm ones (the first solve, the warm percentiles).
 
-    Tick 0 is the backend's first after ``reset``: its setup (a persistent solver's
-    factorization, a compiled tick's first DAQP setup) is in it; the warm percentiles
-    are over ticks 1 to n - 1 (held ones left out, as for ``solve_us_*``).
+    ``solve_first_us``, ``tick_first_us``, ``solve_warm_us_median`` and
+    ``solve_warm_us_p99``.  Tick 0 is the backend's first after ``reset``: its setup (a
+    persistent solver's factorization, a compiled tick's first DAQP setup) is in it; the
+    warm percentiles are over ticks 1 to n - 1 (held ones left out, as for ``solve_us_*``).
     """
     first, tick = float(solve_us[0]), float(tick_us[0])
     warm = percentiles(solve_us[1:], (50, 99))
@@ -177,9 +177,11 @@ def cold_warm_metrics(solve_us: np.ndarray, tick_us: np.ndarray) -> dict[str, fl
 
 
 def deadline_metrics(tick_us: np.ndarray, deadline_us: float) -> dict[str, Any]:
-    """``deadline_us``, and the ticks whose ``tick_us`` exceeds it: ``deadline_misses``,
-    ``deadline_miss_pct`` (of all ticks) and ``deadline_miss_run_max`` (the longest run of
-    consecutive misses); those are null where no tick was timed (a replay)."""
+    """``deadline_us``, and the ticks whose ``tick_us`` exceeds it.
+
+    ``deadline_misses``, ``deadline_miss_pct`` (of all ticks) and ``deadline_miss_run_max``
+    (the longest run of consecutive misses); null where no tick was timed (a replay).
+    """
     if not np.isfinite(tick_us).any():
         return {"deadline_us": deadline_us, "deadline_misses": None, "deadline_miss_pct": None,
                 "deadline_miss_run_max": None}  # fmt: skip

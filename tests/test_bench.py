@@ -288,17 +288,28 @@ def test_every_qp_backend_says_whether_its_solver_found_a_solution(sinusoid):
 
 
 def _row(instance, mode, runtime, status="solved", backend="b", preset="default"):
-    return {"instance": instance, "mode": mode, "runtime_us": runtime, "status": status,
-            "formulation": "projected", "backend": backend, "preset": preset}  # fmt: skip
+    return {
+        "instance": instance,
+        "mode": mode,
+        "runtime_us": runtime,
+        "status": status,
+        "formulation": "projected",
+        "backend": backend,
+        "preset": preset,
+    }
 
 
 def test_warm_gain_pairs_instances_both_modes_solved_and_skips_the_first_warm():
     rows = [
-        _row("i0", "cold", 100.0), _row("i1", "cold", 100.0), _row("i2", "cold", 90.0),
+        _row("i0", "cold", 100.0),
+        _row("i1", "cold", 100.0),
+        _row("i2", "cold", 90.0),
         _row("i3", "cold", 80.0, status="failed"),
-        _row("i0", "warm", 100.0), _row("i1", "warm", 25.0), _row("i2", "warm", 30.0),
+        _row("i0", "warm", 100.0),
+        _row("i1", "warm", 25.0),
+        _row("i2", "warm", 30.0),
         _row("i3", "warm", 10.0),
-    ]  # fmt: skip
+    ]
     (gain,) = bench_report.warm_gain(rows)
     assert gain["instances"] == 2  # i0 is the warm sequence's reset, i3 failed cold
     assert gain["ratio_median"] == pytest.approx(np.median([100 / 25, 90 / 30]))

@@ -21,9 +21,16 @@ SHORT = 0.05  # s: 50 ticks
 def exact_x(inst) -> np.ndarray:
     """The instance's solution by ProxQP at 1e-10 (a reference the tests perturb)."""
     return qpsolvers.solve_qp(
-        inst.P, inst.q, A=inst.A, b=inst.b, lb=inst.lb, ub=inst.ub,
-        solver="proxqp", eps_abs=1e-10, eps_rel=0.0,
-    )  # fmt: skip
+        inst.P,
+        inst.q,
+        A=inst.A,
+        b=inst.b,
+        lb=inst.lb,
+        ub=inst.ub,
+        solver="proxqp",
+        eps_abs=1e-10,
+        eps_rel=0.0,
+    )
 
 
 class OverTheBox(Backend):

@@ -431,8 +431,15 @@ def test_compare_table_is_readable_at_80_columns(compared):
     text = console.export_text()
     lines = text.splitlines()
     assert max(len(line) for line in lines) <= 80 and "…" not in text
-    for unit in ("tip [mm]", "RCM max", "solve [µs]", "miss", "[%]",
-                 "*: commanded acceleration above", "!: steps reported solved"):  # fmt: skip
+    for unit in (
+        "tip [mm]",
+        "RCM max",
+        "solve [µs]",
+        "miss",
+        "[%]",
+        "*: commanded acceleration above",
+        "!: steps reported solved",
+    ):
         assert unit in text
     for row in (
         "qpsolvers:quadprog   31.3/54.4   1234",

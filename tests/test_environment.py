@@ -80,9 +80,15 @@ def test_the_checksum_ignores_timings_and_sees_everything_else():
 def test_a_compare_folder_records_settings_checksum_and_shows_them(tmp_path):
     out = tmp_path / "c"
     qpbench.compare(
-        "sinusoid", ["daqp-native"], out, plant="kinematic", duration=0.02, mu_gain=False,
-        preset="high", settings={"options": {"iter_limit": 500}},
-    )  # fmt: skip
+        "sinusoid",
+        ["daqp-native"],
+        out,
+        plant="kinematic",
+        duration=0.02,
+        mu_gain=False,
+        preset="high",
+        settings={"options": {"iter_limit": 500}},
+    )
     settings = json.loads((out / "settings.json").read_text())
     assert settings["daqp-native"]["preset"] == "high"
     assert settings["daqp-native"]["options"]["iter_limit"] == 500
@@ -99,3 +105,18 @@ def test_a_compare_folder_records_settings_checksum_and_shows_them(tmp_path):
 def test_a_folder_without_an_environment_record_gets_none(tmp_path):
     env.record_checksum(tmp_path, [{"backend": "a"}], "summary.json")
     assert not (tmp_path / "environment.json").exists()  # the machine of now did not run it
+
+
+def test_two_identical_compares_have_one_checksum(tmp_path):
+    sums = []
+    for name in ("a", "b"):
+        qpbench.compare(
+            "sinusoid",
+            ["daqp-native", "nullspace"],
+            tmp_path / name,
+            plant="kinematic",
+            duration=0.05,
+            mu_gain=False,
+        )
+        sums.append(json.loads((tmp_path / name / "environment.json").read_text()))
+    assert sums[0]["results_sha256"] == sums[1]["results_sha256"]

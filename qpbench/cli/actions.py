@@ -325,6 +325,7 @@ def diff(
     every: bool,
 ) -> int:
     from qpbench.report import diff as diffs
+    from qpbench.report.diff_files import write_diff
 
     values = parse_settings(overrides)
     for key, value in values.items():
@@ -333,7 +334,7 @@ def diff(
     target = files.writable_folder(out or new / "diff")
     thresholds = diffs.Thresholds(rtol, points, time_factor, values)
     result = diffs.diff(old, new, thresholds)
-    show_diff(result, diffs.write_diff(result, target), every)
+    show_diff(result, write_diff(result, target), every)
     return result.exit_status
 
 

@@ -17,25 +17,23 @@ metric of :data:`METRICS` compared by its kind (:class:`Metric`):
 
 A row whose new run crashed is regressed; a row in one folder only is named
 (``only old`` / ``only new``) and is no regression.  :func:`diff` returns the
-:class:`Diff`; :func:`write_diff` writes ``diff.md`` and ``diff.json``
-atomically.  ``qpbench diff`` exits with status 1 where some line regressed.
+:class:`Diff`; :mod:`qpbench.report.diff_files` shows and writes it (``diff.md``,
+``diff.json``).  ``qpbench diff`` exits with status 1 where some line regressed.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from qpbench.common.files import json_ready, write_atomic, write_json
 from qpbench.report.diff_folders import Table, read_table
 
 #: Verdicts of a line, the one vocabulary of the terminal, ``diff.md`` and ``diff.json``.
-REGRESSED, IMPROVED, WITHIN, SAME, ONLY_OLD, ONLY_NEW, CRASHED = (
-    "regressed", "improved", "within", "same", "only old", "only new", "crashed",
-)  # fmt: skip
+REGRESSED, IMPROVED, WITHIN, SAME = "regressed", "improved", "within", "same"
+ONLY_OLD, ONLY_NEW, CRASHED = "only old", "only new", "crashed"
 #: Verdicts that make ``qpbench diff`` exit with status 1.
 FAILING = (REGRESSED, CRASHED)
 #: Verdicts of a row in one folder only.
@@ -313,88 +311,3 @@ def _threshold_text(metric: Metric, threshold: float, noise: float) -> str:
     if metric.kind == "share":
         return f"{threshold:g} pt"
     return f"{100 * threshold:g}%"
-
-
-# ---------------------------------------------------------------- outputs
-
-
-def cell(value: Any) -> str:
-    """A value as the diff's tables show it: ``-`` for null, ``ok``/``NO`` for a flag."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    if isinstance(value, bool):
-        return "ok" if value else "NO"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
-def shown(lines: Iterable[Line], every: bool = False) -> list[Line]:
-    """The lines a terminal shows: those that changed (``every``: all of them)."""
-    return [line for line in lines if every or line.verdict != SAME]
-
-
-def summary_line(result: Diff) -> str:
-    """One sentence: how many lines regressed, of how many compared."""
-    counts = {verdict: 0 for verdict in (REGRESSED, CRASHED, IMPROVED, WITHIN, SAME)}
-    for line in result.lines:
-        counts[line.verdict] = counts.get(line.verdict, 0) + 1
-    verdict = "REGRESSED" if result.exit_status else "no regression"
-    parts = ", ".join(f"{n} {word}" for word, n in counts.items() if n)
-    return f"{verdict}: {parts} (of {len(result.lines)} lines)"
-
-
-def markdown(result: Diff) -> str:
-    """``diff.md``: the folders, configuration differences, thresholds and every line."""
-    t = result.thresholds
-    lines = [
-        f"# qpbench diff: {result.kind}",
-        "",
-        f"- old: `{result.old}`",
-        f"- new: `{result.new}`",
-        f"- thresholds: errors and counts {100 * t.rtol:g} %, shares {t.points:g} points, "
-        f"timings x{t.time_factor:g} or the folders' own noise"
-        + (f", overrides {dict(t.overrides)}" if t.overrides else ""),
-        *[
-            f"- configuration differs: {k}: {a!r} -> {b!r}"
-            for k, (a, b) in result.config_differences.items()
-        ],
-        "",
-        f"**{summary_line(result)}**",
-        "",
-        "| row | metric | old | new | change | threshold | verdict |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    lines += [
-        f"| {x.row} | {x.label} | {cell(x.old)} | {cell(x.new)} | {x.change} | {x.threshold} | "
-        f"{'**' + x.verdict + '**' if x.verdict in FAILING else x.verdict} |"
-        for x in result.lines
-    ]
-    return "\n".join(lines) + "\n"
-
-
-def as_json(result: Diff) -> dict[str, Any]:
-    """``diff.json``: the :class:`Diff` as plain JSON, with its exit status."""
-    return json_ready(
-        {
-            "old": str(result.old),
-            "new": str(result.new),
-            "kind": result.kind,
-            "thresholds": {
-                **asdict(result.thresholds),
-                "overrides": dict(result.thresholds.overrides),
-            },
-            "config_differences": {k: list(v) for k, v in result.config_differences.items()},
-            "regressions": len(result.regressions),
-            "exit_status": result.exit_status,
-            "lines": [asdict(line) for line in result.lines],
-        }
-    )
-
-
-def write_diff(result: Diff, out: Path) -> list[Path]:
-    """``diff.md`` and ``diff.json`` in ``out``, each written atomically; their paths."""
-    out = Path(out)
-    write_atomic(out / "diff.md", markdown(result))
-    write_json(out / "diff.json", as_json(result))
-    return [out / "diff.md", out / "diff.json"]

@@ -24,17 +24,8 @@ from rich.table import Table
 from rich.text import Text
 
 from qpbench.report import tables
-from qpbench.report.diff import (
-    CRASHED,
-    IMPROVED,
-    ONE_SIDED,
-    REGRESSED,
-    Diff,
-    Line,
-    cell,
-    shown,
-    summary_line,
-)
+from qpbench.report.diff import CRASHED, IMPROVED, ONE_SIDED, REGRESSED, Diff, Line
+from qpbench.report.diff_files import cell, shown, summary_line
 from qpbench.sim.safety import warning_label, warnings_of
 
 

@@ -183,8 +183,8 @@ def deadline_metrics(tick_us: np.ndarray, deadline_us: float) -> dict[str, Any]:
     (the longest run of consecutive misses); null where no tick was timed (a replay).
     """
     if not np.isfinite(tick_us).any():
-        return {"deadline_us": deadline_us, "deadline_misses": None, "deadline_miss_pct": None,
-                "deadline_miss_run_max": None}  # fmt: skip
+        counts = ("deadline_misses", "deadline_miss_pct", "deadline_miss_run_max")
+        return {"deadline_us": float(deadline_us), **dict.fromkeys(counts)}
     missed = tick_us > deadline_us
     count = int(np.count_nonzero(missed))
     return {

@@ -14,23 +14,14 @@ from qpbench.sim.checks import primal_residual
 from qpbench.sim.harness import run
 from qpbench.sim.metrics import CHECK_KEYS, deadline_metrics, longest_run
 from qpbench.sim.safety import warnings_of
+from test_harness import ExactQP
 
 SHORT = 0.05  # s: 50 ticks
 
 
 def exact_x(inst) -> np.ndarray:
-    """The instance's solution by ProxQP at 1e-10 (a reference the tests perturb)."""
-    return qpsolvers.solve_qp(
-        inst.P,
-        inst.q,
-        A=inst.A,
-        b=inst.b,
-        lb=inst.lb,
-        ub=inst.ub,
-        solver="proxqp",
-        eps_abs=1e-10,
-        eps_rel=0.0,
-    )
+    """The instance's solution by the harness tests' exact backend (a reference to perturb)."""
+    return ExactQP().solve(inst, 0.0).x.copy()
 
 
 class OverTheBox(Backend):

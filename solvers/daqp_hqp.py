@@ -59,6 +59,9 @@ class DaqpHqp(Backend):
     #: (docs/backends.md).
     is_qp: ClassVar[bool] = False
     inequality_refusal: ClassVar[str] = "the hierarchy's levels are the equality tasks of (20)"
+    #: Its rows are priority levels, met as closely as the levels above allow: a solved step
+    #: claims the box alone.
+    claims_equalities: ClassVar[bool] = False
     default_accuracy = default_accuracy("daqp")
     defaults: ClassVar[dict[str, Any]] = {"acceleration_bounds": True, "options": None}
 

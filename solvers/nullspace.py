@@ -94,6 +94,8 @@ class Nullspace(Backend):
     is_qp = False
     kind = "baseline"
     inequality_refusal = "the task-priority method solves its tasks as equalities"
+    #: Its tasks are met as far as the damped pseudo-inverses and the clip allow: it claims the box.
+    claims_equalities = False
     defaults: ClassVar[dict[str, Any]] = {"damping": 1e-6, "manipulability_gain": None}
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:

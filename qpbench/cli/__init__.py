@@ -1,9 +1,10 @@
-"""Command line: ``qpbench list | show | run | compare | report | bench | perf | sweep``.
+"""Command line: ``qpbench list | show | run | compare | report | diff | bench | perf | sweep``.
 
 See docs/cli.md.
 
 Exit status: 0 when the command did its work, a backend that failed during a
-run included (that is data, recorded in the results); 2 for bad input (an
+run included (that is data, recorded in the results); 1 for ``qpbench diff``
+when a metric regressed beyond its threshold; 2 for bad input (an
 unknown problem or backend, a malformed file or option, an output that
 cannot be written), with one line ``qpbench: error: ...`` on stderr and
 before any work; 130 when interrupted (Ctrl-C or SIGTERM), every finished run
@@ -22,6 +23,7 @@ from qpbench.cli import actions
 from qpbench.cli.options import (
     OneLineGroup,
     backend_options,
+    budget_option,
     duration_option,
     formulation_option,
     plant_option,
@@ -61,6 +63,7 @@ def show(problem: str, formulation: str | None) -> None:
 @duration_option
 @seed_option
 @backend_options
+@budget_option
 @click.option(
     "--json", "json_file", type=click.Path(path_type=Path), help="Write the summary here."
 )
@@ -73,10 +76,14 @@ def run(
     seed: int,
     preset: str,
     assignments: tuple[str, ...],
+    budget_us: float | None,
     json_file: Path | None,
 ) -> None:
     """Simulate PROBLEM in closed loop with one backend and print its summary."""
-    actions.run(problem, solver, plant, formulation, duration, seed, preset, assignments, json_file)
+    actions.run(
+        problem, solver, plant, formulation, duration, seed, preset, assignments, json_file,
+        budget_us,
+    )  # fmt: skip
 
 
 @cli.command()
@@ -117,6 +124,7 @@ def run(
     help="Store every N-th tick of the time series (metrics always use every tick).",
 )
 @scheduler_option
+@budget_option
 def compare(
     problem: str,
     solvers: str,
@@ -132,6 +140,7 @@ def compare(
     jobs: int,
     series_every: int,
     scheduler: str | None,
+    budget_us: float | None,
 ) -> None:
     """Run every backend on PROBLEM; write tables, time series and plots into --out."""
     actions.compare(
@@ -149,6 +158,7 @@ def compare(
         preset,
         assignments,
         scheduler,
+        budget_us,
     )
 
 
@@ -271,6 +281,58 @@ def report(directory: Path) -> None:
 
 
 @cli.command()
+@click.argument("old", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("new", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder of diff.md and diff.json (default: NEW/diff).",
+)
+@click.option(
+    "--rtol",
+    type=click.FloatRange(min=0.0),
+    default=0.10,
+    show_default=True,
+    help="Errors and counts: regressed when worse by more than this fraction of OLD.",
+)
+@click.option(
+    "--points",
+    type=click.FloatRange(min=0.0),
+    default=1.0,
+    show_default=True,
+    help="Shares (%): regressed when worse by more than this many percentage points.",
+)
+@click.option(
+    "--time-factor",
+    type=click.FloatRange(min=1.0),
+    default=1.5,
+    show_default=True,
+    help="Timings: regressed when NEW / OLD exceeds this and the folders' own noise.",
+)
+@click.option(
+    "--threshold",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="One metric's threshold in its kind's unit (repeatable), e.g. tip_rms_mm=0.5.",
+)
+@click.option("--all", "every", is_flag=True, help="Show unchanged metrics too.")
+def diff(
+    old: Path,
+    new: Path,
+    out: Path | None,
+    rtol: float,
+    points: float,
+    time_factor: float,
+    overrides: tuple[str, ...],
+    every: bool,
+) -> int:
+    """Compare two result folders (compare, stress, sweep, bench); exit 1 where NEW regressed."""
+    return actions.diff(old, new, out, rtol, points, time_factor, overrides, every)
+
+
+@cli.command()
 @click.argument("problem")
 @click.option("--solver", default=None, help="Backend name (one panel).")
 @click.option(
@@ -374,6 +436,7 @@ def bench(
 )
 @formulation_option
 @backend_options
+@budget_option
 def perf(
     problem: str,
     solvers: str,
@@ -381,9 +444,10 @@ def perf(
     formulation: str | None,
     preset: str,
     assignments: tuple[str, ...],
+    budget_us: float | None,
 ) -> None:
     """Per-tick time breakdown (model, solve, step, plant) against the naive qpsolvers path."""
-    actions.perf(problem, solvers, ticks, formulation, preset, assignments)
+    actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us)
 
 
 @cli.command("export-controller")

@@ -29,6 +29,7 @@ from qpbench.experiments import stress
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
+from qpbench.experiments.runner import check_budget
 from qpbench.model.problem import check_formulation
 from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
 from qpbench.report import bench_report
@@ -42,6 +43,7 @@ from qpbench.report.terminal import (
     out_console,
     print_warnings,
     progress_bar,
+    show_diff,
     show_folder,
     stop,
 )
@@ -134,8 +136,10 @@ def run(
     preset: str,
     assignments: tuple[str, ...],
     json_file: Path | None,
+    budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
+    check_budget(budget_us)
     name = resolve_backends(parse_solvers(solver), preset, settings)[0]
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
     run_ticks(problem, duration)
@@ -151,8 +155,16 @@ def run(
             duration=duration,
             seed=seed,
             progress=lambda f: bar.update(task, completed=f),
+            budget_us=budget_us,
         )
-    summary = files.json_ready({**result.summary, "preset": preset, "settings": settings})
+    summary = files.json_ready(
+        {
+            **result.summary,
+            "preset": preset,
+            "settings": settings,
+            "effective_settings": backend.effective_settings(),
+        }
+    )
     if json_file:
         files.write_json(json_file, summary)
     out_console.print_json(json.dumps(summary))
@@ -175,6 +187,7 @@ def compare(
     preset: str = "default",
     assignments: tuple[str, ...] = (),
     scheduler: str | None = None,
+    budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
     names = parse_solvers(solvers)
@@ -199,6 +212,7 @@ def compare(
                 rerun=rerun,
                 preset=preset,
                 settings=settings,
+                budget_us=budget_us,
                 progress=comparison_progress(bar, parallel=jobs > 1 or scheduler is not None),
             )
     except KeyboardInterrupt:
@@ -316,6 +330,31 @@ def report(directory: Path) -> None:
 
 
 @user_errors
+def diff(
+    old: Path,
+    new: Path,
+    out: Path | None,
+    rtol: float,
+    points: float,
+    time_factor: float,
+    overrides: tuple[str, ...],
+    every: bool,
+) -> int:
+    from qpbench.report import diff as diffs
+    from qpbench.report.diff_files import write_diff
+
+    values = parse_settings(overrides)
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"--threshold {key}={value!r}: expected a number")
+    target = files.writable_folder(out or new / "diff")
+    thresholds = diffs.Thresholds(rtol, points, time_factor, values)
+    result = diffs.diff(old, new, thresholds)
+    show_diff(result, write_diff(result, target), every)
+    return result.exit_status
+
+
+@user_errors
 def video(
     problem_name: str,
     solver: str | None,
@@ -381,6 +420,7 @@ def bench(
     problem = qpbench.load_problem(problem_name, seed=seed)
     run_ticks(problem)
     out = files.writable_folder(out or Path("out") / f"bench-{problem.name}")
+    record_environment(out)  # the machine at the start (its load before the benchmark's)
     console.print(f"collecting {n_instances} states along a closed-loop run of {problem.name} ...")
     states = test_set_.collect_states(problem, n_instances, seed)
     test_set = test_set_.build_test_set(problem, states, FORMULATIONS_OF_22)
@@ -400,8 +440,12 @@ def bench(
         "presets": chosen,
         "backends": names,
     }
-    bench_report.write_outputs(out, rows, test_set, meta)
-    record_environment(out)
+    settings = {
+        f"{name} ({preset})": available[name](preset=preset).effective_settings()
+        for name in names
+        for preset in chosen
+    }
+    bench_report.write_outputs(out, rows, test_set, meta, settings)
     out_console.print((out / "report.md").read_text())
     render_bench(out)
 
@@ -422,10 +466,12 @@ def perf(
     formulation: str | None,
     preset: str = "default",
     assignments: tuple[str, ...] = (),
+    budget_us: float | None = None,
 ) -> None:
-    from qpbench.experiments.perf import PIECES, fused_summary, run_perf
+    from qpbench.experiments.perf import PIECES, deadline, fused_summary, run_perf
 
     settings = parse_settings(assignments)
+    check_budget(budget_us)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
     if problem.formulation == "condensed":
@@ -443,6 +489,7 @@ def perf(
             progress=lambda label: bar.update(task, advance=1, description=label),
             preset=preset,
             settings=settings,
+            budget_us=budget_us,
         )
     rows = sorted(rows, key=lambda r: r["tick_median_us"])
     for stat, label in (("median", "medians"), ("p99", "99th percentiles")):
@@ -451,7 +498,7 @@ def perf(
             f"tick, {label}"
         )
         table = Table(title=title)
-        extra = ["x naive", "failed %"] if stat == "median" else []
+        extra = ["x naive", "failed %", "miss %"] if stat == "median" else []
         for header in ["backend", *PIECES, *extra]:
             table.add_column(header, justify="right")
         for row in rows:
@@ -460,13 +507,18 @@ def perf(
                 for k in PIECES
             ]
             if extra:
-                cells += [f"{row['naive_ratio']:.2f}", f"{row['failed_pct']:.0f}"]
+                cells += [
+                    f"{row['naive_ratio']:.2f}",
+                    f"{row['failed_pct']:.0f}",
+                    f"{row['deadline_miss_pct']:.1f}",
+                ]
             table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
         out_console.print(table)
     out_console.print(
         "harness (MuJoCo step + bookkeeping, dynamic plant): median "
         f"{plant['plant_median_us']:.1f} us, p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick "
-        "median / fastest naive tick median"
+        "median / fastest naive tick median; 'miss %' = ticks over "
+        f"{deadline(problem, budget_us):g} us"
     )
     for line in fused_summary(rows):
         out_console.print(line)

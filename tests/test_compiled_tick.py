@@ -26,6 +26,7 @@ import pytest
 from click.testing import CliRunner
 
 import qpbench
+from qpbench.backends import c_controller
 from qpbench.backends import compiled_tick as ct
 from qpbench.backends import export
 from qpbench.backends import c_sources
@@ -317,7 +318,7 @@ def test_the_c_checks_and_status_rule_are_the_python_ones(sinusoid):
 
     Inaccurate answers are worded alike.
     """
-    tick = ct.load_tick(sinusoid)
+    tick = c_controller.load_tick(sinusoid)
     data = sinusoid.instance(sinusoid.q0, 0.0).qp_data()
     lb = qp_data_layout(tick.n, tick.m)["lb"][
         0
@@ -381,7 +382,7 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
     )
     assert ct._inputs(reordered) == {"q_state": 2, "qdot_prev": 3, "t": 1, "params": 0}
     assert ct._inputs(without)["qdot_prev"] == -1
-    plain = ct.load_tick(sinusoid)
+    plain = c_controller.load_tick(sinusoid)
     ticks = {}
     for function in (reordered, without):
         stub = SimpleNamespace(
@@ -391,7 +392,7 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
             q0=sinusoid.q0,
             params=sinusoid.params,
         )
-        ticks[function.name()] = ct.load_tick(stub)
+        ticks[function.name()] = c_controller.load_tick(stub)
     for k in range(20):
         qk = sinusoid.q0 + 1e-3 * k
         assert plain.tick(qk, k * 1e-3) == ct.SOLVED
@@ -446,7 +447,7 @@ def test_unknown_solver_and_settings_are_clear_errors(sinusoid):
         qpbench.controller(sinusoid, solver="osqp")
     with pytest.raises(ValueError, match="eq_reduction"):
         qpbench.backend("daqp-compiled", options={"eq_reduction": 1})
-    tick = ct.load_tick(sinusoid)
+    tick = c_controller.load_tick(sinusoid)
     with pytest.raises(ValueError, match="unknown setting 'tolerance'"):
         tick.set("tolerance", 1e-6)
 

@@ -24,13 +24,14 @@ import numpy as np
 import pytest
 
 import qpbench
+from qpbench.backends import c_controller
 from qpbench.backends import compiled_tick as ct
 from qpbench.backends import export
 from qpbench.backends import c_sources
 from qpbench.backends import hierarchy
 from qpbench.sim.harness import simulate
 from qpbench.sim.plants import make_plant
-from qpbench.model.qp import equal_norm_rows
+from qpbench.model.rows import equal_norm_rows
 
 STRESS = ("fast", "unreachable", "start_moving", "near_limit", "singular", "noise")
 
@@ -217,7 +218,7 @@ def test_options_are_checked_up_front():
 
 
 def test_the_daqp_it_links_matches_the_declared_api(sinusoid):
-    tick = ct.load_tick(ct.hierarchy_problem(sinusoid), c_sources.HIERARCHY_TICK)
+    tick = c_controller.load_tick(ct.hierarchy_problem(sinusoid), c_sources.HIERARCHY_TICK)
     assert tick is not None and tick.lib.qpbench_daqp_abi() == 0
 
 

@@ -31,10 +31,8 @@ MAX_LINES = 400
 #: owners; an entry that is no longer over the limit must be removed (the test says so).
 OVER_LIMIT = frozenset(
     {
-        "qpbench/backends/compiled_tick.py",
         "qpbench/cli/__init__.py",
         "qpbench/cli/actions.py",
-        "qpbench/model/qp.py",
         "qpbench/report/html.py",
         "qpbench/sim/harness.py",
     }

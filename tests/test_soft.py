@@ -7,9 +7,9 @@ rows exact, give an RCM residual within a stated bound of the least the box
 allows (against scipy's bounded least squares and the lexicographic
 cascade), and converge to ``projected`` as its tip weight grows where
 ``projected`` is feasible and no bound is active.  The RCM target's limit
-(:func:`qpbench.model.qp.reachable_rcm_target`) is checked against a convex hull.
+(:func:`qpbench.model.bounds.reachable_rcm_target`) is checked against a convex hull.
 The acceleration bounds must be the formula of
-:func:`qpbench.model.qp.acceleration_box` in the compiled graph, and the closed
+:func:`qpbench.model.bounds.acceleration_box` in the compiled graph, and the closed
 loop must feed them the previous command.
 """
 
@@ -26,7 +26,7 @@ from scipy.optimize import lsq_linear
 from scipy.spatial import ConvexHull
 
 import qpbench
-from qpbench.model.qp import RCM_REACH_MARGIN, acceleration_box, reachable_rcm_target
+from qpbench.model.bounds import RCM_REACH_MARGIN, acceleration_box, reachable_rcm_target
 
 #: |qdot_soft - qdot_projected| per unit of 1 / w_tip (rad/s), the bound the docs state: the slack
 #: trades

@@ -22,7 +22,8 @@ from click.testing import CliRunner
 
 import qpbench
 from qpbench.cli import cli
-from qpbench.model.qp import RCM_REACH_MARGIN, VFI_SLACK_SCALE, reachable_rate
+from qpbench.model.qp import VFI_SLACK_SCALE
+from qpbench.model.bounds import RCM_REACH_MARGIN, reachable_rate
 from qpbench.model.scenario import DEFAULT_TROCAR_RADIUS, DEFAULT_VFI_ETA, ScenarioError
 
 NQ = 7

@@ -2,7 +2,7 @@
 
 A :class:`CompiledBackend` is *fused* (:attr:`qpbench.backends.base.Backend.fused`):
 the harness calls :meth:`CompiledBackend.tick` with the state, and one C call
-(:class:`qpbench.backends.compiled_tick.CController`) evaluates the generated QP
+(:class:`qpbench.backends.c_controller.CController`) evaluates the generated QP
 function of the tick's problem, solves it and classifies the answer.
 Without a C compiler (or the DAQP the tick links) it warns once and runs
 its :attr:`~CompiledBackend.fallback` backend's Python path instead: the
@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from qpbench.backends import c_controller
 from qpbench.backends import compiled_tick as ct
 from qpbench.backends import c_sources
 from qpbench.backends.base import Backend, StepResult, failed
@@ -51,7 +52,7 @@ class CompiledBackend(Backend):
                 f"backend {self.name!r}: DAQP settings {unknown} are not in the "
                 f"{self.flavour.name} tick's DAQP; known: {', '.join(self.flavour.settable)}"
             )
-        self._tick: ct.CController | None = None
+        self._tick: c_controller.CController | None = None
         self._built_for: Any = None  # the problem's QP evaluator the tick was built for
         self._source: Problem | None = None
         self._target: Problem | None = None
@@ -77,7 +78,7 @@ class CompiledBackend(Backend):
             target = self.tick_problem(problem)
             self._source, self._target = problem, target
         if self._built_for is not target.qp:
-            self._tick, self._built_for = ct.load_tick(target, self.flavour), target.qp
+            self._tick, self._built_for = c_controller.load_tick(target, self.flavour), target.qp
             if self._tick is not None:
                 self._tick.set("accuracy", self.accuracy)
                 for key, value in self.options.items():

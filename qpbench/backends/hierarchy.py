@@ -9,7 +9,7 @@ turn (in the least-squares sense) without increasing those above it; what
 freedom is left minimizes ``1/2 x^T H x + f^T x``.  Here
 
 - level 0 (hard): the joint box ``lo <= qdot <= hi`` (Omega, with the
-  acceleration bounds of :func:`qpbench.model.qp.acceleration_box`);
+  acceleration bounds of :func:`qpbench.model.bounds.acceleration_box`);
 - level 1: the RCM rows ``N^T J_rcm qdot = N^T v_rcm`` of (20), projected
   normal to the shaft (2 rows of full rank);
 - level 2: the tip rows ``J_T qdot = v_d`` of (20) (3 rows);
@@ -26,7 +26,7 @@ level's rows, ``|U (T qdot - v)| = |T qdot - v|``, and some orthogonal U
 gives rows of equal norm (Schur-Horn: the diagonal of ``U T T^T U^T`` can be
 made constant); with ``H`` a multiple of I, DAQP's normalization then scales
 every row of a level by the same factor, and its hierarchy minimizes the
-cascade's ``|w|``.  :func:`qpbench.model.qp.equal_norm_rows` builds that U from
+cascade's ``|w|``.  :func:`qpbench.model.rows.equal_norm_rows` builds that U from
 Givens rotations, in the CasADi graph (the ``hierarchy`` formulation, so the
 compiled tick has it too) and, compiled, for the tasks of any other
 formulation (:func:`levels_function`).
@@ -54,7 +54,8 @@ import numpy as np
 from qpbench.backends.base import Status, StepResult, failed
 from qpbench.model.codegen import FlatEvaluator, compile_function
 from qpbench.backends.persistent import check_options
-from qpbench.model.qp import HIERARCHY_EPS, N_RCM, N_TIP, hierarchy_rows
+from qpbench.model.qp import HIERARCHY_EPS, N_RCM, N_TIP
+from qpbench.model.rows import hierarchy_rows
 from qpbench.backends.presets import solver_options
 
 if TYPE_CHECKING:

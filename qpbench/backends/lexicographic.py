@@ -44,7 +44,7 @@ import qpsolvers
 from qpbench.backends.base import Status, StepResult, failed
 from qpbench.model.kinematics import grad_log_manipulability
 from qpbench.model.instance import Instance
-from qpbench.model.qp import acceleration_box
+from qpbench.model.bounds import acceleration_box
 
 if TYPE_CHECKING:
     from qpbench.backends.base import Backend
@@ -111,7 +111,7 @@ def task_box(
     """The joint box of the hierarchy's levels: the instance's, with the acceleration bounds added.
 
     The bounds ``|qdot - qdot_prev| <= qdd_max dt`` of the problem's robot
-    (:func:`qpbench.model.qp.acceleration_box`) are added where
+    (:func:`qpbench.model.bounds.acceleration_box`) are added where
     ``acceleration_bounds`` asks for them and the formulation's box has none
     (``projected``; ``soft`` and ``hierarchy`` have them already): a hierarchy
     that never holds still loses the trocar on the dynamic plant when its

@@ -25,14 +25,14 @@ Formulations (``docs/problem.md``):
     ``condensed`` with a slack on the tip rows (x = [qdot; s], weight
     ``w_tip``), by default joint acceleration bounds in the box, and the RCM
     rows' target limited to the RCM rates the box reaches
-    (:func:`qpbench.model.qp.reachable_rcm_target`): feasible at every state, so
+    (:func:`qpbench.model.bounds.reachable_rcm_target`): feasible at every state, so
     the robot never holds because the tip or the trocar is out of reach.
 ``hierarchy``
     the levels of the strict hierarchy RCM > tip > manipulability as one QP's data.
 ``vfi``
     ``soft``'s tip slack with the RCM a tolerance: the vector-field inequality
     dD/dt <= -eta (D - r^2) on D = |E_rcm|^2 (``[trocar] radius`` r, ``eta``;
-    :func:`qpbench.model.qp.vfi_row`), x = [qdot; s_tip; s], s >= 0 its slack.
+    :func:`qpbench.model.rows.vfi_row`), x = [qdot; s_tip; s], s >= 0 its slack.
 
 Every formulation can have the acceleration bounds
 ``|qdot - qdot_prev| <= qdd_max dt`` (``[limits] acceleration_bounds``).
@@ -59,7 +59,8 @@ from qpbench.model.instance import (
     SingularConfiguration,
 )
 from qpbench.model.kinematics import Kinematics
-from qpbench.model.qp import build_qp_function, merged_box, param_layout
+from qpbench.model.qp import build_qp_function, param_layout
+from qpbench.model.bounds import merged_box
 from qpbench.model.robots import Robot
 from qpbench.model.scenario import (
     ACCELERATION_BOUNDED,
@@ -207,8 +208,8 @@ class Problem:
     def box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Merged joint box Omega on qdot at ``q`` (the first nq entries of lb, ub).
 
-        :func:`qpbench.model.qp.merged_box` evaluated in numpy: the compiled graph's formula, the
-        same numbers.
+        :func:`qpbench.model.bounds.merged_box` evaluated in numpy: the compiled graph's
+        formula, the same numbers.
         """
         return merged_box(q, self.q_min, self.q_max, self.qd_max, self.weights["alpha"], xp=np)
 

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from qpbench.model.bounds import acceleration_box, merged_box, reachable_rate, reachable_rcm_target
 from qpbench.model.kinematics import Kinematics
+from qpbench.model.rows import hierarchy_rows, vfi_row
 from qpbench.model.trajectories import Trajectory
 
 N_TASK = 3  # n of the paper: Cartesian dimension
@@ -55,10 +56,6 @@ QP_OUTPUTS = (
 #: Inputs of the QP function, in order: the state, the previous command, the time, the scenario's
 #: constants.
 QP_INPUTS = ("q_state", "qdot_prev", "t", "params")
-#: Fraction of the inscribed radius of the reachable RCM rates that ``soft``'s RCM target may
-#: use (:func:`reachable_rcm_target`): strictly inside, so that the RCM rows and the box never
-#: meet in one point only.
-RCM_REACH_MARGIN = 0.9
 #: ``vfi``: the cost ``VFI_SLACK_WEIGHT / 2 s^2`` of the inequality's slack s and its column
 #: ``VFI_SLACK_SCALE`` in the row (:func:`_inequality_slack`): a pivot that certifies P positive
 #: definite beside w_tip = 1e7 (margin 5e-9 > 1e-9) and that casadi's DAQP solves as the daqp
@@ -146,132 +143,6 @@ def convexity_margin(P: ca.SX) -> ca.SX:
     D = ca.ldl(P)[0]
     scale = 1 + ca.mmax(ca.fabs(ca.diag(P)))
     return ca.mmin(D) / scale
-
-
-def merged_box(
-    q: Any, q_min: Any, q_max: Any, qd_max: Any, alpha: Any, xp: ModuleType = ca
-) -> tuple[Any, Any]:
-    """Joint box Omega (Section III-B).
-
-    ``max(-qd_max, alpha (q_min - q)) <= qdot <= min(qd_max, alpha (q_max - q))``.
-
-    Where q is beyond a limit by more than qd_max / alpha the two bounds
-    cross; the lower one is then lowered to the upper one, so that the box
-    only asks to move back inside.  ``xp`` is ``casadi`` (symbols, the
-    compiled graph) or ``numpy`` (arrays): one formula, the same numbers
-    (``fmin``/``fmax`` and IEEE arithmetic are exact in both).
-    """
-    hi = xp.fmin(qd_max, alpha * (q_max - q))
-    lo = xp.fmin(xp.fmax(-qd_max, alpha * (q_min - q)), hi)
-    return lo, hi
-
-
-def acceleration_box(
-    lo: Any, hi: Any, qdot_prev: Any, qdd_max: Any, dt: Any, xp: ModuleType = ca
-) -> tuple[Any, Any]:
-    """The joint box ``[lo, hi]`` intersected with the acceleration bounds.
-
-    The bounds: ``|qdot - qdot_prev| <= qdd_max dt``.
-
-    ``lo2 = min(max(qdot_prev - qdd_max dt, lo), hi)`` and
-    ``hi2 = max(min(qdot_prev + qdd_max dt, hi), lo)``: the intersection when
-    it is not empty; when it is (a previous command outside the box, e.g.
-    after the joint limits moved it), the point of ``[lo, hi]`` nearest to
-    the acceleration interval, so that the position and velocity limits keep
-    priority and the box never crosses.  With ``qdd_max = inf`` (bounds off)
-    it returns ``lo, hi`` exactly.
-    """
-    step = qdd_max * dt
-    lo2 = xp.fmin(xp.fmax(qdot_prev - step, lo), hi)
-    hi2 = xp.fmax(xp.fmin(qdot_prev + step, hi), lo)
-    return lo2, hi2
-
-
-def reachable_rcm_target(
-    Jr: Any, vr: Any, lo: Any, hi: Any, margin: float = RCM_REACH_MARGIN
-) -> Any:
-    """The RCM rows' target ``vr`` limited to RCM rates that a ``qdot`` of the box reaches.
-
-    The rates ``Jr qdot`` of the box ``lo <= qdot <= hi`` form the zonotope
-    ``Z = c + sum_i [-1, 1] g_i`` with centre ``c = Jr (lo + hi) / 2`` and
-    generators ``g_i = Jr[:, i] (hi_i - lo_i) / 2`` (2-vectors: the RCM rows
-    are projected normal to the shaft).  Its support function is
-    ``h(u) = u . c + sum_i |u . g_i|``.  On a centrally symmetric polygon the
-    least of ``h(u) - u . c`` over unit u -- the radius rho of the largest
-    disk about c inside Z -- is reached at an edge normal ``g_j^perp / |g_j|``,
-    so ``rho = min_j sum_i |g_j x g_i| / |g_j|`` over the nonzero generators
-    (0 when Z is a point or a segment).  The target is
-
-    - ``vr`` itself where ``|vr - c| <= margin rho``, bit for bit, so that
-      nothing changes where the RCM rows of (20) are reachable;
-    - else ``c + margin rho (vr - c) / |vr - c|``, the point of that disk
-      nearest to ``vr``.
-
-    So ``Jr qdot = target`` has a solution in the box at every state: the task
-    scaling of Flacco, De Luca and Khatib (IEEE T-RO 31(3), 2015) with the box
-    of the acceleration bounds.  Its residual against ``vr`` is
-    ``max(0, |vr - c| - margin rho)``, between the least one the box allows
-    (the first level of :mod:`qpbench.backends.lexicographic`) and that plus
-    ``R - margin rho``, R the largest ``|z - c|`` over Z.
-
-    ``Jr`` (2 x nq), ``vr`` (2), ``lo`` and ``hi`` (nq) are CasADi SX, or DM
-    to evaluate the same code numerically (``tests/test_soft.py``).
-    """
-    half, c = (hi - lo) / 2, Jr @ ((lo + hi) / 2)
-    G = Jr @ ca.diag(half)
-    norms = ca.sqrt(ca.sum1(G**2)).T
-    cross = ca.fabs(G[0, :].T @ G[1, :] - G[1, :].T @ G[0, :])  # (j, i): |g_j x g_i|
-    support = ca.sum2(cross) / ca.fmax(norms, _TINY) + (norms <= 0) * _HUGE  # g_j = 0: no edge
-    rho = ca.if_else(ca.mmax(norms) > 0, ca.mmin(support), 0)
-    d = vr - c
-    dist, reach = ca.norm_2(d), margin * rho
-    return ca.if_else(dist <= reach, vr, c + reach / ca.fmax(dist, _TINY) * d)
-
-
-#: Floor of the denominators of :func:`reachable_rcm_target` (no 0/0 in a branch not taken).
-_TINY = 1e-300
-#: A support value (m/s) above every real one, for the generators that are zero.
-_HUGE = 1e300
-
-
-def vfi_row(E_rcm: Any, J_rcm: Any, radius: Any, eta: Any) -> tuple[Any, Any]:
-    """The RCM as a vector-field inequality ``row qdot <= rate`` (Marinho et al., T-RO 2019).
-
-    ``|E_rcm|`` of (2) is the distance from the trocar point to the shaft
-    line, so ``D = |E_rcm|^2`` is the squared distance that Marinho, Adorno,
-    Harada and Mitsuishi ("Dynamic active constraints for surgical robots
-    using vector field inequalities", IEEE T-RO 35(5), 2019) constrain, with
-    the Jacobian ``J_D = 2 E_rcm^T J_rcm`` (``dD/dt = J_D qdot``, (4)).  Their
-    inequality for a safe zone ``D <= r^2``,
-
-        dD/dt <= -eta (D - r^2),
-
-    lets D approach r^2 no faster than exponentially with rate eta and pulls
-    it back at that rate from outside; divided by 2r, so that the row is in
-    m/s and of unit scale at the boundary (the same set of qdot):
-    ``row = E_rcm^T J_rcm / r``, ``rate = eta (r^2 - D) / (2 r)``.
-    ``E_rcm`` (3), ``J_rcm`` (3 x nq), ``radius`` r (m) and ``eta`` (1/s): SX.
-    """
-    D = ca.sumsqr(E_rcm)
-    return E_rcm.T @ J_rcm / radius, eta * (radius**2 - D) / (2 * radius)
-
-
-def reachable_rate(row: Any, rate: Any, lo: Any, hi: Any, margin: float = RCM_REACH_MARGIN) -> Any:
-    """``rate`` raised to what a ``qdot`` of the box reaches: ``row qdot <= rate`` always feasible.
-
-    Over the box ``lo <= qdot <= hi`` the rates ``row qdot`` fill the
-    interval ``c +- w`` with ``c = row (lo + hi) / 2`` and
-    ``w = |row| (hi - lo) / 2`` (the one-row case of
-    :func:`reachable_rcm_target`'s zonotope).  The bound is
-    ``max(rate, c - margin w)``: ``rate`` itself, bit for bit, where the box
-    reaches it with the same margin as ``soft``'s RCM target, else the
-    fastest approach of the trocar the box allows, a fraction ``margin`` of
-    the way from the centre's rate to the interval's end (the task scaling of
-    Flacco, De Luca and Khatib, IEEE T-RO 31(3), 2015).  SX or DM.
-    """
-    c = row @ ((lo + hi) / 2)
-    w = ca.fabs(row) @ ((hi - lo) / 2)
-    return ca.fmax(rate, c - margin * w)
 
 
 def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory) -> ca.Function:
@@ -430,68 +301,6 @@ def _inequality_slack(P: ca.SX, lin: ca.SX, A: ca.SX, lb: ca.SX, ub: ca.SX) -> t
     column[m - 1] = VFI_SLACK_SCALE
     P = ca.blockcat([[P, ca.SX(n, 1)], [ca.SX(1, n), ca.SX(VFI_SLACK_WEIGHT)]])
     return P, ca.vertcat(lin, 0), ca.horzcat(A, column), ca.vertcat(lb, 0), ca.vertcat(ub, ca.inf)
-
-
-def _rotate(T: Any, v: Any, i: int, j: int, angle: Any) -> tuple[Any, Any]:
-    """Rows i and j of ``T`` and entries of ``v`` turned by the Givens rotation of ``angle``."""
-    c, s = ca.cos(angle), ca.sin(angle)
-    Ti, Tj, vi, vj = T[i, :], T[j, :], v[i], v[j]
-    T[i, :], T[j, :] = c * Ti + s * Tj, c * Tj - s * Ti
-    v[i], v[j] = c * vi + s * vj, c * vj - s * vi
-    return T, v
-
-
-def _angle(T: Any, i: int, j: int, target: Any | None) -> Any:
-    """The rotation of rows i, j after which row i has squared norm ``target``.
-
-    ``target`` None: the two equal.
-
-    With ``a = |T_i|^2``, ``b = |T_j|^2``, ``g = T_i . T_j``, the rotated row i
-    has ``(a + b)/2 + (a - b)/2 cos 2t + g sin 2t``; equal norms need
-    ``tan 2t = -(a - b) / (2 g)``, a target ``m`` between a and b needs
-    ``R cos(2t - phi) = m - (a + b)/2`` with ``R = |((a - b)/2, g)|``.
-    """
-    a, b, g = ca.dot(T[i, :], T[i, :]), ca.dot(T[j, :], T[j, :]), ca.dot(T[i, :], T[j, :])
-    if target is None:
-        return 0.5 * ca.atan2(b - a, 2 * g)
-    half, radius = (a - b) / 2, ca.sqrt(((a - b) / 2) ** 2 + g**2)
-    ratio = ca.if_else(radius > 0, (target - (a + b) / 2) / ca.fmax(radius, 1e-300), 0)
-    return 0.5 * (ca.atan2(g, half) + ca.acos(ca.fmin(1, ca.fmax(-1, ratio))))
-
-
-def equal_norm_rows(T: Any, v: Any) -> tuple[Any, Any]:
-    """``(U T, U v)`` with U orthogonal and the rows of ``U T`` of equal norm.
-
-    1 to 3 rows; CasADi SX.
-
-    Givens rotations without branches (Schur-Horn): for two rows, one
-    rotation equalizes them; for three, rows 0 and 1 are equalized, then
-    rows 0 and 2 turned until row 0 has the mean squared norm (which lies
-    between theirs), then rows 1 and 2 equalized (their sum is twice the mean).
-    ``|U (T x - v)| = |T x - v|`` for every x: the level's least squares is unchanged.
-    """
-    k = T.shape[0]
-    if k == 1:
-        return T, v
-    if k not in (2, 3):
-        raise ValueError(f"equal_norm_rows: {k} rows; the hierarchy's levels have 1 to 3")
-    T, v = ca.SX(T), ca.SX(v)
-    T, v = _rotate(T, v, 0, 1, _angle(T, 0, 1, None))
-    if k == 3:
-        mean = ca.sumsqr(T) / 3
-        T, v = _rotate(T, v, 0, 2, _angle(T, 0, 2, mean))
-        T, v = _rotate(T, v, 1, 2, _angle(T, 1, 2, None))
-    return T, v
-
-
-def hierarchy_rows(J: Any, v_d: Any, Jr: Any, vr: Any) -> tuple[Any, Any]:
-    """The instance's rows ``[J_T; N^T J_rcm]`` and targets.
-
-    Each level's rows of equal norm (SX).
-    """
-    tip, v_tip = equal_norm_rows(J, v_d)
-    rcm, v_rcm = equal_norm_rows(Jr, vr)
-    return ca.vertcat(tip, rcm), ca.vertcat(v_tip, v_rcm)
 
 
 def build_residual_function(n: int, m: int) -> ca.Function:

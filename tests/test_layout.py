@@ -33,7 +33,6 @@ OVER_LIMIT = frozenset(
     {
         "qpbench/cli/__init__.py",
         "qpbench/cli/actions.py",
-        "qpbench/report/html.py",
         "qpbench/sim/harness.py",
     }
 )

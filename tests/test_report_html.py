@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from qpbench.report import claims
+from qpbench.report import claims, html_parts
 from qpbench.report import html as html_report
 from qpbench.cli import cli
 from qpbench.common import verdicts
@@ -116,7 +116,7 @@ def test_convergence_is_not_judged_on_a_start_on_the_path():
     started = [{**s, "start_tip_mm": 6.2, "start_rcm_mm": 3.5} for s in on_path]
     assert not claims.starts_on_path(started)  # the start errors decide where they are known
     assert claims.starts_on_path([{**s, "start_tip_mm": 0.4, "start_rcm_mm": 0.2} for s in on_path])
-    page = html_report.claims_html(on_path)
+    page = html_parts.claims_html(on_path)
     assert 'class="not-judged"' in page and "not judged <small>the runs start on the path" in page
     count = "VPRNN fastest convergence</b>: agree for 0 of 0 backends judged; not judged for 2"
     assert count in page
@@ -138,7 +138,7 @@ def test_one_vocabulary_for_verdicts_in_the_terminal_the_markdown_and_the_page()
         summary("old"),
     ]
     md = markdown_table(rows)
-    page = html_report.table_html(rows, html_report.compare_columns(rows), "summary")
+    page = html_parts.table_html(rows, html_report.compare_columns(rows), "summary")
     terminal = {r[0]: r for r in terminal_rows(rows)}
     good, bad, old = md.splitlines()[2:]
     assert good.endswith("| safe |") and bad.endswith("| UNSAFE |") and old.endswith("| - |")
@@ -224,7 +224,7 @@ def test_an_acceleration_beyond_the_limit_is_flagged_in_the_tables():
         summary("bounded", accel_max=11.0, accel_violations=0),
         summary("old", accel_max=216.0),
     ]
-    page = html_report.table_html(rows, html_report.compare_columns(rows), "summary")
+    page = html_parts.table_html(rows, html_report.compare_columns(rows), "summary")
     assert page.count("class=flag") == 1 and "216 &gt; limit</td>" in page and ">11</td>" in page
     md = markdown_table(rows)
     assert "| 216 > limit |" in md and "| 11 |" in md

@@ -6,7 +6,7 @@ and converges fastest.  Each grade is a :class:`Verdict`: agree, disagree or
 not judged (where ``docs/report.md`` says the numbers cannot decide: a
 crashed run, a missing metric, a start on the path for the convergence
 claim), a short reason and the numbers behind it.  The page shows them
-(:func:`qpbench.report.html.claims_html`) in the words of
+(:func:`qpbench.report.html_parts.claims_html`) in the words of
 :mod:`qpbench.common.verdicts`.
 """
 

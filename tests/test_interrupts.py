@@ -15,10 +15,9 @@ import gzip
 import io
 import json
 import os
-import shutil
+import shlex
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -27,9 +26,8 @@ import pytest
 
 from qpbench.experiments.runner import TIMING_KEYS
 
-SCRIPT = shutil.which(
-    "qpbench", path=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
-)
+from processes import command, finish, start
+
 BACKENDS = "nullspace,daqp-native,proxsuite-native,rnn-shared,vprnn,clarabel-native,osqp-native"
 COMPARE = [
     "compare",
@@ -49,29 +47,7 @@ COMPARE = [
 #: Series columns measured by the clock: they differ between any two runs.
 TIMED_COLUMNS = ("solve_us", "tick_us", "plant_us")
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(SCRIPT is None, reason="console script not installed"),
-]
-
-
-def start(args: list[str], cwd: Path) -> subprocess.Popen:
-    """The console script in a process group of its own.
-
-    So that a signal reaches it and its workers.
-    """
-    return subprocess.Popen(
-        [SCRIPT, *args],
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
-def finish(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([SCRIPT, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+pytestmark = pytest.mark.slow
 
 
 def wait_for(condition, timeout: float = 120.0, what: str = "") -> None:
@@ -238,3 +214,46 @@ def test_sigterm_stops_like_ctrl_c(tmp_path):
     assert process.returncode == 130, process.communicate()
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
     assert all(np.isfinite(json.loads(p.read_text())["tip_rms_mm"]) for p in run_files(out))
+
+
+def test_a_background_job_of_a_script_stops_on_ctrl_c_and_resumes(tmp_path):
+    """``qpbench compare ... &`` in a non-interactive shell inherits SIGINT ignored (issue 24).
+
+    The CLI restores it: SIGINT to the group stops the compare within 2 s, its
+    finished runs kept, and the same command resumes from them.
+    """
+    out = tmp_path / "background"
+    line = " ".join([shlex.quote(word) for word in command([*COMPARE, "--out", str(out)])])
+    shell = subprocess.Popen(
+        ["bash", "-c", f"{line} & echo $!; wait"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    pid = int(shell.stdout.readline())
+    with open(f"/proc/{pid}/status") as status:  # the precondition: the job ignores SIGINT
+        ignored = int(next(s for s in status if s.startswith("SigIgn:")).split()[1], 16)
+    assert ignored & (1 << (signal.SIGINT - 1)), "bash did not start the job with SIGINT ignored"
+    wait_for(lambda: len(run_files(out)) >= 1 or shell.poll() is not None, what="a finished run")
+    assert shell.poll() is None, shell.communicate()
+    sent = time.monotonic()
+    os.killpg(shell.pid, signal.SIGINT)
+    wait_for(lambda: not os.path.exists(f"/proc/{pid}") or _zombie(pid), 10, "the job to stop")
+    stopped = time.monotonic() - sent
+    shell.communicate(timeout=30)
+    assert stopped < 2.0, f"took {stopped:.2f} s to stop"
+    kept = run_files(out)
+    assert 1 <= len(kept) < len(BACKENDS.split(","))
+    resumed = finish([*COMPARE, "--out", str(out)], tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert resumed.stderr.count("finished earlier, kept") == len(kept)
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split(")")[-1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True

@@ -29,13 +29,7 @@ SKIPPED_FOLDERS = {"tests", "build", "dist", "__pycache__"}
 MAX_LINES = 400
 #: Modules over :data:`MAX_LINES` lines when the rule was introduced, to be split by their
 #: owners; an entry that is no longer over the limit must be removed (the test says so).
-OVER_LIMIT = frozenset(
-    {
-        "qpbench/cli/__init__.py",
-        "qpbench/cli/actions.py",
-        "qpbench/sim/harness.py",
-    }
-)
+OVER_LIMIT: frozenset[str] = frozenset()
 
 
 def package_modules() -> list[Path]:

@@ -11,13 +11,14 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+
+from processes import start
 
 import qpbench
 from qpbench.model import initial
@@ -307,27 +308,9 @@ def _setup(duration: float) -> runner.Setup:
 
 
 def _start_cli(out: Path, *args: str) -> subprocess.Popen:
-    command = [
-        sys.executable,
-        "-m",
-        "qpbench.cli",
-        "sweep",
-        PROBLEM,
-        "--seeds",
-        "4",
-        "--solvers",
-        ",".join(BACKENDS),
-        "--duration",
-        "1.0",
-        "--workers",
-        "2",
-        "--out",
-        str(out),
-        *args,
-    ]
-    return subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
-    )
+    command = ["sweep", PROBLEM, "--seeds", "4", "--solvers", ",".join(BACKENDS)]
+    command += ["--duration", "1.0", "--workers", "2", "--out", str(out), *args]
+    return start(command, out.parent)
 
 
 def _wait_for_tasks(process: subprocess.Popen, out: Path, count: int) -> None:

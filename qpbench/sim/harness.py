@@ -24,7 +24,6 @@ recorded series (``docs/harness.md`` defines every key).
 
 from __future__ import annotations
 
-import math
 import operator
 import time
 from collections.abc import Callable
@@ -39,35 +38,22 @@ from qpbench.backends.registry import backend as make_backend
 from qpbench.model.loading import load_problem
 from qpbench.model.problem import Problem
 from qpbench.sim.checks import StepChecker
-from qpbench.sim.metrics import STATUS_CODE, finite_mean, metrics, rcm_error_mm, tip_error_mm
+from qpbench.sim.metrics import STATUS_CODE, finite_mean, metrics
 from qpbench.sim.plant import Plant
 from qpbench.sim.plants import make_plant
+from qpbench.sim.series import (  # noqa: F401 (run_ticks, the limit and the keys: public here too)
+    MAX_SERIES_BYTES,
+    SERIES_KEYS,
+    Series,
+    fill_positions,
+    run_ticks,
+    series_dict,
+)
 
 #: A command beyond this multiple of a joint's velocity limit is refused (a failed step).
 COMMAND_LIMIT = 10.0
 #: Progress callbacks are called this many times per simulated run.
 _PROGRESS_CALLS = 100
-#: Keys of ``RunResult.series`` recorded by :func:`simulate`, in file order.
-#: Most memory the per-tick series of one run may take; a longer run is refused before it starts
-#: (about 3.7 million ticks, an hour at 1 kHz, for 7 joints; computing the summary and writing the
-#: series need about as much again).
-MAX_SERIES_BYTES = 2**30
-SERIES_KEYS = (
-    "t",
-    "q",
-    "qdot",
-    "qdot_cmd",
-    "tip",
-    "wrist",
-    "X_d",
-    "mu",
-    "solve_us",
-    "tick_us",
-    "plant_us",
-    "status",
-    "torque_saturated",
-    "primal_residual",
-)
 
 
 @dataclass
@@ -80,7 +66,7 @@ class RunResult:
         The metrics of ``docs/harness.md`` and the run's identification,
         plain JSON values (float, int, str or None).
     series : dict of ndarray
-        One row per control tick (see :class:`_Series`).
+        One row per control tick (see :class:`Series`).
     failures : list of (float, str)
         Time (s) and reason of every failed tick.
     """
@@ -88,50 +74,6 @@ class RunResult:
     summary: dict[str, Any]
     series: dict[str, np.ndarray]
     failures: list[tuple[float, str]] = field(default_factory=list)
-
-
-class _Series:
-    """Preallocated per-tick records of a run of ``n`` ticks of ``dt`` seconds.
-
-    ``t`` (s, ``k dt``); ``q``, ``qdot`` measured (rad, rad/s; views of one
-    ``state`` row ``[q; qdot]`` per tick, filled by one plant call) and
-    ``qdot_cmd`` applied (rad/s); ``tip``, ``wrist`` measured and ``X_d``
-    desired (m, filled after the loop); ``mu``; ``solve_us`` (the backend's
-    own clock), ``tick_us`` (instance build + solve), ``plant_us`` (the rest
-    of the tick: state read, checks, plant step, recording); ``status``
-    (codes of :data:`STATUS_NAMES`); ``torque_saturated`` (bool: the plant
-    clipped some joint torque at its effort limit in the tick,
-    ``Plant.saturated``); ``primal_residual`` (the harness's own check of the
-    applied step, :func:`qpbench.sim.checks.primal_residual`; NaN where the
-    tick was held or not checked).  ``mu`` and ``solve_us`` are NaN where the
-    instance could not be built.
-    """
-
-    def __init__(self, n: int, nq: int, dt: float) -> None:
-        self.t = np.arange(n) * dt  # bit for bit k * dt
-        self.state = np.zeros((n, 2 * nq))
-        self.q, self.qdot, self.qdot_cmd = self.state[:, :nq], self.state[:, nq:], np.zeros((n, nq))
-        self.tip, self.wrist, self.X_d = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        self.mu, self.solve_us = np.full(n, np.nan), np.full(n, np.nan)
-        self.tick_us, self.plant_us = np.zeros(n), np.zeros(n)
-        self.status = np.zeros(n, dtype=np.int8)
-        self.torque_saturated = np.zeros(n, dtype=bool)
-        self.primal_residual = np.full(n, np.nan)
-
-    @staticmethod
-    def bytes_per_tick(nq: int) -> int:
-        """Bytes that one tick of a run of ``nq`` joints allocates in the series.
-
-        Views not counted.
-        """
-        one = _Series(1, nq, 1.0)
-        return sum(
-            a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray) and a.base is None
-        )
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The series of :data:`SERIES_KEYS`, each a contiguous array."""
-        return {key: np.ascontiguousarray(getattr(self, key)) for key in SERIES_KEYS}
 
 
 def run(
@@ -209,7 +151,7 @@ def run(
             tolerance=getattr(backend, "accuracy", None) if verify else None,
         ),
     }
-    return RunResult(summary=summary, series=_series_dict(series, problem), failures=failures)
+    return RunResult(summary=summary, series=series_dict(series, problem), failures=failures)
 
 
 def baseline_mu_mean(
@@ -252,7 +194,7 @@ def simulate(
     n: int,
     progress: Callable[[float], None] | None = None,
     verify: bool = True,
-) -> tuple[_Series, list[tuple[float, str]]]:
+) -> tuple[Series, list[tuple[float, str]]]:
     """The closed loop itself: ``n`` ticks from rest at ``problem.q0``.
 
     A tick records q, qdot (one plant call: the true state), the command,
@@ -263,7 +205,7 @@ def simulate(
     ``tip``, ``wrist`` (:meth:`Plant.body_positions` of the recorded q) and
     ``X_d`` (``problem.target``) are filled after the loop.
     """
-    rec = _Series(n, problem.q0.size, problem.dt)
+    rec = Series(n, problem.q0.size, problem.dt)
     failures: list[tuple[float, str]] = []
     plant.reset(problem.q0)
     backend.reset(problem, problem.q0.copy())
@@ -312,7 +254,7 @@ def simulate(
         rec.plant_us[k] = (t3 - t2 + t1 - t0) * 1e-3
         t0 = t3
     checker.flush()
-    _positions(rec, problem, plant)
+    fill_positions(rec, problem, plant)
     if progress is not None:
         progress(1.0)
     return rec, failures
@@ -332,7 +274,7 @@ def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
     """
     commands = np.asarray(commands, dtype=float)
     n = commands.shape[0]
-    rec = _Series(n, problem.q0.size, problem.dt)
+    rec = Series(n, problem.q0.size, problem.dt)
     rec.qdot_cmd[:] = commands
     rec.tick_us[:] = np.nan  # no controller ran
     plant.reset(problem.q0)
@@ -340,7 +282,7 @@ def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
         plant.read_state(state)
         plant.apply(command)
         rec.torque_saturated[k] = plant.saturated
-    _positions(rec, problem, plant)
+    fill_positions(rec, problem, plant)
     summary = {
         "problem": problem.name,
         "backend": "replay",
@@ -351,13 +293,7 @@ def replay(problem: Problem, plant: Plant, commands: np.ndarray) -> RunResult:
         "ticks": n,
         **metrics(rec, problem, []),
     }
-    return RunResult(summary=summary, series=_series_dict(rec, problem))
-
-
-def _positions(rec: _Series, problem: Problem, plant: Plant) -> None:
-    """Fill ``tip``, ``wrist`` (the plant's bodies at the recorded q) and ``X_d`` of a record."""
-    rec.tip[:], rec.wrist[:] = plant.body_positions(rec.q)
-    rec.X_d[:] = problem.trajectory.sample(rec.t)
+    return RunResult(summary=summary, series=series_dict(rec, problem))
 
 
 def _solve(
@@ -433,45 +369,9 @@ def _resolve_problem(problem: str | Path | Problem, formulation: str | None, see
     return load_problem(problem, formulation=formulation, seed=seed)
 
 
-def run_ticks(problem: Problem, duration: float | None = None) -> int:
-    """Control ticks of a run of ``duration`` s, checked before anything is allocated.
-
-    ``duration`` defaults to the scenario's.
-
-    Raises ``ValueError`` naming the duration (the scenario file's key when
-    it is the scenario's) if it is not a finite number of at least one
-    control period, or if the run's per-tick series would take more than
-    :data:`MAX_SERIES_BYTES` (``_Series.bytes_per_tick`` per tick).
-    """
-    where = f"{problem.source}: duration" if duration is None else "duration"
-    duration = problem.duration if duration is None else duration
-    if not (isinstance(duration, (int, float, np.floating)) and math.isfinite(duration)):
-        raise ValueError(f"{where}: expected a finite number of seconds, got {duration!r}")
-    n = round(float(duration) / problem.dt)
-    if n < 1:
-        raise ValueError(
-            f"{where}: must be at least one control period ({problem.dt:g} s), got {duration!r}"
-        )
-    per_tick = _Series.bytes_per_tick(problem.q0.size)
-    if n * per_tick > MAX_SERIES_BYTES:
-        most = MAX_SERIES_BYTES // per_tick
-        raise ValueError(
-            f"{where}: {duration:g} s is {n:.3g} ticks of {problem.dt:g} s, whose series would "
-            f"take {n * per_tick / 2**30:.3g} GiB; the limit is {MAX_SERIES_BYTES / 2**30:g} GiB "
-            f"(qpbench.sim.harness.MAX_SERIES_BYTES), {most} ticks = {most * problem.dt:.0f} s here"
-        )
-    return n
-
-
 def _scaled(
     progress: Callable[[float], None] | None, start: float, span: float
 ) -> Callable[[float], None] | None:
     if progress is None:
         return None
     return lambda fraction: progress(start + span * fraction)
-
-
-def _series_dict(rec: _Series, problem: Problem) -> dict[str, np.ndarray]:
-    out = rec.arrays()
-    out["tip_error_mm"], out["rcm_error_mm"] = tip_error_mm(rec), rcm_error_mm(rec, problem)
-    return out

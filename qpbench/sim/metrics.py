@@ -26,7 +26,7 @@ from qpbench.model.problem import Problem
 from qpbench.sim.safety import SAFETY_KEYS, JointLimits, first_time, rcm_threshold, safety_metrics
 
 if TYPE_CHECKING:
-    from qpbench.sim.harness import _Series
+    from qpbench.sim.series import Series
 
 
 #: Codes of the ``status`` series.
@@ -93,7 +93,7 @@ def with_mu_gain(summary: dict[str, Any], baseline: float | None) -> dict[str, A
 
 
 def metrics(
-    rec: _Series,
+    rec: Series,
     problem: Problem,
     failures: list[tuple[float, str]],
     tip_threshold_mm: float = 1.0,
@@ -233,12 +233,12 @@ def check_metrics(
     }
 
 
-def tip_error_mm(rec: _Series) -> np.ndarray:
+def tip_error_mm(rec: Series) -> np.ndarray:
     """``|E_end| = |tip - X_d|`` per tick, in mm."""
     return 1e3 * np.linalg.norm(rec.tip - rec.X_d, axis=1)
 
 
-def rcm_error_mm(rec: _Series, problem: Problem) -> np.ndarray:
+def rcm_error_mm(rec: Series, problem: Problem) -> np.ndarray:
     """``|E_rcm|`` of (2) at the measured wrist and tip, per tick, in mm.
 
     :func:`qpbench.model.kinematics.rcm_cross` over d.

@@ -1,0 +1,345 @@
+"""The experiment commands' options: compare, stress, sweep, bench, perf.
+
+Parsing only: each body calls :mod:`qpbench.cli.experiment_actions`.
+:mod:`qpbench.cli` adds these commands to the ``qpbench`` group.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+
+from qpbench.cli import experiment_actions as actions
+from qpbench.cli.options import (
+    backend_options,
+    budget_option,
+    duration_option,
+    formulation_option,
+    plant_option,
+    scheduler_option,
+    seed_option,
+)
+from qpbench.experiments import stress
+from qpbench.experiments.floor import FloorSettings
+from qpbench.sim.stiff_plant import STIFF_KP
+
+
+@click.command()
+@click.argument("problem")
+@click.option(
+    "--solvers", default="all", show_default=True, help="Comma-separated backend names, or all."
+)
+@plant_option
+@formulation_option
+@duration_option
+@seed_option
+@backend_options
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Result folder (default: out/PROBLEM-FORMULATION).",
+)
+@click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
+@click.option(
+    "--mu-gain/--no-mu-gain",
+    default=True,
+    show_default=True,
+    help="Also run each backend with h0 = 0 to compute mu_gain_pct.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=os.cpu_count() or 1,
+    show_default="CPU count",
+    help="Runs in parallel processes (use 1 for the cleanest latency figures).",
+)
+@click.option(
+    "--series-every",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Store every N-th tick of the time series (metrics always use every tick).",
+)
+@scheduler_option
+@budget_option
+def compare(
+    problem: str,
+    solvers: str,
+    plant: str,
+    formulation: str | None,
+    duration: float | None,
+    seed: int,
+    preset: str,
+    assignments: tuple[str, ...],
+    out: Path | None,
+    rerun: bool,
+    mu_gain: bool,
+    jobs: int,
+    series_every: int,
+    scheduler: str | None,
+    budget_us: float | None,
+) -> None:
+    """Run every backend on PROBLEM; write tables, time series and plots into --out."""
+    actions.compare(
+        problem,
+        solvers,
+        plant,
+        formulation,
+        duration,
+        seed,
+        out,
+        rerun,
+        mu_gain,
+        jobs,
+        series_every,
+        preset,
+        assignments,
+        scheduler,
+        budget_us,
+    )
+
+
+@click.command("stress")
+@click.option(
+    "--solvers", default="all", show_default=True, help="Comma-separated backend names, or all."
+)
+@click.option(
+    "--scenarios",
+    default=",".join(stress.STRESS_SCENARIOS),
+    show_default=True,
+    help="Comma-separated scenarios of problems/ (or paths).",
+)
+@click.option(
+    "--formulations",
+    default=",".join(stress.STRESS_FORMULATIONS),
+    show_default=True,
+    help="Comma-separated formulations.",
+)
+@plant_option
+@duration_option
+@backend_options
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=Path("out/stress"),
+    show_default=True,
+    help=(
+        "Suite folder: one compare folder per scenario and formulation, and the side-by-side "
+        "report."
+    ),
+)
+@click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=os.cpu_count() or 1,
+    show_default="CPU count",
+    help="Runs in parallel processes.",
+)
+@click.option(
+    "--series-every",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Store every N-th tick of the time series.",
+)
+@click.option(
+    "--floor/--no-floor",
+    "with_floor",
+    default=True,
+    show_default=True,
+    help="Say whether each unsafe run is the controller's fault or the plant's "
+    "(kinematic and stiff counterfactual runs, docs/harness.md 'Plant floors').",
+)
+@click.option(
+    "--floor-stiffness",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=STIFF_KP,
+    show_default=True,
+    help="Joint stiffness (Nm/rad, every joint) of the stiff plant of the floors.",
+)
+@click.option(
+    "--floor-closed-loop",
+    is_flag=True,
+    help="Also run each unsafe run's controller in closed loop on the stiff plant.",
+)
+@scheduler_option
+def stress_suite(
+    solvers: str,
+    scenarios: str,
+    formulations: str,
+    plant: str,
+    duration: float | None,
+    preset: str,
+    assignments: tuple[str, ...],
+    out: Path,
+    rerun: bool,
+    jobs: int,
+    series_every: int,
+    with_floor: bool,
+    floor_stiffness: float,
+    floor_closed_loop: bool,
+    scheduler: str | None,
+) -> None:
+    """Compare backends on every stress scenario in every formulation.
+
+    Write stress.md and figures into --out.
+    """
+    floor_settings = None
+    if with_floor:
+        floor_settings = FloorSettings(floor_stiffness, closed_loop=floor_closed_loop)
+    actions.stress_suite(
+        solvers,
+        scenarios,
+        formulations,
+        plant,
+        duration,
+        preset,
+        assignments,
+        out,
+        rerun,
+        jobs,
+        series_every,
+        floor_settings,
+        scheduler,
+    )
+
+
+@click.command()
+@click.argument("problem")
+@click.option(
+    "--instances",
+    "n_instances",
+    type=click.IntRange(min=3),
+    default=200,
+    show_default=True,
+    help="States collected (each becomes one instance per formulation).",
+)
+@click.option(
+    "--solvers", default="all", show_default=True, help="Comma-separated QP backends, or all."
+)
+@click.option(
+    "--presets",
+    "--settings",
+    "presets",
+    default="default,low,mid,high",
+    show_default=True,
+    help="Accuracy presets, comma-separated (--settings: the name before 0.9).",
+)
+@click.option(
+    "--repeats",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Solves per timing (median).",
+)
+@seed_option
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Result folder (default: out/bench-PROBLEM).",
+)
+def bench(
+    problem: str,
+    n_instances: int,
+    solvers: str,
+    presets: str,
+    repeats: int,
+    seed: int,
+    out: Path | None,
+) -> None:
+    """Solve a test set of (22) instances with every QP backend, cold and warm."""
+    actions.bench(problem, n_instances, solvers, presets, repeats, seed, out)
+
+
+@click.command()
+@click.argument("problem")
+@click.option(
+    "--solvers", default="all", show_default=True, help="Comma-separated backends, or all."
+)
+@click.option(
+    "--ticks",
+    type=click.IntRange(min=10),
+    default=2000,
+    show_default=True,
+    help="Control ticks timed per backend.",
+)
+@formulation_option
+@backend_options
+@budget_option
+def perf(
+    problem: str,
+    solvers: str,
+    ticks: int,
+    formulation: str | None,
+    preset: str,
+    assignments: tuple[str, ...],
+    budget_us: float | None,
+) -> None:
+    """Per-tick time breakdown (model, solve, step, plant) against the naive qpsolvers path."""
+    actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us)
+
+
+@click.command()
+@click.argument("problem")
+@click.option("--seeds", type=int, required=True, help="Number of seeded starts (seeds 0 .. N-1).")
+@click.option("--solvers", required=True, help="Comma-separated backend names, or all.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Sweep folder (default: out/sweep-PROBLEM); a folder of the same sweep is resumed.",
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="Local worker processes, one thread each [default: CPU count].",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="Address of a running Dask scheduler (tcp://host:8786) instead.",
+)
+@duration_option
+@formulation_option
+@plant_option
+@backend_options
+def sweep(
+    problem: str,
+    seeds: int,
+    solvers: str,
+    out: Path | None,
+    workers: int | None,
+    scheduler: str | None,
+    duration: float | None,
+    formulation: str | None,
+    plant: str,
+    preset: str,
+    assignments: tuple[str, ...],
+) -> None:
+    """Run every backend from N seeded starts of PROBLEM on a Dask cluster.
+
+    Write sweep.csv and a report.
+    """
+    actions.sweep(
+        problem,
+        seeds,
+        solvers,
+        out or Path("out") / f"sweep-{Path(problem).stem}",
+        workers,
+        scheduler,
+        duration,
+        formulation,
+        plant,
+        preset,
+        assignments,
+    )
+
+
+#: The commands :mod:`qpbench.cli` adds to its group.
+COMMANDS = (compare, stress_suite, sweep, bench, perf)

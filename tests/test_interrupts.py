@@ -222,27 +222,20 @@ def test_a_background_job_of_a_script_stops_on_ctrl_c_and_resumes(tmp_path):
     The CLI restores it: SIGINT to the group stops the compare within 2 s, its
     finished runs kept, and the same command resumes from them.
     """
+    assert _ignores_sigint(_background_job("sleep 5")[1]), "bash leaves SIGINT to its jobs"
     out = tmp_path / "background"
     line = " ".join([shlex.quote(word) for word in command([*COMPARE, "--out", str(out)])])
-    shell = subprocess.Popen(
-        ["bash", "-c", f"{line} & echo $!; wait"],
-        cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    pid = int(shell.stdout.readline())
-    with open(f"/proc/{pid}/status") as status:  # the precondition: the job ignores SIGINT
-        ignored = int(next(s for s in status if s.startswith("SigIgn:")).split()[1], 16)
-    assert ignored & (1 << (signal.SIGINT - 1)), "bash did not start the job with SIGINT ignored"
-    wait_for(lambda: len(run_files(out)) >= 1 or shell.poll() is not None, what="a finished run")
-    assert shell.poll() is None, shell.communicate()
-    sent = time.monotonic()
-    os.killpg(shell.pid, signal.SIGINT)
-    wait_for(lambda: not os.path.exists(f"/proc/{pid}") or _zombie(pid), 10, "the job to stop")
-    stopped = time.monotonic() - sent
-    shell.communicate(timeout=30)
+    shell, pid = _background_job(line, tmp_path)
+    try:
+        wait_for(lambda: len(run_files(out)) >= 1 or shell.poll() is not None, what="a run")
+        assert shell.poll() is None, shell.communicate()
+        sent = time.monotonic()
+        os.killpg(shell.pid, signal.SIGINT)
+        wait_for(lambda: not os.path.exists(f"/proc/{pid}") or _zombie(pid), 10, "the job's end")
+        stopped = time.monotonic() - sent
+    finally:
+        os.killpg(shell.pid, signal.SIGKILL)  # whatever is left of the group
+        shell.communicate(timeout=30)
     assert stopped < 2.0, f"took {stopped:.2f} s to stop"
     kept = run_files(out)
     assert 1 <= len(kept) < len(BACKENDS.split(","))
@@ -257,3 +250,28 @@ def _zombie(pid: int) -> bool:
             return stat.read().split(")")[-1].split()[0] == "Z"
     except FileNotFoundError:
         return True
+
+
+def _background_job(line: str, cwd: Path | None = None) -> tuple[subprocess.Popen, int]:
+    """``LINE &`` in a non-interactive bash (its own session): the shell and the job's pid."""
+    shell = subprocess.Popen(
+        ["bash", "-c", f"{line} & echo $!; wait"],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    return shell, int(shell.stdout.readline())
+
+
+def _ignores_sigint(pid: int) -> bool:
+    """Whether ``pid`` comes to ignore SIGINT within 1 s (bash sets it just after the fork)."""
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        with open(f"/proc/{pid}/status") as status:
+            ignored = int(next(s for s in status if s.startswith("SigIgn:")).split()[1], 16)
+        if ignored & (1 << (signal.SIGINT - 1)):
+            return True
+        time.sleep(0.01)
+    return False

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import io
 import json
@@ -234,7 +235,8 @@ def test_a_background_job_of_a_script_stops_on_ctrl_c_and_resumes(tmp_path):
         wait_for(lambda: not os.path.exists(f"/proc/{pid}") or _zombie(pid), 10, "the job's end")
         stopped = time.monotonic() - sent
     finally:
-        os.killpg(shell.pid, signal.SIGKILL)  # whatever is left of the group
+        with contextlib.suppress(ProcessLookupError):  # whatever is left of the group
+            os.killpg(shell.pid, signal.SIGKILL)
         shell.communicate(timeout=30)
     assert stopped < 2.0, f"took {stopped:.2f} s to stop"
     kept = run_files(out)

@@ -58,13 +58,11 @@ class DaqpHqpCompiled(CompiledBackend):
     fallback: ClassVar[str] = "daqp-hqp"
     inequality_refusal: ClassVar[str] = "the hierarchy's levels are the equality tasks of (20)"
     defaults: ClassVar[dict[str, Any]] = {"options": None, "acceleration_bounds": True}
+    tuned = hierarchy.DAQP_TUNED
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        hierarchy.daqp_options(
-            self.name, preset, self.settings
-        )  # checks the settings as daqp-hqp does
-        self.options = {**hierarchy.DAQP_TUNED, **self.options}
+        hierarchy.daqp_options(self.name, preset, self.settings)  # checks them as daqp-hqp does
 
     def tick_problem(self, problem: "Problem") -> "Problem":
         """``problem``'s ``hierarchy`` formulation.

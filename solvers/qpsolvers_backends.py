@@ -38,7 +38,7 @@ from qpbench.backends.solution import (
     step_result,
 )
 from qpbench.common.timing import Timer
-from qpbench.backends.presets import default_accuracy, solver_options
+from qpbench.backends.presets import default_accuracy, merged_options
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -68,7 +68,7 @@ class QpsolversBackend(Backend):
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        self.options = {**solver_options(self.solver, preset), **(self.settings["options"] or {})}
+        self.options = merged_options(self.name, self.solver, preset, self.settings["options"])
         self._x: np.ndarray | None = None
         self._residuals = Residuals()
 

@@ -197,7 +197,7 @@ class RNN(neural.NeuralBackend):
         if self.settings["weights"] == "table1":
             self._table1 = replace(problem, weights=table1_weights(problem.weights))
         if self.settings["integrator"] == "euler":
-            shape = problem.qp.spans["A"][2]
+            shape = problem.evaluator.spans["A"][2]
             assert shape is not None  # A is a matrix
             m, n = shape
             self._compiled_euler(n, m)

@@ -217,7 +217,7 @@ def limit_cases(base: qpbench.Problem, states: list, count: int) -> list[tuple]:
     for q, t in states:
         problem = limit_ahead(base, q, reference(condensed.instance(q, t))[0])
         solved = reference(
-            replace(problem, formulation="condensed", qp=condensed.qp).instance(q, t)
+            replace(problem, formulation="condensed", evaluator=condensed.evaluator).instance(q, t)
         )
         if solved is not None and solved[1] > 0:
             found.append(("limit", problem, q, t))
@@ -232,7 +232,9 @@ def suite_problem(problem: qpbench.Problem, formulation: str, evaluator) -> qpbe
     """``problem`` in ``formulation`` with its compiled ``evaluator``; ``vfi`` without its
     acceleration bounds (the box of the formulations of (22))."""
     bounds = False if formulation == "vfi" else problem.acceleration_bounds
-    return replace(problem, formulation=formulation, qp=evaluator, acceleration_bounds=bounds)
+    return replace(
+        problem, formulation=formulation, evaluator=evaluator, acceleration_bounds=bounds
+    )
 
 
 @lru_cache(maxsize=1)
@@ -251,7 +253,7 @@ def build_cases() -> dict[str, list[Case]]:
     variants += [("fast", far_target(base, rng, FAR), q, t) for q, t in states[:N_FAST]]
     cases: dict[str, list[Case]] = {}
     for formulation in SUITE:
-        evaluator = base.with_formulation(formulation).qp
+        evaluator = base.with_formulation(formulation).evaluator
         cases[formulation] = []
         for label, problem, q, t in variants:
             problem = suite_problem(problem, formulation, evaluator)
@@ -540,7 +542,7 @@ def build_trajectories() -> dict[str, list[list[Case]]]:
     runs: dict[str, list[list[Case]]] = {f: [] for f in SUITE}
     for start in (on, limit):
         q, t = start.inst.q_state, start.inst.t
-        evaluators = {f: start.problem.with_formulation(f).qp for f in SUITE}
+        evaluators = {f: start.problem.with_formulation(f).evaluator for f in SUITE}
         run: dict[str, list[Case]] = {f: [] for f in SUITE}
         for _ in range(N_TICKS):
             for formulation, evaluator in evaluators.items():

@@ -362,7 +362,7 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
 
     In another order, or without ``qdot_prev``, the same ticks.
     """
-    f = sinusoid.qp.function
+    f = sinusoid.evaluator.function
     assert ct._inputs(f) == {"q_state": 0, "qdot_prev": 1, "t": 2, "params": 3}
     q, qdot_prev, t, params = f.sx_in()
     outputs = f.call([q, qdot_prev, t, params])
@@ -386,7 +386,7 @@ def test_the_generator_reads_the_inputs_by_name(sinusoid):
     ticks = {}
     for function in (reordered, without):
         stub = SimpleNamespace(
-            qp=SimpleNamespace(function=function),
+            evaluator=SimpleNamespace(function=function),
             name="stub",
             formulation="projected",
             q0=sinusoid.q0,

@@ -324,8 +324,8 @@ def test_compiled_and_sx_evaluation_agree(monkeypatch, problems_by_formulation):
     for formulation, compiled in problems_by_formulation.items():
         interpreted = compiled.with_formulation(formulation)
         assert (
-            type(interpreted.qp).__name__ == "SXFunction"
-            and type(compiled.qp).__name__ == "CompiledFunction"
+            type(interpreted.evaluator).__name__ == "SXFunction"
+            and type(compiled.evaluator).__name__ == "CompiledFunction"
         )
         q = compiled.q0 + 0.02
         a, b = compiled.instance(q, 0.4), interpreted.instance(q, 0.4)

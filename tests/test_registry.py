@@ -456,3 +456,25 @@ def test_sweep_takes_and_records_the_backend_settings(tmp_path):
         sweep.resolve_backends(["osqp-native"], "default", {"options": {"max_itr": 5}})
     record = runner.execute(setup, runner.Task("osqp-native", 0)).record
     assert "error" not in record and record["backend"] == "osqp-native"
+
+
+def test_every_backend_merges_native_options_by_one_rule():
+    """``presets.merged_options``: tuned < preset < the user's; a non-table named by backend."""
+    from qpbench.backends.hierarchy import DAQP_TUNED
+    from qpbench.backends.presets import merged_options, solver_options
+    from qpbench.backends.registry import backend
+
+    high = solver_options("daqp", "high")
+    key = next(iter(high))  # a tolerance the preset sets
+    tuned = {"rho_soft": 1.0, key: 1.0}
+    assert merged_options("b", "daqp", "high", None, tuned) == {"rho_soft": 1.0, **high}
+    mine = merged_options("b", "daqp", "high", {key: 0.5, "iter_limit": 9}, tuned)
+    assert mine == {"rho_soft": 1.0, **high, key: 0.5, "iter_limit": 9}
+    with pytest.raises(ValueError, match="backend 'b': setting options must be a table"):
+        merged_options("b", "daqp", "default", 3)
+    for name in ("daqp-native", "daqp-compiled", "daqp-hqp", "daqp-hqp-compiled", "qpsolvers:daqp"):
+        made = backend(name, preset="high", options={"iter_limit": 77})
+        tuned = DAQP_TUNED if "hqp" in name else {}
+        assert made.options == {**tuned, **high, "iter_limit": 77}, name
+        with pytest.raises(ValueError, match=f"backend '{name}': setting options must be"):
+            backend(name, options=[1])

@@ -35,7 +35,7 @@ class CController:
     def __init__(self, library: Path, problem: "Problem", flavour: Flavour = QP_TICK) -> None:
         self.lib = ctypes.CDLL(str(library))
         self.flavour = flavour
-        qp = problem.qp.function
+        qp = problem.evaluator.function
         self.nq, self.n, self.m = (
             qp.nnz_in(qp.index_in("q_state")),
             qp.size1_out(qp.index_out("P")),

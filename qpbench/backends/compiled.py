@@ -14,6 +14,8 @@ becomes a :class:`~qpbench.backends.base.StepResult` (:meth:`_solved`,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -23,7 +25,7 @@ from qpbench.backends import compiled_tick as ct
 from qpbench.backends import c_sources
 from qpbench.backends.base import Backend, StepResult, failed
 from qpbench.backends.registry import backend as make_backend
-from qpbench.backends.presets import default_accuracy, solver_options
+from qpbench.backends.presets import default_accuracy, merged_options
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -42,10 +44,14 @@ class CompiledBackend(Backend):
     flavour: ClassVar[c_sources.Flavour] = c_sources.QP_TICK
     #: The backend whose Python path runs where the tick cannot be compiled.
     fallback: ClassVar[str] = ""
+    #: The backend's own DAQP settings under the preset's and the user's (:func:`merged_options`).
+    tuned: ClassVar[Mapping[str, Any]] = MappingProxyType({})
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        self.options = {**solver_options(self.solver, preset), **(self.settings["options"] or {})}
+        self.options = merged_options(
+            self.name, self.solver, preset, self.settings["options"], self.tuned
+        )
         unknown = sorted(set(self.options) - set(self.flavour.settable))
         if unknown:
             raise ValueError(
@@ -77,8 +83,11 @@ class CompiledBackend(Backend):
         if self._source is not problem or target is None:  # target is None only before _source
             target = self.tick_problem(problem)
             self._source, self._target = problem, target
-        if self._built_for is not target.qp:
-            self._tick, self._built_for = c_controller.load_tick(target, self.flavour), target.qp
+        if self._built_for is not target.evaluator:
+            self._tick, self._built_for = (
+                c_controller.load_tick(target, self.flavour),
+                target.evaluator,
+            )
             if self._tick is not None:
                 self._tick.set("accuracy", self.accuracy)
                 for key, value in self.options.items():

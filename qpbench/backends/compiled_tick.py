@@ -147,12 +147,12 @@ def generate(
     """The generated sources of ``problem``'s tick, by file name.
 
     ``qpbench_casadi.c``/``.h``: CasADi's code of the problem's QP function
-    (``problem.qp.function``) and of the residual function; ``qpbench_model.h``:
+    (``problem.evaluator.function``) and of the residual function; ``qpbench_model.h``:
     sizes and names.  With ``bake``, the problem's constants (``params``) and
     ``accuracy`` are compiled in as defaults (an export); otherwise they are
     set at run time and the sources depend on the formulation only.
     """
-    qp = problem.qp.function
+    qp = problem.evaluator.function
     n, m = qp.size1_out(qp.index_out("P")), qp.size1_out(qp.index_out("A"))
     residuals = densified(packed_residual_function(n, m))
     generator = ca.CodeGenerator("qpbench_casadi.c", {"with_header": True})
@@ -184,7 +184,7 @@ def model_header(
     problem: "Problem", residuals: ca.Function, bake: bool, accuracy: float | None
 ) -> str:
     """``qpbench_model.h``: sizes, the QP function's inputs and outputs by name, status table."""
-    qp = problem.qp.function
+    qp = problem.evaluator.function
     n, m = qp.size1_out(qp.index_out("P")), qp.size1_out(qp.index_out("A"))
     inputs = _inputs(qp)
     failures = " || ".join(f"(flag) == {flag}" for flag in failure_flags()) or "0"
@@ -234,13 +234,13 @@ def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
 
     Keyed by the hash of every source and of the DAQP it links; compiled
     atomically (:func:`qpbench.model.codegen.build_library`).  The path is kept on
-    the problem's QP evaluator (``problem.qp.tick_libraries``), so that later
+    the problem's QP evaluator (``problem.evaluator.tick_libraries``), so that later
     backends of the same problem skip the code generation.  Without a
     compiler, without the DAQP the flavour links, or if compiling fails, it
     warns (as :mod:`qpbench.model.codegen` does) and returns None: the caller falls
     back to the Python path.
     """
-    known = getattr(problem.qp, "tick_libraries", {}).get(flavour.name)
+    known = getattr(problem.evaluator, "tick_libraries", {}).get(flavour.name)
     if known is not None and known.exists():
         return known
     try:
@@ -255,12 +255,12 @@ def build(problem: "Problem", flavour: Flavour = QP_TICK) -> Path | None:
     digest = hashlib.sha256(
         repr((sorted(sources.items()), daqp.flags, daqp.identity)).encode()
     ).hexdigest()[:16]
-    library = cache_dir() / f"tick_{flavour.name}_{problem.qp.function.name()}_{digest}.so"
+    library = cache_dir() / f"tick_{flavour.name}_{problem.evaluator.function.name()}_{digest}.so"
     if not library.exists() and not _compiled(sources, library, daqp):
         return None
-    if not hasattr(problem.qp, "tick_libraries"):
-        problem.qp.tick_libraries = {}
-    problem.qp.tick_libraries[flavour.name] = library
+    if not hasattr(problem.evaluator, "tick_libraries"):
+        problem.evaluator.tick_libraries = {}
+    problem.evaluator.tick_libraries[flavour.name] = library
     return library
 
 

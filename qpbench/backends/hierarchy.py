@@ -56,7 +56,7 @@ from qpbench.model.codegen import FlatEvaluator, compile_function
 from qpbench.backends.persistent import check_options
 from qpbench.model.qp import HIERARCHY_EPS, N_RCM, N_TIP
 from qpbench.model.rows import hierarchy_rows
-from qpbench.backends.presets import solver_options
+from qpbench.backends.presets import merged_options
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -111,17 +111,12 @@ def daqp_options(name: str, preset: str, settings: Mapping[str, Any]) -> dict[st
 
     ``DAQP_TUNED``, then the preset's, then ``options``.
     """
-    given = settings["options"] or {}
-    if not isinstance(given, Mapping):
-        raise ValueError(
-            f"backend {name!r}: setting options must be a table of DAQP settings, got {given!r}"
-        )
     if not isinstance(settings["acceleration_bounds"], bool):
         raise ValueError(
             f"backend {name!r}: setting acceleration_bounds must be true or false, "
             f"got {settings['acceleration_bounds']!r}"
         )
-    options = {**DAQP_TUNED, **solver_options("daqp", preset), **given}
+    options = merged_options(name, "daqp", preset, settings["options"], DAQP_TUNED)
     check_options(name, options, daqp.Model().settings)
     return options
 

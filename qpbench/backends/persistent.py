@@ -10,7 +10,7 @@ import numpy as np
 from qpbench.backends.base import Backend, StepResult, failed
 from qpbench.backends.solution import Residuals, SolverOutput, check_instance, step_result
 from qpbench.common.timing import Timer
-from qpbench.backends.presets import solver_options
+from qpbench.backends.presets import merged_options
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -35,13 +35,7 @@ class PersistentBackend(Backend):
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        given = self.settings["options"] or {}
-        if not isinstance(given, Mapping):
-            raise ValueError(
-                f"backend {self.name!r}: setting options must be a table of solver options, got "
-                f"{given!r}"
-            )
-        self.options = {**solver_options(self.solver, preset), **given}
+        self.options = merged_options(self.name, self.solver, preset, self.settings["options"])
         check_options(self.name, self.options, self.solver_settings())
         self._layout: tuple | None = None
         self._residuals = Residuals()

@@ -88,3 +88,28 @@ def solver_options(solver: str, preset: str) -> dict[str, Any]:
         )
     keywords = TOLERANCES[solver]
     return {**{k: eps for k in keywords.abs}, **{k: 0.0 for k in keywords.rel}, **keywords.extra}
+
+
+def merged_options(
+    backend: str,
+    solver: str,
+    preset: str,
+    given: Any,
+    tuned: Mapping[str, Any] = MappingProxyType({}),
+) -> dict[str, Any]:
+    """A backend's native solver options: ``tuned``, then ``preset``'s, then the user's.
+
+    ``tuned`` is the backend's own choice (e.g. ``hierarchy.DAQP_TUNED``), the
+    preset's keywords come from :func:`solver_options`, ``given`` is the
+    backend's ``options`` setting (None or a table), which wins. The one merge
+    rule of every backend with native options.
+
+    Raises ``ValueError`` naming the backend if ``given`` is not a table.
+    """
+    given = {} if given is None else given
+    if not isinstance(given, Mapping):
+        raise ValueError(
+            f"backend {backend!r}: setting options must be a table of {solver} options, "
+            f"got {given!r}"
+        )
+    return {**tuned, **solver_options(solver, preset), **given}

@@ -117,7 +117,7 @@ def load_nominal(name_or_path: str | Path, formulation: str | None = None) -> Pr
         qdd_max=qdd_max,
         acceleration_bounds=s["limits"].get("acceleration_bounds"),
         file_sections=s,
-        qp=qp_evaluator(kin, formulation, trajectory),
+        evaluator=qp_evaluator(kin, formulation, trajectory),
     )
 
 

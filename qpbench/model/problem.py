@@ -97,7 +97,9 @@ class Problem:
     qdd_max: np.ndarray
     acceleration_bounds: bool | None
     file_sections: dict[str, dict[str, Any]] = field(repr=False)
-    qp: FlatEvaluator = field(repr=False)
+    #: The compiled evaluator of the QP's data at a state (:func:`qpbench.model.qp.qp_evaluator`);
+    #: ``qp`` until 0.x, kept as a deprecated alias (issue 22: it is no QP).
+    evaluator: FlatEvaluator = field(repr=False)
     #: The seed of the initial state (:func:`qpbench.model.initial.apply`; 0 for the nominal
     #: problem).
     seed: int = 0
@@ -157,7 +159,7 @@ class Problem:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sections", Sections.of(self.file_sections))
-        if self.qp.key != qp_key(
+        if self.evaluator.key != qp_key(
             self.formulation, self.trajectory
         ):  # e.g. replace() with another trajectory type
             object.__setattr__(
@@ -181,7 +183,7 @@ class Problem:
         params = param_layout(self.nq, trajectory.size).pack(values)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "_no_command", np.zeros(self.nq))
-        spans = self.qp.spans
+        spans = self.evaluator.spans
         object.__setattr__(
             self, "_spans", {name: spans[output] for name, output in ARRAY_OUTPUTS.items()}
         )
@@ -190,11 +192,21 @@ class Problem:
         object.__setattr__(self, "_data_stop", spans["ub"][1])  # P, q, A, b, lb, ub come first
         # Which bounds are finite depends on the limits only, not on the state: one layout per
         # problem.
-        flat = self.qp(self.q0, self._no_command, 0.0, params)
+        flat = self.evaluator(self.q0, self._no_command, 0.0, params)
         lb, ub = (flat[spans[k][0] : spans[k][1]] for k in ("lb", "ub"))
         object.__setattr__(
-            self, "_layout", Layout.of(lb, ub, self.qp.structure["P"], self.qp.structure["A"])
+            self,
+            "_layout",
+            Layout.of(lb, ub, self.evaluator.structure["P"], self.evaluator.structure["A"]),
         )
+
+    @property
+    def qp(self) -> FlatEvaluator:
+        """Deprecated name of :attr:`evaluator` (the compiled evaluator, not a QP)."""
+        warnings.warn(
+            "Problem.qp is deprecated: use Problem.evaluator", DeprecationWarning, stacklevel=2
+        )
+        return self.evaluator
 
     def with_formulation(self, formulation: str) -> "Problem":
         """The same scenario in another formulation."""
@@ -202,7 +214,7 @@ class Problem:
         return replace(
             self,
             formulation=formulation,
-            qp=qp_evaluator(self.kinematics, formulation, self.trajectory),
+            evaluator=qp_evaluator(self.kinematics, formulation, self.trajectory),
         )
 
     def box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +236,7 @@ class Problem:
         if q.shape != (self.nq,):
             raise ValueError(f"q must be {self.nq} finite joint angles, got {q!r}")
         prev = self._no_command if qdot_prev is None else qdot_prev
-        flat = self.qp(q, prev, t, self.params).copy()
+        flat = self.evaluator(q, prev, t, self.params).copy()
         checksum, convexity = flat[self._check_index[0]], flat[self._check_index[1]]
         finite = math.isfinite(checksum)
         if not finite:  # a non-finite q or t makes every output so

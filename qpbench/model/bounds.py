@@ -85,7 +85,7 @@ def reachable_rcm_target(
     ``R - margin rho``, R the largest ``|z - c|`` over Z.
 
     ``Jr`` (2 x nq), ``vr`` (2), ``lo`` and ``hi`` (nq) are CasADi SX, or DM
-    to evaluate the same code numerically (``tests/test_soft.py``).
+    to evaluate the same code numerically (``tests/integration/test_soft.py``).
     """
     half, c = (hi - lo) / 2, Jr @ ((lo + hi) / 2)
     G = Jr @ ca.diag(half)

@@ -99,7 +99,7 @@ class StiffPlant(MujocoPlant):
     acts as on the dynamic plant.  ``saturated`` says whether any inner
     step clipped a torque.  With the Table I gains instead of the stiff
     ones, this plant reproduces the dynamic plant's RCM maxima to 0.5 %
-    (``tests/test_floor.py``): what changes the result is the gains, not
+    (``tests/integration/test_floor.py``): what changes the result is the gains, not
     the rate.
     """
 

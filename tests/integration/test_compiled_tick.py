@@ -184,7 +184,7 @@ def test_soft_s_status_differences_are_the_duality_gap_of_casadi_s_daqp(off_troc
 
 @pytest.mark.parametrize("nq", [6, 8])
 def test_other_arms_give_the_same_commands(tmp_path, nq):
-    """The 6- and 8-joint arms of tests/test_arms.py.
+    """The 6- and 8-joint arms of tests/integration/test_arms.py.
 
     Sizes from the model, the same commands as daqp-native.
     """

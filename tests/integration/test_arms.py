@@ -14,7 +14,7 @@ import pytest
 import qpbench
 from qpbench.model.paths import problems_dir
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 Q0 = [0.3, -0.25, -0.3, 1.45, 0.2, -1.3, 0.0]
 GAINS = {
     "kp": [80.0, 120.0, 60.0, 30.0, 20.0, 10.0, 10.0],

@@ -19,7 +19,7 @@ from qpbench.report import figures as plots
 from qpbench.report import performance_figures as performance
 from qpbench.report.tables import TABLE_COLUMNS, markdown_table
 
-RESULTS = Path(__file__).resolve().parents[1] / "results"
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
 def series(n=200, scale=1.0, solve=None, status=None):

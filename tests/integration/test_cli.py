@@ -554,7 +554,7 @@ def copy_files(source, target, patterns):
 def test_report_rerenders_bench_sweep_and_stress_folders_from_what_they_store(tmp_path):
     """No run again: a bench from bench.csv (today's statistics), a sweep from sweep.csv, a
     stress suite from its compare folders' summaries."""
-    results = Path(__file__).resolve().parents[1] / "results"
+    results = Path(__file__).resolve().parents[2] / "results"
     bench = copy_files(results / "bench-sinusoid", tmp_path / "bench", ["*.csv", "*.json"])
     assert invoke("report", str(bench)).exit_code == 0
     aggregate = json.loads((bench / "aggregate.json").read_text())

@@ -4,8 +4,8 @@ The row of ``dD/dt <= -eta (D - r^2)``, D = |E_rcm|^2, against finite difference
 against Pinocchio's kinematics; its rate limited to what the box reaches; the closed loop from
 starts outside the radius (the ``random_start`` distribution) and along the nominal sinusoid;
 the scenario keys; the backends that refuse it.  The tolerance suite covers it in
-``tests/test_backends_qp.py``, the compiled tick and the exported controller in
-``tests/test_compiled_tick.py``.
+``tests/integration/test_backends_qp.py``, the compiled tick and the exported controller in
+``tests/integration/test_compiled_tick.py``.
 """
 
 from __future__ import annotations

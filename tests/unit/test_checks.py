@@ -14,7 +14,7 @@ from qpbench.sim.checks import primal_residual
 from qpbench.sim.harness import run
 from qpbench.sim.metrics import CHECK_KEYS, deadline_metrics, longest_run
 from qpbench.sim.safety import warnings_of
-from test_harness import ExactQP
+from oracles import ExactQP
 
 SHORT = 0.05  # s: 50 ticks
 

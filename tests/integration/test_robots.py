@@ -38,7 +38,7 @@ from qpbench.problems.robots.urdf import (
 )
 
 ROBOTS = problems_dir() / "robots"
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 #: name -> (URDF, generator script, generate() keyword arguments)
 ARMS = {
     "lwr4": (ROBOTS / "lwr4_tool.urdf", "generate_lwr4_urdf.py", {}),
@@ -169,7 +169,9 @@ def _rcm_jacobian(
     return (_skew(b) @ J_wrist + _skew(a) @ (J_tip - J_wrist)) / d
 
 
-@pytest.mark.parametrize("name", [n for n in ARMS if n != "lwr4"])  # lwr4: tests/test_kinematics.py
+@pytest.mark.parametrize(
+    "name", [n for n in ARMS if n != "lwr4"]
+)  # lwr4: tests/unit/test_kinematics.py
 def test_committed_urdf_is_what_the_generator_writes(name):
     urdf, script, kwargs = ARMS[name]
     assert _generator(script).generate(**kwargs) == urdf.read_text()

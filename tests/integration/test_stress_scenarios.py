@@ -339,7 +339,7 @@ def test_every_stress_scenario_runs_in_closed_loop():
 
 def test_the_effects_are_documented():
     text = (
-        Path(__file__).parent.parent / "docs" / "scenarios.md"
+        Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
     ).read_text()  # a checkout's docs (not installed)
     for key in (
         "step_force",

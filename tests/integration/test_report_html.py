@@ -5,7 +5,7 @@ The browser test needs Debian's ``chromium`` and ``chromium-driver`` and the
 ``QPBENCH_REQUIRE_BROWSER=1`` (set by ``.ci/run``), which makes it fail.
 
 Run as a script, this module takes a screenshot of a report:
-``python tests/test_report_html.py DIR/report.html docs/report.png``.
+``python tests/integration/test_report_html.py DIR/report.html docs/report.png``.
 """
 
 from __future__ import annotations
@@ -356,5 +356,5 @@ def screenshot(report: Path, png: Path, width: int = 1280, height: int = 1700) -
             driver.quit()
 
 
-if __name__ == "__main__":  # python tests/test_report_html.py REPORT.html OUT.png
+if __name__ == "__main__":  # python tests/integration/test_report_html.py REPORT.html OUT.png
     screenshot(Path(sys.argv[1]), Path(sys.argv[2]))

@@ -122,9 +122,8 @@ def test_formulations_agree_on_the_trocar(problems_by_formulation):
     """Same qdot from the three formulations where E_rcm = 0 and no bound is active."""
     for q in configurations(problems_by_formulation["paper"], 10, 11):
         qdots = {}
-        for (
-            formulation
-        ) in qpbench.FORMULATIONS_OF_22:  # soft relaxes the tip rows: tests/test_soft.py
+        # soft relaxes the tip rows: tests/integration/test_soft.py
+        for formulation in qpbench.FORMULATIONS_OF_22:
             problem = problems_by_formulation[formulation]
             inst = on_trocar(problem, q, t=2.0).instance(q, 2.0)
             qdot = equality_solution(inst).x[:7]

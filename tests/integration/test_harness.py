@@ -9,11 +9,9 @@ from dataclasses import fields
 import mujoco
 import numpy as np
 import pytest
-import qpsolvers
 
 import qpbench
-from qpbench.backends.base import Backend, Status, StepResult, failed
-from qpbench.common.timing import Timer
+from qpbench.backends.base import Backend, Status, StepResult
 from qpbench.sim.harness import (
     COMMAND_LIMIT,
     SERIES_KEYS,
@@ -38,30 +36,9 @@ from qpbench.model.problem import Problem
 from qpbench.model.instance import SingularConfiguration
 from qpbench.experiments.stress import STRESS_SCENARIOS
 
+from oracles import ExactQP
+
 SHORT = 0.5  # s, for runs that only need to complete
-
-
-class ExactQP(Backend):
-    """Reference backend of these tests: ProxQP through qpsolvers at 1e-9."""
-
-    name = "test-proxqp"
-
-    def solve(self, inst, dt):
-        with Timer() as timer:
-            x = qpsolvers.solve_qp(
-                inst.P,
-                inst.q,
-                A=inst.A,
-                b=inst.b,
-                lb=inst.lb,
-                ub=inst.ub,
-                solver="proxqp",
-                eps_abs=1e-9,
-                eps_rel=0.0,
-            )
-        if x is None:
-            return failed("proxqp found no solution", timer.us)
-        return StepResult(qdot=x[:7], status=Status.SOLVED, solve_time_us=timer.us, x=x)
 
 
 class Raising(Backend):

@@ -36,7 +36,9 @@ RECORDED_ON = "Intel(R) Xeon(R) Processor"
 #: Relative tolerance of the summaries on another CPU model.
 RELATIVE = 1e-9
 
-CASES = json.loads((Path(__file__).parent / "data" / "reference_summaries.json").read_text())
+CASES = json.loads(
+    (Path(__file__).resolve().parents[1] / "data" / "reference_summaries.json").read_text()
+)
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ import pytest
 
 from qpbench.report import recommendation
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_readme_table_is_what_the_committed_results_give():

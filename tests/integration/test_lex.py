@@ -31,7 +31,7 @@ from qpbench.cli import cli
 from qpbench.cli.options import parse_solvers
 from states import trocar_rollout
 
-FAST = Path(__file__).parent / "data" / "fast_sinusoid.toml"
+FAST = Path(__file__).resolve().parents[1] / "data" / "fast_sinusoid.toml"
 NATIVE = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 #: The folders of the modules of the installed package ``qpbench`` (solvers/ is
 #: ``qpbench.solvers``).
 PACKAGE_FOLDERS = ("qpbench", "solvers")

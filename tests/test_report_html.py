@@ -203,7 +203,8 @@ def test_warnings_name_failures_violations_and_safety_keys():
     assert "ok:" not in text and "ok UNSAFE" not in text
     assert "held: 9150 of 1000 ticks failed" in text and "diverged" in text
     assert (
-        "wild UNSAFE: 3 ticks beyond a joint limit (worst 0.2; the measured state, in a "
+        "wild UNSAFE: 3 ticks beyond a joint limit (worst excess 0.2 rad/s or rad; the measured "
+        "state, in a "
         "summary written before"
     ) in text
     assert "unsafe UNSAFE: RCM error above 1 mm for 0.250 s (max 0.005 mm)" in text

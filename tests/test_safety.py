@@ -312,7 +312,7 @@ def test_old_summaries_give_their_old_lines():
     }
     (line,) = warnings_of(old)
     assert line.unsafe and line.text.startswith(
-        "128 ticks beyond a joint limit from t = 0.500 s (worst 0.0004;"
+        "128 ticks beyond a joint limit from t = 0.500 s (worst excess 0.0004 rad/s or rad;"
     )
     assert warnings_of({"backend": "x", "limit_violations": 3})[0].text.startswith(
         "3 ticks beyond a joint limit ("

@@ -61,7 +61,14 @@ def show(problem: str, formulation: str | None) -> None:
 @backend_options
 @budget_option
 @click.option(
-    "--json", "json_file", type=click.Path(path_type=Path), help="Write the summary here."
+    "--json",
+    "json_file",
+    type=click.Path(path_type=Path),
+    is_flag=False,
+    flag_value="-",
+    default=None,
+    help="Every key of the summary as JSON: written to FILE, or on stdout for --json alone "
+    "(last, or before another option) or --json -.",
 )
 def run(
     problem: str,

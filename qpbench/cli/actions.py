@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import click
+
 from rich.progress import TaskID
 from rich.table import Table
 from rich.text import Text
@@ -25,11 +27,14 @@ from qpbench.experiments.runner import check_budget
 from qpbench.model.scenario import FORMULATIONS, ScenarioError
 from qpbench.report import bench_report
 from qpbench.report import html as html_report
+from qpbench.report import grids
 from qpbench.report.folder import render as render_folder
+from qpbench.report.run_summary import summary_lines
 from qpbench.report.stress_report import write_stress_report
 from qpbench.report.terminal import (
     console,
     out_console,
+    print_grid,
     print_warnings,
     progress_bar,
     show_diff,
@@ -40,8 +45,8 @@ from qpbench.sim.harness import run_ticks
 
 def list_problems_and_backends() -> None:
     table = Table(title="problems")
-    table.add_column("name")
-    table.add_column("description")
+    table.add_column("name", no_wrap=True)  # a name is never cut; a description wraps
+    table.add_column("description", overflow="fold")
     for name in qpbench.list_problems():
         try:
             problem = qpbench.load_problem(name)
@@ -58,7 +63,7 @@ def list_problems_and_backends() -> None:
         groups.setdefault(getattr(factory, "kind", "other"), []).append(name)
     table = Table(title="backends")
     for column in ("kind", "name", "also"):
-        table.add_column(column)
+        table.add_column(column, no_wrap=column == "name")
     for kind, names in groups.items():
         for i, name in enumerate(names):
             table.add_row(
@@ -71,7 +76,7 @@ def list_problems_and_backends() -> None:
     if registry.unavailable:
         table = Table(title="backends unavailable here")
         for column in ("name", "reason"):
-            table.add_column(column)
+            table.add_column(column, no_wrap=column == "name", overflow="fold")
         for name, reason in registry.unavailable.items():
             table.add_row(name, f"[red]{reason}[/red]")
         out_console.print(table)
@@ -80,37 +85,19 @@ def list_problems_and_backends() -> None:
 @user_errors
 def show(problem_name: str, formulation: str | None) -> None:
     formulations = [formulation] if formulation else list(FORMULATIONS)
-    table = Table(title=f"{problem_name}: problem (22) at q0, t = 0")
-    for column in (
-        "formulation",
-        "x",
-        "rows A",
-        "rank A",
-        "consistent",
-        "LS residual",
-        "min eig P",
-        "cond W",
-        "mu",
-        "|E_rcm| [mm]",
-    ):
-        table.add_column(Text(column), justify="right")  # Text: "[mm]" is no markup
+    columns = []
     for f in formulations:
         problem = qpbench.load_problem(problem_name, formulation=f)
         inst = problem.instance(problem.q0, 0.0)
-        d = inst.diagnostics()
-        table.add_row(
-            f,
-            str(inst.n),
-            str(d["rows_A"]),
-            str(d["rank_A"]),
-            str(d["consistent"]),
-            f"{d['eq_residual']:.1e}",
-            f"{d['min_eig_P']:.3g}",
-            f"{d['cond_W']:.2e}",
-            f"{d['mu']:.4f}",
-            f"{d['rcm_error_mm']:.2e}",
-        )
-    out_console.print(table)
+        columns.append({"n": inst.n, **inst.diagnostics()})
+    print_grid(
+        grids.show_grid(formulations, columns),
+        f"{problem_name}: problem (22) at q0, t = 0, per formulation",
+    )
+
+
+#: ``run --json`` without a file: the summary's JSON on stdout, and no human summary.
+STDOUT = Path("-")
 
 
 @user_errors
@@ -131,7 +118,7 @@ def run(
     name = resolve_backends(parse_solvers(solver), preset, settings)[0]
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
     run_ticks(problem, duration)
-    if json_file:
+    if json_file and json_file != STDOUT:
         files.writable_file(json_file)
     backend = qpbench.backend(name, preset=preset, **settings)
     with progress_bar() as bar:
@@ -153,9 +140,13 @@ def run(
             "effective_settings": backend.effective_settings(),
         }
     )
-    if json_file:
-        files.write_json(json_file, summary)
-    out_console.print_json(json.dumps(summary))
+    if json_file == STDOUT:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        if json_file:
+            files.write_json(json_file, summary)
+        for line in summary_lines(summary, json_file):
+            out_console.print(Text(line))
     print_warnings([summary])
 
 

@@ -7,15 +7,13 @@ becomes one line and exit status 2 (:func:`qpbench.cli.options.user_errors`).
 
 from __future__ import annotations
 
-import math
+import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 from rich.progress import TaskID
-from rich.table import Table
-from rich.text import Text
 
 import qpbench
 from qpbench import api
@@ -32,12 +30,13 @@ from qpbench.model.problem import check_formulation
 from qpbench.model.scenario import FORMULATIONS_OF_22
 from qpbench.report import bench_report
 from qpbench.report import html as html_report
-from qpbench.report import tables
+from qpbench.report import grids
 from qpbench.report.stress_report import write_stress_report
 from qpbench.report.terminal import (
     comparison_progress,
     console,
     out_console,
+    print_grid,
     progress_bar,
     show_folder,
     stop,
@@ -214,7 +213,8 @@ def bench(
     states = test_set_.collect_states(problem, n_instances, seed)
     test_set = test_set_.build_test_set(problem, states, FORMULATIONS_OF_22)
     with progress_bar() as bar:
-        task = bar.add_task("solving", total=len(names) * len(chosen) * len(instance_bench.MODES))
+        steps = len(names) * len(chosen) * len(instance_bench.MODES)
+        task = bar.add_task("solving", total=steps, unit="backend-preset-modes")
         rows = instance_bench.run_benchmark(
             test_set,
             {n: available[n] for n in names},
@@ -235,7 +235,11 @@ def bench(
         for preset in chosen
     }
     bench_report.write_outputs(out, rows, test_set, meta, settings)
-    out_console.print((out / "report.md").read_text())
+    aggregate = json.loads((out / "aggregate.json").read_text())
+    for formulation in sorted({a["formulation"] for a in aggregate}):
+        title = f"{problem.name} ({formulation}): {n_instances} instances, cold and warm"
+        print_grid(grids.bench_grid(aggregate, formulation), title)
+    console.print(f"full tables and residuals: {out / 'report.md'}")
     render_bench(out)
 
 
@@ -248,8 +252,10 @@ def perf(
     preset: str = "default",
     assignments: tuple[str, ...] = (),
     budget_us: float | None = None,
+    json_file: Path | None = None,
 ) -> None:
     from qpbench.experiments.perf import PIECES, deadline, fused_summary, run_perf
+    from qpbench.report import perf_json
 
     settings = parse_settings(assignments)
     check_budget(budget_us)
@@ -261,8 +267,10 @@ def perf(
             "eliminates: use --formulation paper or projected"
         )
     run_ticks(problem, ticks * problem.dt)
+    if json_file:
+        files.writable_file(json_file)
     with progress_bar() as bar:
-        task = bar.add_task("timing", total=len(names) + 4)
+        task = bar.add_task("timing", total=len(names) + 4, unit="timings")
         rows, plant = run_perf(
             problem,
             names,
@@ -278,23 +286,7 @@ def perf(
             f"{problem.name} ({problem.formulation}), {ticks} ticks: microseconds per control "
             f"tick, {label}"
         )
-        table = Table(title=title)
-        extra = ["x naive", "failed %", "miss %"] if stat == "median" else []
-        for header in ["backend", *PIECES, *extra]:
-            table.add_column(header, justify="right")
-        for row in rows:
-            cells = [
-                "-" if math.isnan(row[f"{k}_{stat}_us"]) else f"{row[f'{k}_{stat}_us']:.1f}"
-                for k in PIECES
-            ]
-            if extra:
-                cells += [
-                    f"{row['naive_ratio']:.2f}",
-                    f"{row['failed_pct']:.0f}",
-                    f"{row['deadline_miss_pct']:.1f}",
-                ]
-            table.add_row(row["backend"], *cells, style="red" if row["failed_pct"] else None)
-        out_console.print(table)
+        print_grid(grids.perf_grid(rows, stat, PIECES), title)
     out_console.print(
         "harness (MuJoCo step + bookkeeping, dynamic plant): median "
         f"{plant['plant_median_us']:.1f} us, p99 {plant['plant_p99_us']:.1f} us; 'x naive' = tick "
@@ -303,6 +295,12 @@ def perf(
     )
     for line in fused_summary(rows):
         out_console.print(line)
+    if json_file:
+        table = perf_json.perf_table(
+            problem.name, problem.formulation, ticks, rows, plant, deadline(problem, budget_us)
+        )
+        perf_json.write_tables(json_file, [table])
+        console.print(f"timings: {json_file}")
 
 
 @user_errors
@@ -330,7 +328,7 @@ def sweep(
             not rows
         ):  # the first call, once the tasks are submitted: bad input has been reported before
             bar.start()
-            rows.append(bar.add_task("", total=total))
+            rows.append(bar.add_task("", total=total, unit="runs"))
         if result is not None:
             counts["crashed"] += bool(result.get("error"))
             counts["failed"] += (result.get("failures") or 0) > 0
@@ -372,10 +370,6 @@ def sweep(
     stop(bar)
     if outcome.kept:
         console.print(f"{outcome.kept} runs finished earlier, kept", soft_wrap=True)
-    table = Table(title=f"sweep of {problem}: {len(outcome.rows)} runs")
-    for _, header, _ in STAT_COLUMNS[:10]:
-        table.add_column(Text(header), justify="right")  # Text: "[s]" is no markup
-    for line in backend_stats(outcome.rows):
-        table.add_row(*(tables.format_cell(line.get(k), f) for k, _, f in STAT_COLUMNS[:10]))
-    out_console.print(table)
+    title = f"sweep of {problem}: {len(outcome.rows)} runs"
+    print_grid(grids.sweep_grid(backend_stats(outcome.rows), STAT_COLUMNS[:10]), title)
     console.print(f"results in {out}/ (sweep.csv, report.md, report.html)", soft_wrap=True)

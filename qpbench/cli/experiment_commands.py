@@ -271,6 +271,14 @@ def bench(
 @formulation_option
 @backend_options
 @budget_option
+@click.option(
+    "--json",
+    "json_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the timings here (a list of tables, e.g. results/perf-PROBLEM.json, "
+    "what the README's recommendation reads).",
+)
 def perf(
     problem: str,
     solvers: str,
@@ -279,9 +287,10 @@ def perf(
     preset: str,
     assignments: tuple[str, ...],
     budget_us: float | None,
+    json_file: Path | None,
 ) -> None:
     """Per-tick time breakdown (model, solve, step, plant) against the naive qpsolvers path."""
-    actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us)
+    actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us, json_file)
 
 
 @click.command()

@@ -6,80 +6,53 @@ Progress bars, the comparison table (80 columns), the warnings a user must read,
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    Progress,
-    TaskID,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 from rich.text import Text
 
 from qpbench.report import tables
 from qpbench.report.diff import CRASHED, IMPROVED, ONE_SIDED, REGRESSED, Diff, Line
 from qpbench.report.diff_files import cell, shown, summary_line
+from qpbench.report.fit import Grid, fitted
+from qpbench.report.progress import Bar, bar_for
+from qpbench.report.progress import comparison_progress as comparison_progress
+from qpbench.report.progress import stop as stop
 from qpbench.sim.safety import warning_label, warnings_of
 
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
 
 
-out_console = Console(width=None if sys.stdout.isatty() else 200)
+#: Tables and summaries: as wide as the terminal (of any standard stream, piped or not), else
+#: ``COLUMNS``, else 80 columns (rich's rule).
+out_console = Console()
 
 
-def progress_bar() -> Progress:
-    """The progress bar used by every long command."""
-    return Progress(
-        TextColumn("{task.description:<28}"),
-        BarColumn(),
-        TextColumn("{task.percentage:>5.1f}%"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=False,
-    )
+def progress_bar() -> Bar:
+    """The progress display of every long command: a live bar on a terminal, plain lines
+    elsewhere (:mod:`qpbench.report.progress`)."""
+    return bar_for(console)
 
 
-def stop(bar: Progress) -> None:
-    """Stop ``bar`` if it was started (stopping one that never started prints an empty line)."""
-    if bar.live.is_started:
-        bar.stop()
-
-
-def comparison_progress(bar: Progress, parallel: bool) -> Callable[[str, float, int, int], None]:
-    """A :data:`qpbench.experiments.compare.ProgressCallback` drawing on ``bar``.
-
-    A row per run, or one row for a pool.
-    """
-    rows: dict[str, TaskID] = {}
-
-    def update(label: str, fraction: float, done: int, total: int) -> None:
-        bar.start()
-        if parallel:
-            if "pool" not in rows:
-                rows["pool"] = bar.add_task(f"{total} runs in parallel", total=total)
-            bar.update(rows["pool"], completed=done, description=f"{label} done")
-            return
-        if label not in rows:
-            rows[label] = bar.add_task(label, total=1.0)
-        bar.update(rows[label], completed=fraction)
-
-    return update
+def print_grid(grid: Grid, title: str | None, caption: str | None = None) -> None:
+    """``grid`` on stdout under ``title``, split into as many tables as the width needs
+    (:func:`fitted`), each next one under ``(continued)``."""
+    for number, table in enumerate(fitted(grid, out_console.width, caption)):
+        heading = title if number == 0 else "(continued)"
+        if heading:
+            out_console.print(Text(heading, style="italic"))
+        out_console.print(table)
 
 
 def show_folder(
     out: Path, summaries: list[dict[str, Any]], title: str, left_out: list[str]
 ) -> None:
     """Print the table of a rendered result folder, its warnings, and what was left out."""
-    out_console.print(comparison_table(summaries, title))
+    notes = "\n".join(tables.terminal_notes(summaries)) or None
+    print_grid(comparison_grid(summaries), title, notes)
     print_warnings(summaries)
     if left_out:
         console.print(
@@ -92,22 +65,26 @@ def show_folder(
     )
 
 
-def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
-    """The terminal's comparison table, readable at 80 columns.
+def comparison_grid(summaries: list[dict[str, Any]]) -> Grid:
+    """The terminal's comparison table (:data:`qpbench.report.tables.TERMINAL_COLUMNS`), rows
+    in red where a run crashed, failed or is unsafe."""
+    styles = [
+        "red" if s.get("error") or s.get("failures") or s.get("safe") is False else None
+        for s in summaries
+    ]
+    headers = [header for header, _ in tables.TERMINAL_COLUMNS]
+    return Grid(headers, tables.terminal_rows(summaries), styles=styles)
 
-    Its columns: :data:`qpbench.report.tables.TERMINAL_COLUMNS`.
+
+def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
+    """The terminal's comparison table in one piece (readable at 80 columns), its notes under it.
+
+    Its columns: :data:`qpbench.report.tables.TERMINAL_COLUMNS`; :func:`show_folder` splits it
+    where a terminal is narrower (:func:`print_grid`).
     """
     notes = "\n".join(tables.terminal_notes(summaries)) or None
-    table = Table(
-        title=title, caption=notes, box=None, pad_edge=False, header_style="bold"
-    )  # 2 spaces apart
-    for index, (header, _) in enumerate(tables.TERMINAL_COLUMNS):
-        table.add_column(
-            Text(header), justify="left" if index == 0 else "right", no_wrap=True
-        )  # Text: "[mm]" is no markup
-    for row, summary in zip(tables.terminal_rows(summaries), summaries):
-        bad = summary.get("error") or summary.get("failures") or summary.get("safe") is False
-        table.add_row(*map(Text, row), style="red" if bad else None)
+    table = fitted(comparison_grid(summaries), 10**6, notes)[0]
+    table.title = title
     return table
 
 
@@ -148,11 +125,16 @@ def diff_table(result: Diff, every: bool = False) -> Text:
 
 
 def _diff_line(values: tuple[str, ...]) -> str:
-    """One line of :func:`diff_table`: the first column left, the numbers right, the verdict."""
+    """One line of :func:`diff_table`: the first column left, the numbers right, the verdict.
+
+    Nothing is cut: a label wider than its column gets a line of its own, a wider value
+    pushes the rest right.
+    """
     first, *numbers, verdict = values
-    cells = [first[: DIFF_WIDTHS[0]].ljust(DIFF_WIDTHS[0])]
-    cells += [v[:w].rjust(w) for v, w in zip(numbers, DIFF_WIDTHS[1:])]
-    return "".join(cells) + "  " + verdict
+    head = "" if len(first) > DIFF_WIDTHS[0] else first
+    cells = [head.ljust(DIFF_WIDTHS[0])] + [v.rjust(w) for v, w in zip(numbers, DIFF_WIDTHS[1:])]
+    line = "".join(cells) + "  " + verdict
+    return line if head == first else f"{first}\n{line}"
 
 
 def _by_row(lines: list[Line]) -> dict[str, list[Line]]:

@@ -295,7 +295,7 @@ def _unsafe_lines(s: dict[str, Any]) -> list[Notice]:
         lines.append(
             f"{_ticks(s['limit_violations'])} beyond a joint limit"
             f"{_since(s, 'limit_violation_first_s')} "
-            f"(worst {s.get('limit_violation_max', 0.0):.3g}; "
+            f"(worst excess {s.get('limit_violation_max', 0.0):.3g} rad/s or rad; "
             "the measured state, in a summary written before the command and the plant were "
             "told apart)"
         )

@@ -10,11 +10,17 @@ The command runs in ``cwd`` (never the repository root, whose source
 
 from __future__ import annotations
 
+import fcntl
 import os
+import pty
+import re
 import shutil
 import signal
+import struct
 import subprocess
 import sys
+import termios
+import threading
 from pathlib import Path
 
 #: The installed console script (beside this interpreter first).
@@ -46,8 +52,10 @@ def start(args: list[str], cwd: Path) -> subprocess.Popen:
     )
 
 
-def finish(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    """``qpbench ARGS`` in ``cwd`` to its end."""
+def finish(
+    args: list[str], cwd: Path, timeout: float = 300, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """``qpbench ARGS`` in ``cwd`` to its end; ``env``: variables added to this environment."""
     return subprocess.run(
         command(args),
         cwd=cwd,
@@ -55,4 +63,53 @@ def finish(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.Compl
         text=True,
         timeout=timeout,
         preexec_fn=_default_sigint,
+        env=None if env is None else {**os.environ, **env},
+    )
+
+
+#: What a terminal's output holds besides the text: colours, cursor moves, titles.
+ESCAPES = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]|\x1b\][^\x07]*\x07")
+
+
+def in_terminal(
+    args: list[str], cwd: Path, columns: int = 80, piped: bool = False, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    """``qpbench ARGS`` in a pseudo-terminal ``columns`` wide (no ``COLUMNS`` in its environment).
+
+    Its stdin and stdout are the terminal (``piped``: stdout is a pipe, as in ``qpbench list |
+    less``); stderr is a pipe.  The returned stdout is the terminal's text, escapes removed.
+    """
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+    process = subprocess.Popen(
+        command(args),
+        cwd=cwd,
+        stdin=slave,
+        stdout=subprocess.PIPE if piped else slave,
+        stderr=subprocess.PIPE,
+        env={**env, "TERM": "xterm-256color"},
+        preexec_fn=_default_sigint,
+    )
+    os.close(slave)
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO: the terminal's last writer is gone
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    out, err = process.communicate(timeout=timeout)
+    reader.join(timeout=10)
+    os.close(master)
+    text = out.decode() if piped else b"".join(chunks).decode(errors="replace")
+    return subprocess.CompletedProcess(
+        process.args, process.returncode, ESCAPES.sub("", text).replace("\r", ""), err.decode()
     )

@@ -7,7 +7,7 @@ qpbench compare sinusoid --solvers all --jobs 1 --series-every 10 --out results/
 qpbench compare sinusoid --solvers all --jobs 1 --series-every 10 --formulation paper --out results/sinusoid-paper --rerun
 qpbench compare circle --solvers all --jobs 1 --series-every 10 --out results/circle-projected --rerun
 qpbench bench sinusoid --instances 200 --out results/bench-sinusoid
-qpbench perf sinusoid --ticks 2000 | tee results/perf-sinusoid.txt
+COLUMNS=160 qpbench perf sinusoid --ticks 2000 --json results/perf-sinusoid.json | tee results/perf-sinusoid.txt
 qpbench compare sinusoid_offset --solvers all --jobs 1 --series-every 10 --out results/sinusoid_offset-projected --rerun
 # vfi: the QP backends (the backends of equality tasks refuse it) and rnn
 qpbench compare sinusoid --solvers daqp-native,daqp-compiled,osqp-native,proxsuite-native,clarabel-native,qpsolvers:daqp,qpsolvers:osqp,qpsolvers:proxqp,qpsolvers:clarabel,qpsolvers:piqp,qpsolvers:quadprog --jobs 1 --series-every 10 --formulation vfi --out results/sinusoid-vfi --rerun

@@ -414,9 +414,15 @@ def test_list_groups_the_backends_by_kind():
         for line in result.output.split("backends")[1].splitlines()
         if line.count("│") == 4
     ]
-    kinds, kind = {}, None
+    kinds: dict[str, tuple[str, str]] = {}
+    kind, first = "", ""
     for title, name, also in rows:
+        if not name:  # the kind wrapped at the terminal's width: its next line
+            kind = f"{kind} {title}"
+            kinds[first] = (kind, kinds[first][1])
+            continue
         kind = title or kind
+        first = name if title else first
         kinds[name] = (kind, also)
     registry = qpbench.registry()
     assert set(kinds) == set(registry.names())

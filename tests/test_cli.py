@@ -539,7 +539,7 @@ def test_a_lagging_tip_is_warned_on_screen_but_not_unsafe():
         "warning: daqp-native: tip error above 5 mm for 0.989 s from t = 0.011 s "
         "(max 65.3 mm): the tip lags, the run is not unsafe for it"
     ) in text
-    assert "UNSAFE" not in text and '"safe": true' in text
+    assert "UNSAFE" not in text and "  verdict     safe\n" in text  # run's summary
 
 
 def copy_files(source, target, patterns):

@@ -28,11 +28,11 @@ _PUBLIC = {
     "Instance": "qpbench.model.instance",
     "Problem": "qpbench.model.problem",
     "SingularConfiguration": "qpbench.model.instance",
-    "list_problems": "qpbench.model.loading",
+    "list_problems": "qpbench.model.catalog",
     "load_nominal": "qpbench.model.loading",
     "load_problem": "qpbench.model.loading",
-    "FORMULATIONS": "qpbench.model.scenario",
-    "FORMULATIONS_OF_22": "qpbench.model.scenario",
+    "FORMULATIONS": "qpbench.model.catalog",
+    "FORMULATIONS_OF_22": "qpbench.model.catalog",
     "ScenarioError": "qpbench.model.scenario",
     "RunResult": "qpbench.sim.harness",
     "run": "qpbench.sim.harness",
@@ -91,7 +91,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from qpbench.experiments.compare import Comparison
     from qpbench.model.instance import Instance, SingularConfiguration
     from qpbench.model.problem import Problem
-    from qpbench.model.loading import list_problems, load_nominal, load_problem
-    from qpbench.model.scenario import FORMULATIONS, FORMULATIONS_OF_22, ScenarioError
+    from qpbench.model.catalog import FORMULATIONS, FORMULATIONS_OF_22, list_problems
+    from qpbench.model.loading import load_nominal, load_problem
+    from qpbench.model.scenario import ScenarioError
     from qpbench.report.folder import render
     from qpbench.sim.harness import RunResult, run

@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("clarabel-native",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "native"
+REQUIRES = ("clarabel",)
 
 
 def _guarded(call: Callable[[], Any], what: str) -> Any:

@@ -48,6 +48,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "lexicographic"
+REQUIRES = ("daqp",)
 
 
 class DaqpHqp(Backend):

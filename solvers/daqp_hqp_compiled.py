@@ -37,6 +37,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-hqp-compiled",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "compiled"
+REQUIRES = ()
 
 _STATUS = (Status.SOLVED, Status.INACCURATE, Status.FAILED)
 

@@ -49,6 +49,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("daqp-native",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "native"
+REQUIRES = ("daqp",)
 
 #: DAQP settings that differ from DAQP's defaults here (see the module docstring).
 TUNED: Mapping[str, Any] = MappingProxyType({"eq_reduction": 1})

@@ -40,8 +40,17 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("lex:*",)
-#: The inner backends of the listed cascades: the native QP backends.
-LISTED = ("daqp-native", "osqp-native", "proxsuite-native", "clarabel-native")
+#: The listed cascades, of the native QP backends, and the libraries they need (read by
+#: ``qpbench list`` without importing this module, qpbench.backends.catalog).
+KIND = "lexicographic"
+REQUIRES = {
+    "lex:daqp-native": ("daqp",),
+    "lex:osqp-native": ("osqp",),
+    "lex:proxsuite-native": ("proxsuite",),
+    "lex:clarabel-native": ("clarabel",),
+}
+#: The inner backends of the listed cascades.
+LISTED = tuple(name.removeprefix("lex:") for name in REQUIRES)
 #: The cascade's own settings (the others go to the inner backend).
 OWN: dict[str, Any] = {"eps": DEFAULT_EPS, "acceleration_bounds": True}
 

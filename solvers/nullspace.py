@@ -48,6 +48,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("nullspace",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "baseline"
+REQUIRES = ()
 
 
 N_TIP = 3  # rows of the tip task at the top of A

@@ -31,6 +31,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("osqp-native",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "native"
+REQUIRES = ("osqp",)
 
 
 class OsqpNative(PersistentBackend):

@@ -41,6 +41,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("proxsuite-native",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "native"
+REQUIRES = ("proxsuite",)
 
 
 #: ProxQP settings that differ from ProxQP's defaults here (see the module docstring).

@@ -48,6 +48,36 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("qpsolvers:*",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog): each
+#: solver qpsolvers 4.13 knows, and the library its qpsolvers interface imports.
+KIND = "qpsolvers"
+REQUIRES = {
+    "qpsolvers:clarabel": ("qpsolvers", "clarabel"),
+    "qpsolvers:copt": ("qpsolvers", "coptpy"),
+    "qpsolvers:cvxopt": ("qpsolvers", "cvxopt"),
+    "qpsolvers:daqp": ("qpsolvers", "daqp"),
+    "qpsolvers:ecos": ("qpsolvers", "ecos"),
+    "qpsolvers:gurobi": ("qpsolvers", "gurobipy"),
+    "qpsolvers:highs": ("qpsolvers", "highspy"),
+    "qpsolvers:hpipm": ("qpsolvers", "hpipm_python"),
+    "qpsolvers:jaxopt_osqp": ("qpsolvers", "jaxopt"),
+    "qpsolvers:kvxopt": ("qpsolvers", "kvxopt"),
+    "qpsolvers:mosek": ("qpsolvers", "mosek"),
+    "qpsolvers:nppro": ("qpsolvers", "nppro"),
+    "qpsolvers:osqp": ("qpsolvers", "osqp"),
+    "qpsolvers:pdhcg": ("qpsolvers", "pdhcg"),
+    "qpsolvers:piqp": ("qpsolvers", "piqp"),
+    "qpsolvers:proxqp": ("qpsolvers", "proxsuite"),
+    "qpsolvers:pyqpmad": ("qpsolvers", "pyqpmad"),
+    "qpsolvers:qpalm": ("qpsolvers", "qpalm"),
+    "qpsolvers:qpax": ("qpsolvers", "qpax"),
+    "qpsolvers:qpoases": ("qpsolvers", "qpoases"),
+    "qpsolvers:qpswift": ("qpsolvers", "qpSWIFT"),
+    "qpsolvers:qtqp": ("qpsolvers", "qtqp"),
+    "qpsolvers:quadprog": ("qpsolvers", "quadprog"),
+    "qpsolvers:scs": ("qpsolvers", "scs"),
+    "qpsolvers:sip": ("qpsolvers", "sip_qp_python"),
+}
 #: Short names of three of them.
 ALIASES = {
     "osqp": "qpsolvers:osqp",

@@ -54,6 +54,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("rnn", "rnn-shared")
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "neural"
+REQUIRES = ()
 
 #: Table I, RNN column: h0, h1, h2, h4, k1, and lambda = 0.5 as the box gain alpha (the module
 #: docstring).

@@ -47,6 +47,9 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("vprnn", "vprnn-paper")
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog).
+KIND = "neural"
+REQUIRES = ()
 
 LinearSolve = Callable[[np.ndarray, np.ndarray], np.ndarray]
 LINEAR_SOLVES = ("auto", "lu", "lstsq")

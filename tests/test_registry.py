@@ -223,7 +223,7 @@ def test_list_shows_the_hidden_backends_and_why(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     unavailable = done.stdout.split("backends unavailable here")[1]
-    assert "osqp-native" in unavailable and "import of osqp halted" in unavailable
+    assert "osqp-native" in unavailable and "no module named 'osqp'" in unavailable
     assert "qpsolvers:osqp" in unavailable and "daqp-native" not in unavailable
 
 

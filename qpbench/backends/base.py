@@ -26,26 +26,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from qpbench.backends.catalog import KINDS, PRESETS
 from qpbench.model.scenario import TOLERANCE_FORMS
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
-
-    #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
     from qpbench.model.problem import Problem
 
-#: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
-PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
-#: Kinds of backend (``Backend.kind``), in the order and with the titles of ``qpbench list``; a kind
-#: not listed here is shown under its own name.
-KINDS: dict[str, str] = {
-    "qpsolvers": "QP solvers through qpsolvers",
-    "native": "native persistent QP solvers",
-    "compiled": "compiled control ticks",
-    "lexicographic": "strict priorities: QP cascades (lex:NAME), DAQP's hierarchical QP",
-    "neural": "neural dynamics",
-    "baseline": "baselines",
-}
+__all__ = ["KINDS", "PRESETS", "Backend", "Status", "StepResult", "failed", "parse_settings"]
 
 
 class Status(str, Enum):

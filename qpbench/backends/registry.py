@@ -52,11 +52,12 @@ from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Union
 
-from qpbench.backends.base import Backend
+if TYPE_CHECKING:
+    from qpbench.backends.base import Backend
 
-Factory = type[Backend]
+Factory = type["Backend"]
 #: ``factory_for(name, registry)`` of a solver module: the factory of a backend ``name`` made on
 #: demand.
 Maker = Callable[[str, "Registry"], Factory]
@@ -72,6 +73,12 @@ class RegistryError(ValueError):
     """
 
 
+#: What a module's ``REQUIRES`` says: libraries of every backend, or per backend it lists.
+Requires = Union[tuple[str, ...], dict[str, tuple[str, ...]]]
+#: The literals :func:`declaration` reads.
+DECLARED = ("PROVIDES", "ALIASES", "KIND", "REQUIRES")
+
+
 @dataclass(frozen=True)
 class Declaration:
     """What a solver module says it provides (read from its source, not imported)."""
@@ -79,6 +86,10 @@ class Declaration:
     module: str
     provides: tuple[str, ...]
     aliases: dict[str, str] = field(default_factory=dict)
+    #: ``KIND``: the kind of its backends, for ``qpbench list`` (:mod:`qpbench.backends.catalog`).
+    kind: str = "other"
+    #: ``REQUIRES``: the libraries its backends need, for ``qpbench list``.
+    requires: Requires = ()
 
     def covers(self, name: str) -> bool:
         """Whether ``name`` is one of the declared names or matches a declared pattern."""
@@ -163,11 +174,7 @@ def declaration(path: Path) -> Declaration:
         else:
             continue
         for target in targets:
-            if (
-                isinstance(target, ast.Name)
-                and target.id in ("PROVIDES", "ALIASES")
-                and node.value is not None
-            ):
+            if isinstance(target, ast.Name) and target.id in DECLARED and node.value is not None:
                 try:
                     values[target.id] = ast.literal_eval(node.value)
                 except ValueError:
@@ -188,7 +195,21 @@ def declaration(path: Path) -> Declaration:
         raise RegistryError(
             f"{path}: ALIASES must be a dict of names, e.g. ALIASES = {{'osqp': 'qpsolvers:osqp'}}"
         )
-    return Declaration(path.name, provides, aliases)
+    return Declaration(
+        path.name, provides, aliases, values.get("KIND", "other"), _requires(values, path)
+    )
+
+
+def _requires(values: dict[str, Any], path: Path) -> Requires:
+    """The ``REQUIRES`` of ``values``: a tuple of names, or a dict of such tuples."""
+    requires = values.get("REQUIRES", ())
+    tuples = requires.values() if isinstance(requires, dict) else [requires]
+    if not all(isinstance(t, tuple) and all(isinstance(n, str) for n in t) for t in tuples):
+        raise RegistryError(
+            f"{path}: REQUIRES must be a tuple of module names, or a dict of backend name -> "
+            "tuple, e.g. REQUIRES = ('osqp',)"
+        )
+    return requires
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 import click
 
 import qpbench
-from qpbench.cli import actions, experiment_commands
+from qpbench.cli import experiment_commands
 from qpbench.cli.options import (
     OneLineGroup,
     backend_options,
@@ -40,7 +40,9 @@ def cli() -> None:
 @cli.command("list")
 def list_command() -> None:
     """Problems, and backends by kind, with availability and the reason."""
-    actions.list_problems_and_backends()
+    from qpbench.cli import listing
+
+    listing.list_problems_and_backends()
 
 
 @cli.command()
@@ -48,6 +50,8 @@ def list_command() -> None:
 @formulation_option
 def show(problem: str, formulation: str | None) -> None:
     """Dimensions and numerical diagnostics of PROBLEM at its initial state."""
+    from qpbench.cli import actions
+
     actions.show(problem, formulation)
 
 
@@ -76,6 +80,8 @@ def run(
     json_file: Path | None,
 ) -> None:
     """Simulate PROBLEM in closed loop with one backend and print its summary."""
+    from qpbench.cli import actions
+
     actions.run(
         problem, solver, plant, formulation, duration, seed, preset, assignments, json_file,
         budget_us,
@@ -91,6 +97,8 @@ def report(directory: Path) -> None:
     folder from bench.csv, a sweep from sweep.csv, a stress suite from the
     summaries of its compare folders.
     """
+    from qpbench.cli import actions
+
     actions.report(directory)
 
 
@@ -143,6 +151,8 @@ def diff(
     every: bool,
 ) -> int:
     """Compare two result folders (compare, stress, sweep, bench); exit 1 where NEW regressed."""
+    from qpbench.cli import actions
+
     return actions.diff(old, new, out, rtol, points, time_factor, overrides, every)
 
 
@@ -185,6 +195,8 @@ def video(
     size: str,
 ) -> None:
     """Render closed-loop runs of PROBLEM with MuJoCo (one panel per backend) into a video."""
+    from qpbench.cli import actions
+
     actions.video(problem, solver, solvers, out, duration, plant, formulation, fps, size)
 
 
@@ -208,6 +220,8 @@ def export_controller(problem: str, solver: str, out: Path, formulation: str | N
 
     Sources, header, driver, Makefile.
     """
+    from qpbench.cli import actions
+
     actions.export_controller(problem, solver, out, formulation)
 
 

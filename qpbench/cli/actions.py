@@ -17,12 +17,12 @@ from rich.table import Table
 from rich.text import Text
 
 import qpbench
-from qpbench.backends.base import KINDS, parse_settings
+from qpbench.backends.base import parse_settings
 from qpbench.cli.options import parse_solvers, user_errors
 from qpbench.common import files
 from qpbench.experiments.compare import resolve_backends
 from qpbench.experiments.runner import check_budget
-from qpbench.model.scenario import FORMULATIONS, ScenarioError
+from qpbench.model.scenario import FORMULATIONS
 from qpbench.report import bench_report
 from qpbench.report import html as html_report
 from qpbench.report.folder import render as render_folder
@@ -36,45 +36,6 @@ from qpbench.report.terminal import (
     show_folder,
 )
 from qpbench.sim.harness import run_ticks
-
-
-def list_problems_and_backends() -> None:
-    table = Table(title="problems")
-    table.add_column("name")
-    table.add_column("description")
-    for name in qpbench.list_problems():
-        try:
-            problem = qpbench.load_problem(name)
-            table.add_row(name, problem.sections.description)
-        except ScenarioError as exc:
-            table.add_row(name, f"[red]invalid: {exc}[/red]")
-    out_console.print(table)
-    registry = qpbench.registry()
-    aliases: dict[str, list[str]] = {}
-    for alias, target in registry.aliases.items():
-        aliases.setdefault(target, []).append(alias)
-    groups: dict[str, list[str]] = {kind: [] for kind in KINDS}
-    for name, factory in registry.available.items():
-        groups.setdefault(getattr(factory, "kind", "other"), []).append(name)
-    table = Table(title="backends")
-    for column in ("kind", "name", "also"):
-        table.add_column(column)
-    for kind, names in groups.items():
-        for i, name in enumerate(names):
-            table.add_row(
-                KINDS.get(kind, kind) if i == 0 else "",
-                name,
-                ", ".join(aliases.get(name, [])),
-                end_section=i == len(names) - 1,
-            )
-    out_console.print(table)
-    if registry.unavailable:
-        table = Table(title="backends unavailable here")
-        for column in ("name", "reason"):
-            table.add_column(column)
-        for name, reason in registry.unavailable.items():
-            table.add_row(name, f"[red]{reason}[/red]")
-        out_console.print(table)
 
 
 @user_errors

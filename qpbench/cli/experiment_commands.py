@@ -1,6 +1,7 @@
 """The experiment commands' options: compare, stress, sweep, bench, perf.
 
-Parsing only: each body calls :mod:`qpbench.cli.experiment_actions`.
+Parsing only: each body imports :mod:`qpbench.cli.experiment_actions` and calls it (imported
+when a command runs, so that ``--help`` stays light).
 :mod:`qpbench.cli` adds these commands to the ``qpbench`` group.
 """
 
@@ -11,7 +12,6 @@ from pathlib import Path
 
 import click
 
-from qpbench.cli import experiment_actions as actions
 from qpbench.cli.options import (
     backend_options,
     budget_option,
@@ -21,9 +21,8 @@ from qpbench.cli.options import (
     scheduler_option,
     seed_option,
 )
-from qpbench.experiments import stress
-from qpbench.experiments.floor import FloorSettings
-from qpbench.sim.stiff_plant import STIFF_KP
+from qpbench.experiments import catalog as stress
+from qpbench.sim.catalog import STIFF_KP
 
 
 @click.command()
@@ -83,6 +82,8 @@ def compare(
     budget_us: float | None,
 ) -> None:
     """Run every backend on PROBLEM; write tables, time series and plots into --out."""
+    from qpbench.cli import experiment_actions as actions
+
     actions.compare(
         problem,
         solvers,
@@ -188,9 +189,13 @@ def stress_suite(
 
     Write stress.md and figures into --out.
     """
+    from qpbench.experiments.floor import FloorSettings
+
     floor_settings = None
     if with_floor:
         floor_settings = FloorSettings(floor_stiffness, closed_loop=floor_closed_loop)
+    from qpbench.cli import experiment_actions as actions
+
     actions.stress_suite(
         solvers,
         scenarios,
@@ -253,6 +258,8 @@ def bench(
     out: Path | None,
 ) -> None:
     """Solve a test set of (22) instances with every QP backend, cold and warm."""
+    from qpbench.cli import experiment_actions as actions
+
     actions.bench(problem, n_instances, solvers, presets, repeats, seed, out)
 
 
@@ -281,6 +288,8 @@ def perf(
     budget_us: float | None,
 ) -> None:
     """Per-tick time breakdown (model, solve, step, plant) against the naive qpsolvers path."""
+    from qpbench.cli import experiment_actions as actions
+
     actions.perf(problem, solvers, ticks, formulation, preset, assignments, budget_us)
 
 
@@ -326,6 +335,8 @@ def sweep(
 
     Write sweep.csv and a report.
     """
+    from qpbench.cli import experiment_actions as actions
+
     actions.sweep(
         problem,
         seeds,

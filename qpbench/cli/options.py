@@ -1,4 +1,9 @@
-"""What every command shares: one-line errors, the options, the exit statuses (``docs/cli.md``)."""
+"""What every command shares: one-line errors, the options, the exit statuses (``docs/cli.md``).
+
+Light on purpose, like :mod:`qpbench.cli` and :mod:`qpbench.cli.experiment_commands`:
+the options' choices come from the catalogs (``qpbench.*.catalog``), so that
+``qpbench --help`` imports no solver, CasADi, MuJoCo or Matplotlib (issue 24).
+"""
 
 from __future__ import annotations
 
@@ -11,10 +16,10 @@ from typing import Any
 
 import click
 
-from qpbench.backends.presets import PRESETS
-from qpbench.backends.registry import registry as backend_registry
-from qpbench.model.scenario import FORMULATIONS, ScenarioError
-from qpbench.sim.plants import PLANTS
+from qpbench.backends.catalog import PRESETS
+from qpbench.model.catalog import FORMULATIONS
+from qpbench.model.schema import ScenarioError
+from qpbench.sim.catalog import PLANT_NAMES
 
 
 #: Exit status of an interrupted command (128 + SIGINT, as a shell reports it).
@@ -105,7 +110,7 @@ formulation_option = click.option(
 
 plant_option = click.option(
     "--plant",
-    type=click.Choice(list(PLANTS)),
+    type=click.Choice(PLANT_NAMES),
     default="dynamic",
     show_default=True,
     help="MuJoCo dynamics (Table I joint gains), q integrated exactly from qdot, or MuJoCo with "
@@ -174,6 +179,8 @@ def parse_solvers(spec: str) -> list[str]:
 
     Returns backend names, each once, each checked.
     """
+    from qpbench.backends.registry import registry as backend_registry
+
     registry = backend_registry()
     if spec == "all":
         return registry.names()

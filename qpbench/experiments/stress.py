@@ -17,33 +17,8 @@ from typing import Any
 
 from qpbench.backends.registry import registry
 from qpbench.experiments import floor
+from qpbench.experiments.catalog import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder
 from qpbench.experiments.compare import Comparison, ProgressCallback, compare
-
-#: The stress scenarios of ``problems/``, in the order of ``docs/scenarios.md``.
-STRESS_SCENARIOS = (
-    "fast",
-    "unreachable",
-    "start_moving",
-    "near_limit",
-    "singular",
-    "disturbance",
-    "noise",
-    "payload",
-)
-#: The formulations the suite compares by default: (22) as the benchmark runs it, the one that
-#: degrades gracefully (the strict-priority backends read the tasks of either), and the RCM as a
-#: tolerance (the backends of equality tasks refuse it: :func:`takers`).
-STRESS_FORMULATIONS = ("projected", "soft", "vfi")
-
-
-def scenario_name(scenario: str) -> str:
-    """A ``--scenarios`` entry as the suite names it: a scenario of ``problems/``, a TOML's stem."""
-    return Path(scenario).stem if scenario.endswith(".toml") else scenario
-
-
-def folder(out: Path, scenario: str, formulation: str) -> Path:
-    """The compare folder of ``scenario`` (:func:`scenario_name`) in ``formulation``."""
-    return Path(out) / f"{scenario_name(scenario)}-{formulation}"
 
 
 def takers(backends: Sequence[str], formulation: str) -> list[str]:

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from qpbench.model import effects, initial
+from qpbench.model.catalog import list_problems
 from qpbench.model.kinematics import Kinematics, build_kinematics
 from qpbench.model.paths import problems_dir
 from qpbench.model.problem import Problem, check_formulation, qp_evaluator
@@ -38,11 +39,6 @@ def resolve_problem_path(name_or_path: str | Path) -> Path:
             f"unknown problem {str(name_or_path)!r}; available: {', '.join(list_problems())}"
         )
     return candidate
-
-
-def list_problems() -> list[str]:
-    """Names of the scenario files shipped in ``problems/``."""
-    return sorted(p.stem for p in problems_dir().glob("*.toml"))
 
 
 def load_problem(

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from qpbench.model import trajectories
+from qpbench.model.catalog import FORMULATIONS, FORMULATIONS_OF_22
 from qpbench.model.schema import Key, ScenarioError, check_value
 
 __all__ = [
@@ -27,12 +28,6 @@ __all__ = [
     "validate",
 ]
 
-#: The formulations of (22) itself (the tolerance suite and the instance benchmark cover these).
-FORMULATIONS_OF_22 = ("paper", "projected", "condensed")
-#: Every formulation: (22)'s, ``soft``, which relaxes its tip rows, ``hierarchy``, the levels of
-#: the strict hierarchy as one QP's data, and ``vfi``, the RCM as a vector-field inequality
-#: (docs/problem.md).
-FORMULATIONS = (*FORMULATIONS_OF_22, "soft", "hierarchy", "vfi")
 #: Formulations with psi eliminated through (J_T J_T^T)^-1 (17): undefined where mu is singular.
 CONDENSED_FORMS = ("condensed", "soft", "hierarchy", "vfi")
 #: Formulations whose RCM is a tolerance, an inequality row (``[trocar] radius``): backends that

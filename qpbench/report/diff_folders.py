@@ -21,7 +21,7 @@ import numpy as np
 
 from qpbench.common.files import read_csv
 from qpbench.experiments import folders
-from qpbench.experiments.stress import folder as stress_folder
+from qpbench.experiments.catalog import folder as stress_folder
 
 #: Blocks a stored per-tick series is cut into for its noise (:func:`block_spread`).
 NOISE_BLOCKS = 10

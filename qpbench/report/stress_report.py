@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from qpbench.common.files import write_atomic, write_json
 from qpbench.common.verdicts import UNSAFE
 from qpbench.experiments import floor
-from qpbench.experiments.stress import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder, scenario_name
+from qpbench.experiments.catalog import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder, scenario_name
 from qpbench.report.axes import explain_empty, scale_axis
 from qpbench.report.figures import LOG_FLOOR_MM, save, subplots
 from qpbench.report.tables import format_cell

@@ -19,13 +19,8 @@ import mujoco
 import numpy as np
 
 from qpbench.model.problem import Problem
+from qpbench.sim.catalog import STIFF_KP
 from qpbench.sim.plant import MujocoPlant, build_model, joint_gains
-
-
-#: Joint stiffness (Nm/rad, every joint) of the ``stiff`` plant: the largest the LWR4+'s joint
-#: impedance controller accepts (``max_stiffness`` of the CentroEPiaggio ``kuka_lwr.urdf.xacro``,
-#: the range of its FRI stiffness command; ``docs/harness.md``, *Stiff plant*).
-STIFF_KP = 5000.0
 
 
 #: Damping ratio of the ``stiff`` plant: the KUKA controller's normalized joint damping, 0.7 (the

@@ -99,6 +99,8 @@ class QpsolversBackend(Backend):
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
         self.options = {**solver_options(self.solver, preset), **(self.settings["options"] or {})}
+        if self.settings["options"]:
+            check_options(self.name, self.solver, self.options, sorted(self.settings["options"]))
         self._x: np.ndarray | None = None
         self._residuals = Residuals()
 
@@ -131,6 +133,27 @@ class QpsolversBackend(Backend):
         )
         self._x = result.x if result.ok else None
         return result
+
+
+def check_options(name: str, solver: str, options: dict[str, Any], given: list[str]) -> None:
+    """Raise ``ValueError`` where ``solver`` refuses ``options`` (``given``: the user's names).
+
+    One solve of a two-variable QP with them, before any run: a solver that
+    raises on an unknown or mistyped option (all of qpsolvers' but PIQP, whose
+    interface drops unknown names) fails here in one line instead of every tick.
+    """
+    probe = qpsolvers.Problem(
+        np.eye(2), np.ones(2), np.array([[1.0, 0.0]]), np.ones(1), np.ones((1, 2)), np.ones(1)
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            qpsolvers.solve_problem(probe, solver, **options)
+        except Exception as exc:  # each solver raises its own kind (TypeError, ValueError, ...)
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(
+                f"backend {name!r}: option(s) {given} refused by {solver} (qpsolvers): {text}"
+            ) from None
 
 
 def _status(extras: dict[str, Any]) -> str:

@@ -21,6 +21,7 @@ import pytest
 from click.testing import CliRunner
 
 from qpbench.sim import harness
+import processes
 from qpbench.cli import cli
 from qpbench.model.paths import problems_dir
 
@@ -126,6 +127,58 @@ def test_a_duration_that_is_not_a_finite_positive_number_is_one_line(work, value
     assert "--duration" in line
 
 
+def test_each_culprit_of_issue_24_is_named_in_one_line(work):
+    """No traceback, exit 2, nothing written, the option or the file and key named (issue 24.5)."""
+    cwd, scenarios = work
+    run = ["--solver", "nullspace"]
+    huge = scenario(scenarios, SINUSOID.replace("duration = 10.0", "duration = 1e308"), "huge.toml")
+    physics = scenario(scenarios, SINUSOID + "\n[controller]\nphysics_dt = 0.002\n", "phys.toml")
+    tiny = SINUSOID.replace("dt = 0.001", "dt = 1e-7") + "\n[controller]\nphysics_dt = 1e-7\n"
+    tiny_dt = scenario(scenarios, tiny, "tiny_dt.toml")
+    (cwd / "prev").mkdir()
+    (cwd / "prev" / "config.json").write_text('{"problem": "circle"}')
+    (cwd / "prev" / ".qpbench.lock").write_text("")  # a folder once used keeps its lock file
+    cases = {
+        ("run", "sinusoid", *run, "--duration", "1e308"): "duration: 1e+308 s is inf ticks",
+        ("run", huge, *run): f"{huge}: duration: 1e+308 s",
+        ("compare", huge, "--solvers", "nullspace", "--out", "o"): f"{huge}: duration",
+        ("show", str(scenarios)): f"{scenarios}: a folder, not a scenario file",
+        ("video", "sinusoid", *run, "--size", "100000x100000"): "--size 100000x100000: at most",
+        ("compare", "sinusoid", "--solvers", "nullspace", "--seed", "-5", "--out", "o"): "'--seed'",
+        ("run", "sinusoid", *run, "--seed", "-5"): "'--seed'",
+        ("compare", physics, "--solvers", "nullspace", "--out", "o"): (
+            f"{physics}: [controller] physics_dt must be in (0, 1 ms]"
+        ),
+        ("compare", "sinusoid", "--solvers", "nullspace", "--out", "prev"): (
+            "another configuration (problem: 'circle' there, 'sinusoid' now)"
+        ),
+        ("run", tiny_dt, *run): "at most 3702558 ticks = 0.37 s here",
+        ("run", "sinusoid", "--solver", "qpsolvers:osqp", "--set", "options.bogus=1"): (
+            "backend 'qpsolvers:osqp': option(s) ['bogus'] refused by osqp"
+        ),
+        ("compare", "sinusoid", "--solvers", "qpsolvers:daqp", "--set", "options.bogus=1"): (
+            "backend 'qpsolvers:daqp': option(s) ['bogus'] refused by daqp"
+        ),
+    }
+    for args, words in cases.items():
+        line = one_line_error(list(args), cwd)
+        assert words in line, (args, line)
+
+
+def test_a_robot_file_that_is_not_a_urdf_prints_one_line_and_no_parser_output(work):
+    cwd, scenarios = work
+    (scenarios / "robot.urdf").write_text("not xml")
+    path = scenario(
+        scenarios, SINUSOID.replace('robot = "lwr4"', f'robot = "{scenarios}/robot.urdf"')
+    )
+    assert f"{scenarios}/robot.urdf" in Path(path).read_text()
+    done = processes.finish(["show", path], cwd, timeout=120)
+    assert done.returncode == 2 and done.stdout == "", done.stderr
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith("qpbench: error: "), done.stderr
+    assert "robot: Pinocchio cannot read" in done.stderr
+    assert list(cwd.iterdir()) == []
+
+
 def test_an_unwritable_out_is_refused_before_the_work(work, tmp_path):
     cwd, _ = work
     folder = unwritable(tmp_path)
@@ -222,7 +275,10 @@ def malformed_scenarios(rng: random.Random, count: int) -> list[bytes]:
         return "\n".join(out) + "\n"
 
     makers = [
-        lambda: set_key(rng.choice(["duration", "dt"]), rng.choice([*NUMBERS, "1e9", "1e30"])),
+        lambda: set_key(
+            rng.choice(["duration", "dt"]), rng.choice([*NUMBERS, "1e9", "1e30", "1e308"])
+        ),
+        lambda: SINUSOID + f"\n[controller]\nphysics_dt = {rng.choice(['0.002', '3e-4', '1.0'])}\n",
         lambda: set_key(rng.choice(["h1", "h2", "h4", "k1", "k2", "alpha"]), rng.choice(NUMBERS)),
         lambda: set_key(rng.choice(["h0", "h3"]), rng.choice(["-1.0", "nan", '"x"', "-inf"])),
         lambda: set_key(
@@ -281,8 +337,8 @@ def malformed_command_lines(
 ) -> list[list[str]]:
     """``count`` command lines, each wrong in one seeded way (every one must be refused)."""
     bad = [
-        ["--duration", rng.choice(["nan", "inf", "-2", "0", "x", "1e9", "1e300"])],
-        ["--seed", rng.choice(["x", "1.5", ""])],
+        ["--duration", rng.choice(["nan", "inf", "-2", "0", "x", "1e9", "1e300", "1e308"])],
+        ["--seed", rng.choice(["x", "1.5", "", "-5"])],
         ["--plant", rng.choice(["wooden", "", "DYNAMIC"])],
         ["--formulation", rng.choice(["papers", "x"])],
         ["--preset", rng.choice(["ultra", "HIGH"])],
@@ -344,6 +400,10 @@ def malformed_command_lines(
                         ["bench", path, "--settings", "ultra"],
                         ["perf", path, "--ticks", "3"],
                         ["report", str(blocker)],
+                        ["report", str(Path(path).parent)],
+                        ["show", str(Path(path).parent)],
+                        ["run", path, "--solver", "qpsolvers:osqp", "--set", "options.bogus=1"],
+                        ["video", path, "--solver", "nullspace", "--size", "100000x100000"],
                         [rng.choice(["rn", "comapre"])],
                     ]
                 )

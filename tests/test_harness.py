@@ -32,7 +32,8 @@ from qpbench.sim.metrics import (
     mu_gain_pct,
     with_mu_gain,
 )
-from qpbench.sim.plant import KinematicPlant, MujocoPlant, physics_steps
+from qpbench.model.scenario import physics_steps
+from qpbench.sim.plant import KinematicPlant, MujocoPlant
 from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
 from qpbench.model.instance import SingularConfiguration

@@ -136,7 +136,11 @@ budget_option = click.option(
 
 
 seed_option = click.option(
-    "--seed", type=int, default=0, show_default=True, help="Seed of random initial states."
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of random initial states.",
 )
 
 

@@ -153,6 +153,19 @@ def load_records(out: Path) -> list[dict[str, Any]]:
 LOCK_FILE = ".qpbench.lock"
 
 
+def difference(
+    there: dict[str, Any],
+    now: dict[str, Any],
+    ignore: tuple[str, ...] = (),
+    labels: tuple[str, str] = ("there", "now"),
+) -> str | None:
+    """The first key whose value differs between two configurations: ``key: A there, B now``."""
+    for key in dict.fromkeys([*there, *now]):
+        if key not in ignore and there.get(key) != now.get(key):
+            return f"{key}: {there.get(key)!r} {labels[0]}, {now.get(key)!r} {labels[1]}"
+    return None
+
+
 class FolderBusy(ValueError):
     """Another process holds the lock of a result folder."""
 
@@ -244,13 +257,12 @@ class ResultFolder:
             previous = json.loads(path.read_text())
         except ValueError:
             raise ValueError(f"{path}: not valid JSON; use another --out") from None
-        for key in dict.fromkeys([*self.config, *previous]):
-            if key not in self.LOCATION_KEYS and previous.get(key) != self.config.get(key):
-                raise ValueError(
-                    f"{self.out} holds results of another configuration ({key}: "
-                    f"{previous.get(key)!r} there, {self.config.get(key)!r} now); pass --rerun or "
-                    "another --out"
-                )
+        differs = difference(previous, self.config, self.LOCATION_KEYS)
+        if differs:
+            raise ValueError(
+                f"{self.out} holds results of another configuration ({differs}); pass --rerun or "
+                "another --out"
+            )
 
     def done(self, backend: str, seed: int = 0) -> bool:
         """Whether the folder holds a finished run of ``backend`` from ``seed``.

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from qpbench.common.quiet import native_stderr_silenced
 from qpbench.model import effects, initial
 from qpbench.model.catalog import list_problems
 from qpbench.model.kinematics import Kinematics, build_kinematics
@@ -123,7 +124,8 @@ def _robot_model(robot: Robot, frames: dict[str, str], path: Path) -> tuple[pin.
     With the scenario's frame names.
     """
     try:
-        model = pin.buildModelFromUrdf(str(robot.urdf))
+        with native_stderr_silenced():  # urdfdom prints its parse errors: the message says it
+            model = pin.buildModelFromUrdf(str(robot.urdf))
     except (RuntimeError, ValueError) as exc:
         raise ScenarioError(
             f"{path}: robot: Pinocchio cannot read {robot.urdf} ({str(exc).splitlines()[0]})"

@@ -33,6 +33,8 @@ CONDENSED_FORMS = ("condensed", "soft", "hierarchy", "vfi")
 #: Formulations whose RCM is a tolerance, an inequality row (``[trocar] radius``): backends that
 #: solve equality tasks only refuse them (:meth:`qpbench.backends.base.Backend.reset`).
 TOLERANCE_FORMS = ("vfi",)
+#: Relative tolerance of "physics_dt divides dt" (:func:`physics_steps`).
+RATIO_TOL = 1e-9
 #: Default ``[trocar] radius`` (m): the RCM tolerance r of formulation ``vfi``.
 DEFAULT_TROCAR_RADIUS = 1e-3
 #: Default ``[trocar] eta`` (1/s): the gain of ``vfi``'s vector-field inequality, Table I's k2.
@@ -203,10 +205,31 @@ def read_scenario(path: Path) -> dict[str, dict[str, Any]]:
         raw = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: a folder, not a scenario file (.toml)") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
     sections = validate(raw, str(path))
     trocar = sections["trocar"]
     if ("insertion" in trocar) == ("point" in trocar):
         raise ScenarioError(f"{path}: [trocar]: give exactly one of 'insertion' or 'point'")
+    try:
+        physics_steps(sections[""]["dt"], sections["controller"]["physics_dt"])
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
     return sections
+
+
+def physics_steps(dt: float, physics_dt: float) -> int:
+    """Physics steps per control period; ``physics_dt`` must be <= 1 ms and divide ``dt``."""
+    if not 0.0 < physics_dt <= 1e-3:
+        raise ValueError(f"[controller] physics_dt must be in (0, 1 ms], got {physics_dt:g} s")
+    steps = round(dt / physics_dt)
+    if steps < 1 or abs(steps * physics_dt - dt) > RATIO_TOL * dt:
+        raise ValueError(
+            f"[controller] physics_dt = {physics_dt:g} s must divide the control period dt = "
+            f"{dt:g} s into an integer number of physics steps"
+        )
+    return steps

@@ -50,6 +50,10 @@ def render(out: str | Path) -> Rendered:
         return render_locked(out)
 
 
+#: How a left-out run's configuration is told from the folder's.
+LABELS = ("in config.json", "in its record")
+
+
 def render_locked(out: Path) -> Rendered:
     """:func:`render` under a lock already held."""
     config = json.loads((out / "config.json").read_text()) if (out / "config.json").exists() else {}
@@ -58,7 +62,11 @@ def render_locked(out: Path) -> Rendered:
     summaries = [
         {k: v for k, v in r.items() if k not in ("config", "order", "worker")} for r in ours
     ]
-    left_out = [r.get("backend", "?") for r in records if r.get("config") != config]
+    left_out = [
+        f"{r.get('backend', '?')} ({folders.difference(config, r.get('config') or {}, (), LABELS)})"
+        for r in records
+        if r.get("config") != config
+    ]
     if not summaries:
         why = (
             f" ({len(left_out)} of another configuration: {', '.join(left_out)})"

@@ -170,7 +170,10 @@ class PanelRenderer:
             close_up_camera(problem),
         )
         scale = next(s for h, s in FONT_SCALES if height >= h)
-        self.mjr = mujoco.MjrContext(self.model, scale)
+        try:
+            self.mjr = mujoco.MjrContext(self.model, scale)
+        except mujoco.FatalError as exc:  # a panel the driver's off-screen buffer cannot hold
+            raise RenderingUnavailable(f"{width}x{height} pixels: {exc}") from None
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
         self.rect = mujoco.MjrRect(0, 0, width, height)
         self.pixels, self.depth = (

@@ -36,6 +36,10 @@ from qpbench.report.scene import (
 
 #: Output formats by suffix.
 SUFFIXES = (".mp4", ".gif")
+#: Largest panel side ``--size`` takes (pixels): the off-screen framebuffer of MuJoCo is a
+#: renderbuffer, at most ``GL_MAX_RENDERBUFFER_SIZE`` a side, 8192 or more on common drivers
+#: (Mesa llvmpipe, EGL on NVIDIA); beyond, ``mujoco.FatalError``.
+MAX_PANEL_SIDE = 8192
 #: Status code of a failed (held) tick (``qpbench.sim.metrics.STATUS_NAMES``).
 FAILED_STATUS = 2
 #: Colours (RGBA) of what a panel adds to the scene: trocar, body wall, desired path, tip trace.
@@ -130,6 +134,11 @@ def parse_size(text: str) -> tuple[int, int]:
         ) from None
     if width % 2 or height % 2 or width < 16 or height < 16:
         raise ValueError(f"--size {text}: width and height must be even and at least 16 pixels")
+    if max(width, height) > MAX_PANEL_SIDE:
+        raise ValueError(
+            f"--size {text}: at most {MAX_PANEL_SIDE} pixels a side (the off-screen buffer's "
+            "limit of common OpenGL drivers)"
+        )
     return width, height
 
 

@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 
 from qpbench.model.effects import ModelError
+from qpbench.model.scenario import physics_steps
 from qpbench.model.sections import check_plant
 
 if TYPE_CHECKING:
@@ -47,8 +48,6 @@ if TYPE_CHECKING:
 
 #: Body names (URDF links) whose positions the metrics use.
 TIP_BODY, WRIST_BODY = "tool_tip", "wrist"
-#: Relative tolerance of ``dt == n * physics_dt``.
-_RATIO_TOL = 1e-9
 #: What :meth:`Plant.read_state` copies: ``[qpos; qvel]`` (``mj_getState`` signature).
 _STATE = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 
@@ -97,19 +96,6 @@ def effort_limits(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     lo = np.where(limited, model.jnt_actfrcrange[:, 0], -np.inf)
     hi = np.where(limited, model.jnt_actfrcrange[:, 1], np.inf)
     return lo, hi
-
-
-def physics_steps(dt: float, physics_dt: float) -> int:
-    """Physics steps per control period; ``physics_dt`` must be <= 1 ms and divide ``dt``."""
-    if not 0.0 < physics_dt <= 1e-3:
-        raise ValueError(f"[controller] physics_dt must be in (0, 1 ms], got {physics_dt:g} s")
-    steps = round(dt / physics_dt)
-    if steps < 1 or abs(steps * physics_dt - dt) > _RATIO_TOL * dt:
-        raise ValueError(
-            f"[controller] physics_dt = {physics_dt:g} s must divide the control period dt = "
-            f"{dt:g} s into an integer number of physics steps"
-        )
-    return steps
 
 
 class Plant:

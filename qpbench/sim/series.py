@@ -102,20 +102,31 @@ def run_ticks(problem: Problem, duration: float | None = None) -> int:
     duration = problem.duration if duration is None else duration
     if not (isinstance(duration, (int, float, np.floating)) and math.isfinite(duration)):
         raise ValueError(f"{where}: expected a finite number of seconds, got {duration!r}")
-    n = round(float(duration) / problem.dt)
+    ticks = float(duration) / problem.dt
+    if not math.isfinite(ticks) or ticks * Series.bytes_per_tick(problem.q0.size) > 2**62:
+        raise ValueError(
+            f"{where}: {duration:g} s is {ticks:.3g} ticks of {problem.dt:g} s, far beyond what a "
+            f"run can store ({_most(problem)})"
+        )
+    n = round(ticks)
     if n < 1:
         raise ValueError(
             f"{where}: must be at least one control period ({problem.dt:g} s), got {duration!r}"
         )
     per_tick = Series.bytes_per_tick(problem.q0.size)
     if n * per_tick > MAX_SERIES_BYTES:
-        most = MAX_SERIES_BYTES // per_tick
         raise ValueError(
             f"{where}: {duration:g} s is {n:.3g} ticks of {problem.dt:g} s, whose series would "
             f"take {n * per_tick / 2**30:.3g} GiB; the limit is {MAX_SERIES_BYTES / 2**30:g} GiB "
-            f"(qpbench.sim.series.MAX_SERIES_BYTES), {most} ticks = {most * problem.dt:.0f} s here"
+            f"(qpbench.sim.series.MAX_SERIES_BYTES), {_most(problem)}"
         )
     return n
+
+
+def _most(problem: Problem) -> str:
+    """The longest run :data:`MAX_SERIES_BYTES` allows for ``problem``: its ticks and seconds."""
+    most = MAX_SERIES_BYTES // Series.bytes_per_tick(problem.q0.size)
+    return f"at most {most} ticks = {most * problem.dt:.3g} s here"
 
 
 def series_dict(rec: Series, problem: Problem) -> dict[str, np.ndarray]:

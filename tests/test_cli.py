@@ -164,7 +164,7 @@ BAD_ARGUMENTS = [
     ),
     (["run", "sinusoid", "--solver", "osqp", "--duration", "-1"], "Invalid value for '--duration'"),
     (["run", "/no/such/file.toml", "--solver", "osqp"], "no such scenario file"),
-    (["report", "/no/such/dir"], "holds no finished runs"),
+    (["report", "/no/such/dir"], "/no/such/dir: no such folder; qpbench report takes a compare"),
     (
         ["run", "sinusoid", "--solver", "osqp-native", "--set", "options.max_itr=5"],
         "unknown solver option(s) ['max_itr']",

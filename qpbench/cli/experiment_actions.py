@@ -24,6 +24,7 @@ from qpbench.cli.actions import render_bench
 from qpbench.cli.options import INTERRUPTED, names_of, parse_solvers, user_errors
 from qpbench.common import files
 from qpbench.experiments import stress
+from qpbench.experiments.catalog import PERF_FORMULATIONS
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
@@ -255,10 +256,10 @@ def perf(
     check_budget(budget_us)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
-    if problem.formulation == "condensed":
+    if problem.formulation not in PERF_FORMULATIONS:
         raise ValueError(
-            "perf compares against the naive path of (22) with psi, which formulation 'condensed' "
-            "eliminates: use --formulation paper or projected"
+            f"{problem.source}: formulation {problem.formulation!r}: perf compares against the "
+            "naive path of (22) with psi: use --formulation paper or projected"
         )
     run_ticks(problem, ticks * problem.dt)
     with progress_bar() as bar:

@@ -21,7 +21,7 @@ from qpbench.cli.options import (
     scheduler_option,
     seed_option,
 )
-from qpbench.experiments import catalog as stress
+from qpbench.experiments import catalog
 from qpbench.sim.catalog import STIFF_KP
 
 
@@ -109,13 +109,13 @@ def compare(
 )
 @click.option(
     "--scenarios",
-    default=",".join(stress.STRESS_SCENARIOS),
+    default=",".join(catalog.STRESS_SCENARIOS),
     show_default=True,
     help="Comma-separated scenarios of problems/ (or paths).",
 )
 @click.option(
     "--formulations",
-    default=",".join(stress.STRESS_FORMULATIONS),
+    default=",".join(catalog.STRESS_FORMULATIONS),
     show_default=True,
     help="Comma-separated formulations.",
 )
@@ -275,7 +275,12 @@ def bench(
     show_default=True,
     help="Control ticks timed per backend.",
 )
-@formulation_option
+@click.option(
+    "--formulation",
+    type=click.Choice(catalog.PERF_FORMULATIONS),
+    default=None,
+    help="Override the scenario's formulation (the naive path's: (22) with psi).",
+)
 @backend_options
 @budget_option
 def perf(

@@ -1,4 +1,4 @@
-"""The stress suite's default scenarios and formulations, its folders' names: for the CLI.
+"""The stress suite's defaults and folders' names, perf's formulations: for the CLI.
 
 Light on purpose: ``qpbench --help`` imports this and no experiment (issue 24);
 :mod:`qpbench.experiments.stress` runs the suite.
@@ -28,6 +28,11 @@ STRESS_FORMULATIONS = ("projected", "soft", "vfi")
 def scenario_name(scenario: str) -> str:
     """A ``--scenarios`` entry as the suite names it: a scenario of ``problems/``, a TOML's stem."""
     return Path(scenario).stem if scenario.endswith(".toml") else scenario
+
+
+#: The formulations ``qpbench perf`` times: those of (22) with psi, the naive path's
+#: (:func:`qpbench.experiments.perf.naive_qp` builds ``paper`` or ``projected``).
+PERF_FORMULATIONS = ("paper", "projected")
 
 
 def folder(out: Path, scenario: str, formulation: str) -> Path:

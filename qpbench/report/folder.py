@@ -25,6 +25,13 @@ from qpbench.report import html
 from qpbench.report.tables import write_summaries
 
 
+#: What ``qpbench report`` re-renders, by what it recognises each folder (docs/cli.md).
+NOT_A_RESULT_FOLDER = (
+    "qpbench report takes a compare (runs/), bench (aggregate.json), sweep (sweep.csv) or stress "
+    "suite (stress.json) folder"
+)
+
+
 @dataclass(frozen=True)
 class Rendered:
     """What :func:`render` wrote: the summaries (table order), the title, and the runs left out."""
@@ -41,9 +48,20 @@ def render(out: str | Path) -> Rendered:
     the others are named in ``left_out``.  Takes the folder's lock.
     """
     out = Path(out)
+    if not out.is_dir():
+        what = "a file, not a folder" if out.exists() else "no such folder"
+        raise ValueError(f"{out}: {what}; {NOT_A_RESULT_FOLDER}")
     if not (out / "runs").is_dir():
+        inner = sorted(p.name for p in out.iterdir() if (p / "runs").is_dir())
+        hint = (
+            f" (it holds compare folders, {', '.join(inner[:3])}{', ...' if inner[3:] else ''}: "
+            "a stress suite without stress.json, unfinished? `qpbench stress --out` it again)"
+            if inner
+            else ""
+        )
         raise ValueError(
-            f"{out} holds no finished runs (expected {out / 'runs'}/<backend>/<seed>.json)"
+            f"{out} holds no finished runs (expected {out / 'runs'}/<backend>/<seed>.json); "
+            f"{NOT_A_RESULT_FOLDER}{hint}"
         )
     writable_folder(out)
     with FolderLock(out):

@@ -11,6 +11,7 @@ stress suite.
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import json
 import subprocess
 import sys
@@ -120,3 +121,27 @@ def test_a_description_is_read_without_loading_and_a_broken_file_is_named(monkey
     monkeypatch.setattr(model_catalog, "problems_dir", lambda: tmp_path)
     with pytest.raises(ValueError, match="broken.toml: not valid TOML"):
         model_catalog.description("broken")
+
+
+def test_an_entry_point_plugin_is_listed_from_its_declaration(monkeypatch, tmp_path):
+    """A third-party module: its KIND and REQUIRES read from its source; a missing one named."""
+    package = tmp_path / "qpbench_listing_plugin"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "plugin.py").write_text(
+        'PROVIDES = ("my-qp",)\nKIND = "native"\nREQUIRES = ("no_such_library_here",)\n'
+        'raise ImportError("never imported by the listing")\n'
+    )
+    (package / "other.py").write_text('PROVIDES = ("my-nn",)\nKIND = "neural"\nREQUIRES = ()\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    points = [
+        importlib.metadata.EntryPoint("my-qp", "qpbench_listing_plugin.plugin", "qpbench.backends"),
+        importlib.metadata.EntryPoint("my-nn", "qpbench_listing_plugin.other", "qpbench.backends"),
+        importlib.metadata.EntryPoint("gone", "not_installed_package.mod", "qpbench.backends"),
+    ]
+    monkeypatch.setattr(backends_catalog.importlib.metadata, "entry_points", lambda group: points)
+    found = backends_catalog.listing()
+    assert found.kinds["my-nn"] == "neural" and "my-qp" not in found.kinds
+    assert "no module named 'no_such_library_here'" in found.unavailable["my-qp"]
+    assert "no module named 'not_installed_package'" in found.unavailable["gone"]
+    assert "qpbench_listing_plugin.plugin" not in sys.modules

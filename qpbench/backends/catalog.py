@@ -20,7 +20,13 @@ import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
-from qpbench.backends.registry import ENTRY_POINTS, PACKAGE, Declaration, folder_sources
+from qpbench.backends.registry import (
+    ENTRY_POINTS,
+    PACKAGE,
+    Declaration,
+    declaration,
+    folder_sources,
+)
 
 #: qpbenchmark-style accuracy presets: absolute tolerance on the residuals.
 PRESETS: dict[str, float | None] = {"default": None, "low": 1e-3, "mid": 1e-6, "high": 1e-9}
@@ -60,26 +66,40 @@ def listing() -> Listing:
     """The backends of ``qpbench.solvers`` and of the entry points, from their declarations."""
     spec = importlib.util.find_spec(PACKAGE)
     folder = Path(next(iter(spec.submodule_search_locations or [])))  # type: ignore[union-attr]
-    kinds: dict[str, str] = {}
-    aliases: dict[str, str] = {}
-    unavailable: dict[str, str] = {}
+    found = Listing({}, {}, {})
     for source in folder_sources(folder, PACKAGE):
-        decl = source.declaration
-        aliases.update(decl.aliases)
-        listed = isinstance(decl.requires, dict)
-        for name, libraries in _required(decl).items():
-            lost = missing(libraries)
-            if lost is None:
-                kinds[name] = decl.kind
-            elif not listed or name in decl.aliases.values():  # as discovery: qpsolvers' own
-                unavailable[name] = f"missing dependency: no module named {lost!r} ({decl.module})"
+        _add(source.declaration, found)
     for point in importlib.metadata.entry_points(group=ENTRY_POINTS):
-        lost = missing((point.value.partition(":")[0].partition(".")[0],))
+        module = point.value.partition(":")[0]
+        lost = missing((module.partition(".")[0],))
+        if lost is not None:
+            found.unavailable[point.name] = f"missing dependency: no module named {lost!r}"
+            continue
+        _add(_entry_declaration(point.name, module), found)
+    return found
+
+
+def _add(decl: Declaration, found: Listing) -> None:
+    """List the backends of ``decl``: available where their libraries are found."""
+    found.aliases.update(decl.aliases)
+    listed = isinstance(decl.requires, dict)
+    for name, libraries in _required(decl).items():
+        lost = missing(libraries)
         if lost is None:
-            kinds[point.name] = "other"
-        else:
-            unavailable[point.name] = f"missing dependency: no module named {lost!r}"
-    return Listing(kinds, aliases, unavailable)
+            found.kinds[name] = decl.kind
+        elif not listed or name in decl.aliases.values():  # as discovery: qpsolvers' own
+            found.unavailable[name] = (
+                f"missing dependency: no module named {lost!r} ({decl.module})"
+            )
+
+
+def _entry_declaration(name: str, module: str) -> Declaration:
+    """The declaration in the source of an entry point's module; its name alone if unreadable."""
+    try:
+        spec = importlib.util.find_spec(module)
+        return declaration(Path(spec.origin))  # type: ignore[union-attr,arg-type]
+    except (ImportError, ValueError, TypeError, AttributeError, OSError, SyntaxError):
+        return Declaration(f"{module} (entry point {name!r})", (name,))
 
 
 def _required(decl: Declaration) -> dict[str, tuple[str, ...]]:

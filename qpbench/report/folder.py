@@ -68,8 +68,9 @@ def render(out: str | Path) -> Rendered:
         return render_locked(out)
 
 
-#: How a left-out run's configuration is told from the folder's.
-LABELS = ("in config.json", "in its record")
+def _difference(config: dict[str, Any], record: Any) -> str | None:
+    """How a left-out run's configuration (its record's) differs from the folder's."""
+    return folders.difference(config, record or {}, (), ("in config.json", "in its record"))
 
 
 def render_locked(out: Path) -> Rendered:
@@ -80,18 +81,16 @@ def render_locked(out: Path) -> Rendered:
     summaries = [
         {k: v for k, v in r.items() if k not in ("config", "order", "worker")} for r in ours
     ]
-    left_out = [
-        f"{r.get('backend', '?')} ({folders.difference(config, r.get('config') or {}, (), LABELS)})"
-        for r in records
-        if r.get("config") != config
-    ]
+    others = [r for r in records if r.get("config") != config]
+    left_out = [r.get("backend", "?") for r in others]
     if not summaries:
-        why = (
-            f" ({len(left_out)} of another configuration: {', '.join(left_out)})"
-            if left_out
-            else ""
+        why = ", ".join(
+            f"{r.get('backend', '?')} ({_difference(config, r.get('config'))})" for r in others
         )
-        raise ValueError(f"{out} holds no finished runs of its configuration{why}")
+        raise ValueError(
+            f"{out} holds no finished runs of its configuration"
+            + (f" ({len(others)} of another configuration: {why})" if others else "")
+        )
     title = (
         f"{config.get('problem', out.name)} ({config.get('formulation', '?')}, "
         f"{config.get('plant', '?')} plant)"

@@ -142,6 +142,19 @@ def test_each_culprit_of_issue_24_is_named_in_one_line(work):
         ("run", "sinusoid", *run, "--duration", "1e308"): "duration: 1e+308 s is inf ticks",
         ("run", huge, *run): f"{huge}: duration: 1e+308 s",
         ("compare", huge, "--solvers", "nullspace", "--out", "o"): f"{huge}: duration",
+        (
+            "stress",
+            "--scenarios",
+            huge,
+            "--solvers",
+            "nullspace",
+            "--out",
+            "o",
+        ): f"{huge}: duration",
+        ("stress", "--solvers", "nullspace", "--duration", "1e308", "--out", "o"): "inf ticks",
+        ("stress", "--solvers", "qpsolvers:osqp", "--set", "options.bogus=1", "--out", "o"): (
+            "backend 'qpsolvers:osqp': option(s) ['bogus'] refused by osqp"
+        ),
         ("show", str(scenarios)): f"{scenarios}: a folder, not a scenario file",
         ("video", "sinusoid", *run, "--size", "100000x100000"): "--size 100000x100000: at most",
         ("compare", "sinusoid", "--solvers", "nullspace", "--seed", "-5", "--out", "o"): "'--seed'",

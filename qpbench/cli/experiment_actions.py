@@ -125,8 +125,9 @@ def stress_suite(
     forms = names_of(formulations, "--formulations")
     for formulation in forms:
         check_formulation(formulation)
-    for name in names:
-        qpbench.load_problem(name)  # every scenario is checked before any work
+    resolve_backends(parse_solvers(solvers), preset, parse_settings(assignments))
+    for name in names:  # every scenario, the duration and the backends checked before any work
+        run_ticks(qpbench.load_problem(name), duration)
     for name in names:
         for formulation in forms:
             taken = stress.takers(parse_solvers(solvers), formulation)

@@ -48,6 +48,36 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("qpsolvers:*",)
+#: Read by ``qpbench list`` without importing this module (qpbench.backends.catalog): each
+#: solver qpsolvers 4.13 knows, and the library its qpsolvers interface imports.
+KIND = "qpsolvers"
+REQUIRES = {
+    "qpsolvers:clarabel": ("qpsolvers", "clarabel"),
+    "qpsolvers:copt": ("qpsolvers", "coptpy"),
+    "qpsolvers:cvxopt": ("qpsolvers", "cvxopt"),
+    "qpsolvers:daqp": ("qpsolvers", "daqp"),
+    "qpsolvers:ecos": ("qpsolvers", "ecos"),
+    "qpsolvers:gurobi": ("qpsolvers", "gurobipy"),
+    "qpsolvers:highs": ("qpsolvers", "highspy"),
+    "qpsolvers:hpipm": ("qpsolvers", "hpipm_python"),
+    "qpsolvers:jaxopt_osqp": ("qpsolvers", "jaxopt"),
+    "qpsolvers:kvxopt": ("qpsolvers", "kvxopt"),
+    "qpsolvers:mosek": ("qpsolvers", "mosek"),
+    "qpsolvers:nppro": ("qpsolvers", "nppro"),
+    "qpsolvers:osqp": ("qpsolvers", "osqp"),
+    "qpsolvers:pdhcg": ("qpsolvers", "pdhcg"),
+    "qpsolvers:piqp": ("qpsolvers", "piqp"),
+    "qpsolvers:proxqp": ("qpsolvers", "proxsuite"),
+    "qpsolvers:pyqpmad": ("qpsolvers", "pyqpmad"),
+    "qpsolvers:qpalm": ("qpsolvers", "qpalm"),
+    "qpsolvers:qpax": ("qpsolvers", "qpax"),
+    "qpsolvers:qpoases": ("qpsolvers", "qpoases"),
+    "qpsolvers:qpswift": ("qpsolvers", "qpSWIFT"),
+    "qpsolvers:qtqp": ("qpsolvers", "qtqp"),
+    "qpsolvers:quadprog": ("qpsolvers", "quadprog"),
+    "qpsolvers:scs": ("qpsolvers", "scs"),
+    "qpsolvers:sip": ("qpsolvers", "sip_qp_python"),
+}
 #: Short names of three of them.
 ALIASES = {
     "osqp": "qpsolvers:osqp",
@@ -69,6 +99,8 @@ class QpsolversBackend(Backend):
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
         self.options = merged_options(self.name, self.solver, preset, self.settings["options"])
+        if self.settings["options"]:
+            check_options(self.name, self.solver, self.options, sorted(self.settings["options"]))
         self._x: np.ndarray | None = None
         self._residuals = Residuals()
 
@@ -101,6 +133,27 @@ class QpsolversBackend(Backend):
         )
         self._x = result.x if result.ok else None
         return result
+
+
+def check_options(name: str, solver: str, options: dict[str, Any], given: list[str]) -> None:
+    """Raise ``ValueError`` where ``solver`` refuses ``options`` (``given``: the user's names).
+
+    One solve of a two-variable QP with them, before any run: a solver that
+    raises on an unknown or mistyped option (all of qpsolvers' but PIQP, whose
+    interface drops unknown names) fails here in one line instead of every tick.
+    """
+    probe = qpsolvers.Problem(
+        np.eye(2), np.ones(2), np.array([[1.0, 0.0]]), np.ones(1), np.ones((1, 2)), np.ones(1)
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            qpsolvers.solve_problem(probe, solver, **options)
+        except Exception as exc:  # each solver raises its own kind (TypeError, ValueError, ...)
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(
+                f"backend {name!r}: option(s) {given} refused by {solver} (qpsolvers): {text}"
+            ) from None
 
 
 def _status(extras: dict[str, Any]) -> str:

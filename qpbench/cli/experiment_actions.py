@@ -22,6 +22,7 @@ from qpbench.cli.actions import render_bench
 from qpbench.cli.options import INTERRUPTED, names_of, parse_solvers, user_errors
 from qpbench.common import files
 from qpbench.experiments import stress
+from qpbench.experiments.catalog import NAIVE_FORMULATIONS
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
@@ -123,8 +124,9 @@ def stress_suite(
     forms = names_of(formulations, "--formulations")
     for formulation in forms:
         check_formulation(formulation)
-    for name in names:
-        qpbench.load_problem(name)  # every scenario is checked before any work
+    resolve_backends(parse_solvers(solvers), preset, parse_settings(assignments))
+    for name in names:  # every scenario, the duration and the backends checked before any work
+        run_ticks(qpbench.load_problem(name), duration)
     for name in names:
         for formulation in forms:
             taken = stress.takers(parse_solvers(solvers), formulation)
@@ -261,11 +263,6 @@ def perf(
     check_budget(budget_us)
     names = resolve_backends(parse_solvers(solvers), preset, settings)
     problem = qpbench.load_problem(problem_name, formulation=formulation)
-    if problem.formulation == "condensed":
-        raise ValueError(
-            "perf compares against the naive path of (22) with psi, which formulation 'condensed' "
-            "eliminates: use --formulation paper or projected"
-        )
     run_ticks(problem, ticks * problem.dt)
     if json_file:
         files.writable_file(json_file)
@@ -293,6 +290,11 @@ def perf(
         "median / fastest naive tick median; 'miss %' = ticks over "
         f"{deadline(problem, budget_us):g} us"
     )
+    if problem.formulation not in NAIVE_FORMULATIONS:
+        out_console.print(
+            f"no naive path for {problem.formulation} (it is (22) with psi: paper or projected); "
+            "compare the backends with each other"
+        )
     for line in fused_summary(rows):
         out_console.print(line)
     if json_file:

@@ -42,6 +42,7 @@ import numpy as np
 import qpsolvers
 
 from qpbench.backends.registry import backend as make_backend
+from qpbench.experiments.catalog import NAIVE_FORMULATIONS
 from qpbench.model.codegen import FlatEvaluator, compile_function
 from qpbench.sim.plants import make_plant
 from qpbench.model.problem import Problem
@@ -234,6 +235,10 @@ def run_perf(
 ) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """Breakdown rows for ``names`` and the naive solvers, plus the plant's figures.
 
+    The naive solvers only where the formulation has a naive path
+    (:data:`~qpbench.experiments.catalog.NAIVE_FORMULATIONS`); elsewhere
+    ``naive_ratio`` is NaN and the backends are compared with each other.
+
     Each of ``names`` with ``preset`` and ``settings``; ``budget_us``: the deadline of the rows'
     ``deadline_miss_pct`` (the control period by default).
     """
@@ -243,10 +248,10 @@ def run_perf(
         rows.append(row)
         if progress:
             progress(name)
-    reference_states = states or measure_backend(problem, "proxsuite-native", ticks, model)[1]
     naive = []
-    for solver in NAIVE_SOLVERS:
-        if solver in qpsolvers.available_solvers:
+    if problem.formulation in NAIVE_FORMULATIONS:
+        reference_states = states or measure_backend(problem, "proxsuite-native", ticks, model)[1]
+        for solver in (s for s in NAIVE_SOLVERS if s in qpsolvers.available_solvers):
             naive.append(measure_naive(problem, solver, reference_states, budget_us))
             if progress:
                 progress(f"naive {solver}")

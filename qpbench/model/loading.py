@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from qpbench.common.quiet import native_stderr_silenced
 from qpbench.model import effects, initial
+from qpbench.model.catalog import list_problems
 from qpbench.model.kinematics import Kinematics, build_kinematics
 from qpbench.model.paths import problems_dir
 from qpbench.model.problem import Problem, check_formulation, qp_evaluator
@@ -38,11 +40,6 @@ def resolve_problem_path(name_or_path: str | Path) -> Path:
             f"unknown problem {str(name_or_path)!r}; available: {', '.join(list_problems())}"
         )
     return candidate
-
-
-def list_problems() -> list[str]:
-    """Names of the scenario files shipped in ``problems/``."""
-    return sorted(p.stem for p in problems_dir().glob("*.toml"))
 
 
 def load_problem(
@@ -127,7 +124,8 @@ def _robot_model(robot: Robot, frames: dict[str, str], path: Path) -> tuple[pin.
     With the scenario's frame names.
     """
     try:
-        model = pin.buildModelFromUrdf(str(robot.urdf))
+        with native_stderr_silenced():  # urdfdom prints its parse errors: the message says it
+            model = pin.buildModelFromUrdf(str(robot.urdf))
     except (RuntimeError, ValueError) as exc:
         raise ScenarioError(
             f"{path}: robot: Pinocchio cannot read {robot.urdf} ({str(exc).splitlines()[0]})"

@@ -25,6 +25,7 @@ from qpbench.cli.options import INTERRUPTED, names_of, parse_solvers, user_error
 from qpbench.common import files
 from qpbench.experiments import stress
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
+from qpbench.experiments.default_set import default_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
 from qpbench.experiments.runner import check_budget
@@ -55,7 +56,7 @@ def compare(
     seed: int,
     out: Path | None,
     rerun: bool,
-    mu_gain: bool,
+    mu_gain: str,
     jobs: int = 1,
     series_every: int = 1,
     preset: str = "default",
@@ -64,8 +65,8 @@ def compare(
     budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
-    names = parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
+    names = compare_solvers(solvers, problem.formulation)
     target = out or Path("out") / f"{problem.name}-{problem.formulation}"
     bar = (
         progress_bar()
@@ -102,6 +103,17 @@ def compare(
     for name in outcome.kept:
         console.print(f"{name}: finished earlier, kept (use --rerun to redo)")
     show_folder(outcome.out, outcome.summaries, outcome.title, outcome.left_out)
+
+
+def compare_solvers(solvers: str, formulation: str) -> list[str]:
+    """``compare --solvers``: ``default`` (a line for each backend of the set left out), or
+    :func:`~qpbench.cli.options.parse_solvers`'s."""
+    if solvers != "default":
+        return parse_solvers(solvers)
+    names, left_out = default_backends(formulation)
+    for name, why in left_out.items():
+        console.print(f"default set: {name} left out: {why}", soft_wrap=True)
+    return names
 
 
 @user_errors
@@ -142,7 +154,7 @@ def stress_suite(
                 0,
                 stress.folder(out, name, formulation),
                 rerun,
-                False,
+                "none",
                 jobs,
                 series_every,
                 preset,

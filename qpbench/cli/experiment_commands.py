@@ -13,6 +13,7 @@ import click
 
 from qpbench.cli import experiment_actions as actions
 from qpbench.cli.options import (
+    InputError,
     backend_options,
     budget_option,
     duration_option,
@@ -22,6 +23,7 @@ from qpbench.cli.options import (
     seed_option,
 )
 from qpbench.experiments import stress
+from qpbench.experiments.default_set import DEFAULT_BACKENDS, MU_GAIN_MODES
 from qpbench.experiments.floor import FloorSettings
 from qpbench.sim.stiff_plant import STIFF_KP
 
@@ -29,7 +31,14 @@ from qpbench.sim.stiff_plant import STIFF_KP
 @click.command()
 @click.argument("problem")
 @click.option(
-    "--solvers", default="all", show_default=True, help="Comma-separated backend names, or all."
+    "--solvers",
+    default="default",
+    show_default=True,
+    help=(
+        "Comma-separated backend names; default: one per family and the recommended ones ("
+        + ", ".join(DEFAULT_BACKENDS)
+        + "; those that take the formulation; docs/cli.md); all: every backend."
+    ),
 )
 @plant_option
 @formulation_option
@@ -44,11 +53,18 @@ from qpbench.sim.stiff_plant import STIFF_KP
 )
 @click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
 @click.option(
-    "--mu-gain/--no-mu-gain",
-    default=True,
-    show_default=True,
-    help="Also run each backend with h0 = 0 to compute mu_gain_pct.",
+    "--mu-gain",
+    type=click.Choice(MU_GAIN_MODES),
+    default=None,
+    is_flag=False,
+    flag_value="qp",
+    show_default="qp",
+    help=(
+        "The h0 = 0 runs of mu_gain_pct: qp one shared by the exact QP backends (the others "
+        "run their own), all one per backend, none none."
+    ),
 )
+@click.option("--no-mu-gain", is_flag=True, help="Same as --mu-gain none.")
 @click.option(
     "--jobs",
     type=click.IntRange(min=1),
@@ -76,13 +92,17 @@ def compare(
     assignments: tuple[str, ...],
     out: Path | None,
     rerun: bool,
-    mu_gain: bool,
+    mu_gain: str | None,
+    no_mu_gain: bool,
     jobs: int,
     series_every: int,
     scheduler: str | None,
     budget_us: float | None,
 ) -> None:
-    """Run every backend on PROBLEM; write tables, time series and plots into --out."""
+    """Run the default backends (or --solvers) on PROBLEM; write tables, series, plots to --out."""
+    if no_mu_gain and mu_gain not in (None, "none"):
+        raise InputError(f"--no-mu-gain contradicts --mu-gain {mu_gain}")
+    mu_gain = "none" if no_mu_gain else mu_gain or "qp"
     actions.compare(
         problem,
         solvers,

@@ -4,8 +4,9 @@
 problem, every backend with its preset and settings, the length of the
 runs, that ``out`` can be written), opens the folder (its lock; a folder of
 another configuration is refused, naming the key, unless ``rerun``), and runs
-every backend not recorded yet (and, with ``mu_gain``, its h0 = 0 run for
-``mu_gain_pct``), each run a :class:`~qpbench.experiments.runner.Task` of
+every backend not recorded yet (and the h0 = 0 runs of ``mu_gain_pct`` that
+``mu_gain`` asks for, :mod:`qpbench.experiments.baselines`: by default one
+shared by the exact QP backends), each run a :class:`~qpbench.experiments.runner.Task` of
 :mod:`qpbench.experiments.runner`: in this process, in ``jobs`` worker
 processes, or on a Dask ``scheduler``.  Every finished run is recorded with
 its configuration and series (``docs/cli.md``); the report renders the
@@ -20,7 +21,7 @@ only if its recorded configuration is the folder's.
 from __future__ import annotations
 
 import signal
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,8 @@ from typing import Any
 
 from qpbench.backends.registry import backend as make_backend
 from qpbench.backends.registry import registry
-from qpbench.experiments import executors, folders, runner
+from qpbench.experiments import baselines, executors, folders, runner
+from qpbench.experiments.default_set import DEFAULT_BACKENDS, default_backends, mu_gain_mode
 from qpbench.experiments.environment import record_environment
 from qpbench.model.problem import Problem
 
@@ -58,10 +60,14 @@ class Comparison:
     left_out: list[str] = field(default_factory=list)
 
 
-def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[str, Any]:
+def config_of(
+    setup: runner.Setup, name: str, seed: int, mu_gain: str, shared: str | None = None
+) -> dict[str, Any]:
     """What a comparison's folder holds results of.
 
-    ``config.json``, and ``config`` of every record.
+    ``config.json``, and ``config`` of every record; ``mu_gain`` is the mode
+    (:data:`~qpbench.experiments.default_set.MU_GAIN_MODES`), ``mu_baseline_backend`` the
+    backend of mode ``qp``'s shared h0 = 0 run (None in the other modes).
     """
     return {
         "kind": "compare",
@@ -73,6 +79,7 @@ def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[
         "duration_s": setup.duration,
         "seed": seed,
         "mu_gain": mu_gain,
+        "mu_baseline_backend": shared if mu_gain == "qp" else None,
         "preset": setup.preset,
         "settings": dict(setup.settings),
         "budget_us": setup.budget_us,
@@ -80,15 +87,20 @@ def config_of(setup: runner.Setup, name: str, seed: int, mu_gain: bool) -> dict[
 
 
 def resolve_backends(
-    names: Sequence[str], preset: str = "default", settings: dict[str, Any] | None = None
+    names: Sequence[str] | str, preset: str = "default", settings: dict[str, Any] | None = None
 ) -> list[str]:
     """``names`` as backend names, each created once to check it.
 
-    Aliases resolved, each once, in order.
+    Aliases resolved, each once, in order; ``"default"`` stands for the default set
+    (:data:`~qpbench.experiments.default_set.DEFAULT_BACKENDS`, as
+    :func:`~qpbench.experiments.default_set.default_backends` keeps it), ``"all"`` for every
+    available backend.
 
     Raises ``ValueError`` for an unknown or unavailable backend, a bad preset,
     an unknown setting or solver option: before any run starts.
     """
+    if isinstance(names, str):
+        names = _named_set(names)
     resolved = list(dict.fromkeys(registry().resolve(name) for name in names))
     if not resolved:
         raise ValueError("no backend to compare")
@@ -97,16 +109,25 @@ def resolve_backends(
     return resolved
 
 
+def _named_set(name: str) -> list[str]:
+    """The backends of set ``name``: ``default`` (every formulation's takers) or ``all``."""
+    if name == "all":
+        return registry().names()
+    if name == "default":
+        return [n for n in DEFAULT_BACKENDS if n in registry().names()]
+    raise ValueError(f"unknown backend set {name!r}: default, all, or a list of backend names")
+
+
 def compare(
     problem: str | Path | Problem,
-    backends: Sequence[str],
+    backends: Sequence[str] | str = "default",
     out: str | Path | None = None,
     *,
     plant: str = "dynamic",
     formulation: str | None = None,
     duration: float | None = None,
     seed: int = 0,
-    mu_gain: bool = True,
+    mu_gain: str | bool = "qp",
     jobs: int = 1,
     scheduler: str | None = None,
     series_every: int = 1,
@@ -125,13 +146,17 @@ def compare(
         file, formulation and ``seed`` every run loads again: changes made to
         the object in memory are not carried).
     backends
-        Backend names or aliases, in table order (each run once).
+        Backend names or aliases, in table order (each run once); ``"default"``: the default
+        set that takes the formulation (:func:`~qpbench.experiments.default_set.default_backends`),
+        ``"all"``: every available backend.
     out
         The result folder (default ``out/PROBLEM-FORMULATION``).
     plant, formulation, duration, seed
         As for :func:`qpbench.run`.
     mu_gain
-        Also run each backend with h0 = 0 (a task of its own) to fill ``mu_gain_pct``.
+        Which h0 = 0 runs (tasks of their own) fill ``mu_gain_pct``
+        (:mod:`qpbench.experiments.baselines`): ``"qp"`` one shared by the exact QP backends,
+        ``"all"`` one per backend, ``"none"`` none (True: ``"all"``, False: ``"none"``).
     jobs, scheduler
         Worker processes (1: every task here, in order), or the address of a
         running Dask scheduler (``tcp://host:8786``) to run the tasks on.
@@ -161,14 +186,20 @@ def compare(
     setup = runner.make_setup(
         source, form, plant, duration, seed, preset, settings, series_every, budget_us
     )
+    mode = mu_gain_mode(mu_gain)
+    if backends == "default":
+        backends = default_backends(setup.formulation)[0]
     names = resolve_backends(backends, preset, settings)
+    shared = baselines.shared_backend(names) if mode == "qp" else None
+    if shared is not None:
+        resolve_backends([shared], preset, settings)
     title = (
         problem.name
         if isinstance(problem, Problem)
         else runner.nominal_problem(setup.scenario, setup.formulation, setup.sha256).name
     )
     out = Path(out) if out is not None else Path("out") / f"{title}-{setup.formulation}"
-    folder = folders.ResultFolder(out, config_of(setup, title, seed, mu_gain))
+    folder = folders.ResultFolder(out, config_of(setup, title, seed, mode, shared))
     with (
         folder.open(rerun) as opened,
         executors.executor(
@@ -179,8 +210,9 @@ def compare(
         outcome = Comparison(out=out, config=folder.config)
         for name in names:
             (outcome.ran if rerun or not folder.done(name, seed) else outcome.kept).append(name)
-        parts = (False, True) if mu_gain else (False,)
-        tasks = [runner.Task(name, seed, baseline) for name in outcome.ran for baseline in parts]
+        references = baselines.references(outcome.ran, mode, shared)
+        known = {} if rerun else _finished_baselines(folder, references.values(), seed)
+        tasks = _tasks(outcome.ran, seed, references, known)
         if jobs > 1 or scheduler is not None:
             tasks = runner.longest_first(tasks, out)
         labelled = (
@@ -193,8 +225,34 @@ def compare(
             )
         )
         order = {name: _previous_order(out, name, seed, index) for index, name in enumerate(names)}
-        outcome.records = runner.run(setup, tasks, folder, pool, labelled, order)
+        joiner = baselines.Joiner(references, known)
+        outcome.records = runner.run(setup, tasks, folder, pool, labelled, order, joiner)
     return outcome
+
+
+def _finished_baselines(
+    folder: folders.ResultFolder, names: Iterable[str], seed: int
+) -> dict[baselines.Key, dict[str, Any]]:
+    """The h0 = 0 runs of ``names`` from ``seed`` that ``folder`` holds, by key."""
+    found = {(name, seed): folder.baseline(name, seed) for name in dict.fromkeys(names)}
+    return {key: record for key, record in found.items() if record is not None}
+
+
+def _tasks(
+    names: Sequence[str],
+    seed: int,
+    references: dict[str, str],
+    known: dict[baselines.Key, dict[str, Any]],
+) -> list[runner.Task]:
+    """Each backend's run, each followed by the h0 = 0 run it takes first (unless ``known``)."""
+    tasks, planned = [], set(known)
+    for name in names:
+        tasks.append(runner.Task(name, seed))
+        reference = references.get(name)
+        if reference is not None and (reference, seed) not in planned:
+            planned.add((reference, seed))
+            tasks.append(runner.Task(reference, seed, baseline=True))
+    return tasks
 
 
 def _previous_order(out: Path, name: str, seed: int, default: int) -> int:

@@ -9,6 +9,8 @@ Every experiment of :mod:`qpbench.experiments.runner` writes the same layout::
     reads these)
     DIR/series/<backend>/<seed>.csv.gz   a run's time series (gzip CSV, fast level 1), one row per
     stored tick
+    DIR/baselines/<backend>/<seed>.json  an h0 = 0 run's mean mu (a comparison's mu gain,
+    :mod:`qpbench.experiments.baselines`), with its ``config``
     DIR/.qpbench.lock                    the lock of the process writing the folder
     (:class:`FolderLock`)
 
@@ -48,10 +50,20 @@ def record_path(out: Path, backend: str, seed: int = 0) -> Path:
     return Path(out) / "runs" / file_stem(backend) / f"{int(seed)}.json"
 
 
+def baseline_path(out: Path, backend: str, seed: int = 0) -> Path:
+    """Where the record of ``backend``'s h0 = 0 run from ``seed`` is kept in a result folder."""
+    return Path(out) / "baselines" / file_stem(backend) / f"{int(seed)}.json"
+
+
 def read_record(out: Path, backend: str, seed: int = 0) -> dict[str, Any] | None:
     """The record of ``backend``'s run from ``seed``; None if there is none (or it is not JSON)."""
+    return _read_json(record_path(out, backend, seed))
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``; None if there is none (or it is not JSON)."""
     try:
-        return json.loads(record_path(out, backend, seed).read_text())
+        return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
 
@@ -274,6 +286,18 @@ class ResultFolder:
         record = {**record, "config": self.config}
         write_json(record_path(self.out, record["backend"], record.get("seed", 0)), record)
         return json_ready(record)
+
+    def write_baseline(self, record: dict[str, Any]) -> None:
+        """Record a finished h0 = 0 run (:func:`baseline_path`), with the folder's configuration."""
+        path = baseline_path(self.out, record["backend"], record.get("seed", 0))
+        write_json(path, {**record, "config": self.config})
+
+    def baseline(self, backend: str, seed: int = 0) -> dict[str, Any] | None:
+        """The finished h0 = 0 run of ``backend`` from ``seed`` of this configuration, else None."""
+        record = _read_json(baseline_path(self.out, backend, seed))
+        if record is None or record.get("error") or not self.same(record.get("config")):
+            return None
+        return record
 
     def records(self) -> list[dict[str, Any]]:
         """Every record of the folder's configuration, by backend then seed."""

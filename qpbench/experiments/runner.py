@@ -6,9 +6,10 @@ preset, settings; picklable: it travels to worker processes and to Dask),
 run by an :class:`Executor`, each finished task recorded atomically in a
 :class:`ResultFolder` by the process that started the experiment:
 
-- a :class:`Task` is one closed-loop run (backend, seed) or its h0 = 0 run
-  (``baseline``, for ``mu_gain_pct``); :func:`execute` runs one in any
-  process and never raises (a crash is the record's ``error``);
+- a :class:`Task` is one closed-loop run (backend, seed) or an h0 = 0 run
+  (``baseline``, for ``mu_gain_pct``: :mod:`qpbench.experiments.baselines`);
+  :func:`execute` runs one in any process and never raises (a crash is the
+  record's ``error``);
 - a :class:`~qpbench.experiments.folders.ResultFolder` holds ``config.json`` (what the experiment
 is),
   one record per finished task (:func:`qpbench.experiments.folders.record_path`,
@@ -22,7 +23,6 @@ is),
 
 from __future__ import annotations
 
-import collections
 import functools
 import hashlib
 import math
@@ -35,7 +35,7 @@ from typing import Any
 from qpbench.backends.base import Backend
 from qpbench.backends.registry import backend as make_backend
 from qpbench.common.files import json_ready, remove_partial
-from qpbench.experiments import folders
+from qpbench.experiments import baselines, folders
 from qpbench.experiments.executors import RunProgress, WorkerDied, first_line
 from qpbench.experiments.folders import ResultFolder
 from qpbench.model import initial
@@ -286,18 +286,19 @@ def run(
     pool: Any,
     progress: Callable[[Task, float, int, int], None] | None = None,
     order: dict[str, int] | None = None,
+    joiner: baselines.Joiner | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``tasks`` with ``pool`` and record each finished one in ``folder``; the records made now.
 
-    A baseline's result is kept until its run's is in, then the two make one
-    record (``mu_gain_pct``).  ``progress(task, fraction, done, total)``:
-    per run in this process, and once per finished task.  ``order`` gives a
-    record its table row (``order``).  On an exception (an interrupt
-    included) the temporary files of unfinished writes are removed; every
-    record written before it is kept.
+    ``joiner`` (:class:`~qpbench.experiments.baselines.Joiner`) holds a run until the h0 = 0
+    run it takes its ``mu_gain_pct`` from is in (a baseline task, recorded in the folder as it
+    finishes, or one finished earlier); without it every run is recorded as it finishes.
+    ``progress(task, fraction, done, total)``: per run in this process, and once per finished
+    task.  ``order`` gives a record its table row (``order``).  On an exception (an interrupt
+    included) the temporary files of unfinished writes are removed; every record written before
+    it is kept.
     """
-    pending = collections.Counter((t.backend, t.seed) for t in tasks)
-    parts: dict[tuple[str, int], dict[bool, Outcome]] = collections.defaultdict(dict)
+    joiner = joiner or baselines.Joiner({})
     written: list[dict[str, Any]] = []
     total, done = len(tasks), 0
 
@@ -313,30 +314,18 @@ def run(
                 outcome = Outcome(
                     {"backend": task.backend, "seed": task.seed, "error": str(outcome)}
                 )
-            key = (task.backend, task.seed)
-            parts[key][task.baseline] = outcome
-            pending[key] -= 1
-            if pending[key] == 0:
-                run_outcome, baseline = parts[key][False], parts.pop(key).get(True)
-                record = combined(run_outcome.record, baseline)
+            if task.baseline:
+                folder.write_baseline(outcome.record)
+            ready = joiner.add(
+                task.backend, task.seed, task.baseline, outcome.record, outcome.series
+            )
+            for record, series in ready:
                 if order is not None:
-                    record["order"] = order.get(task.backend, len(order))
-                written.append(folder.write(record, run_outcome.series))
+                    record["order"] = order.get(record["backend"], len(order))
+                written.append(folder.write(record, series))
             if progress is not None:
                 progress(task, 1.0, done, total)
     except BaseException:
         remove_partial(folder.out)
         raise
     return written
-
-
-def combined(record: dict[str, Any], baseline: Outcome | None) -> dict[str, Any]:
-    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``.
-
-    Or the crash of either.
-    """
-    if baseline is None or record.get("error"):
-        return record
-    if baseline.record.get("error"):
-        return {**record, "error": f"mu baseline: {baseline.record['error']}"}
-    return metrics.with_mu_gain(record, baseline.record["mu_baseline"])

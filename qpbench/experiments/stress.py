@@ -18,6 +18,7 @@ from typing import Any
 from qpbench.backends.registry import registry
 from qpbench.experiments import floor
 from qpbench.experiments.compare import Comparison, ProgressCallback, compare
+from qpbench.experiments.default_set import refusal
 
 #: The stress scenarios of ``problems/``, in the order of ``docs/scenarios.md``.
 STRESS_SCENARIOS = (
@@ -50,13 +51,7 @@ def takers(backends: Sequence[str], formulation: str) -> list[str]:
     """``backends`` less those that refuse ``formulation`` (``Backend.refusal``: ``vfi``'s
     inequality row and the backends of equality tasks), which the suite leaves out of its folder."""
     found = registry()
-    return [name for name in backends if not _refusal(found.factory(name), formulation)]
-
-
-def _refusal(factory: Any, formulation: str) -> str:
-    """``factory.refusal(formulation)`` for a Backend class, ``""`` for a plain factory."""
-    refusal = getattr(factory, "refusal", None)
-    return refusal(formulation) if refusal is not None else ""
+    return [name for name in backends if not refusal(found.factory(name), formulation)]
 
 
 def run_suite(
@@ -87,7 +82,7 @@ def run_suite(
                     takers(backends, formulation),
                     folder(out, scenario, formulation),
                     formulation=formulation,
-                    mu_gain=False,
+                    mu_gain="none",
                     progress=progress,
                     **options,
                 )

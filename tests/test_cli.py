@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import processes
+
 from qpbench.common import files
 from qpbench.experiments import folders, runner
 from qpbench.model import initial
@@ -269,11 +271,13 @@ def _results(out):
 
 
 def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
-    """With --mu-gain each baseline is a task of its own; serial, parallel and harness.run agree."""
+    """With --mu-gain all each baseline is a task of its own; serial, parallel and harness.run
+    agree."""
     import qpbench
 
     names = ["nullspace", "proxsuite-native"]
     args = ["compare", "sinusoid", "--solvers", ",".join(names), "--duration", "0.2"]
+    args += ["--mu-gain", "all"]
     for jobs in ("1", "2"):
         result = invoke(*args, "--jobs", jobs, "--out", str(tmp_path / jobs))
         assert result.exit_code == 0, result.output
@@ -284,7 +288,9 @@ def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
         extras = {
             *initial.START_KEYS,
             *runner.TIMING_KEYS,
-        }  # a record also has the start and the run's time
+            "mu_baseline_backend",
+            "mu_baseline",
+        }  # a record also has the start, the run's time and its baseline
         for summary in (serial[name], parallel[name]):
             assert [k for k in summary if k not in extras] == [
                 k for k in expected if k not in extras
@@ -293,6 +299,25 @@ def test_mu_gain_baselines_run_as_tasks_of_their_own(tmp_path):
                 k: v for k, v in expected.items() if k not in extras
             }
         assert serial[name]["mu_gain_pct"] > 0.0
+
+
+def test_mu_gain_modes_on_the_command_line(compared, tmp_path):
+    """``--no-mu-gain`` is ``--mu-gain none`` (recorded in config.json); a bad or contradictory
+    mode is one line and exit 2 before any run; ``--help`` lists the default set."""
+    from qpbench.experiments.default_set import DEFAULT_BACKENDS
+
+    out, _ = compared
+    assert json.loads((out / "config.json").read_text())["mu_gain"] == "none"
+    assert all(s["mu_gain_pct"] is None for s in _results(out).values())
+    for args, message in (
+        (["--mu-gain", "some"], "'some' is not one of 'qp', 'all', 'none'"),
+        (["--no-mu-gain", "--mu-gain", "all"], "--no-mu-gain contradicts --mu-gain all"),
+    ):
+        result = processes.finish(["compare", "sinusoid", "--out", "x", *args], tmp_path)
+        assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert message in result.stderr and not (tmp_path / "x").exists()
+    shown = " ".join(invoke("compare", "--help").output.split())
+    assert all(name in shown.replace("- ", "-") for name in DEFAULT_BACKENDS)
 
 
 def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
@@ -310,6 +335,8 @@ def test_a_crashing_baseline_is_recorded_and_retried(tmp_path, monkeypatch):
         "nullspace,proxsuite-native",
         "--duration",
         "0.2",
+        "--mu-gain",
+        "all",
         "--out",
         str(out),
     ]

@@ -61,7 +61,7 @@ from qpbench.sim.stiff_plant import STIFF_KP
     show_default="qp",
     help=(
         "The h0 = 0 runs of mu_gain_pct: qp one shared by the exact QP backends (the others "
-        "run their own), all one per backend, none none."
+        "get none), all one per backend, none none."
     ),
 )
 @click.option("--no-mu-gain", is_flag=True, help="Same as --mu-gain none.")

@@ -8,8 +8,10 @@ The modes (:data:`~qpbench.experiments.default_set.MU_GAIN_MODES`):
   :data:`~qpbench.experiments.default_set.BASELINE_BACKEND`, shared by every
   exact QP backend (``Backend.is_qp``: they solve the same QP, whose h0 = 0
   run's mean μ does not depend on the solver beyond its accuracy, measured
-  in ``docs/performance.md``, "The first hour"); every other backend (neural
-  dynamics, baselines, strict priorities: other controllers) runs its own;
+  in ``docs/performance.md``, "The first hour"); the other backends (neural
+  dynamics, baselines, strict priorities) are other controllers, whose h0 = 0
+  run is their own and does depend on them: their ``mu_gain_pct`` is null,
+  on request with ``all``;
 - ``all``: every backend its own h0 = 0 run;
 - ``none``: no h0 = 0 run, ``mu_gain_pct`` null.
 
@@ -46,17 +48,17 @@ def shared_backend(names: Sequence[str]) -> str | None:
     return next((name for name in names if _is_qp(name)), None)
 
 
-def references(names: Sequence[str], mode: str, shared: str | None) -> dict[str, str]:
+def references(names: Sequence[str], mode: str, shared: str | None) -> dict[str, str | None]:
     """``backend -> the backend whose h0 = 0 run gives its mu_gain_pct`` in ``mode``.
 
-    ``shared`` is mode ``qp``'s (:func:`shared_backend`); empty for mode ``none``.
+    ``shared`` is mode ``qp``'s (:func:`shared_backend`), None for the backends that are no exact
+    QP solver there; empty for mode ``none``.
     """
     if mode == "none":
         return {}
-    return {
-        name: shared if mode == "qp" and shared is not None and _is_qp(name) else name
-        for name in names
-    }
+    if mode == "all":
+        return {name: name for name in names}
+    return {name: shared if _is_qp(name) else None for name in names}
 
 
 def _is_qp(name: str) -> bool:
@@ -85,11 +87,11 @@ class Joiner:
     """Joins runs and their baselines as the tasks finish, in any order.
 
     ``references`` maps a run's backend to its baseline's backend (:func:`references`; a backend
-    missing from it takes none); ``known`` holds the baselines finished earlier (records of
-    :meth:`~qpbench.experiments.folders.ResultFolder.baseline`).
+    missing from it, or mapped to None, takes none); ``known`` holds the baselines finished
+    earlier (records of :meth:`~qpbench.experiments.folders.ResultFolder.baseline`).
     """
 
-    references: dict[str, str]
+    references: dict[str, str | None]
     known: dict[Key, dict[str, Any]] = field(default_factory=dict)
     waiting: dict[Key, list[tuple[dict[str, Any], Any]]] = field(default_factory=dict)
 
@@ -103,9 +105,11 @@ class Joiner:
                 (combined(run, record, backend), data)
                 for run, data in self.waiting.pop((backend, seed), [])
             ]
-        reference = self.references.get(backend)
-        if reference is None:
+        if backend not in self.references:
             return [(record, series)]
+        reference = self.references[backend]
+        if reference is None:  # mode qp, no exact QP solver: no baseline of its own unless asked
+            return [({**record, "mu_baseline_backend": None, "mu_baseline": None}, series)]
         if (reference, seed) in self.known:
             return [(combined(record, self.known[(reference, seed)], reference), series)]
         self.waiting.setdefault((reference, seed), []).append((record, series))

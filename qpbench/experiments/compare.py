@@ -211,7 +211,8 @@ def compare(
         for name in names:
             (outcome.ran if rerun or not folder.done(name, seed) else outcome.kept).append(name)
         references = baselines.references(outcome.ran, mode, shared)
-        known = {} if rerun else _finished_baselines(folder, references.values(), seed)
+        needed = [name for name in references.values() if name is not None]
+        known = {} if rerun else _finished_baselines(folder, needed, seed)
         tasks = _tasks(outcome.ran, seed, references, known)
         if jobs > 1 or scheduler is not None:
             tasks = runner.longest_first(tasks, out)
@@ -241,7 +242,7 @@ def _finished_baselines(
 def _tasks(
     names: Sequence[str],
     seed: int,
-    references: dict[str, str],
+    references: dict[str, str | None],
     known: dict[baselines.Key, dict[str, Any]],
 ) -> list[runner.Task]:
     """Each backend's run, each followed by the h0 = 0 run it takes first (unless ``known``)."""

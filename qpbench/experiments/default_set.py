@@ -31,8 +31,9 @@ DEFAULT_BACKENDS: dict[str, str] = {
     "in C; the commands of lex:daqp-native at a fraction of its time)",
 }
 
-#: ``--mu-gain`` modes: ``qp`` one h0 = 0 run of :data:`BASELINE_BACKEND` shared by every exact
-#: QP backend (the others run their own), ``all`` each backend its own, ``none`` no ``mu_gain_pct``.
+#: ``--mu-gain`` modes (:mod:`qpbench.experiments.baselines`): ``qp`` one h0 = 0 run of
+#: :data:`BASELINE_BACKEND` shared by every exact QP backend (the others' gain is null: their h0 = 0
+#: run is their own), ``all`` each backend its own, ``none`` no ``mu_gain_pct``.
 MU_GAIN_MODES = ("qp", "all", "none")
 
 #: The exact QP backend whose h0 = 0 run is the shared baseline of mode ``qp`` (the first exact QP

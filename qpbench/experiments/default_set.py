@@ -4,8 +4,9 @@
 --solvers default``, ``qpbench.compare(problem, "default")``): one backend per
 family and the recommended ones, each with why it is there, chosen with the
 run times measured in ``docs/performance.md`` ("The first hour") so that the
-README's command takes a few single runs, not the 41 of every backend
-(``--solvers all``).  :func:`default_backends` keeps those available here
+README's command takes a few single runs, not the 41 of every backend with
+every h0 = 0 run (``--solvers all --mu-gain all``); ``docs/cli.md`` says why
+the others are left out.  :func:`default_backends` keeps those available here
 that solve a formulation (``Backend.refusal``) and says why it left the
 others out.
 
@@ -23,12 +24,11 @@ DEFAULT_BACKENDS: dict[str, str] = {
     "osqp-native": "ADMM (first order)",
     "proxsuite-native": "proximal augmented Lagrangian",
     "clarabel-native": "interior point",
-    "qpsolvers:daqp": "the generic qpsolvers path (no warm start): its cost against daqp-native",
     "vprnn": "the paper's neural dynamics (26)-(29)",
     "rnn": "the paper's RNN baseline (Jin et al. 2017, Table I)",
     "nullspace": "the classical task-priority baseline",
     "daqp-hqp-compiled": "strict priorities RCM > tip > manipulability (DAQP's hierarchical QP "
-    "in C; the commands of lex:daqp-native at a fraction of its time)",
+    "in C: the priorities of lex:daqp-native at a fraction of its run time)",
 }
 
 #: ``--mu-gain`` modes (:mod:`qpbench.experiments.baselines`): ``qp`` one h0 = 0 run of

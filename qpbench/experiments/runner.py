@@ -187,7 +187,8 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
 
     The record also has the backend's ``effective_settings`` (after the preset and the
     settings, :meth:`~qpbench.backends.base.Backend.effective_settings`).  A baseline's record
-    is ``{"backend", "seed", "mu_baseline"}``.  Never raises: a crash is the record's ``error``.
+    is the run's keys with ``mu_baseline``, ``wall_s`` and ``cpu_s``.  Never raises: a crash is
+    the record's ``error``.
     """
     start, cpu = time.perf_counter(), time.process_time()
     record: dict[str, Any] = {
@@ -208,9 +209,9 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
             mu = harness.baseline_mu_mean(
                 problem, backend, plant=setup.plant, duration=setup.duration, progress=progress
             )
-            return Outcome(
-                json_ready({k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu})
-            )
+            record = {k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu}
+            record["wall_s"], record["cpu_s"] = _since(start, cpu)
+            return Outcome(json_ready(record))
         record.update(initial.start_offsets(problem))
         result = harness.run(
             problem,
@@ -228,11 +229,16 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
             series = folders.decimate(result.series, setup.series_every)
     except Exception as exc:  # noqa: BLE001 - recorded, the experiment goes on
         record["error"] = f"{type(exc).__name__}: {first_line(exc)}"
-    record["wall_s"], record["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
+    record["wall_s"], record["cpu_s"] = _since(start, cpu)
     record["worker"] = _worker_address()
     if record["error"] is None:
         del record["error"]  # a record has an ``error`` only where the run crashed
     return Outcome(json_ready(record), series)
+
+
+def _since(start: float, cpu: float) -> tuple[float, float]:
+    """Wall and CPU seconds since ``perf_counter()`` was ``start``, ``process_time()`` ``cpu``."""
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def _worker_address() -> str | None:

@@ -65,8 +65,9 @@ def compare(
     budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
+    names = [] if solvers == "default" else parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
-    names = compare_solvers(solvers, problem.formulation)
+    names = names or default_set(problem.formulation)
     target = out or Path("out") / f"{problem.name}-{problem.formulation}"
     bar = (
         progress_bar()
@@ -105,11 +106,8 @@ def compare(
     show_folder(outcome.out, outcome.summaries, outcome.title, outcome.left_out)
 
 
-def compare_solvers(solvers: str, formulation: str) -> list[str]:
-    """``compare --solvers``: ``default`` (a line for each backend of the set left out), or
-    :func:`~qpbench.cli.options.parse_solvers`'s."""
-    if solvers != "default":
-        return parse_solvers(solvers)
+def default_set(formulation: str) -> list[str]:
+    """``compare --solvers default`` in ``formulation``, with a line for each backend left out."""
     names, left_out = default_backends(formulation)
     for name, why in left_out.items():
         console.print(f"default set: {name} left out: {why}", soft_wrap=True)

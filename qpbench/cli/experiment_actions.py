@@ -24,6 +24,7 @@ from qpbench.common import files
 from qpbench.experiments import stress
 from qpbench.experiments.catalog import NAIVE_FORMULATIONS
 from qpbench.experiments.compare import interrupts_as_keyboard_interrupt, resolve_backends
+from qpbench.experiments.default_set import default_backends
 from qpbench.experiments.environment import record_environment
 from qpbench.experiments.floor import FloorSettings
 from qpbench.experiments.runner import check_budget
@@ -55,7 +56,7 @@ def compare(
     seed: int,
     out: Path | None,
     rerun: bool,
-    mu_gain: bool,
+    mu_gain: str,
     jobs: int = 1,
     series_every: int = 1,
     preset: str = "default",
@@ -64,8 +65,9 @@ def compare(
     budget_us: float | None = None,
 ) -> None:
     settings = parse_settings(assignments)
-    names = parse_solvers(solvers)
+    names = [] if solvers == "default" else parse_solvers(solvers)
     problem = qpbench.load_problem(problem_name, formulation=formulation, seed=seed)
+    names = names or default_set(problem.formulation)
     target = out or Path("out") / f"{problem.name}-{problem.formulation}"
     bar = (
         progress_bar()
@@ -102,6 +104,14 @@ def compare(
     for name in outcome.kept:
         console.print(f"{name}: finished earlier, kept (use --rerun to redo)")
     show_folder(outcome.out, outcome.summaries, outcome.title, outcome.left_out)
+
+
+def default_set(formulation: str) -> list[str]:
+    """``compare --solvers default`` in ``formulation``, with a line for each backend left out."""
+    names, left_out = default_backends(formulation)
+    for name, why in left_out.items():
+        console.print(f"default set: {name} left out: {why}", soft_wrap=True)
+    return names
 
 
 @user_errors
@@ -143,7 +153,7 @@ def stress_suite(
                 0,
                 stress.folder(out, name, formulation),
                 rerun,
-                False,
+                "none",
                 jobs,
                 series_every,
                 preset,

@@ -6,9 +6,10 @@ preset, settings; picklable: it travels to worker processes and to Dask),
 run by an :class:`Executor`, each finished task recorded atomically in a
 :class:`ResultFolder` by the process that started the experiment:
 
-- a :class:`Task` is one closed-loop run (backend, seed) or its h0 = 0 run
-  (``baseline``, for ``mu_gain_pct``); :func:`execute` runs one in any
-  process and never raises (a crash is the record's ``error``);
+- a :class:`Task` is one closed-loop run (backend, seed) or an h0 = 0 run
+  (``baseline``, for ``mu_gain_pct``: :mod:`qpbench.experiments.baselines`);
+  :func:`execute` runs one in any process and never raises (a crash is the
+  record's ``error``);
 - a :class:`~qpbench.experiments.folders.ResultFolder` holds ``config.json`` (what the experiment
 is),
   one record per finished task (:func:`qpbench.experiments.folders.record_path`,
@@ -22,7 +23,6 @@ is),
 
 from __future__ import annotations
 
-import collections
 import functools
 import hashlib
 import math
@@ -35,7 +35,7 @@ from typing import Any
 from qpbench.backends.base import Backend
 from qpbench.backends.registry import backend as make_backend
 from qpbench.common.files import json_ready, remove_partial
-from qpbench.experiments import folders
+from qpbench.experiments import baselines, folders
 from qpbench.experiments.executors import RunProgress, WorkerDied, first_line
 from qpbench.experiments.folders import ResultFolder
 from qpbench.model import initial
@@ -187,7 +187,8 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
 
     The record also has the backend's ``effective_settings`` (after the preset and the
     settings, :meth:`~qpbench.backends.base.Backend.effective_settings`).  A baseline's record
-    is ``{"backend", "seed", "mu_baseline"}``.  Never raises: a crash is the record's ``error``.
+    is the run's keys with ``mu_baseline``, ``wall_s`` and ``cpu_s``.  Never raises: a crash is
+    the record's ``error``.
     """
     start, cpu = time.perf_counter(), time.process_time()
     record: dict[str, Any] = {
@@ -208,9 +209,9 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
             mu = harness.baseline_mu_mean(
                 problem, backend, plant=setup.plant, duration=setup.duration, progress=progress
             )
-            return Outcome(
-                json_ready({k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu})
-            )
+            record = {k: v for k, v in record.items() if k != "error"} | {"mu_baseline": mu}
+            record["wall_s"], record["cpu_s"] = _since(start, cpu)
+            return Outcome(json_ready(record))
         record.update(initial.start_offsets(problem))
         result = harness.run(
             problem,
@@ -228,11 +229,16 @@ def execute(setup: Setup, task: Task, progress: RunProgress | None = None) -> Ou
             series = folders.decimate(result.series, setup.series_every)
     except Exception as exc:  # noqa: BLE001 - recorded, the experiment goes on
         record["error"] = f"{type(exc).__name__}: {first_line(exc)}"
-    record["wall_s"], record["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
+    record["wall_s"], record["cpu_s"] = _since(start, cpu)
     record["worker"] = _worker_address()
     if record["error"] is None:
         del record["error"]  # a record has an ``error`` only where the run crashed
     return Outcome(json_ready(record), series)
+
+
+def _since(start: float, cpu: float) -> tuple[float, float]:
+    """Wall and CPU seconds since ``perf_counter()`` was ``start``, ``process_time()`` ``cpu``."""
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def _worker_address() -> str | None:
@@ -286,18 +292,19 @@ def run(
     pool: Any,
     progress: Callable[[Task, float, int, int], None] | None = None,
     order: dict[str, int] | None = None,
+    joiner: baselines.Joiner | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``tasks`` with ``pool`` and record each finished one in ``folder``; the records made now.
 
-    A baseline's result is kept until its run's is in, then the two make one
-    record (``mu_gain_pct``).  ``progress(task, fraction, done, total)``:
-    per run in this process, and once per finished task.  ``order`` gives a
-    record its table row (``order``).  On an exception (an interrupt
-    included) the temporary files of unfinished writes are removed; every
-    record written before it is kept.
+    ``joiner`` (:class:`~qpbench.experiments.baselines.Joiner`) holds a run until the h0 = 0
+    run it takes its ``mu_gain_pct`` from is in (a baseline task, recorded in the folder as it
+    finishes, or one finished earlier); without it every run is recorded as it finishes.
+    ``progress(task, fraction, done, total)``: per run in this process, and once per finished
+    task.  ``order`` gives a record its table row (``order``).  On an exception (an interrupt
+    included) the temporary files of unfinished writes are removed; every record written before
+    it is kept.
     """
-    pending = collections.Counter((t.backend, t.seed) for t in tasks)
-    parts: dict[tuple[str, int], dict[bool, Outcome]] = collections.defaultdict(dict)
+    joiner = joiner or baselines.Joiner({})
     written: list[dict[str, Any]] = []
     total, done = len(tasks), 0
 
@@ -313,30 +320,18 @@ def run(
                 outcome = Outcome(
                     {"backend": task.backend, "seed": task.seed, "error": str(outcome)}
                 )
-            key = (task.backend, task.seed)
-            parts[key][task.baseline] = outcome
-            pending[key] -= 1
-            if pending[key] == 0:
-                run_outcome, baseline = parts[key][False], parts.pop(key).get(True)
-                record = combined(run_outcome.record, baseline)
+            if task.baseline:
+                folder.write_baseline(outcome.record)
+            ready = joiner.add(
+                task.backend, task.seed, task.baseline, outcome.record, outcome.series
+            )
+            for record, series in ready:
                 if order is not None:
-                    record["order"] = order.get(task.backend, len(order))
-                written.append(folder.write(record, run_outcome.series))
+                    record["order"] = order.get(record["backend"], len(order))
+                written.append(folder.write(record, series))
             if progress is not None:
                 progress(task, 1.0, done, total)
     except BaseException:
         remove_partial(folder.out)
         raise
     return written
-
-
-def combined(record: dict[str, Any], baseline: Outcome | None) -> dict[str, Any]:
-    """A run's record with ``mu_gain_pct`` from its baseline's ``mu_baseline``.
-
-    Or the crash of either.
-    """
-    if baseline is None or record.get("error"):
-        return record
-    if baseline.record.get("error"):
-        return {**record, "error": f"mu baseline: {baseline.record['error']}"}
-    return metrics.with_mu_gain(record, baseline.record["mu_baseline"])

@@ -57,7 +57,9 @@ def show(problem: str, formulation: str | None) -> None:
 
 @cli.command()
 @click.argument("problem")
-@click.option("--solver", required=True, help="Backend name (see `qpbench list`).")
+@click.option(
+    "--solver", "--backend", "solver", required=True, help="Backend name (see `qpbench list`)."
+)
 @plant_option
 @formulation_option
 @duration_option
@@ -165,9 +167,11 @@ def diff(
 
 @cli.command()
 @click.argument("problem")
-@click.option("--solver", default=None, help="Backend name (one panel).")
+@click.option("--solver", "--backend", "solver", default=None, help="Backend name (one panel).")
 @click.option(
     "--solvers",
+    "--backends",
+    "solvers",
     default=None,
     help="Comma-separated backends, side by side (with --solver: after it).",
 )

@@ -31,6 +31,8 @@ from qpbench.experiments.default_set import DEFAULT_BACKENDS, MU_GAIN_MODES
 @click.argument("problem")
 @click.option(
     "--solvers",
+    "--backends",
+    "solvers",
     default="default",
     show_default=True,
     help=(
@@ -125,7 +127,12 @@ def compare(
 
 @click.command("stress")
 @click.option(
-    "--solvers", default="all", show_default=True, help="Comma-separated backend names, or all."
+    "--solvers",
+    "--backends",
+    "solvers",
+    default="all",
+    show_default=True,
+    help="Comma-separated backend names, or all.",
 )
 @click.option(
     "--scenarios",
@@ -244,7 +251,12 @@ def stress_suite(
     help="States collected (each becomes one instance per formulation).",
 )
 @click.option(
-    "--solvers", default="all", show_default=True, help="Comma-separated QP backends, or all."
+    "--solvers",
+    "--backends",
+    "solvers",
+    default="all",
+    show_default=True,
+    help="Comma-separated QP backends, or all.",
 )
 @click.option(
     "--presets",
@@ -286,7 +298,12 @@ def bench(
 @click.command()
 @click.argument("problem")
 @click.option(
-    "--solvers", default="all", show_default=True, help="Comma-separated backends, or all."
+    "--solvers",
+    "--backends",
+    "solvers",
+    default="all",
+    show_default=True,
+    help="Comma-separated backends, or all.",
 )
 @click.option(
     "--ticks",
@@ -325,7 +342,13 @@ def perf(
 @click.command()
 @click.argument("problem")
 @click.option("--seeds", type=int, required=True, help="Number of seeded starts (seeds 0 .. N-1).")
-@click.option("--solvers", required=True, help="Comma-separated backend names, or all.")
+@click.option(
+    "--solvers",
+    "--backends",
+    "solvers",
+    required=True,
+    help="Comma-separated backend names, or all.",
+)
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),

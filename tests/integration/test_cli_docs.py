@@ -90,3 +90,16 @@ def test_report_names_what_it_takes_for_anything_else(tmp_path):
             and "qpbench report takes a compare (runs/), bench" in result.output
         )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "file"]
+
+
+def test_backend_options_have_their_precise_names_too():
+    """``--solver/--solvers`` take backend names; ``--backend/--backends`` name them (issue 22)."""
+    for name, command in cli.commands.items():
+        for param in command.params:
+            if param.name in ("solver", "solvers") and name != "export-controller":
+                plain = param.name.replace("solver", "backend")
+                assert f"--{plain}" in param.opts, (name, param.opts)
+    result = CliRunner().invoke(
+        cli, ["run", "sinusoid", "--backend", "daqp-native", "--duration", "0.01"]
+    )
+    assert result.exit_code == 0 and "daqp-native" in result.output, result.output

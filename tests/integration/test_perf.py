@@ -65,7 +65,7 @@ def test_breakdown_rows(sinusoid):
     assert plant["plant_p99_us"] >= plant["plant_median_us"] > 0
 
 
-def test_cli_perf_prints_the_table_and_refuses_condensed():
+def test_cli_perf_prints_the_table_with_a_naive_path_where_there_is_one():
     runner = CliRunner(env={"COLUMNS": "250"})  # the table is wide: 7 pieces, median and p99
     result = runner.invoke(cli, ["perf", "sinusoid", "--solvers", "daqp-native", "--ticks", "10"])
     assert result.exit_code == 0, result.output
@@ -74,8 +74,10 @@ def test_cli_perf_prints_the_table_and_refuses_condensed():
         and "naive daqp" in result.output
         and "harness" in result.output
     )
-    result = runner.invoke(cli, ["perf", "sinusoid", "--formulation", "condensed", "--ticks", "10"])
-    assert result.exit_code == 2 and "condensed" in result.output
+    args = ["perf", "sinusoid", "--formulation", "condensed", "--solvers", "daqp-native"]
+    result = runner.invoke(cli, [*args, "--ticks", "10"])  # (22) with psi is the naive path's
+    assert result.exit_code == 0, result.output
+    assert "no naive path for condensed" in result.output and "naive daqp" not in result.output
     result = runner.invoke(
         cli, ["perf", "sinusoid", "--solvers", "no-such-backend", "--ticks", "10"]
     )

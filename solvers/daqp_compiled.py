@@ -5,8 +5,10 @@ The tick: :mod:`qpbench.backends.compiled_tick`.
 A *fused* backend (:attr:`qpbench.backends.base.Backend.fused`): the harness calls
 :meth:`DaqpCompiled.tick` with the state, and one C call evaluates the
 generated QP of (20)-(22), loads it into a DAQP workspace kept between ticks
-(the working set of the last tick is its warm start; after a failed tick it
-is set up from scratch, as ``daqp-native`` is), solves it, computes the
+(the working set of the last tick is its warm start; a warm attempt that DAQP
+refuses or reports infeasible is solved again from scratch within the tick,
+``info["retried"]``, and after a failed tick the next one starts from scratch,
+as ``daqp-native`` does), solves it, computes the
 residuals and applies the status rule of :func:`qpbench.backends.solution.step_result`.
 :meth:`DaqpCompiled.solve` runs the same C solve on a given instance (the
 instance benchmark and the tolerance suite).
@@ -61,13 +63,7 @@ class DaqpCompiled(CompiledBackend):
         assert tick is not None  # called after a compiled tick
         info = tick.info()
         x = tick.x.copy()
-        extras: dict[str, Any] = {
-            "setup": bool(info.setup),
-            "internal_us": info.daqp_us,
-            "model_us": info.model_us,
-            "mu": info.mu,
-            "found": True,
-        }  # solved in C: DAQP reported success
+        extras = {**_extras(info), "found": True}  # solved in C: DAQP reported success
         step = StepResult(
             x[: tick.nq],
             Status.SOLVED,
@@ -118,12 +114,7 @@ class DaqpCompiled(CompiledBackend):
             self.accuracy,
             info.solve_us,
             self.name,
-            {
-                "setup": bool(info.setup),
-                "internal_us": info.daqp_us,
-                "model_us": info.model_us,
-                "mu": info.mu,
-            },
+            _extras(info),
             lambda *_: residuals,
         )
         if _STATUS.index(step.status) != info.status:  # the two status rules must agree
@@ -150,6 +141,17 @@ class DaqpCompiled(CompiledBackend):
             )
         status = self._tick.solve(inst.qp_data(), certified=True)
         return self._solved()[0] if status == ct.SOLVED else self._classified(self._tick.info())
+
+
+def _extras(info: ct.TickInfo) -> dict[str, Any]:
+    """``StepResult.info`` of a compiled tick: setup, retried (its warm start failed), times, mu."""
+    return {
+        "setup": bool(info.setup),
+        "retried": bool(info.retried),
+        "internal_us": info.daqp_us,
+        "model_us": info.model_us,
+        "mu": info.mu,
+    }
 
 
 BACKENDS = {DaqpCompiled.name: DaqpCompiled}

@@ -26,19 +26,24 @@ update fails with "overdetermined initial active set" from the first ticks of
 a closed loop on.  Forced on, every tick is reduced, as ``daqp.solve`` (and
 so ``qpsolvers:daqp``) does on its cold solves.
 
+A warm tick that fails (DAQP refuses the last working set, or reports the QP
+infeasible from it) is solved again from a new workspace within the tick
+(:attr:`~qpbench.backends.persistent.PersistentBackend.cold_retry`,
+``info["retried"]``), as the compiled tick does in C: only a QP that fails
+from scratch holds the robot.
+
 Settings: ``options`` (None), a dict of DAQP settings (``iter_limit``,
 ``primal_tol``, ``dual_tol``, ...) that override the preset's and :data:`TUNED`.
 """
 
 from __future__ import annotations
 
-from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Mapping
 
 import daqp
 import numpy as np
 
-from qpbench.backends.daqp_flags import EQUALITY, failure_message, status_text
+from qpbench.backends.daqp_flags import EQUALITY, QP_TUNED, failure_message, status_text
 from qpbench.backends.persistent import PersistentBackend
 from qpbench.backends.solution import SolverOutput
 from qpbench.backends.sparsity import gather
@@ -51,7 +56,7 @@ if TYPE_CHECKING:
 PROVIDES = ("daqp-native",)
 
 #: DAQP settings that differ from DAQP's defaults here (see the module docstring).
-TUNED: Mapping[str, Any] = MappingProxyType({"eq_reduction": 1})
+TUNED: Mapping[str, Any] = QP_TUNED
 
 
 class DaqpNative(PersistentBackend):
@@ -60,6 +65,7 @@ class DaqpNative(PersistentBackend):
     name = "daqp-native"
     solver = "daqp"
     default_accuracy = default_accuracy("daqp")
+    cold_retry = True
 
     @classmethod
     def solver_settings(cls) -> Any:

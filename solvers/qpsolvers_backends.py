@@ -16,7 +16,8 @@ Settings
     ignore it, such as Clarabel, DAQP and quadprog, ignore it).
 ``options`` (None)
     a dict of solver keywords forwarded to ``solve_problem``; they override
-    the preset's keywords (:data:`qpbench.backends.presets.TOLERANCES`).
+    the preset's keywords (:data:`qpbench.backends.presets.TOLERANCES`), which
+    override :data:`TUNED` (``qpsolvers:daqp``: ``eq_reduction`` 1).
 
 Status, residuals and the presets follow :func:`step_result`.
 """
@@ -24,7 +25,8 @@ Status, residuals and the presets follow :func:`step_result`.
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING, Any, ClassVar
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import numpy as np
 import qpsolvers
@@ -37,6 +39,7 @@ from qpbench.backends.solution import (
     qp_problem,
     step_result,
 )
+from qpbench.backends.daqp_flags import QP_TUNED
 from qpbench.common.timing import Timer
 from qpbench.backends.presets import default_accuracy, merged_options
 
@@ -48,6 +51,11 @@ if TYPE_CHECKING:
 
 #: The backends of this module, read by discovery without importing it (qpbench.backends.registry).
 PROVIDES = ("qpsolvers:*",)
+#: Solver keywords that differ from a solver's defaults here, under the preset's and the user's
+#: (``merged_options``): DAQP's ``eq_reduction`` on, as for ``daqp-native``
+#: (:data:`qpbench.backends.daqp_flags.QP_TUNED`; without it qpsolvers' call fails feasible
+#: ``vfi`` ticks as primal infeasible).
+TUNED: Mapping[str, Mapping[str, Any]] = MappingProxyType({"daqp": QP_TUNED})
 #: Short names of three of them.
 ALIASES = {
     "osqp": "qpsolvers:osqp",
@@ -68,7 +76,10 @@ class QpsolversBackend(Backend):
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
-        self.options = merged_options(self.name, self.solver, preset, self.settings["options"])
+        tuned = TUNED.get(self.solver, MappingProxyType({}))
+        self.options = merged_options(
+            self.name, self.solver, preset, self.settings["options"], tuned
+        )
         self._x: np.ndarray | None = None
         self._residuals = Residuals()
 

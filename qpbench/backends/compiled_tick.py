@@ -6,8 +6,9 @@ One C function per problem and formulation, ``qpbench_controller_tick(q,
 qdot_prev, t) -> qdot, status, residuals, iterations, mu``: it evaluates the
 CasADi function of :mod:`qpbench.model.qp` (the problem's own, code-generated),
 loads the QP into a DAQP workspace kept in C between ticks (warm start: the
-working set of the last tick; set up from scratch again after a failed
-tick, as ``daqp-native`` does), solves it, computes qpsolvers' residuals
+working set of the last tick; a failed warm attempt is retried from scratch
+within the tick, and the tick after a failed one starts from scratch, as
+``daqp-native`` does), solves it, computes qpsolvers' residuals
 (:func:`qpbench.backends.solution.packed_residual_function`, generated too)
 and applies the status rule of :func:`qpbench.backends.solution.step_result` (``docs/backends.md``).
 
@@ -72,7 +73,7 @@ SETUP_FAILED, UPDATE_FAILED, NO_SOLUTION, SOLVER_FAILED, NOT_CONVERGED, RESIDUAL
 #: Reasons found before DAQP runs, on the state or the data (the warm start is kept).
 BEFORE_DAQP = (BAD_INPUT, NO_PARAMS, SINGULAR, NONFINITE_DATA, NAN_BOUND, CROSSED_BOX, NOT_CONVEX)
 
-#: ``qpbench_tick_info`` as a numpy record (C layout: six ints, then doubles).
+#: ``qpbench_tick_info`` as a numpy record (C layout: seven ints, then doubles).
 INFO = np.dtype(
     [
         ("status", np.intc),
@@ -81,6 +82,7 @@ INFO = np.dtype(
         ("exitflag", np.intc),
         ("iterations", np.intc),
         ("setup", np.intc),
+        ("retried", np.intc),
         ("primal_residual", float),
         ("dual_residual", float),
         ("duality_gap", float),
@@ -105,6 +107,7 @@ class TickInfo(NamedTuple):
     exitflag: int
     iterations: int
     setup: int
+    retried: int
     primal_residual: float
     dual_residual: float
     duality_gap: float

@@ -9,6 +9,9 @@ other unsuccessful flag an inaccurate one.
 
 from __future__ import annotations
 
+from types import MappingProxyType
+from typing import Any, Mapping
+
 #: DAQP exit flags (https://darnstrom.github.io/daqp/parameters) as words of
 #: :data:`qpbench.backends.solution.FAILURE_WORDS`.
 EXIT_FLAGS = {
@@ -28,6 +31,13 @@ EXIT_FLAGS = {
 }
 #: DAQP's constraint type of an equality row (active and immutable).
 EQUALITY = 5
+#: DAQP settings of ``daqp-native`` and ``qpsolvers:daqp`` that differ from DAQP's defaults:
+#: ``eq_reduction`` 0 (automatic) -> 1 (on).  Automatic, a warm update (``daqp-native``) keeps
+#: its working set unreduced, and qpsolvers' ``daqp.solve`` call, which gives the equality rows
+#: the lower bound -1e30 (``daqp-native`` gives b), reads "primal infeasible" on feasible ``vfi``
+#: ticks, which the same call solves with ``eq_reduction`` 1 or with ``blower = b``
+#: (``docs/backends.md``).
+QP_TUNED: Mapping[str, Any] = MappingProxyType({"eq_reduction": 1})
 
 
 def status_text(flag: int) -> str:

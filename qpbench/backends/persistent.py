@@ -32,6 +32,9 @@ class PersistentBackend(Backend):
     solver: ClassVar[str] = ""
     kind: ClassVar[str] = "native"
     defaults: ClassVar[dict[str, Any]] = {"options": None}
+    #: Whether a warm tick that fails is solved again from a new solver object within the tick
+    #: (a stale working set may be refused or reported infeasible: DAQP's active set).
+    cold_retry: ClassVar[bool] = False
 
     def __init__(self, preset: str = "default", **settings: Any) -> None:
         super().__init__(preset, **settings)
@@ -58,26 +61,51 @@ class PersistentBackend(Backend):
         self._layout = None
 
     def solve(self, inst: "Instance", dt: float) -> StepResult:
-        """Update (or create) the solver object, solve, and classify the answer."""
+        """Update (or create) the solver object, solve, and classify the answer.
+
+        With :attr:`cold_retry`, a warm tick that fails (the update raises, or the answer is a
+        failed step) is solved again from a new object within the tick (``info["retried"]``).
+        """
         reason = check_instance(inst)
         if reason:
             return failed(f"{self.name}: {reason}")
         layout = inst.layout()
-        fresh, self._layout = (
-            layout != self._layout,
-            None,
-        )  # stays None if this tick raises or fails
-        with Timer() as timer:
-            if fresh:
-                self._setup(inst)
-            else:
-                fresh = self._update(inst)
-            out = self._solve()
-        info = {"setup": fresh, "internal_us": out.internal_us}
-        result = step_result(inst, out, self.accuracy, timer.us, self.name, info, self._residuals)
+        fresh, self._layout = layout != self._layout, None  # None if this tick raises or fails
+        result = self._attempt(inst, fresh)
+        if self.cold_retry and not result.info.get("setup", True) and not result.ok:
+            first_us = result.solve_time_us
+            result = self._attempt(inst, True)
+            result.solve_time_us += first_us
+            result.info["retried"] = True
         if result.ok:
             self._layout = layout
         return result
+
+    def _attempt(self, inst: "Instance", fresh: bool) -> StepResult:
+        """One setup (``fresh``) or warm update, the solve and its classification.
+
+        With :attr:`cold_retry`, a warm update that raises is a failed step with
+        ``info["setup"]`` False, so that :meth:`solve` retries it; otherwise, and for a setup,
+        the exception propagates (:meth:`Backend.step` makes it a failed step).
+        """
+        refused = ""
+        with Timer() as timer:
+            try:
+                if fresh:
+                    self._setup(inst)
+                else:
+                    fresh = self._update(inst)
+            except RuntimeError as exc:
+                if fresh or not self.cold_retry:
+                    raise
+                refused = f"{type(exc).__name__}: {exc}"
+            out = None if refused else self._solve()
+        if out is None:
+            step = failed(refused, timer.us, inst.nq)
+            step.info["setup"] = False
+            return step
+        info = {"setup": fresh, "internal_us": out.internal_us}
+        return step_result(inst, out, self.accuracy, timer.us, self.name, info, self._residuals)
 
     def _setup(self, inst: "Instance") -> None:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -134,6 +134,7 @@ static void start(qpbench_tick_info *info) {
     info->exitflag = 0;
     info->iterations = 0;
     info->setup = 0;
+    info->retried = 0;
     info->primal_residual = info->dual_residual = info->duality_gap = NAN;
     info->tip_residual = info->rcm_residual = NAN;
     info->mu = NAN;

@@ -122,21 +122,22 @@ static void load(qpbench_controller *c) {
     memcpy(c->blower + N, b, M * sizeof(double));
 }
 
-/* Load, solve, classify: PersistentBackend.solve and step_result of qpbench. */
-static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info *info) {
-    struct timespec t0, t1, t2;
+/* Whether a failed attempt may be a stale warm start's: DAQP refused the last tick's working set
+ * (overdetermined, dependent rows), reported the QP infeasible from it, or returned no finite x. */
+static int warm_failure(int reason) {
+    return reason == QPBENCH_UPDATE_FAILED || reason == QPBENCH_SOLVER_FAILED || reason == QPBENCH_NO_SOLUTION;
+}
+
+/* One DAQP attempt on the loaded data (warm unless c->cold), classified as step_result does.  The
+ * times run from t0 (before the load) and t1 (after it), so that a retry's cover both attempts. */
+static int attempt(qpbench_controller *c, const struct timespec *t0, const struct timespec *t1,
+                   qpbench_tick_info *info) {
+    struct timespec t2;
     DAQPResult result;
     double worst;
     int flag, i;
-    if (!certified) {
-        info->reason = check_data(&c->model, &info->index);
-        if (info->reason != QPBENCH_OK) return info->status; /* the warm start is kept, as in qpbench */
-    }
-    clock_gettime(CLOCK_MONOTONIC, &t0);
-    load(c);
     info->setup = c->cold;
     c->cold = 1; /* until this tick succeeds */
-    clock_gettime(CLOCK_MONOTONIC, &t1);
     /* casadi's DAQP (0.5) keeps a diagonal H's factor in RinvD and sets Rinv to NULL, then takes
      * RinvD = Rinv (NULL) at the next update with a diagonal H and crashes: give the buffer back. */
     if (c->work.Rinv == NULL && c->work.RinvD != NULL) {
@@ -157,8 +158,8 @@ static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info 
         clock_gettime(CLOCK_MONOTONIC, &t2);
         info->exitflag = flag;
         info->reason = info->setup ? QPBENCH_SETUP_FAILED : QPBENCH_UPDATE_FAILED;
-        info->solve_us = elapsed_us(&t0, &t2);
-        info->daqp_us = elapsed_us(&t1, &t2);
+        info->solve_us = elapsed_us(t0, &t2);
+        info->daqp_us = elapsed_us(t1, &t2);
         return info->status;
     }
     result.x = c->x;
@@ -168,10 +169,10 @@ static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info 
     memset(c->work.u, 0, N * sizeof(double));
     daqp_solve(&result, &c->work);
     clock_gettime(CLOCK_MONOTONIC, &t2);
-    info->solve_us = elapsed_us(&t0, &t2);
-    info->daqp_us = elapsed_us(&t1, &t2);
+    info->solve_us = elapsed_us(t0, &t2);
+    info->daqp_us = elapsed_us(t1, &t2);
     info->exitflag = result.exitflag;
-    info->iterations = result.iter;
+    info->iterations += result.iter;
     /* step_result: no finite x, or no success with a status naming a failure: failed */
     if (!all_finite(c->x, N)) {
         info->reason = QPBENCH_NO_SOLUTION;
@@ -206,6 +207,27 @@ static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info 
         info->status = QPBENCH_SOLVED;
     }
     c->cold = 0;
+    return info->status;
+}
+
+/* Load, solve, classify: PersistentBackend.solve and step_result of qpbench.  A warm attempt that
+ * fails (warm_failure) is retried from scratch within the tick, as daqp-native does (info->retried):
+ * the last tick's working set may not suit this tick's QP (on vfi: overdetermined, or infeasible). */
+static int solve_loaded(qpbench_controller *c, int certified, qpbench_tick_info *info) {
+    struct timespec t0, t1;
+    if (!certified) {
+        info->reason = check_data(&c->model, &info->index);
+        if (info->reason != QPBENCH_OK) return info->status; /* the warm start is kept, as in qpbench */
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    load(c);
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    attempt(c, &t0, &t1, info);
+    if (info->status == QPBENCH_FAILED && !info->setup && warm_failure(info->reason)) {
+        info->retried = 1;
+        info->reason = QPBENCH_OK;
+        attempt(c, &t0, &t1, info); /* c->cold is set: from scratch */
+    }
     return info->status;
 }
 

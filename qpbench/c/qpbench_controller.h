@@ -53,6 +53,7 @@ typedef struct {
     int exitflag;          /* DAQP's exit flag (0 if DAQP did not run) */
     int iterations;        /* DAQP's iterations */
     int setup;             /* 1 if this tick set DAQP up from scratch (first tick, after a failure or reset) */
+    int retried;           /* 1 if its warm start failed and it was solved again from scratch (setup is then 1) */
     double primal_residual, dual_residual, duality_gap; /* qpsolvers' definitions; NaN if not computed */
     double tip_residual, rcm_residual; /* |J_T qdot - v_d|, |N^T (J_rcm qdot - v_rcm)| (hierarchy); else NaN */
     double mu;             /* manipulability (5) at q; NaN if not computed */

@@ -697,3 +697,15 @@ def test_the_exported_tick_allocates_nothing(sinusoid, tmp_path):
         subprocess.run(["./probe"], cwd=tmp_path, capture_output=True, text=True).stdout.split(),
     )
     assert at_new > 0 and in_ticks == 0 and solved == 500
+
+
+def test_a_failed_warm_start_is_retried_from_scratch_within_the_tick():
+    """noise on vfi: at t = 0.012 s casadi's DAQP refuses the last tick's working set.
+
+    "overdetermined initial active set" held 2 ticks; the tick is now solved again from
+    scratch in C (``info["retried"]``) instead of holding the robot, as ``daqp-native`` does.
+    """
+    problem = qpbench.load_problem("noise", formulation="vfi")
+    result = qpbench.run(problem, "daqp-compiled", duration=0.02)
+    assert result.summary["failures"] == 0, result.failures
+    assert result.summary["held_ticks"] == 0

@@ -15,7 +15,11 @@ of the largest dropped):
 3. manipulability in the remaining null space: ``qdot3 = qdot2 + k N2 grad``,
    ``grad = grad_q log mu = (J_T◇h) vec((J_T J_T^T)^-1)``, (17)-(18);
 
-then ``qdot = clip(qdot3, lb[:nq], ub[:nq])``, the joint box Omega.
+then ``qdot = clip(qdot3, lb[:nq], ub[:nq])``, the joint box Omega.  A box
+with the acceleration bounds (``soft``, ``vfi``, ``[limits]
+acceleration_bounds``) binds at almost every tick, and the clipped command
+meets neither task (``soft`` on the nominal sinusoid lost the trocar by
+1.16 m): such problems are refused at ``reset`` (``Backend.box_refusal``).
 
 Settings
 --------
@@ -94,6 +98,10 @@ class Nullspace(Backend):
     is_qp = False
     kind = "baseline"
     inequality_refusal = "the task-priority method solves its tasks as equalities"
+    box_refusal = (
+        "it can only clip its command to the box, whose acceleration bounds bind from rest "
+        "(0.011 rad/s per joint), and the clipped command meets neither task"
+    )
     #: Its tasks are met as far as the damped pseudo-inverses and the clip allow: it claims the box.
     claims_equalities = False
     defaults: ClassVar[dict[str, Any]] = {"damping": 1e-6, "manipulability_gain": None}

@@ -80,6 +80,10 @@ class VPRNN(neural.NeuralBackend):
     inequality_refusal: ClassVar[str] = (
         "the network drives the KKT equalities (25) to zero, without the slack's bound"
     )
+    box_refusal: ClassVar[str] = (
+        "the network drives the KKT equalities (25) to zero without the box and its command is "
+        "clipped to it, whose acceleration bounds bind from rest (0.011 rad/s per joint)"
+    )
     integrators: ClassVar[tuple[str, ...]] = ("exact", "euler", *network.IVP_METHODS)
     defaults: ClassVar[dict[str, Any]] = {
         **neural.NeuralBackend.defaults,

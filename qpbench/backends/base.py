@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qpbench.model.scenario import TOLERANCE_FORMS
+from qpbench.model.scenario import ACCELERATION_BOUNDED, TOLERANCE_FORMS
 
 if TYPE_CHECKING:
     from qpbench.model.instance import Instance
@@ -137,6 +137,10 @@ class Backend:
     #: ``s >= 0``, :data:`~qpbench.model.scenario.TOLERANCE_FORMS`): it then refuses those
     #: formulations at :meth:`reset`; empty where it solves the instance with all its bounds.
     inequality_refusal: ClassVar[str] = ""
+    #: Why the backend cannot honour a box with the acceleration bounds (``soft`` and ``vfi`` by
+    #: default, ``[limits] acceleration_bounds``): it then refuses such problems at :meth:`reset`;
+    #: empty where it honours every bound.
+    box_refusal: ClassVar[str] = ""
     #: Whether a solved step claims the instance's equalities ``A x = b`` as well as its box: False
     #: for a strict hierarchy or a baseline, whose rows are tasks met only as closely as the levels
     #: above allow (the harness then checks the box alone, :mod:`qpbench.sim.checks`).
@@ -159,14 +163,26 @@ class Backend:
         self.problem: Problem | None = None
 
     @classmethod
-    def refusal(cls, formulation: str) -> str:
-        """Why the backend refuses ``formulation`` (one line), or ``""`` where it solves it."""
-        if not (cls.inequality_refusal and formulation in TOLERANCE_FORMS):
-            return ""
-        return (
-            f"backend {cls.name!r} does not solve formulation {formulation!r}: its RCM is an "
-            f"inequality row and {cls.inequality_refusal}; use a QP backend"
-        )
+    def refusal(cls, formulation: str, accelerations_bounded: bool | None = None) -> str:
+        """Why the backend refuses ``formulation`` (one line), or ``""`` where it solves it.
+
+        ``accelerations_bounded``: whether the box has the acceleration bounds (None: the
+        formulation's default, ``ACCELERATION_BOUNDED``; ``Problem.accelerations_bounded``).
+        """
+        if cls.inequality_refusal and formulation in TOLERANCE_FORMS:
+            return (
+                f"backend {cls.name!r} does not solve formulation {formulation!r}: its RCM is an "
+                f"inequality row and {cls.inequality_refusal}; use a QP backend"
+            )
+        if accelerations_bounded is None:
+            accelerations_bounded = formulation in ACCELERATION_BOUNDED
+        if cls.box_refusal and accelerations_bounded:
+            return (
+                f"backend {cls.name!r} does not solve formulation {formulation!r} with the "
+                f"acceleration bounds: {cls.box_refusal}; use a QP backend, or "
+                "[limits] acceleration_bounds = false"
+            )
+        return ""
 
     @property
     def accuracy(self) -> float:
@@ -197,9 +213,9 @@ class Backend:
 
         Raises ``ValueError`` (one line, naming the backend and the formulation) for a
         formulation with an inequality row that the backend cannot honour
-        (:attr:`inequality_refusal`).
+        (:attr:`inequality_refusal`), or a box with acceleration bounds (:attr:`box_refusal`).
         """
-        refusal = self.refusal(problem.formulation)
+        refusal = self.refusal(problem.formulation, problem.accelerations_bounded)
         if refusal:
             raise ValueError(refusal)
         self.problem = problem

@@ -357,3 +357,20 @@ def test_short_closed_loop_off_the_trocar_is_never_held_and_closes_the_gap():
     rcm = result.series["rcm_error_mm"]
     assert np.isclose(rcm[0], 5.0) and np.all(np.diff(rcm) <= 1e-9)
     assert rcm[-1] < 0.2 * rcm[0]  # e^(-k2 t) = 0.08 at 0.5 s, less the first ticks' ramp
+
+
+@pytest.mark.parametrize("name", ["nullspace", "vprnn", "vprnn-paper"])
+def test_the_baselines_that_clip_refuse_softs_acceleration_box(problems_by_formulation, name):
+    """Clipped to soft's acceleration box, nullspace lost the trocar by 1.16 m on the sinusoid.
+
+    They refuse it in one line; without the acceleration bounds they keep the trocar.
+    """
+    soft = problems_by_formulation["soft"]
+    match = f"backend '{name}' does not solve formulation 'soft' with the acceleration bounds"
+    with pytest.raises(ValueError, match=match) as e:
+        qpbench.run(soft, name, plant="kinematic", duration=0.01)
+    assert "\n" not in str(e.value)
+    free = replace(soft, acceleration_bounds=False)
+    assert not qpbench.registry().factory(name).refusal("soft", False)
+    result = qpbench.run(free, name, plant="kinematic", duration=0.1)
+    assert result.summary["rcm_max_mm"] < 0.01

@@ -74,7 +74,8 @@ def test_the_vfi_folders_leave_out_the_backends_that_refuse_it(tmp_path):
     """``stress.takers``: nullspace and the cascades refuse vfi, so its folder runs the others."""
     backends = ["daqp-native", "nullspace", "lex:daqp-native", "daqp-hqp", "vprnn", "rnn"]
     assert takers(backends, "vfi") == ["daqp-native", "rnn"]
-    assert takers(backends, "soft") == backends
+    assert takers(backends, "soft") == ["daqp-native", "lex:daqp-native", "daqp-hqp", "rnn"]
+    assert takers(backends, "projected") == backends
     out = tmp_path / "stress"
     args = ["stress", "--solvers", "daqp-native,nullspace", "--scenarios", "fast"]
     args += ["--formulations", "vfi", "--duration", "0.1", "--jobs", "1", "--no-floor"]

@@ -183,7 +183,8 @@ def test_every_table_fits_80_columns_piped(name, work, compared):
 def test_compare_fits_80_columns_and_reports_progress_on_plain_lines(compared):
     assert_fits(compared.stdout)
     lines = [line for line in compared.stderr.splitlines() if line.startswith("progress: ")]
-    assert lines and lines[-1].startswith("progress: 4/4 runs,") and "done" in lines[-1]
+    # two runs and one h0 = 0 run of daqp-native that both exact QP backends share (--mu-gain qp)
+    assert lines and lines[-1].startswith("progress: 3/3 runs,") and "done" in lines[-1]
 
 
 @pytest.mark.parametrize("name", ["show", "list", "perf", "run"])

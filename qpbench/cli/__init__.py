@@ -19,7 +19,7 @@ from pathlib import Path
 import click
 
 import qpbench
-from qpbench.cli import experiment_commands
+from qpbench.cli import experiment_commands, timing_commands
 from qpbench.cli.options import (
     OneLineGroup,
     backend_options,
@@ -236,7 +236,7 @@ def export_controller(problem: str, solver: str, out: Path, formulation: str | N
     actions.export_controller(problem, solver, out, formulation)
 
 
-for _command in experiment_commands.COMMANDS:
+for _command in (*experiment_commands.COMMANDS, *timing_commands.COMMANDS):
     cli.add_command(_command)
 
 

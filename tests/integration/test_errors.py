@@ -156,6 +156,10 @@ def test_each_culprit_of_issue_24_is_named_in_one_line(work):
             "backend 'qpsolvers:osqp': option(s) ['bogus'] refused by osqp"
         ),
         ("show", str(scenarios)): f"{scenarios}: a folder, not a scenario file",
+        ("run", "sinusoid", *run, "--formulation", "soft"): (
+            "backend 'nullspace' does not solve formulation 'soft' with the acceleration bounds"
+        ),
+        ("run", "sinusoid", "--solver", "vprnn", "--formulation", "vfi"): "'vfi'",
         ("video", "sinusoid", *run, "--size", "100000x100000"): "--size 100000x100000: at most",
         ("compare", "sinusoid", "--solvers", "nullspace", "--seed", "-5", "--out", "o"): "'--seed'",
         ("run", "sinusoid", *run, "--seed", "-5"): "'--seed'",

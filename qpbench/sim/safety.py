@@ -323,7 +323,7 @@ def _other_lines(s: dict[str, Any]) -> list[Notice]:
         lines.append(
             f"commanded acceleration above the robot's limit on {_ticks(s['accel_violations'])}"
             f"{_since(s, 'accel_violation_first_s')} (max {s['accel_max']:.3g} rad/s^2, "
-            f"{s['accel_max_ratio']:.3g}x its joint's limit): the controller's, the run is not "
+            f"{_ratio(s['accel_max_ratio'])} its joint's limit): the controller's, the run is not "
             "unsafe for it"
         )
     if s.get("unverified_steps"):
@@ -381,3 +381,10 @@ def _measured_cause(s: dict[str, Any]) -> str:
             "acceleration limits or held ticks"
         )
     return "the plant's overshoot, the commands within every limit"
+
+
+def _ratio(ratio: float | None) -> str:
+    """``19.6x``, or the excess where it is small (``1 + 3e-06x``: a solver's accuracy)."""
+    if ratio is None:
+        return "beyond"
+    return f"{ratio:.3g}x" if ratio >= 1.01 else f"1 + {ratio - 1:.1g} times"

@@ -115,7 +115,9 @@ def scenario_summary(
     """The floor summary of one compare folder: its label, the verdict of each run, and the floors.
 
     ``floors`` are RCM maxima (mm): over the runs the plant limits (else over
-    every classified unsafe run), the smallest of each plant's: ``kinematic``,
+    the controller's unsafe runs that breached the trocar: a run unsafe only
+    by held ticks or a limit, e.g. a robot held still, says nothing of the
+    RCM the plants allow), the smallest of each plant's: ``kinematic``,
     ``dynamic`` (the closed-loop runs themselves), and each floor run of
     :data:`PARTS`; ``floor_runs`` says over which runs.
     """
@@ -131,8 +133,9 @@ def scenario_summary(
         }
     unsafe = sum(1 for run in runs if run.get("safe") is False and not run.get("error"))
     label = scenario_label([row["verdict"] for row in rows.values()], unsafe)
+    breached = {run["backend"] for run in runs if _breached(run)}
     chosen = [name for name, row in rows.items() if row["verdict"] == "plant"] or [
-        name for name, row in rows.items() if row["verdict"] == "controller"
+        name for name, row in rows.items() if row["verdict"] == "controller" and name in breached
     ]
     floors = {"dynamic": _smallest(rows[name]["rcm_max_mm"] for name in chosen)}
     for part in PARTS:
@@ -200,3 +203,9 @@ def headline(
 def _smallest(values: Any) -> float | None:
     finite = [v for v in values if v is not None]
     return min(finite) if finite else None
+
+
+def _breached(run: Mapping[str, Any]) -> bool:
+    """Whether the run's RCM maximum exceeds its safety threshold (``rcm_safety_mm``)."""
+    rcm, threshold = run.get("rcm_max_mm"), run.get("rcm_safety_mm")
+    return rcm is not None and (threshold is None or rcm > threshold)

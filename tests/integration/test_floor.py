@@ -288,6 +288,21 @@ def test_scenario_summary_floors_are_the_best_plant_limited_run():
     assert "5000 Nm/rad" in summary["headline"]
 
 
+def test_a_controllers_floors_leave_out_a_robot_held_still():
+    """Floors of a controller-limited scenario: over the runs that breached the trocar only."""
+    runs = [
+        {**UNSAFE, "backend": "moved", "rcm_max_mm": 24.0, "rcm_safety_mm": 1.0},
+        {**HELD, "backend": "still", "rcm_max_mm": 4e-14, "rcm_safety_mm": 1.0},
+    ]
+    records = {
+        "moved": {"kinematic": {**UNSAFE, "rcm_max_mm": 20.0}},
+        "still": {"kinematic": {**HELD, "rcm_max_mm": 4e-14}},
+    }
+    summary = blame.scenario_summary(runs, records)
+    assert summary["label"] == "controller" and summary["floor_runs"] == ["moved"]
+    assert summary["floors"]["dynamic"] == 24.0 and summary["floors"]["kinematic"] == 20.0
+
+
 def test_stress_marks_a_disturbance_plant_limited_and_resumes(tmp_path):
     out, scenario = tmp_path / "stress", early_disturbance(tmp_path)
     args, result = stress_cli(out, scenario, "daqp-native", "0.6")

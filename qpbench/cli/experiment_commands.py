@@ -7,7 +7,6 @@ when a command runs, so that ``--help`` stays light).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import click
@@ -18,6 +17,9 @@ from qpbench.cli.options import (
     budget_option,
     duration_option,
     formulation_option,
+    jobs_option,
+    rerun_option,
+    series_every_option,
     plant_option,
     scheduler_option,
     seed_option,
@@ -52,7 +54,7 @@ from qpbench.experiments.default_set import DEFAULT_BACKENDS, MU_GAIN_MODES
     default=None,
     help="Result folder (default: out/PROBLEM-FORMULATION).",
 )
-@click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
+@rerun_option
 @click.option(
     "--mu-gain",
     type=click.Choice(MU_GAIN_MODES),
@@ -66,20 +68,8 @@ from qpbench.experiments.default_set import DEFAULT_BACKENDS, MU_GAIN_MODES
     ),
 )
 @click.option("--no-mu-gain", is_flag=True, help="Same as --mu-gain none.")
-@click.option(
-    "--jobs",
-    type=click.IntRange(min=1),
-    default=os.cpu_count() or 1,
-    show_default="CPU count",
-    help="Runs in parallel processes (use 1 for the cleanest latency figures).",
-)
-@click.option(
-    "--series-every",
-    type=click.IntRange(min=1),
-    default=1,
-    show_default=True,
-    help="Store every N-th tick of the time series (metrics always use every tick).",
-)
+@jobs_option("Runs in parallel processes (use 1 for the cleanest latency figures).")
+@series_every_option(1, "Store every N-th tick of the time series (metrics always use every tick).")
 @scheduler_option
 @budget_option
 def compare(
@@ -159,21 +149,9 @@ def compare(
         "report."
     ),
 )
-@click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
-@click.option(
-    "--jobs",
-    type=click.IntRange(min=1),
-    default=os.cpu_count() or 1,
-    show_default="CPU count",
-    help="Runs in parallel processes.",
-)
-@click.option(
-    "--series-every",
-    type=click.IntRange(min=1),
-    default=10,
-    show_default=True,
-    help="Store every N-th tick of the time series.",
-)
+@rerun_option
+@jobs_option("Runs in parallel processes.")
+@series_every_option(10, "Store every N-th tick of the time series.")
 @click.option(
     "--floor/--no-floor",
     "with_floor",

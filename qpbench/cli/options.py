@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -124,6 +125,27 @@ duration_option = click.option(
     default=None,
     help="Seconds to simulate (default: the scenario's).",
 )
+
+
+rerun_option = click.option("--rerun", is_flag=True, help="Redo runs already finished in --out.")
+
+
+def jobs_option(help: str) -> Callable:
+    """``--jobs N``: parallel worker processes, the CPU count by default."""
+    return click.option(
+        "--jobs",
+        type=click.IntRange(min=1),
+        default=os.cpu_count() or 1,
+        show_default="CPU count",
+        help=help,
+    )
+
+
+def series_every_option(default: int, help: str) -> Callable:
+    """``--series-every N``: store every N-th tick of the time series."""
+    return click.option(
+        "--series-every", type=click.IntRange(min=1), default=default, show_default=True, help=help
+    )
 
 
 budget_option = click.option(

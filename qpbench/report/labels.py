@@ -24,9 +24,14 @@ LABEL_ITERATIONS = 500
 #: (:func:`label_clashes`): wider boxes, stronger repulsion, a weaker pull to the point.
 LABEL_ATTEMPTS: tuple[dict[str, Any], ...] = (
     {"expand": (1.2, 1.6), "force_text": (0.2, 0.5), "prevent_crossings": False},
+    {"expand": (1.1, 2.4), "force_text": (0.2, 1.0), "prevent_crossings": False},
+    {
+        "expand": (1.2, 3.0),
+        "force_text": (0.3, 1.2),
+        "force_pull": (0.002, 0.002),
+        "prevent_crossings": False,
+    },
     {"expand": (1.2, 1.8), "force_text": (0.3, 0.6)},
-    {"expand": (1.3, 1.8), "force_text": (0.2, 0.5), "force_pull": (0.005, 0.005)},
-    {"expand": (1.2, 1.6), "force_text": (0.2, 0.5)},
 )
 #: Half the size of a Pareto point's marker (points): a label must not cover another point.
 MARKER_RADIUS_PT = 3.5
@@ -51,8 +56,7 @@ def label_points(
     """
     fig = cast(Figure, ax.figure)  # a figure of figures.subplots: its own Agg canvas
     fig.draw_without_rendering()
-    ax.set_xlim(ax.get_xlim())
-    ax.set_ylim(ax.get_ylim())
+    _widen(ax)  # room for the labels of the outermost points, inside the axes
     best: tuple[tuple[int, int], dict[str, Any]] | None = None
     for settings in LABEL_ATTEMPTS if points else ():
         texts, arrows = _adjusted_labels(ax, points, labels, colours, fontsize, settings)
@@ -66,6 +70,14 @@ def label_points(
     if best is None:
         return []
     return _adjusted_labels(ax, points, labels, colours, fontsize, best[1])[0]
+
+
+def _widen(ax: Axes, pad_x: float = 0.1, pad_y: float = 0.04) -> None:
+    """Freeze the axes limits, widened by ``pad_x``, ``pad_y`` of the axes (any scale)."""
+    corners = ax.transAxes.transform([(-pad_x, -pad_y), (1 + pad_x, 1 + pad_y)])
+    (x0, y0), (x1, y1) = ax.transData.inverted().transform(corners)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
 
 
 def _adjusted_labels(

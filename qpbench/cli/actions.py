@@ -127,6 +127,10 @@ def report(directory: Path) -> None:
         console.print(f"results in {directory}/ (report.md, report.html, sweep_*.png)")
         return
     if (directory / "stress.json").exists():
+        from qpbench.experiments import floor
+
+        for folder in sorted(p.parent for p in directory.glob(f"*/{floor.SUMMARY_FILE}")):
+            floor.write_summary(folder)  # the verdicts and floors by today's rule, from the records
         paths = write_stress_report(files.writable_folder(directory))
         console.print(f"stress suite in {directory}/: {', '.join(p.name for p in paths)}")
         return

@@ -20,9 +20,10 @@ STRESS_SCENARIOS = (
     "payload",
 )
 #: The formulations the suite compares by default: (22) as the benchmark runs it, the one that
-#: degrades gracefully (the strict-priority backends read the tasks of either), and the RCM as a
-#: tolerance (the backends of equality tasks refuse it: :func:`qpbench.experiments.stress.takers`).
-STRESS_FORMULATIONS = ("projected", "soft", "vfi")
+#: degrades gracefully (the strict-priority backends read the tasks of either), the strict
+#: hierarchy's own (its backends' sweeps run there), and the RCM as a tolerance (the backends of
+#: equality tasks refuse it: :func:`qpbench.experiments.stress.takers`).
+STRESS_FORMULATIONS = ("projected", "soft", "hierarchy", "vfi")
 
 
 def scenario_name(scenario: str) -> str:

@@ -73,11 +73,18 @@ def label_points(
 
 
 def _widen(ax: Axes, pad_x: float = 0.1, pad_y: float = 0.04) -> None:
-    """Freeze the axes limits, widened by ``pad_x``, ``pad_y`` of the axes (any scale)."""
+    """Freeze the axes limits, widened by ``pad_x``, ``pad_y`` of the axes (any scale).
+
+    A linear axis from zero or above keeps its lower limit (a linear axis of
+    a positive quantity starts at zero: :func:`qpbench.report.axes.scale_axis`).
+    """
+    x_lo, y_lo = ax.get_xlim()[0], ax.get_ylim()[0]
     corners = ax.transAxes.transform([(-pad_x, -pad_y), (1 + pad_x, 1 + pad_y)])
     (x0, y0), (x1, y1) = ax.transData.inverted().transform(corners)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
+    keep_x = ax.get_xscale() == "linear" and x_lo >= 0
+    keep_y = ax.get_yscale() == "linear" and y_lo >= 0
+    ax.set_xlim(x_lo if keep_x else x0, x1)
+    ax.set_ylim(y_lo if keep_y else y0, y1)
 
 
 def _adjusted_labels(

@@ -466,6 +466,7 @@ def test_sweep_takes_and_records_the_backend_settings(tmp_path):
 
 def test_every_backend_merges_native_options_by_one_rule():
     """``presets.merged_options``: tuned < preset < the user's; a non-table named by backend."""
+    from qpbench.backends.daqp_flags import QP_TUNED
     from qpbench.backends.hierarchy import DAQP_TUNED
     from qpbench.backends.presets import merged_options, solver_options
     from qpbench.backends.registry import backend
@@ -480,7 +481,8 @@ def test_every_backend_merges_native_options_by_one_rule():
         merged_options("b", "daqp", "default", 3)
     for name in ("daqp-native", "daqp-compiled", "daqp-hqp", "daqp-hqp-compiled", "qpsolvers:daqp"):
         made = backend(name, preset="high", options={"iter_limit": 77})
-        tuned = DAQP_TUNED if "hqp" in name else {}
+        tuned = {"daqp-hqp": DAQP_TUNED, "daqp-hqp-compiled": DAQP_TUNED}.get(name, {})
+        tuned = QP_TUNED if name == "qpsolvers:daqp" else tuned  # eq_reduction, as daqp-native
         assert made.options == {**tuned, **high, "iter_limit": 77}, name
         with pytest.raises(ValueError, match=f"backend '{name}': setting options must be"):
             backend(name, options=[1])

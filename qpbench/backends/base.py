@@ -196,6 +196,12 @@ class Backend:
             out["options"] = dict(options)
         return out
 
+    def check_problem(self, problem: "Problem") -> None:
+        """Raise ``ValueError`` (:meth:`refusal`'s one line) if the backend refuses ``problem``."""
+        refusal = self.refusal(problem.formulation, problem.accelerations_bounded)
+        if refusal:
+            raise ValueError(refusal)
+
     def reset(self, problem: "Problem", q: np.ndarray) -> None:
         """Prepare for a run of ``problem`` from joint angles ``q``; drop warm starts.
 
@@ -203,9 +209,7 @@ class Backend:
         formulation with an inequality row that the backend cannot honour
         (:attr:`inequality_refusal`), or a box with acceleration bounds (:attr:`box_refusal`).
         """
-        refusal = self.refusal(problem.formulation, problem.accelerations_bounded)
-        if refusal:
-            raise ValueError(refusal)
+        self.check_problem(problem)
         self.problem = problem
         self.last_instance = None
 

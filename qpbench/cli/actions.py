@@ -81,9 +81,7 @@ def run(
     if json_file and json_file != STDOUT:
         files.writable_file(json_file)
     backend = qpbench.backend(name, preset=preset, **settings)
-    refusal = backend.refusal(problem.formulation, problem.accelerations_bounded)
-    if refusal:  # before the progress bar, as every input error
-        raise ValueError(refusal)
+    backend.check_problem(problem)  # before the progress bar, as every input error
     with progress_bar() as bar:
         task = bar.add_task(name, total=1.0)
         result = qpbench.run(

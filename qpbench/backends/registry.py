@@ -159,6 +159,14 @@ class Registry:
         """The factory of backend ``name`` (or of the backend an alias stands for)."""
         return self._lookup(name)[1]
 
+    def refusal(self, name: str, formulation: str) -> str:
+        """Why backend ``name`` refuses ``formulation`` by default (``Backend.refusal``), or ``""``.
+
+        ``""`` too for a plain factory, which declares no refusal.
+        """
+        refuses = getattr(self.factory(name), "refusal", None)
+        return refuses(formulation) if refuses is not None else ""
+
 
 def declaration(path: Path) -> Declaration:
     """``PROVIDES`` and ``ALIASES`` of the solver module at ``path``.

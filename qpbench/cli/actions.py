@@ -39,7 +39,7 @@ from qpbench.report.terminal import (
     show_diff,
     show_folder,
 )
-from qpbench.sim.harness import run_ticks
+from qpbench.sim.series import run_ticks
 
 
 @user_errors

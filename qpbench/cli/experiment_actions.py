@@ -43,7 +43,7 @@ from qpbench.report.terminal import (
     show_folder,
     stop,
 )
-from qpbench.sim.harness import run_ticks
+from qpbench.sim.series import run_ticks
 
 
 @user_errors

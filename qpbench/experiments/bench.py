@@ -40,12 +40,13 @@ import qpsolvers
 import scipy.sparse
 
 from qpbench.backends.base import Status
+from qpbench.backends.catalog import PRESETS as ACCURACY_PRESETS
 from qpbench.backends.registry import registry
 from qpbench.experiments.test_set import TestInstance
 from qpbench.model.instance import Instance
 
-#: Accuracy presets benchmarked (qpbenchmark's "settings").
-PRESETS = ("default", "low", "mid", "high")
+#: Accuracy presets benchmarked (qpbenchmark's "settings"): every preset of the backends.
+PRESETS = tuple(ACCURACY_PRESETS)
 MODES = ("cold", "warm")
 
 

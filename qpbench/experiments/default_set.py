@@ -15,7 +15,6 @@ This module imports nothing heavy at its top (the CLI's ``--help`` reads it).
 
 from __future__ import annotations
 
-from typing import Any
 
 #: The default set, in table order: backend -> why it is in the set (docs/cli.md).
 DEFAULT_BACKENDS: dict[str, str] = {
@@ -53,7 +52,7 @@ def default_backends(formulation: str) -> tuple[list[str], dict[str, str]]:
     found, kept, left_out = registry(), [], {}
     for name in DEFAULT_BACKENDS:
         try:
-            why = refusal(found.factory(name), formulation)
+            why = found.refusal(name, formulation)
         except ValueError as exc:
             why = str(exc)
         if why:
@@ -61,13 +60,6 @@ def default_backends(formulation: str) -> tuple[list[str], dict[str, str]]:
         else:
             kept.append(name)
     return kept, left_out
-
-
-def refusal(factory: Any, formulation: str) -> str:
-    """``factory.refusal(formulation)`` for a Backend class (why it refuses the formulation);
-    ``""`` for a plain factory."""
-    refuses = getattr(factory, "refusal", None)
-    return refuses(formulation) if refuses is not None else ""
 
 
 def mu_gain_mode(value: str | bool) -> str:

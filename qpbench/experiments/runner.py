@@ -43,6 +43,7 @@ from qpbench.model.sections import check_plant
 from qpbench.model.problem import Problem
 from qpbench.model.loading import load_nominal, resolve_problem_path
 from qpbench.sim import harness
+from qpbench.sim.series import run_ticks
 from qpbench.sim import metrics
 from qpbench.sim.plants import check_plant_name
 
@@ -136,9 +137,7 @@ def make_setup(
     path = resolve_problem_path(scenario)
     nominal = load_nominal(path, formulation)
     initial.apply(nominal, seed)  # the [initial] section's own checks
-    harness.run_ticks(
-        nominal, duration
-    )  # a finite duration, and a run small enough to hold (docs/cli.md)
+    run_ticks(nominal, duration)  # a finite duration, and a run small enough to hold (docs/cli.md)
     duration = nominal.duration if duration is None else float(duration)
     check_plant_name(plant)
     check_plant(nominal.sections, plant, str(path))

@@ -19,14 +19,13 @@ from qpbench.backends.registry import registry
 from qpbench.experiments import floor
 from qpbench.experiments.catalog import STRESS_FORMULATIONS, STRESS_SCENARIOS, folder
 from qpbench.experiments.compare import Comparison, ProgressCallback, compare
-from qpbench.experiments.default_set import refusal
 
 
 def takers(backends: Sequence[str], formulation: str) -> list[str]:
     """``backends`` less those that refuse ``formulation`` (``Backend.refusal``: ``vfi``'s
     inequality row and the backends of equality tasks), which the suite leaves out of its folder."""
     found = registry()
-    return [name for name in backends if not refusal(found.factory(name), formulation)]
+    return [name for name in backends if not found.refusal(name, formulation)]
 
 
 def run_suite(

@@ -41,14 +41,7 @@ from qpbench.sim.checks import StepChecker
 from qpbench.sim.metrics import STATUS_CODE, finite_mean, metrics
 from qpbench.sim.plant import Plant
 from qpbench.sim.plants import make_plant
-from qpbench.sim.series import (  # noqa: F401 (run_ticks, the limit and the keys: public here too)
-    MAX_SERIES_BYTES,
-    SERIES_KEYS,
-    Series,
-    fill_positions,
-    run_ticks,
-    series_dict,
-)
+from qpbench.sim.series import Series, fill_positions, run_ticks, series_dict
 
 #: A command beyond this multiple of a joint's velocity limit is refused (a failed step).
 COMMAND_LIMIT = 10.0

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from qpbench.sim import harness
+from qpbench.sim import series
 import processes
 from qpbench.cli import cli
 from qpbench.model.paths import problems_dir
@@ -110,12 +110,12 @@ def test_a_run_too_long_to_hold_is_refused_before_it_starts(work):
 
 
 def test_the_limit_is_the_series_a_run_allocates():
-    problem_ticks = harness.MAX_SERIES_BYTES // harness.Series.bytes_per_tick(7)
-    series = harness.Series(1000, 7, 1e-3)
+    problem_ticks = series.MAX_SERIES_BYTES // series.Series.bytes_per_tick(7)
+    records = series.Series(1000, 7, 1e-3)
     allocated = sum(
-        a.nbytes for a in vars(series).values() if hasattr(a, "nbytes") and a.base is None
+        a.nbytes for a in vars(records).values() if hasattr(a, "nbytes") and a.base is None
     )
-    assert allocated == 1000 * harness.Series.bytes_per_tick(7)
+    assert allocated == 1000 * series.Series.bytes_per_tick(7)
     assert 3_000_000 < problem_ticks < 5_000_000  # about an hour at 1 kHz, as docs/cli.md says
 
 

@@ -14,7 +14,6 @@ import qpbench
 from qpbench.backends.base import Backend, Status, StepResult
 from qpbench.sim.harness import (
     COMMAND_LIMIT,
-    SERIES_KEYS,
     _checked,
     _refusal,
     baseline_mu_mean,
@@ -22,6 +21,7 @@ from qpbench.sim.harness import (
     simulate,
     without_manipulability,
 )
+from qpbench.sim.series import SERIES_KEYS
 from qpbench.sim.metrics import (
     ID_KEYS,
     METRIC_KEYS,

@@ -208,14 +208,13 @@ def export_controller(problem_name: str, solver: str, out: Path, formulation: st
     written = export.export_controller(problem, files.writable_folder(out), solver)
     make = (out / "Makefile").read_text()
     form = "hierarchy" if solver == "daqp-hqp" else problem.formulation
-    out_console.print(f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/")
+    lines = [f"{problem.name} ({form}): {', '.join(p.name for p in written)} in {out}/"]
     for key in ("DAQP_INCLUDE", "DAQP_LIB"):
-        out_console.print(
-            next(line for line in make.splitlines() if line.startswith(f"{key} ?=")).replace(
-                " ?= ", "="
-            )
-        )
-    out_console.print(f"build: make -C {out}   (docs/deploy.md)")
+        line = next(line for line in make.splitlines() if line.startswith(f"{key} ?="))
+        lines.append(line.replace(" ?= ", "="))
+    lines.append(f"build: make -C {out}   (docs/deploy.md)")
+    for line in lines:  # paths and make variables to copy: one line each, never wrapped
+        out_console.print(line, soft_wrap=True, highlight=False)
 
 
 def render_bench(out: Path) -> None:

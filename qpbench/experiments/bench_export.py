@@ -70,7 +70,7 @@ def export_test_set(test_set: list[TestInstance], folder: Path) -> None:
 
 #: A qpbenchmark test-set module (``qpbenchmark FILE.py run``), filled by
 #: :func:`write_qpbenchmark_modules`.
-TEST_SET_MODULE = '''"""qpbenchmark test set {title!r}, written by `qpbench bench` (docs/bench.md).
+TEST_SET_MODULE = '''"""A qpbenchmark test set, written by `qpbench bench` (docs/bench.md).
 
 {description}
 
@@ -161,7 +161,7 @@ def write_qpbenchmark_modules(
         )
         text = TEST_SET_MODULE.format(
             title=title,
-            description=textwrap.fill(description, 79),
+            description=textwrap.fill(f"{title}. {description}", 99),
             description_literal=literal,
             stem=stem,
             class_name=qpbenchmark_class_name(stem),

@@ -1,11 +1,10 @@
-"""qpbenchmark test set 'qpbench sinusoid, with a reference solution', written by `qpbench bench` (docs/bench.md).
+"""A qpbenchmark test set, written by `qpbench bench` (docs/bench.md).
 
-Instances of the QP (22) of Hu et al. on the sinusoid scenario, every
-formulation, with a reference solution: 403 of 600.
+qpbench sinusoid, with a reference solution. Instances of the QP (22) of Hu et al. on the sinusoid
+scenario, every formulation, with a reference solution: 403 of 600.
 
     pip install "qpbench[qpbenchmark]"
-    qpbenchmark qpbench_sinusoid.py --results-path results.csv run --solver daqp --settings default
-    --author NAME
+    qpbenchmark qpbench_sinusoid.py --results-path results.csv run --solver daqp --settings default --author NAME
 
 The instances are qpsolvers Problem files in instances/ beside this file.
 """

@@ -1,12 +1,11 @@
-"""qpbenchmark test set 'qpbench sinusoid, without a reference solution', written by `qpbench bench` (docs/bench.md).
+"""A qpbenchmark test set, written by `qpbench bench` (docs/bench.md).
 
-Instances of the QP (22) of Hu et al. on the sinusoid scenario, every
-formulation, without a reference solution (mostly infeasible: the paper
+qpbench sinusoid, without a reference solution. Instances of the QP (22) of Hu et al. on the
+sinusoid scenario, every formulation, without a reference solution (mostly infeasible: the paper
 formulation off the trocar): 197 of 600.
 
     pip install "qpbench[qpbenchmark]"
-    qpbenchmark qpbench_sinusoid_no_reference.py --results-path results.csv run --solver daqp
-    --settings default --author NAME
+    qpbenchmark qpbench_sinusoid_no_reference.py --results-path results.csv run --solver daqp --settings default --author NAME
 
 The instances are qpsolvers Problem files in instances/ beside this file.
 """

@@ -273,7 +273,9 @@ def test_qpbenchmark_runs_the_export_and_agrees_with_the_report(small_benchmark,
 
     _, _, test_set, rows, out = small_benchmark
     module = out / "qpbench_sinusoid.py"
-    assert (out / "qpbench_sinusoid_no_reference.py").is_file()
+    for written in (module, out / "qpbench_sinusoid_no_reference.py"):
+        long = [line for line in written.read_text().splitlines() if len(line) > 100]
+        assert all(line.lstrip().startswith("qpbenchmark ") for line in long), long  # the command
     csv_path = tmp_path / "results.csv"
     done = subprocess.run(
         [sys.executable, "-c", QPBENCHMARK_RUN, str(module), str(csv_path)],

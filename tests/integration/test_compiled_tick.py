@@ -37,6 +37,7 @@ from qpbench.backends.base import Backend, Status, StepResult, failed
 from qpbench.cli import cli
 from qpbench.sim.plants import make_plant
 from qpbench.model.instance import qp_data_layout
+from qpbench.report import terminal
 
 FORMULATIONS = (
     "projected",
@@ -594,7 +595,9 @@ def test_exported_vfi_controller_agrees_off_the_trocar(off_trocar_vfi, tmp_path)
     assert '#define QPBENCH_FORMULATION "vfi"' in (tmp_path / "c" / "qpbench_model.h").read_text()
 
 
-def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path):
+def test_export_command_prints_the_daqp_location_and_refuses_paper(tmp_path, monkeypatch):
+    # A narrow terminal: the paths must come out whole however long the install path is.
+    monkeypatch.setattr(terminal.out_console, "_width", 30)
     runner = CliRunner()
     result = runner.invoke(cli, ["export-controller", "sinusoid", "--out", str(tmp_path / "c")])
     assert result.exit_code == 0, result.output

@@ -330,7 +330,7 @@ def sweep(
     assignments: tuple[str, ...] = (),
 ) -> None:
     from qpbench.experiments.executors import ClusterError
-    from qpbench.report.sweep_report import STAT_COLUMNS, backend_stats
+    from qpbench.report.sweep_stats import TERMINAL_COLUMNS, backend_stats
 
     counts, bar = {"crashed": 0, "failed": 0}, progress_bar()
     rows: list[TaskID] = []
@@ -383,5 +383,5 @@ def sweep(
     if outcome.kept:
         console.print(f"{outcome.kept} runs finished earlier, kept", soft_wrap=True)
     title = f"sweep of {problem}: {len(outcome.rows)} runs"
-    print_grid(grids.sweep_grid(backend_stats(outcome.rows), STAT_COLUMNS[:10]), title)
+    print_grid(grids.sweep_grid(backend_stats(outcome.rows), TERMINAL_COLUMNS), title)
     console.print(f"results in {out}/ (sweep.csv, report.md, report.html)", soft_wrap=True)

@@ -4,7 +4,8 @@ It reads result folders (:mod:`qpbench.experiments`) and renders them:
 :mod:`.results` (summary files and the table columns), :mod:`.html`
 (``report.html``), :mod:`.figures` (the paper's figures, latency, Pareto,
 stress; :mod:`.axes` decides log or linear and explains empty panels,
-:mod:`.labels` places labels), :mod:`.sweep_report`, :mod:`.video`.
+:mod:`.labels` places labels), :mod:`.sweep_stats` (a sweep's table and verdicts),
+:mod:`.sweep_report` (its report and figures), :mod:`.video`.
 
 Layer: above :mod:`qpbench.experiments`; only :mod:`qpbench.cli` is above it.
 """

@@ -33,10 +33,11 @@ from qpbench.report.tables import TABLE_COLUMNS
 from qpbench.common.files import json_ready, read_csv, write_atomic
 from qpbench.common.verdicts import UNSAFE
 from qpbench.sim.safety import warning_label, warnings_of
+from qpbench.report.sweep_stats import STAT_COLUMNS, start_breach_note, sweep_warnings
 from qpbench.experiments.environment import cpu_model, environment  # noqa: F401 - re-exported for the page
 from qpbench.report.html_parts import (
-    CAPTIONS, claims_html, environment_html, esc, figures_html, floor_html, settings_html,
-    table_html, warm_gain_html,
+    BENCH_CAPTIONS, CAPTIONS, claims_html, environment_html, esc, figures_html, floor_html,
+    settings_html, table_html, warm_gain_html,
 )  # fmt: skip
 
 #: Safety keys of a run summary (shown, and warned about, where a summary has them).
@@ -71,7 +72,7 @@ class Folder:
     """What a report shows of a result folder (see :func:`read_folder`)."""
 
     path: Path
-    kind: str  # "compare", "bench" or "table"
+    kind: str  # "compare", "bench", "sweep" or "table"
     title: str
     rows: list[dict[str, Any]]
     columns: tuple[tuple[str, str, str], ...]
@@ -108,12 +109,10 @@ def read_folder(folder: Path) -> Folder:
             if (folder / "summary.json").exists()
             else read_csv(folder / "summary.csv")
         )
-        kind = (
-            "compare"
-            if rows and all("backend" in r for r in rows) and any("tip_max_mm" in r for r in rows)
-            else "table"
+        kind = _table_kind(rows)
+        columns = {"compare": compare_columns(rows), "sweep": STAT_COLUMNS}.get(
+            kind, generic_columns(rows)
         )
-        columns = compare_columns(rows) if kind == "compare" else generic_columns(rows)
         title = (
             _compare_title(config, folder)
             if kind == "compare"
@@ -157,6 +156,17 @@ def compare_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, 
     Those of :data:`SAFETY_COLUMNS`.
     """
     return TABLE_COLUMNS + tuple(c for c in SAFETY_COLUMNS if any(c[0] in r for r in rows))
+
+
+def _table_kind(rows: Sequence[Mapping[str, Any]]) -> str:
+    """``compare`` (a row per run), ``sweep`` (:func:`qpbench.report.sweep_stats.backend_stats`)
+    or ``table`` (anything else)."""
+    if rows and all("backend" in r for r in rows):
+        if any("tip_max_mm" in r for r in rows):
+            return "compare"
+        if all("converged_pct" in r for r in rows):
+            return "sweep"
+    return "table"
 
 
 def generic_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[tuple[str, str, str], ...]:
@@ -284,16 +294,33 @@ document.querySelectorAll("table.sortable").forEach(function (table) {
 """
 
 
+def folder_warnings(folder: Folder) -> list[str]:
+    """The lines of the warning box: a bench's, a sweep's or the runs' own."""
+    if folder.kind == "bench":
+        return bench_warnings(folder.rows)
+    if folder.kind == "sweep":
+        return sweep_warnings(folder.rows)
+    return run_warnings(folder.rows)
+
+
+def no_warning(folder: Folder) -> str:
+    """The box's line when there is nothing to warn about (a sweep's says what safe [%] counts)."""
+    if folder.kind == "sweep":
+        note = start_breach_note(folder.rows)
+        line = "No crashes, failed ticks, RCM growth or runs unsafe past their start."
+        return f"{line} {note}" if note else line
+    return "No failed ticks, crashes, limit violations, breaches or unsafe runs."
+
+
 def report_html(folder: Folder) -> str:
     """The whole page for ``folder`` (of :func:`read_folder`), as a string."""
-    warnings = bench_warnings(folder.rows) if folder.kind == "bench" else run_warnings(folder.rows)
     warning_box = (
         f'<div class="warnings" id="warnings"><b>Warnings</b><ul>'
         f"{''.join(f'<li>{esc(w)}</li>' for w in warnings)}</ul></div>"
-        if warnings
-        else '<div class="ok" id="warnings">No failed ticks, crashes, limit violations, '
-        "breaches or unsafe runs.</div>"
+        if (warnings := folder_warnings(folder))
+        else f'<div class="ok" id="warnings">{esc(no_warning(folder))}</div>'
     )
+    captions = BENCH_CAPTIONS if folder.kind == "bench" else None
     sections = [
         f"<h1>{esc(folder.title)}</h1>",
         f"<p class=meta>qpbench report of <code>{esc(folder.path)}</code>, written "
@@ -303,7 +330,7 @@ def report_html(folder: Folder) -> str:
         claims_html(folder.rows) if folder.kind == "compare" else "",
         floor_html(folder.floor, folder.rows) if folder.floor else "",
         warm_gain_html(folder.warm_gain) if folder.warm_gain else "",
-        f"<h2>Figures</h2>{figures_html(folder.figures)}" if folder.figures else "",
+        (f"<h2>Figures</h2>{figures_html(folder.figures, captions)}" if folder.figures else ""),
         f"<h2>Configuration</h2><pre>{esc(json.dumps(json_ready(folder.config), indent=2))}</pre>",
         settings_html(folder.settings),
         environment_html(folder.environment),

@@ -48,6 +48,29 @@ CAPTIONS = {
     "stress.png": (
         "Stress scenarios: RCM and tip maxima against the paper's bounds, and held ticks."
     ),
+    "sweep_success.png": (
+        "Share of each backend's starts that converged, were safe, were safe past their start, "
+        "had no failed tick and did not push the shaft further off the trocar."
+    ),
+    "sweep_convergence_cdf.png": (
+        "Convergence time over all runs (tip and RCM errors below 1 mm to the end); the curve "
+        "ends at the share that converged."
+    ),
+    "sweep_errors.png": (
+        "Distributions of the tip and RCM maxima over all runs and of the steady RMS errors "
+        "over the converged ones; the RCM maximum is the start's offset where it never grew."
+    ),
+    "sweep_start.png": (
+        "Convergence time against the start's tip error; runs that did not converge on the "
+        "top line."
+    ),
+}
+#: Captions of an instance benchmark's figures, where its file names are a comparison's too.
+BENCH_CAPTIONS = {
+    "pareto.png": (
+        "Accuracy (primal residual and qdot error p95 against the reference) against the median "
+        "runtime of the successful solves, per backend and preset, one column per formulation."
+    ),
 }
 
 
@@ -222,12 +245,15 @@ def _floor_row(name: str, run: Mapping[str, Any]) -> str:
     )
 
 
-def figures_html(figures: Sequence[Path]) -> str:
-    """Every figure as an ``<img>`` with a base64 PNG data URI and its caption."""
+def figures_html(figures: Sequence[Path], captions: Mapping[str, str] | None = None) -> str:
+    """Every figure as an ``<img>`` with a base64 PNG data URI and its caption.
+
+    ``captions`` before :data:`CAPTIONS`, by file name.
+    """
     parts = []
     for path in figures:
         data = base64.b64encode(path.read_bytes()).decode("ascii")
-        caption = CAPTIONS.get(path.name, path.name)
+        caption = {**CAPTIONS, **(captions or {})}.get(path.name, path.name)
         parts.append(
             f'<figure id="{esc(path.stem)}"><img alt="{esc(path.name)}" '
             f'src="data:image/png;base64,{data}">'

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import FancyArrowPatch
 from matplotlib.text import Text
 from matplotlib.transforms import Bbox
 
@@ -33,8 +34,15 @@ LABEL_ATTEMPTS: tuple[dict[str, Any], ...] = (
     },
     {"expand": (1.2, 1.8), "force_text": (0.3, 0.6)},
 )
-#: Half the size of a Pareto point's marker (points): a label must not cover another point.
-MARKER_RADIUS_PT = 3.5
+#: How far (pixels) every label stays inside the axes' spines.
+LABEL_MARGIN_PX = 2.0
+#: How far the axes are widened for the labels of the outermost points (a fraction of the axes
+#: on each side of x, 1/2.5 of it on y), tried in turn with each of :data:`LABEL_ATTEMPTS`.
+LABEL_PADS = (0.1, 0.2, 0.3, 0.45)
+#: The size (diameter, points) of a labelled point's marker, as the Pareto figures draw it.
+MARKER_SIZE_PT = 6.0
+#: How close (points) a label may come to another point's marker: none covers or touches one.
+MARKER_RADIUS_PT = MARKER_SIZE_PT / 2 + 1.5
 
 
 def label_points(
@@ -51,34 +59,51 @@ def label_points(
     The figure is laid out first and the axes limits frozen, so that the
     labels are placed where they will be drawn; labels stay out of the
     layout.  Each of :data:`LABEL_ATTEMPTS` is tried until
-    :func:`label_clashes` finds none (else the one with the fewest is kept).
+    :func:`label_clashes` finds none, with the axes widened by each of
+    :data:`LABEL_PADS` in turn (else the placement with the fewest is kept,
+    as placed and checked).
     A label moved away from its point gets a thin grey leader.
     """
     fig = cast(Figure, ax.figure)  # a figure of figures.subplots: its own Agg canvas
     fig.draw_without_rendering()
-    _widen(ax)  # room for the labels of the outermost points, inside the axes
-    best: tuple[tuple[int, int], dict[str, Any]] | None = None
-    for settings in LABEL_ATTEMPTS if points else ():
+    limits = ax.get_xlim(), ax.get_ylim()
+    best: tuple[tuple[int, int], float, list[Text], list[Any]] | None = None
+    for pad, settings in ((p, s) for p in LABEL_PADS for s in LABEL_ATTEMPTS) if points else ():
+        _widen(ax, limits, pad)  # room for the labels of the outermost points, inside the axes
         texts, arrows = _adjusted_labels(ax, points, labels, colours, fontsize, settings)
         clashes = label_clashes(ax, texts, points)
-        for artist in (*texts, *arrows):
-            artist.remove()
-        if best is None or clashes < best[0]:
-            best = (clashes, settings)
+        if best is not None and clashes >= best[0]:
+            _remove(*texts, *arrows)
+            continue
+        if best is not None:
+            _remove(*best[2], *best[3])
+        best = (clashes, pad, texts, arrows)
         if clashes == (0, 0):
             break
     if best is None:
         return []
-    return _adjusted_labels(ax, points, labels, colours, fontsize, best[1])[0]
+    _widen(ax, limits, best[1])  # the kept labels are where they were checked
+    return best[2]
 
 
-def _widen(ax: Axes, pad_x: float = 0.1, pad_y: float = 0.04) -> None:
-    """Freeze the axes limits, widened by ``pad_x``, ``pad_y`` of the axes (any scale).
+def _remove(*artists: Any) -> None:
+    """Take ``artists`` (labels of a placement not kept, their leaders) off their axes."""
+    for artist in artists:
+        artist.remove()
+
+
+def _widen(ax: Axes, limits: tuple[tuple[float, float], tuple[float, float]], pad_x: float) -> None:
+    """Freeze the axes at ``limits`` (x, y) widened by ``pad_x`` and ``pad_x``/2.5 of the axes.
+
+    Any scale.
 
     A linear axis from zero or above keeps its lower limit (a linear axis of
     a positive quantity starts at zero: :func:`qpbench.report.axes.scale_axis`).
     """
-    x_lo, y_lo = ax.get_xlim()[0], ax.get_ylim()[0]
+    ax.set_xlim(*limits[0])
+    ax.set_ylim(*limits[1])
+    x_lo, y_lo = limits[0][0], limits[1][0]
+    pad_y = pad_x / 2.5
     corners = ax.transAxes.transform([(-pad_x, -pad_y), (1 + pad_x, 1 + pad_y)])
     (x0, y0), (x1, y1) = ax.transData.inverted().transform(corners)
     keep_x = ax.get_xscale() == "linear" and x_lo >= 0
@@ -115,18 +140,50 @@ def _adjusted_labels(
         arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "grey"},
         **settings,
     )
+    _inset(ax, texts, arrows, points, LABEL_MARGIN_PX)
     return texts, arrows
 
 
+def _inset(
+    ax: Axes,
+    texts: Sequence[Text],
+    arrows: Sequence[Any],
+    points: Sequence[tuple[float, float]],
+    margin: float,
+) -> None:
+    """Move each label that touches a spine ``margin`` pixels inside, its leader from it to its
+    point.
+
+    adjustText keeps a label inside the axes by pushing it flush against the
+    edge; a label on the spine reads as clipped.
+    """
+    renderer = cast(FigureCanvasAgg, ax.figure.canvas).get_renderer()
+    inside = ax.get_window_extent(renderer).padded(-margin)
+    leaders = {id(a.patchA): a for a in arrows if isinstance(a, FancyArrowPatch)}
+    for text, point in zip(texts, points):
+        box = text.get_window_extent(renderer)
+        dx = max(inside.x0 - box.x0, 0.0) + min(inside.x1 - box.x1, 0.0)
+        dy = max(inside.y0 - box.y0, 0.0) + min(inside.y1 - box.y1, 0.0)
+        if dx or dy:
+            x, y = ax.transData.transform(text.get_position())
+            mx, my = ax.transData.inverted().transform((x + dx, y + dy))
+            text.set_position((float(mx), float(my)))
+            if id(text) in leaders:
+                leaders[id(text)].set_positions((float(mx), float(my)), point)
+
+
 def label_clashes(
-    ax: Axes, texts: Sequence[Text], points: Sequence[tuple[float, float]], slack: float = 0.5
+    ax: Axes,
+    texts: Sequence[Text],
+    points: Sequence[tuple[float, float]],
+    margin: float = LABEL_MARGIN_PX - 0.5,
 ) -> tuple[int, int]:
-    """``(overlaps, covered)`` in renderer extents: pairs of labels that overlap plus labels out
-    of the axes (by more than ``slack`` pixels), and labels over another label's point (its
-    marker, :data:`MARKER_RADIUS_PT`)."""
+    """``(overlaps, covered)`` in renderer extents: pairs of labels that overlap plus labels not
+    at least ``margin`` pixels inside the axes (none touches a spine), and labels over another
+    label's point (its marker and a clearance, :data:`MARKER_RADIUS_PT`)."""
     renderer = cast(FigureCanvasAgg, ax.figure.canvas).get_renderer()  # figures.subplots' canvas
     boxes = [text.get_window_extent(renderer) for text in texts]
-    inside = ax.get_window_extent(renderer).padded(slack)
+    inside = ax.get_window_extent(renderer).padded(-margin)
     overlaps = sum(b.overlaps(c) for i, b in enumerate(boxes) for c in boxes[i + 1 :])
     outside = sum(not _contains(inside, b) for b in boxes)
     marks = _marker_boxes(ax, points)

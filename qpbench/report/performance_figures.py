@@ -25,7 +25,7 @@ from matplotlib.lines import Line2D
 
 from qpbench.report.axes import explain_empty, scale_axis
 from qpbench.report.figures import line_style, outside_legend, subplots
-from qpbench.report.labels import label_points
+from qpbench.report.labels import MARKER_SIZE_PT, label_points
 from qpbench.report.tables import TABLE_COLUMNS, table_cell
 
 #: The summary keys :func:`latency_figure` draws: median, p95, p99 and max solve time (us).
@@ -162,7 +162,7 @@ def _pareto_axes(
     """
     colours = _pareto_colours(flagged)
     for xi, yi, bad, colour in zip(x, y, flagged, colours):
-        ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=7, zorder=3)
+        ax.plot(xi, yi, "X" if bad else "o", color=colour, ms=MARKER_SIZE_PT, zorder=3)
     front = pareto_front(list(zip(x, y)))
     ax.step(
         [x[i] for i in front],

@@ -4,7 +4,7 @@ One row per controller, a (backend, formulation) pair that has a committed
 ``random_start`` sweep: in how many stress scenarios it is safe (and in how
 many of the others the plant, not the controller, is to blame:
 :mod:`qpbench.experiments.blame`), the share of random starts that converge
-without the RCM growing (:func:`qpbench.report.sweep_report.rcm_grew`), and
+without the RCM growing (:func:`qpbench.report.sweep_stats.rcm_grew`), and
 its tick median and p99 from ``qpbench perf --json`` (microseconds, on the
 machine named in that file).  ``results/regenerate.sh`` writes it into the
 README between :data:`BEGIN` and :data:`END`; a test checks that the README's

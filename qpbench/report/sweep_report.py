@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -26,9 +25,10 @@ from qpbench.report.tables import format_cell
 from qpbench.common.files import read_csv, write_atomic, write_json
 from qpbench.common.verdicts import CONVERGED, NOT_CONVERGED
 from qpbench.experiments.environment import record_checksum
-from qpbench.sim.safety import RCM_GROWTH_MM
+from qpbench.report.sweep_stats import (
+    STAT_COLUMNS, Row, backend_stats, by_backend, converged, values,
+)  # fmt: skip
 
-Row = dict[str, Any]
 #: Worst seeds listed per backend.
 WORST = 5
 #: Error distributions shown: (row key, label).
@@ -36,90 +36,6 @@ ERROR_KEYS = (
     ("tip_max_mm", "tip error, maximum [mm]"), ("rcm_max_mm", "RCM error, maximum [mm]"),
     ("tip_rms_steady_mm", "tip error, steady RMS [mm]"),
     ("rcm_rms_steady_mm", "RCM error, steady RMS [mm]"),
-)  # fmt: skip
-
-
-def by_backend(rows: list[Row]) -> dict[str, list[Row]]:
-    """The rows grouped by backend, backends in name order."""
-    groups: dict[str, list[Row]] = {}
-    for row in sorted(rows, key=lambda r: (r["backend"], r["seed"])):
-        groups.setdefault(row["backend"], []).append(row)
-    return groups
-
-
-def values(rows: list[Row], key: str) -> np.ndarray:
-    """The non-null values of ``key`` (float array)."""
-    return np.array([row[key] for row in rows if row.get(key) is not None], dtype=float)
-
-
-def converged(row: Row) -> bool:
-    """Whether the run finished within both thresholds (``convergence_time_s`` not null)."""
-    return not row.get("error") and row.get("convergence_time_s") is not None
-
-
-def rcm_grew(row: Row) -> bool:
-    """Whether the shaft went further from the trocar than it started, by more than 0.5 mm.
-
-    ``rcm_max_mm > start_rcm_mm + RCM_GROWTH_MM`` (:data:`qpbench.sim.safety.RCM_GROWTH_MM`):
-    a start off the trocar breaches ``safe`` by itself (``docs/harness.md``); this asks
-    whether the approach made it worse (a velocity step the plant cannot follow, say).
-    """
-    start, peak = row.get("start_rcm_mm"), row.get("rcm_max_mm")
-    if row.get("error") or start is None or peak is None:
-        return False
-    return peak > start + RCM_GROWTH_MM
-
-
-def backend_stats(rows: list[Row]) -> list[Row]:
-    """One line per backend: counts, rates (%) and percentiles of the key distributions."""
-    lines = []
-    for name, group in by_backend(rows).items():
-        n = len(group)
-        line: Row = {
-            "backend": name,
-            "runs": n,
-            "crashed": sum(bool(r.get("error")) for r in group),
-            "converged_pct": 100.0 * sum(map(converged, group)) / n,
-            "safe_pct": _rate(group, "safe"),
-            "rcm_grew_pct": 100.0 * sum(map(rcm_grew, group)) / n,
-            "clean_pct": 100.0 * sum(converged(r) and not rcm_grew(r) for r in group) / n,
-            "failed_tick_runs": sum((r.get("failures") or 0) > 0 for r in group),
-        }
-        if line["crashed"]:  # what report.html warns about
-            line["error"] = f"{line['crashed']} of {n} runs crashed (report.md lists them)"
-        for key, stat, q in (
-            ("convergence_time_s", "median", 50),
-            ("convergence_time_s", "p90", 90),
-            ("convergence_time_s", "max", 100),
-            ("tip_max_mm", "median", 50),
-            ("tip_max_mm", "max", 100),
-            ("rcm_max_mm", "median", 50),
-            ("rcm_max_mm", "max", 100),
-            ("tip_rms_steady_mm", "p95", 95),
-            ("rcm_rms_steady_mm", "p95", 95),
-        ):
-            data = values(group, key)
-            line[f"{key}_{stat}"] = float(np.percentile(data, q)) if data.size else None
-        lines.append(line)
-    return lines
-
-
-#: Columns of the per-backend table: (key of :func:`backend_stats`, header, format).
-STAT_COLUMNS = (
-    ("backend", "backend", "{}"), ("runs", "runs", "{}"), ("crashed", "crashed", "{}"),
-    ("converged_pct", "converged [%]", "{:.1f}"), ("safe_pct", "safe [%]", "{:.1f}"),
-    ("rcm_grew_pct", "RCM grew [%]", "{:.1f}"),
-    ("clean_pct", "converged, RCM not grown [%]", "{:.1f}"),
-    ("failed_tick_runs", "runs w/ failed ticks", "{}"),
-    ("convergence_time_s_median", "conv. median [s]", "{:.3f}"),
-    ("convergence_time_s_p90", "conv. p90 [s]", "{:.3f}"),
-    ("convergence_time_s_max", "conv. max [s]", "{:.3f}"),
-    ("tip_max_mm_median", "tip max median [mm]", "{:.2f}"),
-    ("tip_max_mm_max", "tip max max [mm]", "{:.2f}"),
-    ("rcm_max_mm_median", "RCM max median [mm]", "{:.2f}"),
-    ("rcm_max_mm_max", "RCM max max [mm]", "{:.2f}"),
-    ("tip_rms_steady_mm_p95", "tip steady RMS p95 [mm]", "{:.4f}"),
-    ("rcm_rms_steady_mm_p95", "RCM steady RMS p95 [mm]", "{:.4f}"),
 )  # fmt: skip
 
 
@@ -218,26 +134,29 @@ def report_text(rows: list[Row], config: Row) -> str:
 def success_figure(rows: list[Row]) -> Figure:
     """Bars per backend, in %.
 
-    Converged, safe (if recorded), free of failed ticks, RCM not grown (:func:`rcm_grew`).
+    Converged, safe and safe past its start (if recorded), free of failed ticks, RCM not grown
+    (:func:`qpbench.report.sweep_stats.rcm_grew`).
     """
     stats = backend_stats(rows)
     bars = [("converged", [s["converged_pct"] for s in stats])]
     if any(s["safe_pct"] is not None for s in stats):
         bars.append(("safe", [s["safe_pct"] or 0.0 for s in stats]))
+        bars.append(("safe past its start", [s["safe_past_start_pct"] or 0.0 for s in stats]))
     bars.append(
         ("no failed tick", [100.0 * (1 - s["failed_tick_runs"] / s["runs"]) for s in stats])
     )
     bars.append(("RCM did not grow", [100.0 - s["rcm_grew_pct"] for s in stats]))
-    fig, ax = subplots(figsize=(max(5.0, 1.2 * len(stats) + 2), 3.8), layout="constrained")
+    fig, ax = subplots(figsize=(max(6.5, 1.5 * len(stats) + 3.5), 3.8), layout="constrained")
     x, width = np.arange(len(stats)), 0.8 / len(bars)
     for i, (label, heights) in enumerate(bars):
-        ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
+        drawn = ax.bar(x + (i - (len(bars) - 1) / 2) * width, heights, width, label=label)
+        ax.bar_label(drawn, fmt="%.0f", fontsize=6.5, padding=1)  # a 0 % bar reads as 0
     ax.set_xticks(
         x, [f"{s['backend']}\n({s['runs']} starts)" for s in stats], rotation=20, ha="right"
     )
-    ax.set(ylabel="% of runs", ylim=(0, 105), title="Success over each backend's starts")
+    ax.set(ylabel="% of runs", ylim=(0, 110), title="Success over each backend's starts")
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside, over no bar
     return fig
 
 
@@ -379,9 +298,3 @@ def rewrite_report(out: Path) -> list[Path]:
     out = Path(out)
     config = json.loads((out / "config.json").read_text())
     return write_report(out, read_csv(out / "sweep.csv"), config)
-
-
-def _rate(rows: list[Row], key: str) -> float | None:
-    """% of ``rows`` whose ``key`` is true; None if no row has the key."""
-    flags = [row[key] for row in rows if row.get(key) is not None]
-    return 100.0 * sum(map(bool, flags)) / len(rows) if flags else None

@@ -228,7 +228,7 @@ def label_boxes_are_apart_and_inside(fig):
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
         boxes = [t.get_window_extent(renderer) for t in ax.texts]
-        inside = ax.get_window_extent(renderer).padded(0.5)  # half a pixel of rounding
+        inside = ax.get_window_extent(renderer).padded(-1.0)  # clear of the spines
         for i, box in enumerate(boxes):
             name = ax.texts[i].get_text()
             assert not any(box.overlaps(other) for other in boxes[i + 1 :]), name
@@ -251,10 +251,39 @@ def test_pareto_front_and_a_crowded_figure_whose_labels_do_not_overlap():
     plt.close(fig)
 
 
+def labels_leave_the_other_points_visible(fig, summaries, radius_pt=3.0):
+    """No label of a Pareto axes lies over another backend's marker (``radius_pt``)."""
+    renderer = fig.canvas.get_renderer()
+    for ax, key in zip(fig.axes, ("tip_rms_mm", "rcm_rms_mm")):
+        points = [(s["solve_us_median"], s[key]) for s in summaries]
+        centres = ax.transData.transform(np.asarray(points, dtype=float))
+        r = radius_pt * fig.dpi / 72.0
+        marks = [Bbox.from_extents(x - r, y - r, x + r, y + r) for x, y in centres]
+        for i, text in enumerate(ax.texts):
+            box = text.get_window_extent(renderer)
+            over = [
+                summaries[j]["backend"] for j, m in enumerate(marks) if j != i and box.overlaps(m)
+            ]
+            assert not over, f"{text.get_text()} over {over}"
+
+
+def test_the_labels_are_placed_alike_every_time():
+    summaries = crowded_summaries()
+    twin = {k: summaries[2][k] for k in ("solve_us_median", "tip_rms_mm", "rcm_rms_mm")}
+    summaries[3].update(twin)  # two labels on one point: adjustText shifts them (seeded)
+    placed = []
+    for _ in range(2):
+        fig = performance.pareto_figure(summaries)
+        placed.append([t.get_position() for ax in fig.axes for t in ax.texts])
+        plt.close(fig)
+    assert placed[0] == placed[1]
+
+
 def test_a_label_inside_the_axes_on_the_committed_comparison():
     summaries = json.loads((RESULTS / "sinusoid-projected" / "summary.json").read_text())
     fig = performance.pareto_figure(summaries)
     label_boxes_are_apart_and_inside(fig)
+    labels_leave_the_other_points_visible(fig, summaries)
     plt.close(fig)
 
 

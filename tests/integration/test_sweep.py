@@ -352,7 +352,7 @@ def test_a_killed_sweep_resumes_to_the_same_csv(tmp_path):
 
 
 def test_rcm_grew_compares_the_excursion_with_the_start():
-    from qpbench.report.sweep_report import backend_stats, rcm_grew
+    from qpbench.report.sweep_stats import backend_stats, rcm_grew
 
     base = {
         "backend": "b",

@@ -31,8 +31,7 @@ from typing import Any
 
 from qpbench.report.tables import TABLE_COLUMNS
 from qpbench.common.files import json_ready, read_csv, write_atomic
-from qpbench.common.verdicts import UNSAFE
-from qpbench.sim.safety import warning_label, warnings_of
+from qpbench.report.notices import folder_alerts
 from qpbench.report.sweep_stats import STAT_COLUMNS, start_breach_note, sweep_warnings
 from qpbench.experiments.environment import cpu_model, environment  # noqa: F401 - re-exported for the page
 from qpbench.report.html_parts import (
@@ -201,27 +200,9 @@ def figure_files(folder: Path) -> list[Path]:
 
 
 def run_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """One line per problem of a run: a crash, failed (held) ticks, and the safety warnings.
-
-    The warnings are those of :func:`qpbench.sim.safety.warnings_of` (``BACKEND UNSAFE: ...``
-    where they make the run unsafe).
-    """
-    lines = []
-    for r in rows:
-        name = r.get("backend", "?")
-        if r.get("error"):
-            lines.append(f"{name}: run crashed: {r['error']}")
-        if r.get("failures") and not r.get("held_ticks"):  # else warnings_of says it, with when
-            first = f" (first: {r['first_failure']})" if r.get("first_failure") else ""
-            lines.append(
-                f"{name}: {r['failures']} of {r.get('ticks', '?')} ticks failed and held the "
-                f"robot{first}"
-            )
-        notices = warnings_of(dict(r))
-        lines += [f"{warning_label(name, n)}: {n.text}" for n in notices]
-        if r.get("safe") is False and not any(n.unsafe for n in notices):
-            lines.append(f"{name} {UNSAFE}: unsafe run (safe = false)")
-    return lines
+    """The warning box's lines of a folder of runs (:func:`qpbench.report.notices.folder_alerts`):
+    crashes, failed or held ticks and the safety warnings, a line shared by backends once."""
+    return [alert.text for alert in folder_alerts(rows)]
 
 
 def bench_warnings(rows: Sequence[Mapping[str, Any]]) -> list[str]:

@@ -20,7 +20,7 @@ from qpbench.report.fit import Grid, fitted
 from qpbench.report.progress import Bar, bar_for
 from qpbench.report.progress import comparison_progress as comparison_progress
 from qpbench.report.progress import stop as stop
-from qpbench.sim.safety import warning_label, warnings_of
+from qpbench.report.notices import folder_alerts
 
 
 console = Console(stderr=True, soft_wrap=True)  # messages are lines: never wrapped
@@ -89,17 +89,10 @@ def comparison_table(summaries: list[dict[str, Any]], title: str) -> Table:
 
 
 def print_warnings(summaries: list[dict[str, Any]]) -> None:
-    """One line per run that crashed, and per breach (:func:`qpbench.sim.safety.warnings_of`): a red
-    ``warning: BACKEND UNSAFE: ...`` where it makes the run unsafe, a yellow
-    ``warning: BACKEND: ...`` where it does not."""
-    for summary in summaries:
-        if summary.get("error"):
-            console.print(f"[red]{summary['backend']}: run crashed: {summary['error']}[/red]")
-        for notice in warnings_of(summary):
-            label = warning_label(summary["backend"], notice)
-            console.print(
-                Text(f"warning: {label}: {notice.text}", style="red" if notice.unsafe else "yellow")
-            )
+    """The lines of :func:`qpbench.report.notices.folder_alerts`, each ``warning: ...``: red
+    where a run crashed, failed or is unsafe (``BACKEND UNSAFE: ...``), yellow where not."""
+    for alert in folder_alerts(summaries):
+        console.print(Text(f"warning: {alert.text}", style="red" if alert.alarm else "yellow"))
 
 
 #: Widths of the diff's columns: metric, old, new, change, limit (the verdict last): 79 columns.

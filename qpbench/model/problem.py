@@ -178,6 +178,7 @@ class Problem:
             "dt": self.dt,
             "radius": self.sections.trocar.radius,
             "eta": self.sections.trocar.eta,
+            "w_c": self.sections.trocar.centering,
             "trajectory": trajectory,
         }
         params = param_layout(self.nq, trajectory.size).pack(values)

@@ -108,12 +108,13 @@ def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
     """The layout of ``params``.
 
     Trocar, the weights of (20)-(21), alpha and ``soft``'s tip weight, joint limits, ``vfi``'s
-    radius r and gain eta, trajectory.
+    radius r, gain eta and centering weight, trajectory.
 
     ``qdd_max`` is the joint acceleration bound (rad/s^2, infinite where the
     bound is off) and ``dt`` the control period that turns it into a bound on
     the change of the command (:func:`acceleration_box`); ``radius`` (m) and
-    ``eta`` (1/s) are ``vfi``'s tolerance r and gain (:func:`vfi_row`).
+    ``eta`` (1/s) are ``vfi``'s tolerance r and gain (:func:`vfi_row`), ``w_c`` the weight of
+    its pull to the trocar point (``[trocar] centering``).
     """
     return ParamLayout(
         (
@@ -127,6 +128,7 @@ def param_layout(nq: int, n_trajectory: int) -> ParamLayout:
             ("dt", 1),
             ("radius", 1),
             ("eta", 1),
+            ("w_c", 1),
             ("trajectory", n_trajectory),
         )
     )
@@ -167,7 +169,8 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
     - ``hierarchy``: x = qdot, ``P = (h1 + eps) I``, ``q = -h0 grad log mu`` and the rows
       ``[J; Jr]`` with each level's rows turned to equal norms (:mod:`qpbench.backends.hierarchy`):
       the levels of the strict hierarchy RCM > tip > manipulability as one QP's data;
-    - ``vfi``: (21) without the h3 term, ``soft``'s tip slack, and the RCM as the vector-field
+    - ``vfi``: (21) with the h3 term's weight ``w_c`` (``[trocar] centering``, 0 by default),
+      ``soft``'s tip slack, and the RCM as the vector-field
       inequality ``dD/dt <= -eta (D - r^2)`` (:func:`vfi_row`, its rate limited to what the
       box reaches, :func:`reachable_rate`) with a slack ``s >= 0`` (:func:`_inequality_slack`):
       ``x = [qdot; s_tip; s]``;
@@ -199,7 +202,9 @@ def build_qp_function(kin: Kinematics, formulation: str, trajectory: Trajectory)
         P, lin = (h1 + HIERARCHY_EPS) * ca.SX.eye(nq), -h0 * grad_log_mu
         (A, b), lb, ub = hierarchy_rows(J, v_d, Jr, vr), lo, hi
     elif formulation == "vfi":
-        P, lin = h1 * ca.SX.eye(nq) + h2 * J.T @ J, -h2 * J.T @ v_d - h0 * grad_log_mu
+        w_c = p["w_c"]  # the h3 term of (21) with its own weight: 0 by default
+        P = h1 * ca.SX.eye(nq) + h2 * J.T @ J + w_c * Jr.T @ Jr
+        lin = -h2 * J.T @ v_d - w_c * Jr.T @ vr - h0 * grad_log_mu
         row, rate = vfi_row(E_rcm, J_rcm, p["radius"], p["eta"])
         rate = reachable_rate(row, rate, lo, hi)
         P, lin, A, b, lb, ub = _tip_slack(P, lin, J, row, v_d, rate, lo, hi, p["w_tip"])

@@ -39,6 +39,8 @@ RATIO_TOL = 1e-9
 DEFAULT_TROCAR_RADIUS = 1e-3
 #: Default ``[trocar] eta`` (1/s): the gain of ``vfi``'s vector-field inequality, Table I's k2.
 DEFAULT_VFI_ETA = 5.0
+#: Default ``[trocar] centering``: no pull of ``vfi``'s shaft to the trocar point inside r.
+DEFAULT_VFI_CENTERING = 0.0
 #: Default weight of the tip slack of formulation ``soft`` against h1 = 10 (1e9 starts to fail
 #: numerically).
 DEFAULT_TIP_WEIGHT = 1e7
@@ -71,6 +73,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "positive",
             default=DEFAULT_VFI_ETA,
             help="1/s, the gain of vfi's vector-field inequality dD/dt <= -eta (D - r^2)",
+        ),
+        "centering": Key(
+            "nonnegative",
+            default=DEFAULT_VFI_CENTERING,
+            help="weight w_c of vfi's pull to the trocar point, w_c/2 |N^T (J_rcm qdot - v_rcm)|^2",
         ),
     },
     # each type's own keys are checked by qpbench.model.trajectories

@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from qpbench.model.effects import DYNAMIC_ONLY, MUJOCO_PLANTS, Disturbance, ModelError, Sensor
-from qpbench.model.scenario import DEFAULT_TROCAR_RADIUS, DEFAULT_VFI_ETA
+from qpbench.model.scenario import DEFAULT_TROCAR_RADIUS, DEFAULT_VFI_CENTERING, DEFAULT_VFI_ETA
 
 
 @dataclass(frozen=True)
@@ -44,13 +44,15 @@ class SafetySection:
 
 @dataclass(frozen=True)
 class TrocarSection:
-    """``[trocar]``: formulation ``vfi``'s RCM tolerance ``radius`` r (m), its gain ``eta`` (1/s).
+    """``[trocar]``: formulation ``vfi``'s RCM tolerance ``radius`` r (m), its gain ``eta`` (1/s)
+    and the weight ``centering`` w_c of its pull to the trocar point (0: none).
 
     (The trocar point itself, ``insertion`` or ``point``, is ``Problem.rcm``.)
     """
 
     radius: float = DEFAULT_TROCAR_RADIUS
     eta: float = DEFAULT_VFI_ETA
+    centering: float = DEFAULT_VFI_CENTERING
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,23 @@ def test_a_larger_radius_is_a_larger_tolerance(vfi):
         assert inst.b[3] == pytest.approx(eta * (r**2 - D) / (2 * r), rel=1e-9)
 
 
+def test_the_centering_weight_adds_the_h3_term_of_21_on_the_projected_rcm_rows(vfi):
+    """``[trocar] centering`` w_c: P gains w_c Jr^T Jr and q gains -w_c Jr^T vr (Jr = N^T J_rcm,
+    vr = -k2 N^T E_rcm), from the kinematics of the same state, nothing else."""
+    q = near_trocar(vfi, 1, 5)[0]
+    base = replace(vfi, acceleration_bounds=False)
+    w_c = 3e4
+    off, on = base.instance(q, 0.3), with_trocar(base, centering=w_c).instance(q, 0.3)
+    kin = base.kinematics(q, base.rcm)
+    Jr = kin["N"].T @ kin["J_rcm"]
+    vr = -base.weights["k2"] * kin["N"].T @ kin["E_rcm"]
+    np.testing.assert_allclose(on.P[:NQ, :NQ] - off.P[:NQ, :NQ], w_c * Jr.T @ Jr, atol=1e-9)
+    np.testing.assert_allclose(on.q[:NQ] - off.q[:NQ], -w_c * Jr.T @ vr, atol=1e-9)
+    np.testing.assert_array_equal(on.P[NQ:], off.P[NQ:])
+    np.testing.assert_array_equal(on.A, off.A)
+    assert vfi.sections.trocar.centering == 0.0
+
+
 # -------------------------------------------------------------------- keys and refusals
 def test_trocar_keys_have_documented_defaults_and_are_validated(tmp_path, vfi):
     assert (vfi.sections.trocar.radius, vfi.sections.trocar.eta) == (1e-3, 5.0)
@@ -181,6 +198,9 @@ def test_trocar_keys_have_documented_defaults_and_are_validated(tmp_path, vfi):
             qpbench.load_problem(path)
     path.write_text(text.replace("[trocar]\n", "[trocar]\neta = -1\n", 1))
     with pytest.raises(ScenarioError, match=r"\[trocar\] eta: must be positive"):
+        qpbench.load_problem(path)
+    path.write_text(text.replace("[trocar]\n", "[trocar]\ncentering = -1\n", 1))
+    with pytest.raises(ScenarioError, match=r"\[trocar\] centering"):
         qpbench.load_problem(path)
 
 

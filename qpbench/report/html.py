@@ -109,8 +109,12 @@ def read_folder(folder: Path) -> Folder:
             else read_csv(folder / "summary.csv")
         )
         kind = _table_kind(rows)
-        columns = {"compare": compare_columns(rows), "sweep": STAT_COLUMNS}.get(
-            kind, generic_columns(rows)
+        columns = (
+            compare_columns(rows)
+            if kind == "compare"
+            else STAT_COLUMNS
+            if kind == "sweep"
+            else generic_columns(rows)
         )
         title = (
             _compare_title(config, folder)

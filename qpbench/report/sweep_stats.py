@@ -148,8 +148,8 @@ def sweep_warnings(stats: list[Row]) -> list[str]:
     lines = []
     for s in stats:
         name, n = s["backend"], s["runs"]
-        if s["crashed"]:
-            lines.append(f"{name}: {s['crashed']} of {n} runs crashed (report.md lists them)")
+        if s.get("error"):  # the crashed runs, counted by backend_stats
+            lines.append(f"{name}: {s['error']}")
         if s["failed_tick_runs"]:
             lines.append(f"{name}: {s['failed_tick_runs']} of {n} runs with failed (held) ticks")
         if s["converged_pct"] < 100.0:

@@ -73,3 +73,16 @@ def test_a_sweep_folder_is_read_as_a_sweep_with_the_table_s_own_headers(tmp_path
     folder = html.read_folder(tmp_path)
     assert folder.kind == "sweep" and folder.columns == html.STAT_COLUMNS
     assert "safe past its start [%]" in html.report_html(folder)
+
+
+def test_crashed_and_unconverged_runs_and_a_grown_rcm_are_warned_about():
+    rows = [
+        {**START_BREACH, "seed": 0},
+        {"backend": "b", "seed": 1, "error": "Boom"},
+        {**START_BREACH, "seed": 2, "convergence_time_s": None, "rcm_max_mm": 6.0},
+    ]
+    lines = sweep_warnings(backend_stats(rows))
+    assert lines[0] == "b: 1 of 3 runs crashed (report.md lists them)"
+    assert "b: 66.7 % of runs did not converge" in lines
+    assert any(line.startswith("b: the RCM grew in 33.3 % of runs") for line in lines)
+    assert lines[-1] == "b UNSAFE: 66.7 % of runs unsafe past their start"

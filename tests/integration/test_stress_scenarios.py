@@ -27,18 +27,10 @@ from qpbench.backends.base import Backend
 from qpbench.model.effects import Disturbance, Sensor
 from qpbench.sim.harness import simulate
 from qpbench.model.paths import problems_dir
+from qpbench.experiments.catalog import STRESS_SCENARIOS
 from qpbench.sim.plant import TIP_BODY, KinematicPlant, MujocoPlant, build_model
 
-STRESS = (
-    "fast",
-    "unreachable",
-    "start_moving",
-    "near_limit",
-    "singular",
-    "disturbance",
-    "noise",
-    "payload",
-)
+STRESS = STRESS_SCENARIOS  # the catalog's list: one place names the stress scenarios
 SINUSOID = (problems_dir() / "sinusoid.toml").read_text()
 
 
